@@ -1,0 +1,597 @@
+"""Robot description files (TOML) → frozen, validated dataclasses.
+
+The format is documented in ``docs/robot-format.md``; the shipped robots live in
+``safetouch/robots/*.toml``. Every geometric quantity in a file is given in the base
+frame at the reference configuration (all joint angles zero), in metres and radians.
+The loader converts link geometry and cuffs to link coordinates: the frame of the link
+moved by joint i is the base frame translated to the joint's support point q_i, so
+``T_base_link_i(0) = [[I, q_i], [0, 1]]``.
+
+Loading validates everything and raises :class:`~safetouch.errors.RobotDescriptionError`
+naming the file, the field and the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safetouch.errors import RobotDescriptionError
+from safetouch.model.lie import FloatArray, is_rotation
+
+_UNIT_TOL = 1e-9
+_INTERSECT_TOL = 1e-9
+
+
+def _frozen(a: Any, shape: tuple[int, ...]) -> FloatArray:
+    arr = np.array(a, dtype=float).reshape(shape)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class CapsuleSpec:
+    """A capsule of link geometry, in link coordinates.
+
+    Attributes:
+        a: (3,) start of the axis segment (m).
+        b: (3,) end of the axis segment (m).
+        radius: radius (m).
+    """
+
+    a: FloatArray
+    b: FloatArray
+    radius: float
+
+    @property
+    def length(self) -> float:
+        """Length of the axis segment (m), without the hemispherical caps."""
+        return float(np.linalg.norm(self.b - self.a))
+
+
+@dataclass(frozen=True, eq=False)
+class LinkSpec:
+    """A rigid link: its collision/visual capsules and mass.
+
+    Attributes:
+        name: link name (unique in the robot).
+        mass: mass (kg); zero only for the fixed base.
+        capsules: geometry in link coordinates.
+        T_base_link_ref: (4, 4) link frame in the base frame at the reference configuration.
+    """
+
+    name: str
+    mass: float
+    capsules: tuple[CapsuleSpec, ...]
+    T_base_link_ref: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class JointSpec:
+    """A revolute joint in product-of-exponentials form.
+
+    Attributes:
+        name: joint name.
+        axis: (3,) unit axis ω in the base frame at the reference configuration.
+        point: (3,) a point q on the axis, base frame, reference configuration (m).
+        lower, upper: position limits (rad).
+        velocity: velocity limit (rad/s).
+        acceleration: acceleration limit (rad/s²).
+        link: name of the link this joint moves (its child).
+    """
+
+    name: str
+    axis: FloatArray
+    point: FloatArray
+    lower: float
+    upper: float
+    velocity: float
+    acceleration: float
+    link: str
+
+
+@dataclass(frozen=True, eq=False)
+class CuffSpec:
+    """A cylindrical skin cuff on a link, in link coordinates.
+
+    A point on the cuff is ``origin + s·axis + radius·(cos φ·zero + sin φ·(axis × zero))``
+    for ``s ∈ [0, length]`` and ``φ ∈ [0, 2π)``; pads split φ into ``pads_around``
+    equal sectors (starting at φ = 0) and s into ``pads_along`` equal rings.
+
+    Attributes:
+        name: cuff name.
+        link: link the cuff is mounted on.
+        origin: (3,) the cuff's start on its axis (m, link frame).
+        axis: (3,) unit direction of the cuff axis (link frame).
+        zero: (3,) unit direction of φ = 0, perpendicular to ``axis`` (link frame).
+        length: axial length (m).
+        radius: outer radius (m).
+        pads_around: number of pads around the circumference.
+        pads_along: number of pads along the axis.
+    """
+
+    name: str
+    link: str
+    origin: FloatArray
+    axis: FloatArray
+    zero: FloatArray
+    length: float
+    radius: float
+    pads_around: int
+    pads_along: int
+
+    @property
+    def pad_count(self) -> int:
+        """Total number of pads on the cuff."""
+        return self.pads_around * self.pads_along
+
+
+@dataclass(frozen=True, eq=False)
+class RobotDescription:
+    """Everything a robot file says, validated.
+
+    Attributes:
+        name: robot name.
+        description: free text.
+        source: file the description was read from.
+        base: the fixed base link (frame = base frame).
+        joints: joints in chain order, prefix joints first, then the 7 SRS joints.
+        links: the link moved by each joint, same order as ``joints``.
+        prefix: names of the joints before the SRS arm (trunk, shoulder elevation...).
+        arm: names of the 7 SRS joints (shoulder ×3, elbow, wrist ×3).
+        tool_name: name of the tool frame.
+        T_base_tool_ref: (4, 4) tool frame at the reference configuration, g_st(0).
+        cuffs: skin cuffs.
+        lengths: named segment lengths (m) the file documents, e.g. the paper's l_k.
+        shoulder_ref, elbow_ref, wrist_ref: (3,) shoulder centre, elbow point and wrist
+            centre in the base frame at the reference configuration (m).
+    """
+
+    name: str
+    description: str
+    source: str
+    base: LinkSpec
+    joints: tuple[JointSpec, ...]
+    links: tuple[LinkSpec, ...]
+    prefix: tuple[str, ...]
+    arm: tuple[str, ...]
+    tool_name: str
+    T_base_tool_ref: FloatArray
+    cuffs: tuple[CuffSpec, ...]
+    lengths: dict[str, float] = field(default_factory=dict)
+    shoulder_ref: FloatArray = field(default_factory=lambda: _frozen(np.zeros(3), (3,)))
+    elbow_ref: FloatArray = field(default_factory=lambda: _frozen(np.zeros(3), (3,)))
+    wrist_ref: FloatArray = field(default_factory=lambda: _frozen(np.zeros(3), (3,)))
+
+    @property
+    def dof(self) -> int:
+        """Number of joints (prefix + 7)."""
+        return len(self.joints)
+
+    @property
+    def n_prefix(self) -> int:
+        """Number of joints before the SRS arm."""
+        return len(self.prefix)
+
+    @property
+    def upper_arm_length(self) -> float:
+        """Shoulder centre to elbow (m)."""
+        return float(np.linalg.norm(self.elbow_ref - self.shoulder_ref))
+
+    @property
+    def forearm_length(self) -> float:
+        """Elbow to wrist centre (m)."""
+        return float(np.linalg.norm(self.wrist_ref - self.elbow_ref))
+
+    @property
+    def hand_length(self) -> float:
+        """Wrist centre to tool point (m)."""
+        return float(np.linalg.norm(self.T_base_tool_ref[:3, 3] - self.wrist_ref))
+
+    def link(self, name: str) -> LinkSpec:
+        """The link called ``name`` (base included)."""
+        for link in (self.base, *self.links):
+            if link.name == name:
+                return link
+        raise KeyError(f"{self.name}: no link named {name!r}")
+
+
+class _Reader:
+    """Typed, path-tracking access to parsed TOML, raising descriptive errors."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, problem: str) -> RobotDescriptionError:
+        return RobotDescriptionError(self.source, path, problem)
+
+    def table(self, d: dict[str, Any], key: str, path: str) -> dict[str, Any]:
+        v = self.get(d, key, path)
+        if not isinstance(v, dict):
+            raise self.fail(path, f"expected a table, got {type(v).__name__}")
+        return v
+
+    def get(self, d: dict[str, Any], key: str, path: str) -> Any:
+        if key not in d:
+            raise self.fail(path, "missing required field")
+        return d[key]
+
+    def string(self, d: dict[str, Any], key: str, path: str, default: str | None = None) -> str:
+        if key not in d and default is not None:
+            return default
+        v = self.get(d, key, path)
+        if not isinstance(v, str) or (not v.strip() and default is None):
+            raise self.fail(path, f"expected a non-empty string, got {v!r}")
+        return v
+
+    def number(
+        self,
+        d: dict[str, Any],
+        key: str,
+        path: str,
+        *,
+        positive: bool = False,
+        nonnegative: bool = False,
+        default: float | None = None,
+    ) -> float:
+        if key not in d and default is not None:
+            return default
+        v = self.get(d, key, path)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.fail(path, f"expected a number, got {v!r}")
+        x = float(v)
+        if not math.isfinite(x):
+            raise self.fail(path, f"must be finite, got {x}")
+        if positive and x <= 0.0:
+            raise self.fail(path, f"must be > 0, got {x}")
+        if nonnegative and x < 0.0:
+            raise self.fail(path, f"must be >= 0, got {x}")
+        return x
+
+    def integer(self, d: dict[str, Any], key: str, path: str, *, minimum: int = 1) -> int:
+        v = self.get(d, key, path)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(path, f"expected an integer, got {v!r}")
+        if v < minimum:
+            raise self.fail(path, f"must be >= {minimum}, got {v}")
+        return v
+
+    def vector(self, d: dict[str, Any], key: str, path: str, n: int = 3) -> FloatArray:
+        v = self.get(d, key, path)
+        if not isinstance(v, list) or len(v) != n:
+            raise self.fail(path, f"expected a list of {n} numbers, got {v!r}")
+        if any(isinstance(x, bool) or not isinstance(x, int | float) for x in v):
+            raise self.fail(path, f"expected a list of {n} numbers, got {v!r}")
+        arr = np.array(v, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise self.fail(path, f"must be finite, got {v!r}")
+        return arr
+
+    def unit(self, d: dict[str, Any], key: str, path: str) -> FloatArray:
+        v = self.vector(d, key, path)
+        norm = float(np.linalg.norm(v))
+        if abs(norm - 1.0) > _UNIT_TOL:
+            raise self.fail(path, f"not a unit vector (norm {norm:.6g})")
+        return v
+
+    def names(self, d: dict[str, Any], key: str, path: str) -> list[str]:
+        v = self.get(d, key, path)
+        if not isinstance(v, list) or any(not isinstance(x, str) for x in v):
+            raise self.fail(path, f"expected a list of joint names, got {v!r}")
+        return list(v)
+
+
+def _capsules(
+    r: _Reader, d: dict[str, Any], path: str, origin: FloatArray
+) -> tuple[CapsuleSpec, ...]:
+    raw = d.get("capsules", [])
+    if not isinstance(raw, list):
+        raise r.fail(f"{path}.capsules", "expected a list of {a, b, radius} tables")
+    out = []
+    for k, c in enumerate(raw):
+        p = f"{path}.capsules[{k}]"
+        if not isinstance(c, dict):
+            raise r.fail(p, "expected a table {a, b, radius}")
+        a = r.vector(c, "a", f"{p}.a")
+        b = r.vector(c, "b", f"{p}.b")
+        radius = r.number(c, "radius", f"{p}.radius", positive=True)
+        out.append(CapsuleSpec(_frozen(a - origin, (3,)), _frozen(b - origin, (3,)), radius))
+    return tuple(out)
+
+
+def _translation(p: FloatArray) -> FloatArray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return _frozen(T, (4, 4))
+
+
+def _line_intersection(
+    p1: FloatArray, d1: FloatArray, p2: FloatArray, d2: FloatArray
+) -> tuple[FloatArray, float]:
+    """Closest-point midpoint of two lines and their distance (lines not parallel)."""
+    n = np.cross(d1, d2)
+    nn = float(n @ n)
+    w = p2 - p1
+    t1 = float(np.cross(w, d2) @ n) / nn
+    t2 = float(np.cross(w, d1) @ n) / nn
+    c1 = p1 + t1 * d1
+    c2 = p2 + t2 * d2
+    return (c1 + c2) / 2.0, float(np.linalg.norm(c1 - c2))
+
+
+def _spherical_centre(r: _Reader, joints: list[JointSpec], what: str) -> FloatArray:
+    """Common point of three revolute axes (a spherical joint), or a clear error."""
+    pts = []
+    for i in range(2):
+        a, b = joints[i], joints[i + 1]
+        if np.linalg.norm(np.cross(a.axis, b.axis)) < 1e-6:
+            raise r.fail(
+                f"arm.srs ({a.name}, {b.name})",
+                f"consecutive {what} axes are parallel; a spherical {what} needs "
+                "three axes that meet in one point",
+            )
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        a, b = joints[i], joints[j]
+        if np.linalg.norm(np.cross(a.axis, b.axis)) < 1e-6:
+            # Parallel (e.g. roll-pitch-roll at zero): they meet only if collinear.
+            off = np.cross(b.point - a.point, a.axis)
+            if np.linalg.norm(off) > _INTERSECT_TOL:
+                raise r.fail(
+                    f"arm.srs ({a.name}, {b.name})",
+                    f"the {what} axes do not intersect (parallel, "
+                    f"{np.linalg.norm(off):.3g} m apart)",
+                )
+            continue
+        c, dist = _line_intersection(a.point, a.axis, b.point, b.axis)
+        if dist > _INTERSECT_TOL:
+            raise r.fail(
+                f"arm.srs ({a.name}, {b.name})",
+                f"the {what} axes do not intersect (closest distance {dist:.3g} m)",
+            )
+        pts.append(c)
+    centre = np.mean(pts, axis=0)
+    if max(np.linalg.norm(p - centre) for p in pts) > 1e-7:
+        raise r.fail("arm.srs", f"the three {what} axes do not meet in one point")
+    return centre
+
+
+def _cuff(r: _Reader, d: dict[str, Any], path: str, links: dict[str, LinkSpec]) -> CuffSpec:
+    name = r.string(d, "name", f"{path}.name")
+    link_name = r.string(d, "link", f"{path}.link")
+    if link_name not in links:
+        raise r.fail(f"{path}.link", f"no link named {link_name!r} (links: {sorted(links)})")
+    link = links[link_name]
+    raw_k = d.get("capsule", 0)
+    if isinstance(raw_k, bool) or not isinstance(raw_k, int):
+        raise r.fail(f"{path}.capsule", f"expected an integer index, got {raw_k!r}")
+    k = raw_k
+    if not 0 <= k < len(link.capsules):
+        raise r.fail(
+            f"{path}.capsule",
+            f"link {link_name!r} has {len(link.capsules)} capsule(s), no index {k}",
+        )
+    cap = link.capsules[k]
+    if cap.length <= 0.0:
+        raise r.fail(f"{path}.capsule", "the capsule has zero length: no axis for a cuff")
+    axis = (cap.b - cap.a) / cap.length
+    offset = r.number(d, "offset", f"{path}.offset", nonnegative=True)
+    length = r.number(d, "length", f"{path}.length", positive=True)
+    if offset + length > cap.length + 1e-9:
+        raise r.fail(
+            f"{path}.length",
+            f"offset + length = {offset + length:.4g} m exceeds the capsule's {cap.length:.4g} m",
+        )
+    radius = r.number(d, "radius", f"{path}.radius", positive=True)
+    if radius < cap.radius:
+        raise r.fail(
+            f"{path}.radius", f"{radius} m is inside the link capsule (radius {cap.radius} m)"
+        )
+    if "zero_direction" in d:
+        zero = r.unit(d, "zero_direction", f"{path}.zero_direction")
+        if abs(float(zero @ axis)) > 1e-9:
+            raise r.fail(f"{path}.zero_direction", "must be perpendicular to the cuff axis")
+    else:
+        # Deterministic default: the base axis least aligned with the cuff axis, made ⟂.
+        e = np.eye(3)[int(np.argmin(np.abs(axis)))]
+        zero = e - (e @ axis) * axis
+        zero /= np.linalg.norm(zero)
+    return CuffSpec(
+        name=name,
+        link=link_name,
+        origin=_frozen(cap.a + offset * axis, (3,)),
+        axis=_frozen(axis, (3,)),
+        zero=_frozen(zero, (3,)),
+        length=length,
+        radius=radius,
+        pads_around=r.integer(d, "pads_around", f"{path}.pads_around"),
+        pads_along=r.integer(d, "pads_along", f"{path}.pads_along"),
+    )
+
+
+def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDescription:
+    """Validate parsed TOML data and build a :class:`RobotDescription`.
+
+    Args:
+        data: the dictionary ``tomllib`` returns for a robot file.
+        source: file name used in error messages.
+
+    Raises:
+        RobotDescriptionError: naming the field and what is wrong.
+    """
+    r = _Reader(source)
+    name = r.string(data, "name", "name")
+    description = r.string(data, "description", "description", default="")
+
+    base_d = r.table(data, "base", "base")
+    base = LinkSpec(
+        name=r.string(base_d, "name", "base.name"),
+        mass=0.0,
+        capsules=_capsules(r, base_d, "base", np.zeros(3)),
+        T_base_link_ref=_frozen(np.eye(4), (4, 4)),
+    )
+
+    raw_joints = r.get(data, "joints", "joints")
+    if not isinstance(raw_joints, list) or not raw_joints:
+        raise r.fail("joints", "expected a non-empty array of [[joints]] tables")
+    joints: list[JointSpec] = []
+    links: list[LinkSpec] = []
+    seen_links = {base.name}
+    for i, jd in enumerate(raw_joints):
+        p = f"joints[{i}]"
+        if not isinstance(jd, dict):
+            raise r.fail(p, "expected a table")
+        jname = r.string(jd, "name", f"{p}.name")
+        if any(j.name == jname for j in joints):
+            raise r.fail(f"{p}.name", f"duplicate joint name {jname!r}")
+        axis = r.unit(jd, "axis", f"{p}.axis")
+        point = r.vector(jd, "point", f"{p}.point")
+        lower = r.number(jd, "lower", f"{p}.lower")
+        upper = r.number(jd, "upper", f"{p}.upper")
+        if not lower < upper:
+            raise r.fail(f"{p}.upper", f"upper limit {upper} must exceed lower limit {lower}")
+        if lower < -2 * math.pi or upper > 2 * math.pi:
+            raise r.fail(f"{p}.lower", "limits must lie within [-2π, 2π] rad")
+        ld = r.table(jd, "link", f"{p}.link")
+        lname = r.string(ld, "name", f"{p}.link.name")
+        if lname in seen_links:
+            raise r.fail(f"{p}.link.name", f"duplicate link name {lname!r}")
+        seen_links.add(lname)
+        joints.append(
+            JointSpec(
+                name=jname,
+                axis=_frozen(axis, (3,)),
+                point=_frozen(point, (3,)),
+                lower=lower,
+                upper=upper,
+                velocity=r.number(jd, "velocity", f"{p}.velocity", positive=True),
+                acceleration=r.number(jd, "acceleration", f"{p}.acceleration", positive=True),
+                link=lname,
+            )
+        )
+        links.append(
+            LinkSpec(
+                name=lname,
+                mass=r.number(ld, "mass", f"{p}.link.mass", positive=True),
+                capsules=_capsules(r, ld, f"{p}.link", point),
+                T_base_link_ref=_translation(point),
+            )
+        )
+
+    arm_d = r.table(data, "arm", "arm")
+    prefix = r.names(arm_d, "prefix", "arm.prefix") if "prefix" in arm_d else []
+    srs = r.names(arm_d, "srs", "arm.srs")
+    if len(srs) != 7:
+        raise r.fail("arm.srs", f"an SRS arm has 7 joints, got {len(srs)}")
+    order = [j.name for j in joints]
+    for nm in (*prefix, *srs):
+        if nm not in order:
+            raise r.fail("arm", f"unknown joint {nm!r} (joints: {order})")
+    if [*prefix, *srs] != order:
+        raise r.fail(
+            "arm",
+            f"prefix + srs must list every joint in chain order {order}, got {[*prefix, *srs]}",
+        )
+    arm_joints = joints[len(prefix) :]
+    shoulder = _spherical_centre(r, arm_joints[0:3], "shoulder")
+    wrist = _spherical_centre(r, arm_joints[4:7], "wrist")
+    elbow_j = arm_joints[3]
+    sw = wrist - shoulder
+    if np.linalg.norm(sw) < 1e-6:
+        raise r.fail("arm.srs", "shoulder and wrist centres coincide")
+    u = sw / np.linalg.norm(sw)
+    if abs(float(elbow_j.axis @ u)) > 1e-9:
+        raise r.fail(
+            f"arm.srs ({elbow_j.name})",
+            "the elbow axis must be perpendicular to the shoulder–wrist line "
+            "in the reference configuration",
+        )
+    elbow, dist = _line_intersection(shoulder, u, elbow_j.point, elbow_j.axis)
+    if dist > _INTERSECT_TOL:
+        raise r.fail(
+            f"arm.srs ({elbow_j.name})",
+            f"the elbow axis misses the shoulder–wrist line by {dist:.3g} m",
+        )
+    t_el = float((elbow - shoulder) @ u) / float(np.linalg.norm(sw))
+    if not 0.0 < t_el < 1.0:
+        raise r.fail(f"arm.srs ({elbow_j.name})", "the elbow must lie between shoulder and wrist")
+
+    tool_d = r.table(data, "tool", "tool")
+    tool_name = r.string(tool_d, "name", "tool.name")
+    T_tool = np.eye(4)
+    T_tool[:3, 3] = r.vector(tool_d, "position", "tool.position")
+    if "rotation" in tool_d:
+        rot = r.get(tool_d, "rotation", "tool.rotation")
+        if not (isinstance(rot, list) and len(rot) == 3):
+            raise r.fail("tool.rotation", "expected a 3×3 list of rows")
+        rows = [r.vector({"row": row}, "row", f"tool.rotation[{k}]") for k, row in enumerate(rot)]
+        R = np.array(rows)
+        if not is_rotation(R, tol=1e-9):
+            raise r.fail("tool.rotation", "not a rotation matrix (orthonormal, det +1)")
+        T_tool[:3, :3] = R
+    if tool_name in seen_links:
+        raise r.fail("tool.name", f"{tool_name!r} is already a link name")
+
+    by_name = {lk.name: lk for lk in (base, *links)}
+    raw_cuffs = data.get("cuffs", [])
+    if not isinstance(raw_cuffs, list):
+        raise r.fail("cuffs", "expected an array of [[cuffs]] tables")
+    cuffs = []
+    for k, cd in enumerate(raw_cuffs):
+        if not isinstance(cd, dict):
+            raise r.fail(f"cuffs[{k}]", "expected a table")
+        c = _cuff(r, cd, f"cuffs[{k}]", by_name)
+        if any(x.name == c.name for x in cuffs):
+            raise r.fail(f"cuffs[{k}].name", f"duplicate cuff name {c.name!r}")
+        cuffs.append(c)
+
+    lengths_d = data.get("lengths", {})
+    if not isinstance(lengths_d, dict):
+        raise r.fail("lengths", "expected a table of named lengths")
+    lengths = {k: r.number(lengths_d, k, f"lengths.{k}") for k in lengths_d}
+
+    known = {"name", "description", "base", "joints", "arm", "tool", "cuffs", "lengths"}
+    extra = sorted(set(data) - known)
+    if extra:
+        raise r.fail(extra[0], f"unknown top-level field (expected one of {sorted(known)})")
+
+    return RobotDescription(
+        name=name,
+        description=description,
+        source=source,
+        base=base,
+        joints=tuple(joints),
+        links=tuple(links),
+        prefix=tuple(prefix),
+        arm=tuple(srs),
+        tool_name=tool_name,
+        T_base_tool_ref=_frozen(T_tool, (4, 4)),
+        cuffs=tuple(cuffs),
+        lengths=lengths,
+        shoulder_ref=_frozen(shoulder, (3,)),
+        elbow_ref=_frozen(elbow, (3,)),
+        wrist_ref=_frozen(wrist, (3,)),
+    )
+
+
+def load_description(path: str | Path) -> RobotDescription:
+    """Read and validate a robot TOML file.
+
+    Raises:
+        RobotDescriptionError: the file is missing, not valid TOML, or inconsistent.
+    """
+    path = Path(path)
+    source = path.name
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise RobotDescriptionError(str(path), "", f"cannot read file ({e.strerror})") from e
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise RobotDescriptionError(source, "", f"invalid TOML: {e}") from e
+    return parse_description(data, source)

@@ -1,0 +1,185 @@
+"""Lie-group maps for rotations and rigid motions (Murray, Li & Sastry 1994, ch. 2).
+
+Every function accepts any leading batch shape ``(...)`` and works on the trailing
+dimensions named in its docstring. Twists are ordered ``ξ = (v, ω)`` as in Murray et
+al. and pinocchio: linear part first, then angular.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+_EPS = 1e-12
+
+
+def hat(w: ArrayLike) -> FloatArray:
+    """so(3) hat map: ``hat(w) @ x == cross(w, x)``.
+
+    Args:
+        w: (..., 3) angular vector.
+
+    Returns:
+        (..., 3, 3) skew-symmetric matrix ω̂.
+    """
+    w = np.asarray(w, dtype=float)
+    out = np.zeros((*w.shape[:-1], 3, 3))
+    out[..., 0, 1] = -w[..., 2]
+    out[..., 0, 2] = w[..., 1]
+    out[..., 1, 0] = w[..., 2]
+    out[..., 1, 2] = -w[..., 0]
+    out[..., 2, 0] = -w[..., 1]
+    out[..., 2, 1] = w[..., 0]
+    return out
+
+
+def vee(W: ArrayLike) -> FloatArray:
+    """Inverse of :func:`hat`: (..., 3, 3) skew matrix → (..., 3) vector."""
+    W = np.asarray(W, dtype=float)
+    return np.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], axis=-1)
+
+
+def hat_se3(xi: ArrayLike) -> FloatArray:
+    """se(3) hat map of a twist ξ = (v, ω): (..., 6) → (..., 4, 4) ``[[ω̂, v], [0, 0]]``."""
+    xi = np.asarray(xi, dtype=float)
+    out = np.zeros((*xi.shape[:-1], 4, 4))
+    out[..., :3, :3] = hat(xi[..., 3:])
+    out[..., :3, 3] = xi[..., :3]
+    return out
+
+
+def vee_se3(X: ArrayLike) -> FloatArray:
+    """Inverse of :func:`hat_se3`: (..., 4, 4) → (..., 6) twist (v, ω)."""
+    X = np.asarray(X, dtype=float)
+    return np.concatenate([X[..., :3, 3], vee(X[..., :3, :3])], axis=-1)
+
+
+def exp_so3(w: ArrayLike) -> FloatArray:
+    """Rodrigues' formula ``exp(ω̂) = I + sinθ/θ ω̂ + (1 − cosθ)/θ² ω̂²``, θ = |ω|.
+
+    Args:
+        w: (..., 3) rotation vector (axis times angle, rad).
+
+    Returns:
+        (..., 3, 3) rotation matrix. Exact to rounding also for tiny θ (Taylor series).
+    """
+    w = np.asarray(w, dtype=float)
+    theta2 = np.sum(w * w, axis=-1)
+    theta = np.sqrt(theta2)
+    small = theta2 < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    W = hat(w)
+    return np.eye(3) + a[..., None, None] * W + b[..., None, None] * (W @ W)
+
+
+def log_so3(R: ArrayLike) -> FloatArray:
+    """Inverse of :func:`exp_so3`: (..., 3, 3) rotation → (..., 3) rotation vector, |ω| ≤ π.
+
+    Robust near θ = 0 and θ = π (where the axis comes from the symmetric part of R).
+    """
+    R = np.asarray(R, dtype=float)
+    cos_t = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    theta = np.arccos(cos_t)
+    skew = vee(R - np.swapaxes(R, -1, -2)) / 2.0  # = sinθ · axis
+    sin_t = np.sin(theta)
+    small = theta < 1e-6
+    near_pi = theta > np.pi - 1e-3
+    scale = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, sin_t + _EPS))
+    out = skew * scale[..., None]
+    if np.any(near_pi):
+        # Axis from the diagonal of (R + I)/2 = a aᵀ (for θ ≈ π), sign from the skew part.
+        B = (R + np.eye(3)) / 2.0
+        diag = np.clip(np.diagonal(B, axis1=-2, axis2=-1), 0.0, None)
+        k = np.argmax(diag, axis=-1)
+        col = np.take_along_axis(B, k[..., None, None].repeat(3, axis=-1), axis=-2)[..., 0, :]
+        axis = col / np.sqrt(np.take_along_axis(diag, k[..., None], axis=-1) + _EPS)
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        sign = np.where(np.sum(axis * skew, axis=-1) < 0.0, -1.0, 1.0)
+        pi_out = axis * (sign * theta)[..., None]
+        out = np.where(near_pi[..., None], pi_out, out)
+    return out
+
+
+def exp_se3(xi: ArrayLike, theta: ArrayLike = 1.0) -> FloatArray:
+    """Exponential of a twist, ``exp(ξ̂ θ)`` (Murray et al. eq. 2.36).
+
+    Args:
+        xi: (..., 6) twist (v, ω). ω need not be unit.
+        theta: (...) magnitude multiplying the twist (rad for a revolute joint).
+
+    Returns:
+        (..., 4, 4) homogeneous transform.
+    """
+    xi = np.asarray(xi, dtype=float)
+    theta = np.asarray(theta, dtype=float)
+    v = xi[..., :3] * theta[..., None]
+    w = xi[..., 3:] * theta[..., None]
+    t2 = np.sum(w * w, axis=-1)
+    small = t2 < 1e-8
+    t = np.sqrt(np.where(small, 1.0, t2))
+    # V = I + (1 − cos t)/t² ŵ + (t − sin t)/t³ ŵ²  (left Jacobian of SO(3))
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
+    c = np.where(small, 1.0 / 6.0 - t2 / 120.0, (t - np.sin(t)) / (t * t * t))
+    W = hat(w)
+    W2 = W @ W
+    V = np.eye(3) + b[..., None, None] * W + c[..., None, None] * W2
+    out = np.zeros((*np.broadcast_shapes(v.shape[:-1], w.shape[:-1]), 4, 4))
+    out[..., :3, :3] = exp_so3(w)
+    out[..., :3, 3] = (V @ v[..., None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def revolute_twist(axis: ArrayLike, point: ArrayLike) -> FloatArray:
+    """Twist of a revolute joint, ``ξ = (−ω × q, ω)``.
+
+    Args:
+        axis: (..., 3) unit axis ω.
+        point: (..., 3) any point q on the axis (m).
+
+    Returns:
+        (..., 6) twist (v, ω).
+    """
+    w = np.asarray(axis, dtype=float)
+    q = np.asarray(point, dtype=float)
+    return np.concatenate([-np.cross(w, q), w], axis=-1)
+
+
+def adjoint(T: ArrayLike) -> FloatArray:
+    """Adjoint of a rigid transform, mapping twists (v, ω) in frame b to frame a.
+
+    ``Ad_T = [[R, p̂ R], [0, R]]`` for ``T = [[R, p], [0, 1]]``: (..., 4, 4) → (..., 6, 6).
+    """
+    T = np.asarray(T, dtype=float)
+    R = T[..., :3, :3]
+    out = np.zeros((*T.shape[:-2], 6, 6))
+    out[..., :3, :3] = R
+    out[..., 3:, 3:] = R
+    out[..., :3, 3:] = hat(T[..., :3, 3]) @ R
+    return out
+
+
+def inverse(T: ArrayLike) -> FloatArray:
+    """Inverse of a rigid transform: (..., 4, 4) ``[[Rᵀ, −Rᵀp], [0, 1]]``."""
+    T = np.asarray(T, dtype=float)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros(T.shape)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -(Rt @ T[..., :3, 3:4])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def is_rotation(R: ArrayLike, tol: float = 1e-9) -> bool:
+    """True if R (3, 3) is orthonormal with determinant +1 within ``tol``."""
+    R = np.asarray(R, dtype=float)
+    return bool(
+        R.shape == (3, 3)
+        and np.all(np.isfinite(R))
+        and np.allclose(R.T @ R, np.eye(3), atol=tol)
+        and abs(np.linalg.det(R) - 1.0) < tol
+    )
