@@ -540,7 +540,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
     raw_cuffs = data.get("cuffs", [])
     if not isinstance(raw_cuffs, list):
         raise r.fail("cuffs", "expected an array of [[cuffs]] tables")
-    cuffs = []
+    cuffs: list[CuffSpec] = []
     for k, cd in enumerate(raw_cuffs):
         if not isinstance(cd, dict):
             raise r.fail(f"cuffs[{k}]", "expected a table")

@@ -23,7 +23,7 @@ def _f(x: float) -> str:
     return f"{x:.12g}"
 
 
-def _v(a: FloatArray | list[float]) -> str:
+def _v(a: FloatArray | list[float] | tuple[float, ...]) -> str:
     return " ".join(_f(float(x)) for x in a)
 
 
@@ -286,7 +286,8 @@ def to_mjcf(desc: RobotDescription, *, kp: float = 400.0, kv: float = 40.0) -> s
     T = desc.T_base_tool_ref
     rel = T[:3, 3] - parent.T_base_link_ref[:3, 3]
     lines.append(
-        f'{indent}<site name="{desc.tool_name}" pos="{_v(rel)}" quat="{_v(_quat(T[:3, :3]))}" size="0.01"/>'
+        f'{indent}<site name="{desc.tool_name}" pos="{_v(rel)}" '
+        f'quat="{_v(_quat(T[:3, :3]))}" size="0.01"/>'
     )
     for _ in desc.joints:
         indent = indent[:-2]

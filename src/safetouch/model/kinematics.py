@@ -84,7 +84,8 @@ class Chain:
         ]
         for a in arrays:
             a.flags.writeable = False
-        return cls(*arrays, point_joint=(p, p + 3, p + 4))
+        tw, X, Xt, M, Mt, pr = arrays
+        return cls(tw, X, Xt, M, Mt, pr, point_joint=(p, p + 3, p + 4))
 
 
 def check_q(q: ArrayLike, dof: int, name: str = "q") -> FloatArray:
@@ -100,8 +101,10 @@ def check_q(q: ArrayLike, dof: int, name: str = "q") -> FloatArray:
     if arr.ndim == 0 or arr.shape[-1] != dof:
         raise JointInputError(f"{name} must have shape ({dof},) or (..., {dof}), got {arr.shape}")
     if not np.isfinite(arr).all():
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise JointInputError(f"{name} has a non-finite value at index {tuple(bad)}")
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise JointInputError(
+            f"{name} has a non-finite value at index {bad}: {arr[bad]} (NaN/inf not allowed)"
+        )
     return arr
 
 

@@ -83,24 +83,27 @@ def log_so3(R: ArrayLike) -> FloatArray:
     """
     R = np.asarray(R, dtype=float)
     cos_t = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos_t)
     skew = vee(R - np.swapaxes(R, -1, -2)) / 2.0  # = sinθ · axis
-    sin_t = np.sin(theta)
+    sin_t = np.linalg.norm(skew, axis=-1)
+    theta = np.arctan2(sin_t, cos_t)  # accurate at both ends, unlike arccos
     small = theta < 1e-6
     near_pi = theta > np.pi - 1e-3
     scale = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, sin_t + _EPS))
     out = skew * scale[..., None]
     if np.any(near_pi):
-        # Axis from the diagonal of (R + I)/2 = a aᵀ (for θ ≈ π), sign from the skew part.
-        B = (R + np.eye(3)) / 2.0
+        # sym(R) = cosθ I + (1 − cosθ) a aᵀ: the axis from its largest column,
+        # the sign from the skew part (which vanishes at θ = π).
+        Rp, cp, tp, sp = R[near_pi], cos_t[near_pi], theta[near_pi], skew[near_pi]
+        sym = (Rp + np.swapaxes(Rp, -1, -2)) / 2.0
+        B = (sym - cp[:, None, None] * np.eye(3)) / (1.0 - cp)[:, None, None]
         diag = np.clip(np.diagonal(B, axis1=-2, axis2=-1), 0.0, None)
+        rows = np.arange(len(cp))
         k = np.argmax(diag, axis=-1)
-        col = np.take_along_axis(B, k[..., None, None].repeat(3, axis=-1), axis=-2)[..., 0, :]
-        axis = col / np.sqrt(np.take_along_axis(diag, k[..., None], axis=-1) + _EPS)
+        axis = B[rows, k] / np.sqrt(diag[rows, k])[:, None]
         axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-        sign = np.where(np.sum(axis * skew, axis=-1) < 0.0, -1.0, 1.0)
-        pi_out = axis * (sign * theta)[..., None]
-        out = np.where(near_pi[..., None], pi_out, out)
+        sign = np.where(np.sum(axis * sp, axis=-1) < 0.0, -1.0, 1.0)
+        out = np.array(out)
+        out[near_pi] = axis * (sign * tp)[:, None]
     return out
 
 
