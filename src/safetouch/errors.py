@@ -32,3 +32,55 @@ class UnknownRobotError(SafetouchError, ValueError):
 
 class JointInputError(SafetouchError, ValueError):
     """A joint configuration of the wrong shape, or with NaN or inf in it."""
+
+
+class UnreachableError(SafetouchError, ValueError):
+    """A tool pose the SRS arm cannot reach with the given prefix (trunk) angles.
+
+    The wrist centre is farther from the shoulder than upper arm + forearm, or nearer
+    than their difference. ``distance`` is how far (m) the shoulder–wrist distance lies
+    outside the reachable shell ``[|l_u − l_f|, l_u + l_f]`` (always > 0).
+    """
+
+    def __init__(self, message: str, distance: float) -> None:
+        self.distance = distance
+        super().__init__(message)
+
+
+class SingularPoseError(SafetouchError, ValueError):
+    """A pose on a kinematic singularity where the arm angle is undefined.
+
+    Either the wrist centre sits on the shoulder centre, or the elbow is straight
+    (redundancy-circle radius r ≈ 0). ``measure`` is the offending distance (m).
+    """
+
+    def __init__(self, message: str, measure: float) -> None:
+        self.measure = measure
+        super().__init__(message)
+
+
+class NoSolutionError(SafetouchError, ValueError):
+    """No inverse-kinematics branch at the requested arm angle is within the joint limits."""
+
+
+class NoFeasibleArmAngleError(SafetouchError, ValueError):
+    """No arm angle satisfies every constraint (joint limits, wrist rule, obstacles)."""
+
+
+class PoseInputError(SafetouchError, ValueError):
+    """A tool pose of the wrong shape, non-finite, or whose rotation is not orthonormal."""
+
+
+class SkinError(SafetouchError, ValueError):
+    """Bad input to the skin code: a pad index, a touch, a fault or a layout that is wrong.
+
+    The message names the value and what is wrong, e.g. ``Touch.u = 1.5: must lie in [0, 1]``.
+    """
+
+
+class CalibrationError(SkinError):
+    """A skin calibration that cannot be fitted, read or applied (names file, pad, field)."""
+
+
+class SerialLinkError(SafetouchError):
+    """The serial link to a skin board failed: the port cannot be opened or was lost."""
