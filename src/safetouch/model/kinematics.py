@@ -2,15 +2,23 @@
 
 ``g_st(θ) = exp(ξ̂₁θ₁) ··· exp(ξ̂ₙθₙ) g_st(0)`` with revolute twists ξᵢ = (−ωᵢ × qᵢ, ωᵢ).
 
-For a revolute joint with unit axis, ξ̂³ = −ξ̂, so each exponential is the closed form
-``exp(ξ̂θ) = I + sinθ ξ̂ + (1 − cosθ) ξ̂²`` (Rodrigues in se(3)); :class:`Chain`
-precomputes ξ̂ and ξ̂² once, and a call costs two trigonometric evaluations, three
-array operations and the products. Every function takes ``q`` of shape ``(n,)`` or
-``(..., n)`` (rad) and returns arrays with the same leading shape.
+Two evaluation schemes give the same product (tests check them against each other
+and against pinocchio):
 
-The frame of link i (moved by joint i) is the base frame translated to the joint's
-support point at the reference configuration, ``M_i = [[I, q_i], [0, 1]]``, so
-``T_base_link_i(θ) = exp(ξ̂₁θ₁) ··· exp(ξ̂ᵢθᵢ) M_i``.
+* **Few configurations** (the control cycle): for a unit axis ξ̂³ = −ξ̂, so
+  ``exp(ξ̂θ) = I + sinθ ξ̂ + (1 − cosθ) ξ̂²`` (Rodrigues in se(3)); :class:`Chain`
+  precomputes ``[I, ξ̂, ξ̂²]`` and the exponentials of all joints come from one small
+  matrix product; the chain product is a pairwise tree (⌈log₂ n⌉ numpy calls).
+* **Many configurations** (batches): with Bᵢ a constant frame whose z axis is joint i's
+  axis through qᵢ, ``exp(ξ̂ᵢθ) = Bᵢ Rz(θ) Bᵢ⁻¹``, so
+  ``g_st(θ) = B₁ Rz(θ₁) (B₁⁻¹B₂) Rz(θ₂) ··· Rz(θₙ) (Bₙ⁻¹ g_st(0))``: each joint costs one
+  BLAS product with a constant 4×4 matrix over the whole batch plus a plane rotation
+  of two columns. sin and cos come from one vectorised ``tan(θ/2)``.
+
+Every function takes ``q`` of shape ``(n,)`` or ``(..., n)`` (rad) and returns arrays
+with the same leading shape. The frame of link i (moved by joint i) is the base frame
+translated to the joint's support point at the reference configuration,
+``M_i = [[I, q_i], [0, 1]]``, so ``T_base_link_i(θ) = exp(ξ̂₁θ₁) ··· exp(ξ̂ᵢθᵢ) M_i``.
 """
 
 from __future__ import annotations
@@ -22,9 +30,22 @@ from numpy.typing import ArrayLike
 
 from safetouch.errors import JointInputError
 from safetouch.model.description import RobotDescription
-from safetouch.model.lie import FloatArray, hat_se3, revolute_twist
+from safetouch.model.lie import FloatArray, hat_se3, inverse, revolute_twist
 
 _I4 = np.eye(4)
+#: Batches at least this large use the axis-frame scheme.
+BATCH_THRESHOLD = 32
+
+
+def _axis_frame(axis: FloatArray, point: FloatArray) -> FloatArray:
+    """A rigid frame with origin ``point`` and z axis ``axis`` (unit)."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.eye(3)[int(np.argmin(np.abs(z)))]
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    B = np.eye(4)
+    B[:3, 0], B[:3, 1], B[:3, 2], B[:3, 3] = x, np.cross(z, x), z, point
+    return B
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,23 +53,33 @@ class Chain:
     """Precomputed product-of-exponentials data of a serial chain.
 
     Attributes:
-        twists: (n, 6) joint twists ξᵢ = (vᵢ, ωᵢ) in the base frame.
-        X: (n, 3, 16) rows [I, ξ̂ᵢ, ξ̂ᵢ²] flattened, so exp(ξ̂ᵢθ) = [1, sinθ, 1 − cosθ] Xᵢ.
-        X_tool: (n, 3, 16) the same with g_st(0) folded into the last joint, Xₙ g_st(0).
+        axes: (n, 3) unit joint axes ωᵢ, base frame, reference configuration.
+        twists: (n, 6) joint twists ξᵢ = (vᵢ, ωᵢ).
+        X: (n, 3, 16) rows [I, ξ̂ᵢ, ξ̂ᵢ²] flattened: exp(ξ̂ᵢθ) = [1, sinθ, 1 − cosθ] Xᵢ.
+        X_tool: (n, 3, 16) the same with g_st(0) folded into the last joint.
         M_links: (n, 4, 4) link frames at the reference configuration.
         M_tool: (4, 4) tool frame at the reference configuration, g_st(0).
+        B_first: (4, 4) axis frame B₁ of the first joint.
+        C_next_T: (n − 1, 4, 4) (Bᵢ⁻¹ Bᵢ₊₁)ᵀ.
+        C_tool_T: (4, 4) (Bₙ⁻¹ g_st(0))ᵀ.
+        C_link_T: (n, 4, 4) (Bᵢ⁻¹ Mᵢ)ᵀ.
         points_ref: (3, 4) homogeneous shoulder centre, elbow and wrist centre at the
             reference configuration (base frame).
-        point_joint: (3,) number of joints that move each of those points (the
-            shoulder centre moves with the prefix only, the elbow with the shoulder
-            too, the wrist centre with the elbow too).
+        point_joint: number of joints that move each of those points (the shoulder
+            centre moves with the prefix only, the elbow with the shoulder too, the
+            wrist centre with the elbow too).
     """
 
+    axes: FloatArray
     twists: FloatArray
     X: FloatArray
     X_tool: FloatArray
     M_links: FloatArray
     M_tool: FloatArray
+    B_first: FloatArray
+    C_next_T: FloatArray
+    C_tool_T: FloatArray
+    C_link_T: FloatArray
     points_ref: FloatArray
     point_joint: tuple[int, int, int]
 
@@ -62,30 +93,41 @@ class Chain:
         """Build the chain of a validated robot description."""
         axes = np.array([j.axis for j in desc.joints])
         points = np.array([j.point for j in desc.joints])
+        n = len(desc.joints)
         twists = revolute_twist(axes, points)
         X1 = hat_se3(twists)
-        n = len(desc.joints)
         X4 = np.stack([np.broadcast_to(_I4, X1.shape), X1, X1 @ X1], axis=1)  # (n, 3, 4, 4)
+        M_tool = np.array(desc.T_base_tool_ref)
         X_tool = X4.copy()
-        X_tool[-1] = X4[-1] @ np.asarray(desc.T_base_tool_ref)
+        X_tool[-1] = X4[-1] @ M_tool
         M_links = np.array([lk.T_base_link_ref for lk in desc.links])
+        B = [_axis_frame(a, p) for a, p in zip(axes, points, strict=True)]
+        B_inv = [inverse(b) for b in B]
+        C_next_T = np.array([(B_inv[i] @ B[i + 1]).T for i in range(n - 1)]).reshape(-1, 4, 4)
+        C_link_T = np.array([(B_inv[i] @ M_links[i]).T for i in range(n)])
         pts = np.ones((3, 4))
         pts[0, :3] = desc.shoulder_ref
         pts[1, :3] = desc.elbow_ref
         pts[2, :3] = desc.wrist_ref
         p = desc.n_prefix
-        arrays = [
-            twists,
-            X4.reshape(n, 3, 16),
-            X_tool.reshape(n, 3, 16),
-            M_links,
-            np.array(desc.T_base_tool_ref),
-            pts,
-        ]
-        for a in arrays:
-            a.flags.writeable = False
-        tw, X, Xt, M, Mt, pr = arrays
-        return cls(tw, X, Xt, M, Mt, pr, point_joint=(p, p + 3, p + 4))
+        chain = cls(
+            axes=axes,
+            twists=twists,
+            X=X4.reshape(n, 3, 16),
+            X_tool=X_tool.reshape(n, 3, 16),
+            M_links=M_links,
+            M_tool=M_tool,
+            B_first=B[0],
+            C_next_T=np.ascontiguousarray(C_next_T),
+            C_tool_T=np.ascontiguousarray((B_inv[-1] @ M_tool).T),
+            C_link_T=np.ascontiguousarray(C_link_T),
+            points_ref=pts,
+            point_joint=(p, p + 3, p + 4),
+        )
+        for v in vars(chain).values():
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+        return chain
 
 
 def check_q(q: ArrayLike, dof: int, name: str = "q") -> FloatArray:
@@ -108,12 +150,11 @@ def check_q(q: ArrayLike, dof: int, name: str = "q") -> FloatArray:
     return arr
 
 
-def _exponentials(q: FloatArray, X: FloatArray) -> FloatArray:
-    """Joint exponentials in joint-major layout: q (..., n) → (n, N, 4, 4), N = prod(...).
+# --- few configurations: se(3) Rodrigues + tree products ---------------------------------
 
-    ``exp(ξ̂θ) = [1, sinθ, 1 − cosθ] · [I, ξ̂, ξ̂²]``: one small GEMM per joint, so the
-    batch dimension stays contiguous for the products that follow.
-    """
+
+def _exponentials(q: FloatArray, X: FloatArray) -> FloatArray:
+    """Joint exponentials in joint-major layout: q (..., n) → (n, N, 4, 4), N = prod(...)."""
     n = X.shape[0]
     if q.ndim == 1:
         C = np.empty((n, 1, 3))
@@ -137,11 +178,8 @@ def exponentials(chain: Chain, q: FloatArray) -> FloatArray:
     return np.moveaxis(E, 0, -3).reshape(*q.shape[:-1], chain.dof, 4, 4)
 
 
-def _product(E: FloatArray) -> FloatArray:
-    """E_1 ··· E_n over the leading axis by a pairwise tree: (n, N, 4, 4) → (N, 4, 4).
-
-    Same number of 4×4 products as a left-to-right loop, in ⌈log₂ n⌉ numpy calls.
-    """
+def _tree_product(E: FloatArray) -> FloatArray:
+    """E_1 ··· E_n over the leading axis by a pairwise tree: (n, N, 4, 4) → (N, 4, 4)."""
     while E.shape[0] > 1:
         n = E.shape[0]
         half = E[0 : n - 1 : 2] @ E[1:n:2]
@@ -153,7 +191,7 @@ def _prefix_products(E: FloatArray) -> FloatArray:
     """Cumulative products P_i = E_1 ··· E_i over the leading axis: (n, N, 4, 4)."""
     n = E.shape[0]
     if E.shape[1] == 1:
-        # One configuration: Hillis–Steele scan, ⌈log₂ n⌉ batched products.
+        # Hillis–Steele scan: ⌈log₂ n⌉ batched products.
         P = E
         d = 1
         while d < n:
@@ -167,35 +205,116 @@ def _prefix_products(E: FloatArray) -> FloatArray:
     return P
 
 
-def _leading(P: FloatArray, q: FloatArray) -> FloatArray:
-    """(n, N, 4, 4) joint-major → (..., n, 4, 4) with q's leading shape."""
-    return np.moveaxis(P, 0, -3).reshape(*q.shape[:-1], P.shape[0], 4, 4)
+# --- many configurations: axis frames + BLAS ---------------------------------------------
+
+
+def _sincos(q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """sin q and cos q from t = tan(q/2) (one vectorised transcendental instead of two)."""
+    t = np.tan(q * 0.5)
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    return 2.0 * t * inv, (1.0 - t2) * inv
+
+
+def _rotate_z(P: FloatArray, s: FloatArray, c: FloatArray, tmp: FloatArray) -> None:
+    """P ← P Rz(θ) in place, P (4, 3, N) column-major (P[j] = column j's rows 0–2)."""
+    p0, p1 = P[0], P[1]
+    t0, t1 = tmp[0], tmp[1]
+    np.multiply(p0, c, out=t0)
+    np.multiply(p1, s, out=t1)
+    t0 += t1
+    np.multiply(p0, s, out=t1)
+    p1 *= c
+    p1 -= t1
+    p0[...] = t0
+
+
+def _axis_frame_sweep(
+    chain: Chain, q: FloatArray, links: bool
+) -> tuple[FloatArray, FloatArray | None]:
+    """Tool poses (N, 4, 4) and, if ``links``, link frames (N, n, 4, 4) of q (N, n)."""
+    n, N = chain.dof, q.shape[0]
+    S, C = _sincos(q.T)
+    tmp = np.empty((2, 3, N))
+    B = chain.B_first
+    P = np.empty((4, 3, N))
+    np.multiply.outer(B[:3, 0], C[0], out=P[0])
+    P[0] += np.multiply.outer(B[:3, 1], S[0])
+    np.multiply.outer(B[:3, 1], C[0], out=P[1])
+    P[1] -= np.multiply.outer(B[:3, 0], S[0])
+    P[2] = B[:3, 2, None]
+    P[3] = B[:3, 3, None]
+    frames = np.empty((n, 4, 3, N)) if links else None
+    for i in range(n):
+        if i > 0:
+            P = (chain.C_next_T[i - 1] @ P.reshape(4, 3 * N)).reshape(4, 3, N)
+            _rotate_z(P, S[i], C[i], tmp)
+        if frames is not None:
+            np.matmul(chain.C_link_T[i], P.reshape(4, 3 * N), out=frames[i].reshape(4, 3 * N))
+    T = (chain.C_tool_T @ P.reshape(4, 3 * N)).reshape(4, 3, N)
+    tool = np.empty((N, 4, 4))
+    tool[:, :3, :] = T.transpose(2, 1, 0)
+    tool[:, 3, :] = (0.0, 0.0, 0.0, 1.0)
+    F = None
+    if frames is not None:
+        F = np.empty((N, n, 4, 4))
+        F[:, :, :3, :] = frames.transpose(3, 0, 2, 1)
+        F[:, :, 3, :] = (0.0, 0.0, 0.0, 1.0)
+    return tool, F
+
+
+# --- public functions -------------------------------------------------------------------
 
 
 def fk(chain: Chain, q: FloatArray) -> FloatArray:
-    """Tool pose T_base_tool(θ), paper eq. (1): (..., n) → (..., 4, 4).
+    """Tool pose T_base_tool(θ), paper eq. (1): (..., n) → (..., 4, 4)."""
+    lead = q.shape[:-1]
+    N = int(np.prod(lead)) if lead else 1
+    if N >= BATCH_THRESHOLD:
+        tool, _ = _axis_frame_sweep(chain, q.reshape(N, chain.dof), links=False)
+        return tool.reshape(*lead, 4, 4)
+    return _tree_product(_exponentials(q, chain.X_tool)).reshape(*lead, 4, 4)
 
-    g_st(0) is folded into the last joint's exponential (``chain.X_tool``).
-    """
-    return _product(_exponentials(q, chain.X_tool)).reshape(*q.shape[:-1], 4, 4)
+
+def fk_and_frames(chain: Chain, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Tool pose (..., 4, 4) and all link frames (..., n, 4, 4) in one sweep."""
+    lead = q.shape[:-1]
+    N = int(np.prod(lead)) if lead else 1
+    n = chain.dof
+    if N >= BATCH_THRESHOLD:
+        tool, F = _axis_frame_sweep(chain, q.reshape(N, n), links=True)
+        assert F is not None
+        return tool.reshape(*lead, 4, 4), F.reshape(*lead, n, 4, 4)
+    P = _prefix_products(_exponentials(q, chain.X))  # (n, N, 4, 4)
+    tool = P[-1] @ chain.M_tool
+    # M_i is a pure translation: P_i M_i only shifts the position column.
+    F = P.copy()
+    F[..., :3, 3] += (P[..., :3, :3] @ chain.M_links[:, None, :3, 3:4])[..., 0]
+    F = np.moveaxis(F, 0, 1)
+    return tool.reshape(*lead, 4, 4), F.reshape(*lead, n, 4, 4)
 
 
 def joint_frames(chain: Chain, q: FloatArray) -> FloatArray:
     """Frames of every link, T_base_link_i(θ): (..., n) → (..., n, 4, 4)."""
-    P = _prefix_products(_exponentials(q, chain.X))
-    # M_i is a pure translation: P_i M_i only shifts the position column.
-    out = P.copy()
-    out[..., :3, 3] += (P[..., :3, :3] @ chain.M_links[:, None, :3, 3:4])[..., 0]
-    return _leading(out, q)
+    return fk_and_frames(chain, q)[1]
 
 
-def _adjoint_apply(P: FloatArray, xi: FloatArray) -> FloatArray:
-    """Ad_P ξ for transforms P (..., 4, 4) and twists ξ (..., 6) → (..., 6)."""
-    R = P[..., :3, :3]
-    p = P[..., :3, 3]
-    w = (R @ xi[..., 3:, None])[..., 0]
-    v = (R @ xi[..., :3, None])[..., 0] + np.cross(p, w)
-    return np.concatenate([v, w], axis=-1)
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a × b over the last axis (faster than np.cross on small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _space_columns(chain: Chain, F: FloatArray) -> FloatArray:
+    """Space-Jacobian columns (..., n, 6) from link frames F (..., n, 4, 4).
+
+    Joint i's exponential fixes its own axis, so the moved twist ξ'ᵢ is the revolute
+    twist of the axis ωᵢ' = Rᵢ ωᵢ through qᵢ' = the link frame's origin (Murray eq. 3.54):
+    ξ'ᵢ = (−ωᵢ' × qᵢ', ωᵢ').
+    """
+    w = (F[..., :3, :3] @ chain.axes[:, :, None])[..., 0]
+    return np.concatenate([_cross(F[..., :3, 3], w), w], axis=-1)
 
 
 def jacobian_space(chain: Chain, q: FloatArray) -> FloatArray:
@@ -207,8 +326,8 @@ def jacobian_space(chain: Chain, q: FloatArray) -> FloatArray:
     Returns:
         (..., 6, n), rows (v, ω).
     """
-    P = _leading(_prefix_products(_exponentials(q, chain.X)), q)
-    return jacobian_space_from_prefix(chain, P)
+    _, F = fk_and_frames(chain, q)
+    return np.swapaxes(_space_columns(chain, F), -1, -2)
 
 
 def jacobian_body(chain: Chain, q: FloatArray) -> FloatArray:
@@ -217,25 +336,13 @@ def jacobian_body(chain: Chain, q: FloatArray) -> FloatArray:
     Returns:
         (..., 6, n), rows (v, ω) in the tool frame; v_b is the tool origin's velocity.
     """
-    P = _leading(_prefix_products(_exponentials(q, chain.X)), q)
-    T = P[..., -1, :, :] @ chain.M_tool
-    Js = jacobian_space_from_prefix(chain, P)
-    R = T[..., :3, :3]
-    Rt = np.swapaxes(R, -1, -2)
-    p = T[..., :3, 3]
-    v = Js[..., :3, :]
-    w = Js[..., 3:, :]
+    T, F = fk_and_frames(chain, q)
+    cols = _space_columns(chain, F)  # (..., n, 6)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    w = cols[..., 3:]
     # Ad(T⁻¹) = [[Rᵀ, −Rᵀ p̂], [0, Rᵀ]]:  v_b = Rᵀ (v − p × ω),  ω_b = Rᵀ ω
-    v_minus = v - np.cross(p[..., None, :], np.swapaxes(w, -1, -2)).swapaxes(-1, -2)
-    return np.concatenate([Rt @ v_minus, Rt @ w], axis=-2)
-
-
-def jacobian_space_from_prefix(chain: Chain, P: FloatArray) -> FloatArray:
-    """Space Jacobian from already computed prefix products P (..., n, 4, 4)."""
-    Pprev = np.empty_like(P)
-    Pprev[..., 0, :, :] = _I4
-    Pprev[..., 1:, :, :] = P[..., :-1, :, :]
-    return np.swapaxes(_adjoint_apply(Pprev, chain.twists), -1, -2)
+    v = cols[..., :3] - _cross(np.broadcast_to(T[..., None, :3, 3], w.shape), w)
+    return np.concatenate([Rt @ np.swapaxes(v, -1, -2), Rt @ np.swapaxes(w, -1, -2)], axis=-2)
 
 
 def arm_points(chain: Chain, q: FloatArray) -> FloatArray:
@@ -243,17 +350,19 @@ def arm_points(chain: Chain, q: FloatArray) -> FloatArray:
 
     A point on joint k's axis is fixed by joint k, so each point moves with the joints
     before it: the shoulder centre with the prefix, the elbow with the shoulder too and
-    the wrist centre with the elbow too.
+    the wrist centre with the elbow too. With link frames F, the point p moves as
+    ``F_{k−1} M_{k−1}⁻¹ p``.
 
     Returns:
         (..., 3, 3): index −2 is (shoulder, elbow, wrist), index −1 is (x, y, z) in m.
     """
-    P = _leading(_prefix_products(_exponentials(q, chain.X)), q)
+    _, F = fk_and_frames(chain, q)
     out = np.empty((*q.shape[:-1], 3, 3))
     for k, nj in enumerate(chain.point_joint):
-        p = chain.points_ref[k]
+        p = chain.points_ref[k, :3]
         if nj == 0:
-            out[..., k, :] = p[:3]
+            out[..., k, :] = p
         else:
-            out[..., k, :] = P[..., nj - 1, :3, :] @ p
+            local = p - chain.M_links[nj - 1, :3, 3]
+            out[..., k, :] = (F[..., nj - 1, :3, :3] @ local) + F[..., nj - 1, :3, 3]
     return out
