@@ -5,6 +5,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.installed-bench
 export MUJOCO_GL ?= egl
+# Python trees that lint and format cover (only those that exist).
+PY_TREES := $(wildcard src tests benchmarks examples)
 
 .PHONY: demo test lint bench format clean
 
@@ -28,13 +30,13 @@ test: $(STAMP)
 
 ## lint: ruff (lint + format check) and mypy on src/
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks examples
-	$(BIN)/ruff format --check src tests benchmarks examples
+	$(BIN)/ruff check $(PY_TREES)
+	$(BIN)/ruff format --check $(PY_TREES)
 	$(BIN)/mypy
 
 format: $(STAMP)
-	$(BIN)/ruff format src tests benchmarks examples
-	$(BIN)/ruff check --fix src tests benchmarks examples
+	$(BIN)/ruff format $(PY_TREES)
+	$(BIN)/ruff check --fix $(PY_TREES)
 
 ## bench: speed against the libraries a user would pick instead (long; not in CI)
 bench: $(BENCH_STAMP)
