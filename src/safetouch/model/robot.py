@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -10,9 +12,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from safetouch.errors import UnknownRobotError
+from safetouch.errors import NoFeasibleArmAngleError, NoSolutionError, UnknownRobotError
+from safetouch.model import arm_angles as _aa
 from safetouch.model import kinematics as kin
+from safetouch.model import srs as _srs
 from safetouch.model.description import RobotDescription, load_description
+from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.lie import FloatArray
 
 
@@ -175,3 +180,194 @@ class Robot:
     def mjcf(self) -> str:
         """MJCF of the robot (capsules, cuffs as named cylinder geoms, position servos)."""
         return self._mjcf
+
+    # ------------------------------------------------------------------ IK (issue 3)
+
+    @cached_property
+    def srs(self) -> _srs.SRSArm:
+        """Constants of the closed-form SRS inverse kinematics (:mod:`safetouch.model.srs`)."""
+        return _srs.SRSArm.from_description(self.description, self.chain.X[: self.n_prefix])
+
+    @cached_property
+    def _scalar(self) -> _srs.ScalarSolver:
+        return _srs.ScalarSolver(self.srs)
+
+    @property
+    def n_prefix(self) -> int:
+        """Number of prefix joints before the SRS arm."""
+        return self.description.n_prefix
+
+    def _prefix_for(self, T: list[list[float]], prefix: ArrayLike | None) -> list[float]:
+        p = self.n_prefix
+        if prefix is None:
+            return self._scalar.trunk_rule(T) if p else []
+        arr = np.asarray(prefix, dtype=float).reshape(-1)
+        if arr.shape != (p,) or not np.isfinite(arr).all():
+            raise _srs.PoseInputError(f"prefix must be {p} finite angles, got {prefix!r}")
+        return [float(x) for x in arr]
+
+    def choose_prefix(self, pose: ArrayLike) -> FloatArray:
+        """Prefix angles by the paper's rule, "turn the shoulder towards the object".
+
+        The trunk (first prefix joint) turns so that the shoulder centre points at the
+        target's wrist centre as seen along the trunk axis; further prefix joints stay at
+        0; clipped to the limits. (p,) rad.
+        """
+        T = _srs.check_pose(pose)
+        return np.array(self._scalar.trunk_rule(T.tolist()) if self.n_prefix else [])
+
+    def ik(
+        self,
+        pose: ArrayLike,
+        arm_angle: float,
+        prefix: ArrayLike | None = None,
+        near: ArrayLike | None = None,
+        within_limits: bool = True,
+    ) -> FloatArray:
+        """Closed-form inverse kinematics at a given arm angle (paper eqs. 3–5).
+
+        Args:
+            pose: (4, 4) tool pose T_base_tool (m).
+            arm_angle: α (rad), convention of ``docs/arm-angle.md``.
+            prefix: (p,) prefix (trunk) angles (rad). None: ``near``'s prefix if given,
+                else the trunk rule of :meth:`choose_prefix`.
+            near: (n,) current configuration: return only the branch closest to it.
+            within_limits: drop branches outside the joint limits (default).
+
+        Returns:
+            (k, n) configurations (k ≤ 8, branch-index order), or (n,) with ``near``.
+            Each satisfies ``fk(q) = pose`` to ~1e-12 and has its elbow at ``arm_angle``.
+
+        Raises:
+            PoseInputError: malformed pose or prefix.
+            UnreachableError: out of reach (``.distance`` m).
+            SingularPoseError: wrist on the shoulder or straight elbow.
+            NoSolutionError: ``near`` given and no branch within the limits.
+        """
+        Tl = _srs.pose_list(pose)
+        alpha = float(arm_angle)
+        if not math.isfinite(alpha):
+            raise _srs.PoseInputError(f"arm_angle must be finite, got {arm_angle!r}")
+        if near is None:
+            pre = self._prefix_for(Tl, prefix)
+            sols = self._scalar.solve(Tl, alpha, pre, within_limits=within_limits)
+            return np.array(sols).reshape(len(sols), self.dof)
+        if isinstance(near, np.ndarray) and near.shape == (self.dof,) and near.dtype == float:
+            nl = near.tolist()
+            if not math.isfinite(sum(nl)):
+                nl = kin.check_q(near, self.dof, "near").tolist()
+        else:
+            nl = kin.check_q(near, self.dof, "near").tolist()
+        pre = nl[: self.n_prefix] if prefix is None else self._prefix_for(Tl, prefix)
+        sols = self._scalar.solve(Tl, alpha, pre, within_limits=within_limits, near=nl)
+        if not sols:
+            raise NoSolutionError(
+                f"no IK branch at arm angle {alpha:.6g} rad is within the joint limits"
+            )
+        return np.array(sols[0])
+
+    def ik_batch(
+        self, poses: ArrayLike, arm_angles: ArrayLike, prefix: ArrayLike | None = None
+    ) -> _srs.BatchSolution:
+        """Closed-form IK of N poses at once, all 8 branches, vectorised.
+
+        Args:
+            poses: (N, 4, 4) tool poses.
+            arm_angles: (N,) or scalar arm angles (rad).
+            prefix: (p,) or (N, p) prefix angles; None: the trunk rule per pose.
+
+        Returns:
+            :class:`~safetouch.model.srs.BatchSolution` with ``q`` (N, 8, n),
+            ``reachable`` (N,) and ``within_limits`` (N, 8). Unreachable or singular
+            poses get zeros (never NaN) and ``reachable = False``.
+        """
+        T = _srs.check_pose(poses, batch=True)
+        a = np.broadcast_to(np.asarray(arm_angles, dtype=float), (T.shape[0],))
+        if not np.isfinite(a).all():
+            raise _srs.PoseInputError("arm_angles has a non-finite value")
+        if prefix is None:
+            prefix = _srs.choose_prefix_batch(self.srs, T)
+        return _srs.solve_batch(self.srs, T, a, prefix)
+
+    def arm_angle(self, q: ArrayLike) -> float | FloatArray:
+        """Arm angle α (rad, in (−π, π]) of configurations q (n,) or (..., n)."""
+        qq = self._q(q)
+        out = _srs.arm_angle_of_points(kin.arm_points(self.chain, qq))
+        return float(out) if qq.ndim == 1 else out
+
+    def branch_of(self, q: ArrayLike) -> int | np.ndarray:
+        """Branch index 0–7: 4·[shoulder σ < 0] + 2·[elbow < 0] + [wrist σ < 0]."""
+        qq = self._q(q)
+        a = qq[..., self.n_prefix :]
+        phi = self.srs.phi
+        s = np.sin(a[..., 1] - phi[0]) < 0
+        e = a[..., 3] < 0
+        w = np.sin(a[..., 5] - phi[1]) < 0
+        out = 4 * s.astype(int) + 2 * e.astype(int) + w.astype(int)
+        return int(out) if qq.ndim == 1 else out
+
+    def redundancy_circle(self, pose: ArrayLike, prefix: ArrayLike | None = None) -> _srs.Circle:
+        """The redundancy circle (eqs. 3–4) of one pose: a one-pose :class:`Circle`."""
+        T = _srs.check_pose(pose)
+        pre = np.array(self._prefix_for(T.tolist(), prefix)).reshape(1, self.n_prefix)
+        return _srs.circle(self.srs, T[None], pre)
+
+    def feasible_arm_angles(
+        self,
+        pose: ArrayLike,
+        prefix: ArrayLike | None = None,
+        branch: int | None = None,
+        obstacles: Sequence[Sphere | Capsule] = (),
+        margin: float = 0.0,
+        joint_limits: bool = True,
+        wrist_rule: bool = True,
+        require: bool = False,
+    ) -> FloatArray:
+        """Arm-angle intervals where every constraint holds (paper §2.3.3 and beyond).
+
+        Args:
+            pose: (4, 4) tool pose T_base_tool.
+            prefix: (p,) prefix angles; None: the trunk rule.
+            branch: branch index 0–7; None: α where at least one branch satisfies all.
+            obstacles: :class:`Sphere` / :class:`Capsule` obstacles (base frame).
+            margin: clearance (m) between the upper-arm/forearm segments (shoulder–elbow,
+                elbow–wrist centre lines) and every obstacle's surface.
+            joint_limits: the exact position limits of the 7 arm joints (Shimizu).
+            wrist_rule: the wrist rule, eqs. (6)–(13) (exact form).
+            require: raise instead of returning an empty set.
+
+        Returns:
+            (k, 2) sorted, disjoint ``[start, end]`` intervals in [−π, π] (rad); an arc
+            across ±π is split in two.
+
+        Raises:
+            UnreachableError, SingularPoseError: as :meth:`ik`.
+            NoFeasibleArmAngleError: ``require`` and nothing is feasible.
+        """
+        if branch is not None and not 0 <= int(branch) < 8:
+            raise ValueError(f"branch must be 0–7 or None, got {branch!r}")
+        if not math.isfinite(float(margin)) or margin < 0.0:
+            raise ValueError(f"margin must be finite and >= 0 (m), got {margin!r}")
+        T = _srs.check_pose(pose)
+        pre = np.array(self._prefix_for(T.tolist(), prefix)).reshape(1, self.n_prefix)
+        circ = _srs.circle(self.srs, T[None], pre)
+        _srs.check_circle(circ)
+        K, th4 = _srs.coefficients(self.srs, circ)
+        out = _aa.feasible(
+            self.srs,
+            circ,
+            K,
+            th4,
+            pre[0],
+            branch=None if branch is None else int(branch),
+            obstacles=obstacles,
+            margin=float(margin),
+            joint_limits=joint_limits,
+            wrist_rule=wrist_rule,
+        )
+        if require and len(out) == 0:
+            raise NoFeasibleArmAngleError(
+                "no arm angle satisfies the constraints "
+                f"(branch={branch}, {len(obstacles)} obstacle(s), margin={margin} m)"
+            )
+        return out

@@ -232,6 +232,41 @@ def check_pose(T: ArrayLike, batch: bool = False) -> FloatArray:
     return arr
 
 
+def pose_list(T: ArrayLike) -> list[list[float]]:
+    """Validate one pose cheaply in plain Python and return it as nested lists (4×4).
+
+    Same checks as :func:`check_pose` (shape, finite, orthonormal rotation with det +1 to
+    1e-6, last row (0, 0, 0, 1)) at a fraction of the cost, for the 1 kHz control path.
+
+    Raises:
+        PoseInputError: as :func:`check_pose`.
+    """
+    if isinstance(T, np.ndarray) and T.shape == (4, 4) and T.dtype == np.float64:
+        L = T.tolist()
+    else:
+        L = check_pose(T).tolist()
+    r0, r1, r2, r3 = L
+    if not math.isfinite(sum(r0) + sum(r1) + sum(r2) + sum(r3)):
+        raise PoseInputError("pose has a non-finite entry")
+    if r3 != [0.0, 0.0, 0.0, 1.0]:
+        raise PoseInputError("pose last row must be (0, 0, 0, 1)")
+    a0, a1, a2 = r0[0], r1[0], r2[0]
+    b0, b1, b2 = r0[1], r1[1], r2[1]
+    c0, c1, c2 = r0[2], r1[2], r2[2]
+    err = max(
+        abs(a0 * a0 + a1 * a1 + a2 * a2 - 1.0),
+        abs(b0 * b0 + b1 * b1 + b2 * b2 - 1.0),
+        abs(c0 * c0 + c1 * c1 + c2 * c2 - 1.0),
+        abs(a0 * b0 + a1 * b1 + a2 * b2),
+        abs(a0 * c0 + a1 * c1 + a2 * c2),
+        abs(b0 * c0 + b1 * c1 + b2 * c2),
+    )
+    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
+    if err > 1e-6 or det <= 0.0:
+        raise PoseInputError(f"pose rotation is not a rotation matrix (|RᵀR − I| = {err:.2g})")
+    return L
+
+
 # --------------------------------------------------------------------------- geometry
 
 
@@ -526,47 +561,6 @@ def _prefix_array(arm: SRSArm, prefix: ArrayLike | None, N: int) -> FloatArray:
     if not np.isfinite(arr).all():
         raise PoseInputError("prefix has a non-finite value")
     return arr
-
-
-def choose_prefix(arm: SRSArm, T: FloatArray, fixed: ArrayLike | None = None) -> FloatArray:
-    """Prefix angles by the paper's rule: turn the shoulder towards the object.
-
-    The first prefix joint (the trunk) turns so that the shoulder centre, seen along
-    the trunk axis, points at the target's wrist centre (Paden–Kahan subproblem 1 on
-    the trunk axis); the other prefix joints stay at 0. The result is clipped to the
-    joint limits. With fewer than 1 prefix joint this returns an empty vector.
-
-    Args:
-        arm: the arm constants.
-        T: (4, 4) tool pose T_base_tool.
-        fixed: optional (p,) angles; entries that are NaN are chosen by the rule.
-
-    Returns:
-        (p,) prefix angles (rad).
-    """
-    p = arm.n_prefix
-    out = np.zeros(p)
-    if fixed is not None:
-        f = np.asarray(fixed, dtype=float).reshape(p)
-        out = np.where(np.isnan(f), 0.0, f)
-        free0 = bool(np.isnan(f[0])) if p else False
-    else:
-        free0 = p > 0
-    if free0:
-        ax = arm.prefix_axes[0]
-        q1 = arm.prefix_points[0]
-        # Shoulder with joints 2..p at their values (joint 1 at 0).
-        theta = out.copy()
-        theta[0] = 0.0
-        gP = prefix_transform(arm, theta[None])[0]
-        s0 = gP[:3, :3] @ arm.s_ref + gP[:3, 3] - q1
-        w = T[:3, :3] @ arm.w_tool + T[:3, 3] - q1
-        a = s0 - (s0 @ ax) * ax
-        b = w - (w @ ax) * ax
-        if np.linalg.norm(a) > 1e-9 and np.linalg.norm(b) > 1e-9:
-            out[0] = math.atan2(float(ax @ np.cross(a, b)), float(a @ b))
-        out[0] = min(max(out[0], arm.prefix_lower[0]), arm.prefix_upper[0])
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -876,6 +870,34 @@ class ScalarSolver:
             ),
         )
 
+    def trunk_rule(self, T: list[list[float]]) -> list[float]:
+        """The paper's rule "turn the shoulder towards the object" (p ≥ 1 prefix joints).
+
+        The first prefix joint turns so that the shoulder centre (other prefix joints at
+        0), seen along its axis, points at the target's wrist centre — Paden–Kahan
+        subproblem 1 on the trunk axis — clipped to its limits; the others stay at 0.
+        If either point lies on the trunk axis the trunk stays at 0.
+        """
+        out = [0.0] * self.p
+        ax, ay, az = self.prefix_axes[0]
+        px, py, pz = self.prefix_points[0]
+        sx, sy, sz = self.s_ref
+        a0, a1, a2 = sx - px, sy - py, sz - pz
+        k = a0 * ax + a1 * ay + a2 * az
+        a0, a1, a2 = a0 - k * ax, a1 - k * ay, a2 - k * az
+        wx, wy, wz = self.w_tool
+        T0, T1, T2 = T[0], T[1], T[2]
+        b0 = T0[0] * wx + T0[1] * wy + T0[2] * wz + T0[3] - px
+        b1 = T1[0] * wx + T1[1] * wy + T1[2] * wz + T1[3] - py
+        b2 = T2[0] * wx + T2[1] * wy + T2[2] * wz + T2[3] - pz
+        k = b0 * ax + b1 * ay + b2 * az
+        b0, b1, b2 = b0 - k * ax, b1 - k * ay, b2 - k * az
+        if math.hypot(a0, a1, a2) > 1e-9 and math.hypot(b0, b1, b2) > 1e-9:
+            cr = ax * (a1 * b2 - a2 * b1) + ay * (a2 * b0 - a0 * b2) + az * (a0 * b1 - a1 * b0)
+            th = math.atan2(cr, a0 * b0 + a1 * b1 + a2 * b2)
+            out[0] = min(max(th, self.lower[0]), self.upper[0])
+        return out
+
     def _group(self, v: Triple, j0: int) -> tuple[Triple, bool]:
         """Shift a joint triple by ±2π into its limits where possible; whether all fit."""
         lo, hi = self.lower, self.upper
@@ -989,3 +1011,91 @@ class ScalarSolver:
                 best_cost = ce + bc + bwc
                 best = [*prefix, *bs, t4, *bw]
         return [] if best is None else [best]
+
+
+# --------------------------------------------------------------------------- eq. (2)
+
+
+def _rot(axis: FloatArray, angle: float) -> FloatArray:
+    k = np.asarray(axis, dtype=float)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    out: FloatArray = np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+    return out
+
+
+def pose_from_approach(
+    position: ArrayLike,
+    elevation: float,
+    azimuth: float,
+    roll: float = 0.0,
+    hand_axis: ArrayLike = (0.0, 1.0, 0.0),
+) -> FloatArray:
+    """Tool pose from a hand position and direction — the paper's 5-DoF form, eq. (2).
+
+    The hand vector points along ``q_h ∝ R_z(azimuth) R_x(elevation) ê_y``:
+    ``(−sin φ cos θ, cos φ cos θ, sin θ)`` — azimuth φ counter-clockwise about the base
+    z axis from +y, elevation θ above the horizontal plane. (The paper prints
+    ``R_y(θ_h) ê_y``, which leaves ê_y unchanged; the rotation about x is the evident
+    intent.) ``roll`` turns the hand about its own axis, the sixth degree of freedom.
+
+    Args:
+        position: (3,) tool point in the base frame (m).
+        elevation: θ_h (rad).
+        azimuth: φ_h (rad).
+        roll: rotation about the hand axis (rad).
+        hand_axis: (3,) the hand direction in tool coordinates: (0, 1, 0) for CORA,
+            (0, 0, 1) for the iiwa flange.
+
+    Returns:
+        (4, 4) T_base_tool.
+
+    Raises:
+        PoseInputError: non-finite input or a zero hand axis.
+    """
+    p = np.asarray(position, dtype=float)
+    h = np.asarray(hand_axis, dtype=float)
+    vals = [elevation, azimuth, roll]
+    if p.shape != (3,) or h.shape != (3,) or not (np.isfinite(p).all() and np.isfinite(h).all()):
+        raise PoseInputError("position and hand_axis must be finite 3-vectors")
+    if not all(math.isfinite(float(v)) for v in vals):
+        raise PoseInputError(f"angles must be finite, got {vals}")
+    nh = float(np.linalg.norm(h))
+    if nh < 1e-12:
+        raise PoseInputError("hand_axis must be non-zero")
+    h = h / nh
+    ey = np.array([0.0, 1.0, 0.0])
+    # A: tool hand axis → ê_y by the minimal rotation (half-turn about x if opposite).
+    c = float(h @ ey)
+    ax = np.cross(h, ey)
+    if np.linalg.norm(ax) < 1e-12:
+        A = np.eye(3) if c > 0 else _rot(np.array([1.0, 0.0, 0.0]), math.pi)
+    else:
+        A = _rot(ax / np.linalg.norm(ax), math.atan2(float(np.linalg.norm(ax)), c))
+    R = (
+        _rot(np.array([0.0, 0.0, 1.0]), float(azimuth))
+        @ _rot(np.array([1.0, 0.0, 0.0]), float(elevation))
+        @ _rot(ey, float(roll))
+        @ A
+    )
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def choose_prefix_batch(arm: SRSArm, T: FloatArray) -> FloatArray:
+    """The trunk rule of :func:`choose_prefix` for N poses (N, 4, 4) → (N, p)."""
+    N = T.shape[0]
+    out = np.zeros((N, arm.n_prefix))
+    if arm.n_prefix == 0:
+        return out
+    ax = arm.prefix_axes[0]
+    q1 = arm.prefix_points[0]
+    s0 = arm.s_ref - q1
+    w = T[:, :3, :3] @ arm.w_tool + T[:, :3, 3] - q1
+    a = s0 - (s0 @ ax) * ax
+    b = w - (w @ ax)[:, None] * ax
+    th = np.arctan2(np.cross(a, b) @ ax, b @ a)
+    ok = (np.linalg.norm(a) > 1e-9) & (np.linalg.norm(b, axis=-1) > 1e-9)
+    out[:, 0] = np.clip(np.where(ok, th, 0.0), arm.prefix_lower[0], arm.prefix_upper[0])
+    return out
