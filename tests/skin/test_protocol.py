@@ -1,0 +1,256 @@
+"""Frame encoding and the streaming decoder: round trips, resync, rejection, fuzzing."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from safetouch.errors import SkinError
+from safetouch.skin.protocol import (
+    MAX_PADS,
+    SYNC,
+    FrameDecoder,
+    crc16_ccitt,
+    crc16_ccitt_py,
+    encode_frame,
+    frame_size,
+)
+
+rng_global = np.random.default_rng(0)
+
+
+def make_frames(n_frames: int, pads: int, seed: int = 0, seq0: int = 0) -> list[bytes]:
+    rng = np.random.default_rng(seed)
+    return [
+        encode_frame(
+            seq0 + k,
+            1000 * k,
+            rng.integers(0, 4096, (pads, 6)),
+            pad_status=rng.integers(0, 4, pads),
+        )
+        for k in range(n_frames)
+    ]
+
+
+def test_crc_check_value() -> None:
+    # CRC-16/CCITT-FALSE check value from the CRC catalogue
+    assert crc16_ccitt(b"123456789") == 0x29B1
+    assert crc16_ccitt_py(b"123456789") == 0x29B1
+
+
+@given(st.binary(max_size=300))
+def test_crc_matches_pure_python_reference(data: bytes) -> None:
+    assert crc16_ccitt(data) == crc16_ccitt_py(data)
+
+
+@given(
+    pads=st.integers(1, MAX_PADS),
+    seq=st.integers(0, 2**20),
+    stamp=st.integers(0, 2**40),
+    status=st.integers(0, 0xFFFF),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_round_trip(pads: int, seq: int, stamp: int, status: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    ch = rng.integers(0, 4096, (pads, 6))
+    ps = rng.integers(0, 256, pads)
+    data = encode_frame(seq, stamp, ch, status=status, pad_status=ps)
+    assert len(data) == frame_size(pads)
+    assert data[:2] == SYNC
+    (frame,) = FrameDecoder().feed(data)
+    assert frame.seq == seq % 65536
+    assert frame.stamp_us == stamp % 2**32
+    assert frame.status == status
+    np.testing.assert_array_equal(frame.channels, ch)
+    np.testing.assert_array_equal(frame.pad_status, ps)
+
+
+@given(cuts=st.lists(st.integers(0, 10_000), max_size=30), pads=st.integers(1, 16))
+def test_any_chunking_gives_the_same_frames(cuts: list[int], pads: int) -> None:
+    frames = make_frames(12, pads)
+    stream = b"".join(frames)
+    points = sorted({c % (len(stream) + 1) for c in cuts})
+    dec = FrameDecoder()
+    got = []
+    prev = 0
+    for c in [*points, len(stream)]:
+        got += dec.feed(stream[prev:c])
+        prev = c
+    assert [f.seq for f in got] == list(range(12))
+    assert dec.stats.bytes_skipped == 0
+    assert dec.stats.gaps == 0
+    assert dec.buffered == 0
+
+
+@given(garbage=st.binary(max_size=400), pads=st.integers(1, 8))
+def test_resynchronises_within_one_frame_after_garbage(garbage: bytes, pads: int) -> None:
+    frames = make_frames(3, pads, seq0=100)
+    dec = FrameDecoder()
+    dec.feed(b"".join(make_frames(1, pads, seq0=99)))
+    got = dec.feed(garbage + b"".join(frames))
+    # the very first frame after the garbage is already decoded
+    assert [f.seq for f in got] == [100, 101, 102]
+
+
+def test_garbage_is_counted_as_skipped() -> None:
+    frames = make_frames(2, 4)
+    dec = FrameDecoder()
+    got = dec.feed(b"\x00junk\xa5" + frames[0] + b"zz" + frames[1])
+    assert len(got) == 2
+    assert dec.stats.bytes_skipped == 8
+
+
+def test_crc_failure_is_rejected_and_counted() -> None:
+    good, bad_src, after = make_frames(3, 4)
+    bad = bytearray(bad_src)
+    bad[20] ^= 0x10
+    dec = FrameDecoder()
+    got = dec.feed(good + bytes(bad) + after)
+    assert [f.seq for f in got] == [0, 2]
+    assert dec.stats.crc_errors == 1
+    assert dec.stats.gaps == 1 and dec.stats.gap_events == 1
+
+
+def test_impossible_pad_counts_are_rejected() -> None:
+    frame = bytearray(make_frames(1, 4)[0])
+    for n in (0, MAX_PADS + 1, 255):
+        bad = bytes(frame[:3]) + bytes([n]) + bytes(frame[4:])
+        dec = FrameDecoder()
+        assert dec.feed(bad) == []
+        assert dec.stats.bad_headers == 1
+    dec = FrameDecoder(pad_count=5)
+    assert dec.feed(bytes(frame)) == []
+    assert dec.stats.bad_headers == 1
+    assert FrameDecoder(pad_count=4).feed(bytes(frame))[0].pad_count == 4
+
+
+def test_wrong_version_is_rejected() -> None:
+    frame = bytearray(make_frames(1, 2)[0])
+    frame[2] = 2
+    dec = FrameDecoder()
+    assert dec.feed(bytes(frame)) == []
+    assert dec.stats.bad_headers == 1
+
+
+def test_over_range_values_are_rejected() -> None:
+    # a CRC-valid frame whose channel value has bits above 12: built by hand
+    data = bytearray(encode_frame(0, 0, np.zeros((1, 6), dtype=int)))
+    data[12:14] = (5000).to_bytes(2, "little")
+    crc = crc16_ccitt(bytes(data[2:-2]))
+    data[-2:] = crc.to_bytes(2, "little")
+    dec = FrameDecoder()
+    assert dec.feed(bytes(data)) == []
+    assert dec.stats.bad_values == 1
+
+
+def test_sequence_gaps_and_wrap() -> None:
+    dec = FrameDecoder()
+    seqs = [65533, 65534, 65535, 0, 1, 5, 6]
+    data = b"".join(encode_frame(s, 0, np.zeros((2, 6), dtype=int)) for s in seqs)
+    got = dec.feed(data)
+    assert [f.seq for f in got] == seqs
+    assert dec.stats.gaps == 3
+    assert dec.stats.gap_events == 1
+
+
+def test_mixed_pad_counts_keep_stream_order() -> None:
+    parts = [
+        make_frames(1, 2, seq0=0)[0],
+        make_frames(1, 3, seq0=1)[0],
+        make_frames(1, 2, seq0=2)[0],
+    ]
+    got = FrameDecoder().feed(b"".join(parts))
+    assert [(f.seq, f.pad_count) for f in got] == [(0, 2), (1, 3), (2, 2)]
+
+
+def test_encode_rejects_bad_input() -> None:
+    with pytest.raises(SkinError, match="shape"):
+        encode_frame(0, 0, np.zeros((3, 5)))
+    with pytest.raises(SkinError, match="12-bit"):
+        encode_frame(0, 0, np.full((3, 6), 4096))
+    with pytest.raises(SkinError, match="pads"):
+        encode_frame(0, 0, np.zeros((MAX_PADS + 1, 6)))
+    with pytest.raises(SkinError, match="pad_status"):
+        encode_frame(0, 0, np.zeros((3, 6)), pad_status=[0, 0])
+
+
+@settings(max_examples=300)
+@given(st.lists(st.binary(max_size=200), max_size=8))
+def test_decoder_never_raises_and_emits_only_crc_valid_frames(chunks: list[bytes]) -> None:
+    dec = FrameDecoder()
+    stream = b"".join(chunks)
+    for f in (fr for c in chunks for fr in dec.feed(c)):
+        assert (
+            encode_frame(f.seq, f.stamp_us, f.channels, status=f.status, pad_status=f.pad_status)
+            in stream
+        )
+
+
+def _check_emitted(frames: list, stream: bytes) -> None:
+    for f in frames:
+        raw = encode_frame(f.seq, f.stamp_us, f.channels, status=f.status, pad_status=f.pad_status)
+        assert raw in stream
+
+
+def test_fuzz_hundred_thousand_random_and_mutated_strings() -> None:
+    """10⁵ random strings and 10⁵ mutated frame streams: no exception, only genuine frames,
+    and every frame untouched by a mutation is recovered."""
+    rng = np.random.default_rng(12345)
+    t0 = time.perf_counter()
+    # random strings, some seeded with sync words and plausible headers
+    blob = rng.integers(0, 256, 100_000 * 64, dtype=np.uint8).tobytes()
+    dec = FrameDecoder()
+    emitted = 0
+    history = b""
+    for k in range(100_000):
+        s = blob[k * 64 : k * 64 + int(rng.integers(0, 64))]
+        if k % 3 == 0:
+            s = SYNC + bytes([1, k % 70]) + s
+        out = dec.feed(s)
+        history = (history + s)[-2000:]
+        emitted += len(out)
+        _check_emitted(out, history)
+    random_time = time.perf_counter() - t0
+    # mutated streams: 6 frames, one random mutation each
+    base = make_frames(6, 3, seed=1)
+    sizes = [len(b) for b in base]
+    stream = b"".join(base)
+    starts = np.cumsum([0, *sizes])
+    lost_intact = 0
+    t1 = time.perf_counter()
+    for k in range(100_000):
+        pos = int(rng.integers(0, len(stream)))
+        kind = k % 4
+        if kind == 0:  # bit flip
+            m = bytearray(stream)
+            m[pos] ^= 1 << int(rng.integers(0, 8))
+            mutated = bytes(m)
+        elif kind == 1:  # deletion
+            mutated = stream[:pos] + stream[pos + int(rng.integers(1, 20)) :]
+        elif kind == 2:  # insertion of garbage
+            mutated = (
+                stream[:pos]
+                + bytes(rng.integers(0, 256, int(rng.integers(1, 20)), dtype=np.uint8))
+                + stream[pos:]
+            )
+        else:  # a sync word dropped in
+            mutated = stream[:pos] + SYNC + stream[pos:]
+        d = FrameDecoder()
+        got = d.feed(mutated[: len(mutated) // 2]) + d.feed(mutated[len(mutated) // 2 :])
+        seqs = {f.seq for f in got}
+        hit = int(np.searchsorted(starts, pos, side="right") - 1)
+        for s in range(6):
+            if s != hit and (kind != 1 or s != hit + 1) and s not in seqs:
+                lost_intact += 1
+        if k % 50 == 0:
+            _check_emitted(got, mutated)
+    mutated_time = time.perf_counter() - t1
+    print(
+        f"\nfuzz: 1e5 random strings in {random_time:.2f} s ({emitted} frames emitted), "
+        f"1e5 mutated streams in {mutated_time:.2f} s, intact frames lost: {lost_intact}"
+    )
+    assert lost_intact == 0
