@@ -84,18 +84,3 @@ class CalibrationError(SkinError):
 
 class SerialLinkError(SafetouchError):
     """The serial link to a skin board failed: the port cannot be opened or was lost."""
-
-
-class SkinError(SafetouchError, ValueError):
-    """Bad input to the skin code: a pad index, a touch, a fault or a layout that is wrong.
-
-    The message names the value and what is wrong, e.g. ``Touch.u = 1.5: must lie in [0, 1]``.
-    """
-
-
-class CalibrationError(SkinError):
-    """A skin calibration that cannot be fitted, read or applied (names file, pad, field)."""
-
-
-class SerialLinkError(SafetouchError):
-    """The serial link to a skin board failed: the port cannot be opened or was lost."""
