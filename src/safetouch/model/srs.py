@@ -62,8 +62,12 @@ _FALLBACK = np.array([1.0, 0.0, 0.0])
 VERTICAL_TOL = 1e-6
 """Sine of the angle between q_w and the vertical below which the fallback is used."""
 SINGULAR_TOL = 1e-9
-"""Circle radius r (m) and shoulder–wrist distance d (m) below which a pose is singular."""
-_SHOULDER_SINGULAR = 1e-7
+"""Shoulder–wrist distance d (m) below which a pose is singular."""
+RADIUS_TOL = 1e-7
+"""Redundancy-circle radius r (m) below which the elbow counts as straight (singular):
+rounding alone leaves r ~ 1e-8 m at a straight arm."""
+LIMIT_TOL = 1e-10
+"""Angles this close (rad) outside a limit count as on it and are clamped onto it."""
 _TWO_PI = 2.0 * math.pi
 Triple = tuple[float, float, float]
 
@@ -404,7 +408,7 @@ def check_circle(circ: Circle, i: int = 0) -> None:
             f"pose out of reach by {reach:.6g} m (shoulder–wrist distance {d:.6g} m)", reach
         )
     r = float(circ.r[i])
-    if r <= SINGULAR_TOL:
+    if r <= RADIUS_TOL:
         raise SingularPoseError(
             f"elbow straight or fully folded: redundancy circle radius r = {r:.3g} m, "
             "the arm angle is undefined",
@@ -599,7 +603,9 @@ def solve_batch(
     vals = evaluate(K, alpha)
     qa = angles_from_values(vals, th4, arm.phi)  # (N, 8, 7)
     qa = fit_limits(qa, arm.lower, arm.upper)
-    ok = (circ.reach <= 0.0) & (circ.r > SINGULAR_TOL) & (circ.d > SINGULAR_TOL)
+    near_lim = (qa >= arm.lower - LIMIT_TOL) & (qa <= arm.upper + LIMIT_TOL)
+    qa = np.where(near_lim, np.clip(qa, arm.lower, arm.upper), qa)
+    ok = (circ.reach <= 0.0) & (circ.r > RADIUS_TOL) & (circ.d > SINGULAR_TOL)
     ok &= np.isfinite(qa).all(axis=(1, 2))
     p = arm.n_prefix
     q = np.empty((N, 8, p + 7))
@@ -761,7 +767,7 @@ class ScalarSolver:
         h = (l_u * l_u - l_f * l_f + d2) / (2.0 * d)
         r2 = l_u * l_u - h * h
         r = math.sqrt(r2) if r2 > 0.0 else 0.0
-        if r <= SINGULAR_TOL:
+        if r <= RADIUS_TOL:
             raise SingularPoseError(
                 f"elbow straight or fully folded: redundancy circle radius r = {r:.3g} m, "
                 "the arm angle is undefined",
@@ -903,9 +909,26 @@ class ScalarSolver:
         lo, hi = self.lower, self.upper
         a, b, c = v
         if not self.shift[j0]:
-            return v, lo[j0] <= a <= hi[j0] and lo[j0 + 1] <= b <= hi[j0 + 1] and (
-                lo[j0 + 2] <= c <= hi[j0 + 2]
-            )
+            if (
+                lo[j0] <= a <= hi[j0]
+                and lo[j0 + 1] <= b <= hi[j0 + 1]
+                and (lo[j0 + 2] <= c <= hi[j0 + 2])
+            ):
+                return v, True
+            # Within LIMIT_TOL of a limit (rounding of a configuration at its limit):
+            # clamp onto the limit.
+            t = LIMIT_TOL
+            if (
+                lo[j0] - t <= a <= hi[j0] + t
+                and lo[j0 + 1] - t <= b <= hi[j0 + 1] + t
+                and lo[j0 + 2] - t <= c <= hi[j0 + 2] + t
+            ):
+                return (
+                    min(max(a, lo[j0]), hi[j0]),
+                    min(max(b, lo[j0 + 1]), hi[j0 + 1]),
+                    min(max(c, lo[j0 + 2]), hi[j0 + 2]),
+                ), True
+            return v, False
         out = list(v)
         ok = True
         for k in range(3):
@@ -914,11 +937,15 @@ class ScalarSolver:
             if x < lo[j]:
                 if x + _TWO_PI <= hi[j]:
                     out[k] = x + _TWO_PI
+                elif x >= lo[j] - LIMIT_TOL:
+                    out[k] = lo[j]
                 else:
                     ok = False
             elif x > hi[j]:
                 if x - _TWO_PI >= lo[j]:
                     out[k] = x - _TWO_PI
+                elif x <= hi[j] + LIMIT_TOL:
+                    out[k] = hi[j]
                 else:
                     ok = False
         return (out[0], out[1], out[2]), ok
@@ -961,7 +988,8 @@ class ScalarSolver:
             for e in (1.0, -1.0):
                 t4 = e * th4
                 sp, sm, wp, wm = self.elbow(com, e)
-                e_ok = lo4 <= t4 <= hi4
+                e_ok = lo4 - LIMIT_TOL <= t4 <= hi4 + LIMIT_TOL
+                t4 = min(max(t4, lo4), hi4) if e_ok else t4
                 groups.append(
                     (
                         t4,
@@ -986,8 +1014,10 @@ class ScalarSolver:
         for e in (1.0, -1.0) if n4 >= 0.0 else (-1.0, 1.0):
             t4 = e * th4
             ce = (t4 - n4) * (t4 - n4)
-            if ce >= best_cost or (within_limits and not lo4 <= t4 <= hi4):
+            if ce >= best_cost or (within_limits and not lo4 - LIMIT_TOL <= t4 <= hi4 + LIMIT_TOL):
                 continue
+            if within_limits:
+                t4 = min(max(t4, lo4), hi4)
             sp, sm, wp, wm = self.elbow(com, e)
             bs: Triple | None = None
             bc = math.inf
