@@ -227,9 +227,13 @@ def check_pose(T: ArrayLike, batch: bool = False) -> FloatArray:
         raise PoseInputError(f"pose must have shape {want}, got {arr.shape}")
     if not np.isfinite(arr).all():
         raise PoseInputError("pose has a non-finite entry")
-    R = arr[..., :3, :3]
-    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0)
-    if err > 1e-6 or (np.linalg.det(R) <= 0).any():
+    c0, c1, c2 = arr[..., :3, 0], arr[..., :3, 1], arr[..., :3, 2]
+    err = 0.0
+    for x, y, want in ((c0, c0, 1.0), (c1, c1, 1.0), (c2, c2, 1.0), (c0, c1, 0.0), (c0, c2, 0.0)):
+        err = max(err, float(np.abs(np.sum(x * y, axis=-1) - want).max(initial=0.0)))
+    err = max(err, float(np.abs(np.sum(c1 * c2, axis=-1)).max(initial=0.0)))
+    det = np.sum(np.cross(c0, c1) * c2, axis=-1)
+    if err > 1e-6 or (det <= 0).any():
         raise PoseInputError(f"pose rotation is not a rotation matrix (|RᵀR − I| = {err:.2g})")
     if np.abs(arr[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(initial=0.0) > 1e-12:
         raise PoseInputError("pose last row must be (0, 0, 0, 1)")
@@ -429,8 +433,22 @@ def arm_angle_of_points(points: FloatArray) -> FloatArray:
 # --------------------------------------------------------------------------- coefficients
 
 
+def _rows_times(Y: FloatArray, R: FloatArray) -> FloatArray:
+    """(Y R)[n] for stacks of 3×3 matrices, element-wise (numpy's batched matmul is slow
+    for tiny matrices): row k of the result is Rᵀ y_k."""
+    out: FloatArray = (Y[:, :, :, None] * R[:, None, :, :]).sum(axis=2)
+    return out
+
+
 def coefficients(arm: SRSArm, circ: Circle) -> tuple[FloatArray, FloatArray]:
     """Sinusoid coefficients of every joint-angle ingredient, for both elbow signs.
+
+    Each quantity is ``x·Rot(k, α)(G₀ v)`` for a base-frame vector x and an arm-frame
+    vector v (see the module docstring). With the reference triad (x_r, y_r, z_r) of the
+    elbow sign, G₀ v = u α₁ + n₀ α₂ − b₀ α₃ where α₁ = x_r·v, α₂ = y_r·v, α₃ = z_r·v, so
+    the sin, cos and constant coefficients are ``α₂ x_b + α₃ x_n``, ``α₂ x_n − α₃ x_b``
+    and ``α₁ x_u`` with x_u, x_n, x_b the projections of x on u, n₀, b₀ — element-wise
+    array arithmetic only (no batched 3×3 products).
 
     Returns:
         K: (N, 2, 10, 3) — for elbow index e (0: ε = +1, 1: ε = −1) and quantity j,
@@ -438,49 +456,51 @@ def coefficients(arm: SRSArm, circ: Circle) -> tuple[FloatArray, FloatArray]:
             0–4 are the shoulder's f, b·Rc, (a×b)·Rc, b·Rᵀa, (c×b)·Rᵀa, 5–9 the wrist's.
         theta4: (N, 2) elbow joint angle for ε = +1, −1 (rad).
     """
-    N = circ.d.shape[0]
     c4 = circ.cos_elbow
     s4 = np.sqrt(np.maximum(1.0 - c4 * c4, 0.0))
     eps = np.array([1.0, -1.0])
     th4 = np.arccos(c4)[:, None] * eps  # (N, 2)
     dd = np.where(circ.d > SINGULAR_TOL, circ.d, 1.0)
-    cx = (arm.l_u + arm.l_f * c4) / dd  # (N,)
-    sx = (arm.l_f * s4 / dd)[:, None] * eps  # (N, 2)
-    # Reference triad (arm frame) per elbow sign: x_r, y_r, z_r.
-    xr = cx[:, None, None] * arm.u_ref + sx[..., None] * arm.m_ref  # (N, 2, 3)
-    yr = eps[None, :, None] * (sx[..., None] * arm.u_ref - cx[:, None, None] * arm.m_ref)
-    zr = np.broadcast_to(-eps[:, None] * arm.w4, (N, 2, 3))
-    Fr = np.stack([xr, yr, zr], axis=-2)  # (N, 2, 3 rows, 3)
-    Ft = np.stack([circ.u, circ.n0, np.cross(circ.u, circ.n0)], axis=-1)  # (N, 3, 3 cols)
-    G0 = Ft[:, None] @ Fr  # (N, 2, 3, 3): arm-frame reference vectors → base
-
-    # Vectors v (arm frame) mapped by G0 or G0·R4, and x (base) per quantity.
+    cx = ((arm.l_u + arm.l_f * c4) / dd)[:, None, None]  # (N, 1, 1)
+    S = (arm.l_f * s4 / dd)[:, None, None]
+    e = eps[None, :, None]  # (1, 2, 1)
     sh, wr = arm.sh, arm.wr
-    c4e = np.cos(th4)
-    s4e = np.sin(th4)
-    # R4 x = x cos θ4 + (ω4 × x) sin θ4 + ω4 (ω4·x)(1 − cos θ4), for the wrist rows.
-    cc = c4e[..., None, None]
-    wr_R4 = (
-        wr * cc
-        + np.cross(arm.w4, wr) * s4e[..., None, None]
-        + np.multiply.outer(wr @ arm.w4, arm.w4) * (1.0 - cc)
-    )  # (N, 2, 5, 3)
-    v_arm = np.concatenate(
-        [np.broadcast_to(sh[[2, 2, 2, 1, 4]], (N, 2, 5, 3)), wr_R4[:, :, [0, 1, 3, 0, 0]]],
-        axis=2,
-    )
-    v = v_arm @ np.swapaxes(G0, -1, -2)  # (N, 2, 10, 3) base
-    H = circ.R_T @ arm.R0.T  # (N, 3, 3)
-    x_sh = sh[[0, 1, 3, 0, 0]] @ np.swapaxes(circ.R_P, -1, -2)  # (N, 5, 3)
-    x_wr = wr[[2, 2, 2, 1, 4]] @ np.swapaxes(H, -1, -2)  # (N, 5, 3)
-    x = np.broadcast_to(np.concatenate([x_sh, x_wr], axis=1)[:, None], (N, 2, 10, 3))
-    k = -circ.u[:, None, None, :]
-    xk = np.sum(x * k, axis=-1)
-    kv = np.sum(k * v, axis=-1)
-    K = np.empty((N, 2, 10, 3))
-    K[..., 0] = np.sum(x * np.cross(k, v), axis=-1)
-    K[..., 2] = xk * kv
-    K[..., 1] = np.sum(x * v, axis=-1) - K[..., 2]
+    uref, mref, w4 = arm.u_ref, arm.m_ref, arm.w4
+    # Shoulder v vectors (c, c, c, b, c×b): constant in the arm frame.
+    vs = sh[[2, 2, 2, 1, 4]]
+    Uv, Mv, Wv = vs @ uref, vs @ mref, vs @ w4  # (5,)
+    a1s = cx * Uv + e * S * Mv
+    a2s = S * Uv - e * cx * Mv
+    a3s = np.broadcast_to(-e * Wv, a1s.shape)
+    # Wrist v vectors R4·(a, b, a×b, a, a): u_ref·R4v = c4 A1 + ε s4 A2 (ω4 ⟂ u_ref, m_ref).
+    vw = wr[[0, 1, 3, 0, 0]]
+    wv = np.cross(w4, vw)
+    cc = c4[:, None, None]
+    es = e * s4[:, None, None]
+    Uw = cc * (vw @ uref) + es * (wv @ uref)  # (N, 2, 5)
+    Mw = cc * (vw @ mref) + es * (wv @ mref)
+    a1w = cx * Uw + e * S * Mw
+    a2w = S * Uw - e * cx * Mw
+    a3w = np.broadcast_to(-e * (vw @ w4), a1w.shape)
+    A1 = np.concatenate([a1s, a1w], axis=-1)  # (N, 2, 10)
+    A2 = np.concatenate([a2s, a2w], axis=-1)
+    A3 = np.concatenate([a3s, a3w], axis=-1)
+    # x vectors: shoulder R_P·(a, b, a×b, a, a); wrist H·(c, c, c, b, c×b), H = R_T R0ᵀ.
+    # Their projections x·y = x_ref·(Mᵀ y) for y ∈ {u, n0, b0}.
+    Y = np.stack([circ.u, circ.n0, circ.b0], axis=1)  # (N, 3, 3): rows u, n0, b0
+    N = Y.shape[0]
+    Ysh = Y if arm.n_prefix == 0 else _rows_times(Y, circ.R_P)  # rows R_Pᵀ y
+    Ywr = (_rows_times(Y, circ.R_T).reshape(3 * N, 3) @ arm.R0.T).reshape(N, 3, 3)
+    Xsh = sh[[0, 1, 3, 0, 0]]
+    Xwr = wr[[2, 2, 2, 1, 4]]
+    proj = np.concatenate([Ysh @ Xsh.T, Ywr @ Xwr.T], axis=-1)  # (N, 3, 10)
+    xu = proj[:, None, 0]
+    xn = proj[:, None, 1]
+    xb = proj[:, None, 2]
+    K = np.empty((*A1.shape, 3))
+    K[..., 0] = A2 * xb + A3 * xn
+    K[..., 1] = A2 * xn - A3 * xb
+    K[..., 2] = A1 * xu
     return K, th4
 
 
@@ -602,7 +622,8 @@ def solve_batch(
     K, th4 = coefficients(arm, circ)
     vals = evaluate(K, alpha)
     qa = angles_from_values(vals, th4, arm.phi)  # (N, 8, 7)
-    qa = fit_limits(qa, arm.lower, arm.upper)
+    if np.any(arm.lower < -math.pi) or np.any(arm.upper > math.pi):
+        qa = fit_limits(qa, arm.lower, arm.upper)
     near_lim = (qa >= arm.lower - LIMIT_TOL) & (qa <= arm.upper + LIMIT_TOL)
     qa = np.where(near_lim, np.clip(qa, arm.lower, arm.upper), qa)
     ok = (circ.reach <= 0.0) & (circ.r > RADIUS_TOL) & (circ.d > SINGULAR_TOL)
