@@ -229,8 +229,8 @@ def check_pose(T: ArrayLike, batch: bool = False) -> FloatArray:
         raise PoseInputError("pose has a non-finite entry")
     c0, c1, c2 = arr[..., :3, 0], arr[..., :3, 1], arr[..., :3, 2]
     err = 0.0
-    for x, y, want in ((c0, c0, 1.0), (c1, c1, 1.0), (c2, c2, 1.0), (c0, c1, 0.0), (c0, c2, 0.0)):
-        err = max(err, float(np.abs(np.sum(x * y, axis=-1) - want).max(initial=0.0)))
+    for x, y, ref in ((c0, c0, 1.0), (c1, c1, 1.0), (c2, c2, 1.0), (c0, c1, 0.0), (c0, c2, 0.0)):
+        err = max(err, float(np.abs(np.sum(x * y, axis=-1) - ref).max(initial=0.0)))
     err = max(err, float(np.abs(np.sum(c1 * c2, axis=-1)).max(initial=0.0)))
     det = np.sum(np.cross(c0, c1) * c2, axis=-1)
     if err > 1e-6 or (det <= 0).any():
