@@ -1,0 +1,363 @@
+"""Raw channels → touch state, position and force per pad (:class:`TouchDecoder`).
+
+Per frame and pad, vectorised over pads:
+
+1. features (:func:`~safetouch.skin.calibration.raw_features`): ξ, η, conductance g;
+   a first-order low-pass with time constant ``TouchConfig.filter_tau`` (s).
+2. **baseline**: the mean g of the first ``baseline_frames`` untouched frames, then a
+   slow drift compensation ``g₀ += α_b (g − g₀)`` (time constant ``drift_tau``) that is
+   **frozen while a pad is touched** and for ``release_holdoff`` frames after release —
+   the iCub skin's known failure was a compensation that erased a sustained touch.
+3. force ``F = force_map(g − g₀)`` (loading branch), then hysteresis compensation: when
+   the force falls from its peak by more than a margin the pad is on the unloading
+   branch and ``F/(1 + h)`` is reported, until it rises again.
+4. press when ``F ≥ press_n`` for ``press_frames`` frames, release when
+   ``F < release_n`` for ``release_frames`` frames.
+5. plausibility checks; a faulty pad is reported with a reason and never as touched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from safetouch.errors import SkinError
+from safetouch.skin.calibration import SkinCalibration, eval_piecewise_linear, raw_features
+from safetouch.skin.pad_model import ADC_MAX, CHANNELS, N_CHANNELS
+from safetouch.skin.protocol import PAD_ADC_ERROR, PAD_OVERCURRENT, Frame
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+# fault codes (0 = none); FAULT_REASONS[code] names them
+FAULT_REASONS: tuple[str | None, ...] = (
+    None,
+    "open electrode (x layer)",
+    "open electrode (y layer)",
+    "shorted electrodes (x layer)",
+    "shorted electrodes (y layer)",
+    *(f"saturated channel {c}" for c in CHANNELS),
+    *(f"stuck channel {c}" for c in CHANNELS),
+    "board: drive overcurrent",
+    "board: ADC error",
+)
+_SAT0 = 5
+_STUCK0 = 5 + N_CHANNELS
+_BOARD_OC = 5 + 2 * N_CHANNELS
+_BOARD_ADC = _BOARD_OC + 1
+_RAIL_BAND = 12  # counts near the rails where equal samples are expected (clipping)
+
+
+@dataclass(frozen=True)
+class TouchConfig:
+    """Thresholds and time constants of the touch decoder.
+
+    Attributes:
+        press_n: force to press (N).
+        release_n: force below which a touch is released (N), < ``press_n``.
+        press_frames: frames above ``press_n`` to confirm a press (debounce).
+        release_frames: frames below ``release_n`` to confirm a release.
+        baseline_frames: untouched frames averaged into the start baseline.
+        noise_sigmas: the press threshold is at least this many σ of baseline noise.
+        filter_tau: low-pass time constant of the features (s).
+        drift_tau: time constant of the baseline drift compensation (s).
+        freeze_baseline_when_touched: False reproduces the iCub failure (tests only).
+        release_holdoff: frames after a release before the baseline adapts again.
+        compensate_hysteresis: report F/(1 + h) on the unloading branch.
+        branch_tau: low-pass time constant of the loading/unloading branch logic (s).
+        fault_confirm_frames: frames a fault condition must hold to be reported.
+        stuck_frames: identical consecutive values that mean a stuck channel.
+        fault_clear_frames: good frames to clear a fault.
+    """
+
+    press_n: float = 0.4
+    release_n: float = 0.25
+    press_frames: int = 3
+    release_frames: int = 5
+    baseline_frames: int = 500
+    noise_sigmas: float = 8.0
+    filter_tau: float = 0.004
+    drift_tau: float = 5.0
+    freeze_baseline_when_touched: bool = True
+    release_holdoff: int = 200
+    compensate_hysteresis: bool = True
+    branch_tau: float = 0.015
+    fault_confirm_frames: int = 2
+    stuck_frames: int = 10
+    fault_clear_frames: int = 100
+
+    def __post_init__(self) -> None:
+        if not (0 < self.release_n < self.press_n):
+            raise SkinError(
+                f"TouchConfig: need 0 < release_n < press_n, got {self.release_n}, {self.press_n}"
+            )
+        for name in ("press_frames", "release_frames", "baseline_frames", "stuck_frames"):
+            if getattr(self, name) < 1:
+                raise SkinError(f"TouchConfig.{name} = {getattr(self, name)}: must be ≥ 1")
+        if self.stuck_frames < 3:
+            raise SkinError("TouchConfig.stuck_frames: must be ≥ 3")
+
+
+@dataclass(frozen=True)
+class PadReading:
+    """What one pad reports in one frame.
+
+    Attributes:
+        pad: pad index on the board.
+        touched: debounced touch state.
+        u: position across the pad, [0, 1] (meaningful when touched).
+        v: position along the pad, [0, 1].
+        force: normal force (N), ≥ 0 (0 when untouched).
+        fault: reason the pad is faulty, or None.
+    """
+
+    pad: int
+    touched: bool
+    u: float
+    v: float
+    force: float
+    fault: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class PadArrays:
+    """The vectorised form of a frame's readings (P pads).
+
+    Attributes:
+        touched: (P,) debounced touch state.
+        u, v: (P,) position, [0, 1].
+        force: (P,) force (N), 0 where untouched.
+        fault: (P,) fault code, index into :data:`FAULT_REASONS` (0 = none).
+        ready: False while the start baseline is being measured.
+    """
+
+    touched: BoolArray
+    u: FloatArray
+    v: FloatArray
+    force: FloatArray
+    fault: npt.NDArray[np.int64]
+    ready: bool
+
+    def readings(self) -> list[PadReading]:
+        """One :class:`PadReading` per pad."""
+        t, u, v, f, c = (a.tolist() for a in (self.touched, self.u, self.v, self.force, self.fault))
+        return [PadReading(i, t[i], u[i], v[i], f[i], FAULT_REASONS[c[i]]) for i in range(len(t))]
+
+
+class TouchDecoder:
+    """Stateful decoder of touches for one board (see the module docstring).
+
+    Args:
+        calibration: the board's calibration (its pad count is the board's).
+        config: thresholds and time constants.
+        rate_hz: nominal frame rate (Hz), used when frames carry no usable time step.
+    """
+
+    def __init__(
+        self,
+        calibration: SkinCalibration,
+        config: TouchConfig | None = None,
+        rate_hz: float = 1000.0,
+    ) -> None:
+        self.calibration = calibration
+        self.config = config or TouchConfig()
+        self.rate_hz = rate_hz
+        self._cal = calibration.stacked()
+        p = calibration.pad_count
+        self.pad_count = p
+        self._h = calibration.hysteresis
+        self._n_start = 0
+        self._g_sum = np.zeros(p)
+        self._g_sq = np.zeros(p)
+        self.baseline = np.array([pc.baseline_g for pc in calibration.pads], dtype=np.float64)
+        self.noise_g = np.zeros(p)
+        self._g_press = np.zeros(p)  # g − g₀ at the press threshold
+        self._gf = np.zeros(p)
+        self._xif = np.zeros(p)
+        self._etaf = np.zeros(p)
+        self.touched = np.zeros(p, dtype=bool)
+        self._above = np.zeros(p, dtype=np.int64)
+        self._below = np.zeros(p, dtype=np.int64)
+        self._since_release = np.full(p, 10**9, dtype=np.int64)
+        self._peak = np.zeros(p)
+        self._trough = np.zeros(p)
+        self._unloading = np.zeros(p, dtype=bool)
+        self._ys = np.zeros(p)
+        self._alpha_branch = 1.0 - np.exp(-1.0 / (rate_hz * self.config.branch_tau))
+        self._prev = np.full((p, N_CHANNELS), -1, dtype=np.int64)
+        self._run = np.zeros((p, N_CHANNELS), dtype=np.int64)
+        self._cond_count = np.zeros(p, dtype=np.int64)
+        self._cond_code = np.zeros(p, dtype=np.int64)
+        self.fault = np.zeros(p, dtype=np.int64)
+        self._good = np.zeros(p, dtype=np.int64)
+        self._last_stamp: int | None = None
+        self.frames = 0
+
+    @property
+    def ready(self) -> bool:
+        """True once the start baseline has been measured."""
+        return self._n_start >= self.config.baseline_frames
+
+    def update(self, frame: Frame) -> list[PadReading]:
+        """Decode one frame; one :class:`PadReading` per pad."""
+        return self.update_frame(frame).readings()
+
+    def update_frame(self, frame: Frame) -> PadArrays:
+        """Decode one frame into :class:`PadArrays` (the time step comes from the stamps)."""
+        dt = 1.0 / self.rate_hz
+        if self._last_stamp is not None:
+            step_us = (frame.stamp_us - self._last_stamp) % (1 << 32)
+            if 0 < step_us < 1_000_000:
+                dt = step_us * 1e-6
+        self._last_stamp = frame.stamp_us
+        return self.update_arrays(frame.channels, frame.pad_status, dt)
+
+    def update_arrays(
+        self,
+        channels: npt.ArrayLike,
+        pad_status: npt.ArrayLike | None = None,
+        dt: float | None = None,
+    ) -> PadArrays:
+        """Decode one frame given as arrays.
+
+        Args:
+            channels: (P, 6) raw counts.
+            pad_status: (P,) board pad status bits, or None.
+            dt: time since the previous frame (s); 1/rate_hz if None.
+
+        Returns:
+            The readings of the P pads.
+        """
+        ch = np.asarray(channels)
+        p = self.pad_count
+        if ch.shape != (p, N_CHANNELS):
+            raise SkinError(f"channels: expected shape ({p}, {N_CHANNELS}), got {ch.shape}")
+        cfg = self.config
+        cal = self._cal
+        step = 1.0 / self.rate_hz if dt is None else float(dt)
+        self.frames += 1
+        feats = raw_features(ch, self.calibration.electrical)
+        alpha = 1.0 - np.exp(-step / cfg.filter_tau) if cfg.filter_tau > 0 else 1.0
+        if self.frames == 1:
+            self._gf = feats.g.copy()
+        else:
+            self._gf += alpha * (feats.g - self._gf)
+        fault = self._check_faults(ch, pad_status)
+
+        if not self.ready:
+            self._n_start += 1
+            self._g_sum += feats.g
+            self._g_sq += feats.g**2
+            if self.ready:
+                n = self._n_start
+                self.baseline = self._g_sum / n
+                self.noise_g = np.sqrt(np.maximum(self._g_sq / n - self.baseline**2, 0.0))
+                press_g = eval_piecewise_linear(
+                    np.full(p, cfg.press_n), cal.f_y, cal.f_x
+                )  # inverse map: N → g (monotone knots)
+                self._g_press = np.maximum(press_g, cfg.noise_sigmas * self.noise_g)
+            zeros = np.zeros(p)
+            return PadArrays(np.zeros(p, dtype=bool), zeros, zeros, zeros, fault, False)
+
+        g_rel = self._gf - self.baseline
+        force_load = np.maximum(eval_piecewise_linear(g_rel, cal.f_x, cal.f_y), 0.0)
+        # noise floor: below the σ-based threshold the force counts as zero
+        force_load = np.where(
+            g_rel >= self._g_press, force_load, np.minimum(force_load, cfg.release_n * 0.999)
+        )
+        force = self._hysteresis(force_load)
+
+        above = force >= cfg.press_n
+        below = force < cfg.release_n
+        self._above = np.where(above, self._above + 1, 0)
+        self._below = np.where(below, self._below + 1, 0)
+        # restart the position filter when a press begins
+        start = above & (self._above == 1) & ~self.touched
+        self._xif = np.where(start, feats.xi, self._xif + alpha * (feats.xi - self._xif))
+        self._etaf = np.where(start, feats.eta, self._etaf + alpha * (feats.eta - self._etaf))
+        press = ~self.touched & (self._above >= cfg.press_frames)
+        release = self.touched & (self._below >= cfg.release_frames)
+        touched = (self.touched | press) & ~release & (fault == 0)
+        self._since_release = np.where(touched, 0, self._since_release + 1)
+        self.touched = touched
+
+        # drift compensation, frozen while touched and shortly after a release
+        alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
+        adapt = below & (self._above == 0)
+        if cfg.freeze_baseline_when_touched:
+            adapt &= ~touched & (self._since_release > cfg.release_holdoff)
+        else:
+            adapt = np.ones(p, dtype=bool)
+        self.baseline = np.where(
+            adapt, self.baseline + alpha_b * (self._gf - self.baseline), self.baseline
+        )
+
+        self._peak = np.where(touched, self._peak, 0.0)
+        self._unloading &= touched
+        u = np.minimum(np.maximum(eval_piecewise_linear(self._xif, cal.u_x, cal.u_y), 0.0), 1.0)
+        v = np.minimum(np.maximum(eval_piecewise_linear(self._etaf, cal.v_x, cal.v_y), 0.0), 1.0)
+        return PadArrays(touched, u, v, np.where(touched, force, 0.0), fault, True)
+
+    def _hysteresis(self, y: FloatArray) -> FloatArray:
+        """Loading/unloading branch tracking; returns the compensated force (N)."""
+        if not self.config.compensate_hysteresis or self._h <= 0:
+            return y
+        # branch logic on a slower low-pass so that noise does not flip the branch
+        self._ys += self._alpha_branch * (y - self._ys)
+        ys = np.where(self.touched, self._ys, y)
+        self._ys = ys
+        margin = 0.05 * ys + 0.1
+        load = ~self._unloading
+        self._peak = np.where(load, np.maximum(self._peak, ys), self._peak)
+        to_unload = load & (ys < self._peak - margin)
+        self._trough = np.where(to_unload, ys, np.minimum(self._trough, ys))
+        to_load = self._unloading & (ys > self._trough + margin)
+        self._unloading = (self._unloading | to_unload) & ~to_load
+        self._peak = np.where(to_load, ys, self._peak)
+        return np.where(self._unloading, y / (1.0 + self._h), y)
+
+    def _check_faults(
+        self, ch: npt.NDArray[np.generic], pad_status: npt.ArrayLike | None
+    ) -> npt.NDArray[np.int64]:
+        """Plausibility checks → confirmed fault code per pad (P,)."""
+        cfg = self.config
+        c = ch.astype(np.int64)
+        ix, iy = c[:, 4], c[:, 5]
+        ixn, iyn = self._cal.ix_nominal, self._cal.iy_nominal
+        code = np.zeros(self.pad_count, dtype=np.int64)
+
+        def first(cond: npt.ArrayLike, value: int | npt.NDArray[np.int64]) -> None:
+            np.copyto(code, value, where=(code == 0) & cond)
+
+        first(ix < 0.1 * ixn, 1)
+        first(iy < 0.1 * iyn, 2)
+        first((ix > 1.8 * ixn) & (ix < ADC_MAX), 3)
+        first((iy > 1.8 * iyn) & (iy < ADC_MAX), 4)
+        sat = c >= ADC_MAX
+        sat[:, 3] &= c[:, 2] >= 40  # z2 sits at full scale whenever nobody touches
+        sat[:, 0] |= c[:, 0] <= 0
+        sat[:, 1] |= c[:, 1] <= 0
+        any_sat = sat.any(axis=1)
+        first(any_sat, _SAT0 + np.argmax(sat, axis=1))
+        same = (c == self._prev) & (c > _RAIL_BAND) & (c < ADC_MAX - _RAIL_BAND)
+        self._run = np.where(same, self._run + 1, 1)
+        self._prev = c
+        stuck = self._run >= cfg.stuck_frames
+        first(stuck.any(axis=1), _STUCK0 + np.argmax(stuck, axis=1))
+        if pad_status is not None:
+            ps = np.asarray(pad_status, dtype=np.int64)
+            first((ps & PAD_OVERCURRENT) != 0, _BOARD_OC)
+            first((ps & PAD_ADC_ERROR) != 0, _BOARD_ADC)
+        # confirmation (stuck is already a run) and clearing
+        same_cond = (code == self._cond_code) & (code != 0)
+        self._cond_count = np.where(same_cond, self._cond_count + 1, np.where(code != 0, 1, 0))
+        self._cond_code = code
+        confirmed = (code != 0) & (
+            (self._cond_count >= cfg.fault_confirm_frames) | (code >= _STUCK0) & (code < _BOARD_OC)
+        )
+        self.fault = np.where(confirmed & (self.fault == 0), code, self.fault)
+        self._good = np.where(code == 0, self._good + 1, 0)
+        self.fault = np.where(self._good >= cfg.fault_clear_frames, 0, self.fault)
+        return self.fault.copy()

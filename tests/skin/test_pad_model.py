@@ -1,0 +1,165 @@
+"""Pad physics: the resistive divider, the Z1/Z2 scheme, foam curve, hysteresis, creep,
+quantisation and injected faults."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from safetouch.errors import SkinError
+from safetouch.skin.calibration import raw_features
+from safetouch.skin.pad_model import (
+    ADC_MAX,
+    CHANNELS,
+    ElectricalParameters,
+    FoamParameters,
+    PadFault,
+    SimulatedSkin,
+    Touch,
+    contact_resistance,
+    force_for_resistance,
+    ideal_channels,
+)
+
+EL = ElectricalParameters()
+FOAM = FoamParameters()
+
+
+def _ideal(u: float, v: float, r_t: float) -> np.ndarray:
+    return ideal_channels(
+        np.array([u]),
+        np.array([v]),
+        np.array([1.0 / r_t]),
+        r_x=EL.r_x,
+        r_y=EL.r_y,
+        r_lead=EL.r_lead,
+        r_in=EL.r_in,
+        r_shunt=EL.r_shunt,
+    )[0]
+
+
+@given(u=st.floats(0, 1), v=st.floats(0, 1), r_t=st.floats(200.0, 1e6))
+def test_z1_z2_give_the_contact_resistance(u: float, v: float, r_t: float) -> None:
+    ch = _ideal(u, v, r_t)
+    # TSC2046: R_touch = R_xplate·(X/4096)·(Z2/Z1 − 1), with the lead-inclusive plate
+    r_xb = EL.r_lead + EL.r_x * u
+    assert r_xb * (ch[3] / ch[2] - 1.0) == pytest.approx(r_t, rel=1e-9)
+    # and the features invert the whole read-out (loading-corrected x, y)
+    g = raw_features(ch[None, :], EL).g[0]
+    assert g == pytest.approx(1.0 / r_t, rel=5e-3)  # two fixed-point passes
+
+
+@given(u=st.floats(0, 1), v=st.floats(0, 1))
+def test_position_is_the_divider_ratio(u: float, v: float) -> None:
+    ch = _ideal(u, v, 1000.0)
+    rl, rx, ry = EL.r_lead, EL.r_x, EL.r_y
+    # the ADC load lowers the reading by (r_t + plate)/R_in at most
+    assert ch[0] / 4096 == pytest.approx((rl + rx * u) / (2 * rl + rx), rel=1e-3)
+    assert ch[1] / 4096 == pytest.approx((rl + ry * v) / (2 * rl + ry), rel=1e-3)
+    f = raw_features(ch[None, :], EL)
+    assert f.xi[0] == pytest.approx((rl + rx * u) / (2 * rl + rx), rel=1e-4)
+
+
+def test_adc_load_lowers_position_reading_more_at_light_force() -> None:
+    light = _ideal(0.8, 0.5, 40_000.0)[0]
+    firm = _ideal(0.8, 0.5, 800.0)[0]
+    assert light < firm
+    assert (firm - light) / firm == pytest.approx(39_200.0 / EL.r_in, rel=0.05)
+
+
+@given(f=st.floats(0.01, 500.0))
+def test_foam_curve_is_monotone_and_invertible(f: float) -> None:
+    r = contact_resistance(f, FOAM)
+    assert contact_resistance(f * 1.01, FOAM) < r
+    assert force_for_resistance(r, FOAM) == pytest.approx(f, rel=1e-9)
+
+
+def test_no_force_is_no_contact() -> None:
+    assert np.isinf(contact_resistance(0.0, FOAM))
+    assert force_for_resistance(np.inf, FOAM) == 0.0
+
+
+def _quiet(p: int = 1) -> SimulatedSkin:
+    return SimulatedSkin(p, noise=False)
+
+
+def test_output_is_12_bit_and_shaped() -> None:
+    skin = SimulatedSkin(5, seed=3)
+    for f in (0.0, 0.5, 200.0):
+        out = skin.step(0.5, 0.5, f)
+        assert out.shape == (5, len(CHANNELS)) and out.dtype == np.uint16
+        assert out.max() <= ADC_MAX
+
+
+def test_hysteresis_reads_higher_on_unloading() -> None:
+    skin = _quiet()
+    for f in np.linspace(0, 10, 50):
+        skin.effective_force(np.array([f]))
+    assert skin.effective_force(np.array([10.0]))[0] == pytest.approx(10.0)
+    for f in np.linspace(10, 20, 20):
+        skin.effective_force(np.array([f]))
+    down = [skin.effective_force(np.array([f]))[0] for f in np.linspace(20, 10, 40)]
+    assert down[-1] == pytest.approx(10.0 * (1 + FOAM.hysteresis))
+    assert down[0] == pytest.approx(20.0)  # the turning point stays on the curve
+
+
+def test_creep_under_static_load() -> None:
+    skin = SimulatedSkin(1, rate_hz=100.0, seed=0)
+    f0 = skin.effective_force(np.array([5.0]))[0]
+    for _ in range(999):
+        f = skin.effective_force(np.array([5.0]))[0]
+    assert f / f0 == pytest.approx(1 + FOAM.creep * np.log10(1 + 10.0), rel=1e-3)
+
+
+def test_quantisation_and_noise() -> None:
+    skin = SimulatedSkin(1, seed=1)
+    samples = np.array([skin.step(0.5, 0.5, 5.0)[0, 0] for _ in range(2000)], dtype=float)
+    assert np.all(samples == np.rint(samples))
+    assert samples.std() == pytest.approx(FOAM.noise_lsb, rel=0.2)
+
+
+def test_bad_input_is_named() -> None:
+    with pytest.raises(SkinError, match=r"Touch.u = 1.5"):
+        Touch(1.5, 0.5, 1.0)
+    with pytest.raises(SkinError, match="force"):
+        Touch(0.5, 0.5, -1.0)
+    with pytest.raises(SkinError, match="pad 7"):
+        SimulatedSkin(2).inject_fault(7, PadFault("open", layer="x"))
+    with pytest.raises(SkinError, match="fault kind"):
+        PadFault("melted")
+    with pytest.raises(SkinError, match="layer"):
+        PadFault.parse("open:z")
+    with pytest.raises(SkinError, match="channel"):
+        PadFault.parse("stuck:q")
+    with pytest.raises(SkinError, match="NaN"):
+        SimulatedSkin(1).step(0.5, 0.5, np.nan)
+
+
+@pytest.mark.parametrize(
+    ("fault", "check"),
+    [
+        ("open:x", lambda c: c[0] == 0 and c[2] == 0 and c[4] == 0),
+        ("open:y", lambda c: c[1] == 0 and c[3] == 0 and c[5] == 0),
+        ("short:x", lambda c: abs(int(c[0]) - 2048) < 2 and c[4] > 1000),
+        ("short:y", lambda c: abs(int(c[1]) - 2048) < 2 and c[5] > 1000),
+        ("saturated:z1", lambda c: c[2] == ADC_MAX),
+    ],
+)
+def test_faults_change_the_channels(fault: str, check) -> None:  # type: ignore[no-untyped-def]
+    skin = _quiet()
+    healthy = skin.step(0.3, 0.6, 5.0)[0]
+    assert not check(healthy)
+    skin.inject_fault(0, PadFault.parse(fault))
+    assert check(skin.step(0.3, 0.6, 5.0)[0])
+    skin.clear_faults(0)
+    assert not check(skin.step(0.3, 0.6, 5.0)[0])
+
+
+def test_stuck_channel_freezes_at_its_last_value() -> None:
+    skin = SimulatedSkin(1, seed=2)
+    last = skin.step(0.4, 0.4, 3.0)[0]
+    skin.inject_fault(0, PadFault.parse("stuck:x"))
+    vals = {int(skin.step(u, 0.4, 3.0)[0, 0]) for u in np.linspace(0, 1, 20)}
+    assert vals == {int(last[0])}

@@ -1,0 +1,233 @@
+"""Touch decoding against the simulated foam, noise on: the issue's acceptance figures.
+
+Figures are printed (``pytest -s``) as well as asserted.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+import safetouch
+from safetouch.errors import SkinError
+from safetouch.skin.calibration import SkinCalibration, fit_calibration, simulate_reference_samples
+from safetouch.skin.cuff import pad_surface
+from safetouch.skin.pad_model import CHANNELS, PadFault, SimulatedSkin
+from safetouch.skin.protocol import Frame
+from safetouch.skin.touch import FAULT_REASONS, TouchConfig, TouchDecoder
+
+CUFF = safetouch.load_robot("cora").description.cuffs[0]  # the default cuff
+P = CUFF.pad_count
+
+
+def board(seed: int, rate_hz: float = 1000.0) -> tuple[SimulatedSkin, SkinCalibration]:
+    skin = SimulatedSkin(P, rate_hz=rate_hz, seed=seed)
+    return skin, fit_calibration(simulate_reference_samples(skin))
+
+
+def started(
+    skin: SimulatedSkin, cal: SkinCalibration, config: TouchConfig | None = None
+) -> TouchDecoder:
+    dec = TouchDecoder(cal, config, rate_hz=skin.rate_hz)
+    while not dec.ready:
+        dec.update_arrays(skin.step(0.5, 0.5, 0.0))
+    return dec
+
+
+def test_accuracy_over_a_thousand_touches() -> None:
+    skin, cal = board(seed=3)
+    dec = started(skin, cal)
+    # the same decoder without hysteresis compensation, fed the same frames
+    plain = TouchDecoder(cal, TouchConfig(compensate_hysteresis=False))
+    for name in ("baseline", "noise_g", "_g_press", "_n_start"):
+        setattr(plain, name, np.copy(getattr(dec, name)))
+    rng = np.random.default_rng(5)
+    pad_idx = np.arange(P)
+    load_err, unload_err, unload_plain, forces, pos_err = [], [], [], [], []
+    missed = 0
+
+    def step(u: np.ndarray, v: np.ndarray, f: np.ndarray):  # type: ignore[no-untyped-def]
+        ch = skin.step(u, v, f)
+        return dec.update_arrays(ch), plain.update_arrays(ch)
+
+    for _ in range(64):  # 64 × 16 pads = 1024 touches
+        u, v = rng.uniform(0, 1, P), rng.uniform(0, 1, P)
+        force = np.exp(rng.uniform(np.log(1.0), np.log(50.0), P))
+        for k in range(20):
+            step(u, v, force * (k + 1) / 20)
+        for _ in range(30):
+            r, _ = step(u, v, force)
+        missed += int((~r.touched).sum())
+        load_err.append(r.force - force)
+        forces.append(force)
+        p_true, _ = pad_surface(CUFF, pad_idx, u, v)
+        p_meas, _ = pad_surface(CUFF, pad_idx, r.u, r.v)
+        pos_err.append(np.linalg.norm(p_meas - p_true, axis=1))
+        peak = force * rng.uniform(1.3, 2.5, P)
+        for k in range(20):
+            step(u, v, force + (peak - force) * (k + 1) / 20)
+        for k in range(20):
+            step(u, v, peak - (peak - force) * (k + 1) / 20)
+        for _ in range(20):
+            r, rp = step(u, v, force)
+        unload_err.append(r.force - force)
+        unload_plain.append(rp.force - force)
+        for _ in range(30):
+            step(u, v, np.zeros(P))
+    f = np.concatenate(forces)
+    le = np.concatenate(load_err)
+    ue = np.concatenate(unload_err)
+    up = np.concatenate(unload_plain)
+    pe = np.concatenate(pos_err)
+    tol = np.maximum(0.05 * f, 0.2)
+    rmse_mm = 1e3 * np.sqrt(np.mean(pe**2))
+
+    def rel(e: np.ndarray) -> str:
+        return (
+            f"mean {np.mean(e / f) * 100:+.2f} %, "
+            f"RMS {np.sqrt(np.mean((e / f) ** 2)) * 100:.2f} %, "
+            f"max |e|/tol {np.max(np.abs(e) / tol):.2f}"
+        )
+
+    print(
+        f"\n{f.size} touches 1–50 N on {CUFF.name}: position RMSE {rmse_mm:.3f} mm"
+        f"\n  loading:   {rel(le)}, max |e| {np.abs(le).max():.3f} N"
+        f"\n  unloading, compensated:   {rel(ue)}"
+        f"\n  unloading, uncompensated: {rel(up)}"
+    )
+    assert missed == 0
+    assert rmse_mm <= 2.0
+    assert np.all(np.abs(le) <= tol)
+    # the foam reads ~10 % high on unloading; the compensation takes most of it out
+    assert np.mean(up / f) > 0.05
+    assert abs(np.mean(ue / f)) < 0.02
+
+
+def test_touches_are_detected_from_half_a_newton() -> None:
+    skin, cal = board(seed=4)
+    dec = started(skin, cal)
+    rng = np.random.default_rng(8)
+    delays = []
+    for _ in range(40):  # 640 touches of 0.5 N anywhere on the pads
+        u, v = rng.uniform(0, 1, P), rng.uniform(0, 1, P)
+        first = np.full(P, -1)
+        for k in range(40):
+            r = dec.update_arrays(skin.step(u, v, 0.5))
+            first = np.where((first < 0) & r.touched, k, first)
+        delays.append(first)
+        for _ in range(40):
+            r = dec.update_arrays(skin.step(u, v, 0.0))
+        assert not r.touched.any()
+    d = np.concatenate(delays)
+    print(
+        f"\n{d.size} touches at 0.5 N: detected {np.mean(d >= 0) * 100:.1f} %, "
+        f"delay median {np.median(d) + 1:.0f} frames, max {d.max() + 1} frames"
+    )
+    assert np.all(d >= 0)
+    assert d.max() < 20
+
+
+def test_no_false_touch_in_sixty_seconds_untouched() -> None:
+    skin, cal = board(seed=6)
+    dec = started(skin, cal)
+    t0 = time.perf_counter()
+    touched = 0
+    faults = 0
+    base0 = dec.baseline.copy()
+    for _ in range(60_000):  # 60 s at 1 kHz, drift and noise on
+        r = dec.update_arrays(skin.step(0.5, 0.5, 0.0))
+        touched += int(r.touched.sum())
+        faults += int((r.fault != 0).sum())
+    tracked = np.max(np.abs(dec.baseline - base0) / base0) * 100
+    print(
+        f"\n60 s untouched × {P} pads: {touched} touched pad-frames, {faults} faulty pad-frames, "
+        f"baseline tracked the drift by up to {tracked:.0f} % ({time.perf_counter() - t0:.1f} s)"
+    )
+    assert touched == 0
+    assert faults == 0
+
+
+@pytest.mark.parametrize("freeze", [True, False])
+def test_sustained_touch_survives_thirty_seconds(freeze: bool) -> None:
+    """The iCub failure: a drift compensation that also adapts while touched erases a
+    sustained touch. Frozen while touched, the touch is still there after 30 s."""
+    rate = 250.0
+    skin, cal = board(seed=7, rate_hz=rate)
+    dec = started(skin, cal, TouchConfig(freeze_baseline_when_touched=freeze))
+    force = 2.0
+    for _ in range(int(30 * rate)):
+        r = dec.update_arrays(skin.step(0.4, 0.6, force), dt=1 / rate)
+    print(
+        f"\nfreeze={freeze}: after 30 s at {force} N: touched {int(r.touched.sum())}/{P} pads, "
+        f"force {np.median(r.force):.2f} N (creep +{skin.foam.creep * np.log10(31) * 100:.1f} %)"
+    )
+    if freeze:
+        assert r.touched.all()
+        np.testing.assert_allclose(r.force, force, rtol=0.10)
+    else:
+        assert not r.touched.any()
+
+
+FAULTS = [
+    ("open:x", False, "open electrode (x layer)"),
+    ("open:y", False, "open electrode (y layer)"),
+    ("short:x", False, "shorted electrodes (x layer)"),
+    ("short:y", True, "shorted electrodes (y layer)"),
+    *((f"saturated:{c}", c == "z2", f"saturated channel {c}") for c in CHANNELS),
+    *((f"stuck:{c}", c in ("z1", "z2"), f"stuck channel {c}") for c in CHANNELS),
+]
+
+
+@pytest.mark.parametrize(("fault", "touched", "reason"), FAULTS)
+def test_each_injected_fault_is_named_within_ten_frames(
+    fault: str, touched: bool, reason: str
+) -> None:
+    skin, cal = CAL_BOARD
+    skin.clear_faults(3)
+    dec = started(skin, cal)
+    force = np.zeros(P)
+    if touched:
+        force[3] = 5.0
+    for _ in range(30):
+        r = dec.update_arrays(skin.step(0.3, 0.7, force))
+    assert r.fault[3] == 0
+    skin.inject_fault(3, PadFault.parse(fault))
+    named_at = None
+    for k in range(10):
+        r = dec.update_arrays(skin.step(0.3, 0.7, force))
+        if r.fault[3]:
+            named_at = k + 1
+            break
+    assert named_at is not None, f"{fault} not detected in 10 frames"
+    assert FAULT_REASONS[r.fault[3]] == reason
+    assert not r.touched[3]
+    assert np.all(r.fault[np.arange(P) != 3] == 0)
+    skin.clear_faults(3)
+    for _ in range(200):
+        r = dec.update_arrays(skin.step(0.3, 0.7, force))
+    assert r.fault[3] == 0  # the fault clears once the pad is healthy again
+
+
+CAL_BOARD = board(seed=9)
+
+
+def test_not_ready_until_the_baseline_is_measured() -> None:
+    skin, cal = board(seed=10)
+    dec = TouchDecoder(cal, TouchConfig(baseline_frames=50))
+    for _ in range(49):
+        r = dec.update_arrays(skin.step(0.5, 0.5, 20.0))
+        assert not r.ready and not r.touched.any()
+    frame = Frame(0, 0, 0, skin.step(0.5, 0.5, 0.0), np.zeros(P, np.uint8))
+    readings = dec.update(frame)
+    assert [r.pad for r in readings] == list(range(P))
+    assert dec.ready
+
+
+def test_config_and_shape_errors_are_named() -> None:
+    with pytest.raises(SkinError, match="release_n < press_n"):
+        TouchConfig(press_n=0.2, release_n=0.3)
+    dec = TouchDecoder(SkinCalibration.nominal(2))
+    with pytest.raises(SkinError, match=r"expected shape \(2, 6\)"):
+        dec.update_arrays(np.zeros((3, 6)))
