@@ -40,15 +40,17 @@ def _ideal(u: float, v: float, r_t: float) -> np.ndarray:
     )[0]
 
 
-@given(u=st.floats(0, 1), v=st.floats(0, 1), r_t=st.floats(200.0, 1e6))
+@given(u=st.floats(0, 1), v=st.floats(0, 1), r_t=st.floats(200.0, 5e4))
 def test_z1_z2_give_the_contact_resistance(u: float, v: float, r_t: float) -> None:
     ch = _ideal(u, v, r_t)
     # TSC2046: R_touch = R_xplate·(X/4096)·(Z2/Z1 − 1), with the lead-inclusive plate
     r_xb = EL.r_lead + EL.r_x * u
     assert r_xb * (ch[3] / ch[2] - 1.0) == pytest.approx(r_t, rel=1e-9)
-    # and the features invert the whole read-out (loading-corrected x, y)
+    # and the features invert the whole read-out (loading-corrected x, y) over the
+    # touch range (r_t ≤ 50 kΩ is F ≳ 0.4 N); two fixed-point passes of the ADC-load
+    # correction are exact to 1e-3 there, worst in the corner u = 0, v = 1
     g = raw_features(ch[None, :], EL).g[0]
-    assert g == pytest.approx(1.0 / r_t, rel=5e-3)  # two fixed-point passes
+    assert g == pytest.approx(1.0 / r_t, rel=1e-3)
 
 
 @given(u=st.floats(0, 1), v=st.floats(0, 1))
