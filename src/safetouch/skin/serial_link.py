@@ -333,7 +333,7 @@ class SimulatedBoard:
         skin: SimulatedSkin,
         script: TouchScript | None = None,
         link: str | Path | None = None,
-        fifo_bytes: int = 256 * 1024,
+        fifo_bytes: int = 64 * 1024,
     ) -> None:
         self.skin = skin
         self.script = script

@@ -1,0 +1,248 @@
+"""``safetouch skin``: simulate a sensor board, monitor a board, fit a calibration.
+
+::
+
+    safetouch skin simulate --port /tmp/skin0            # a board on a pty, linked at PATH
+    safetouch skin monitor  --port /tmp/skin0            # live table of pads and counters
+    safetouch skin calibrate --simulate --out cal.json   # reference procedure on the sim
+    safetouch skin calibrate --samples ref.csv --out cal.json
+
+Also runnable as ``python -m safetouch.skin.cli ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from safetouch.errors import SafetouchError, SkinError
+from safetouch.skin.calibration import (
+    SkinCalibration,
+    fit_calibration,
+    read_samples_csv,
+    simulate_reference_samples,
+    write_samples_csv,
+)
+from safetouch.skin.cuff import SkinLayout
+from safetouch.skin.pad_model import PadFault, SimulatedSkin
+from safetouch.skin.serial_link import SerialReader, SimulatedBoard, demo_script
+from safetouch.skin.touch import FAULT_REASONS, TouchDecoder
+
+
+def _layout(robot: str) -> SkinLayout:
+    from safetouch.model import load_robot
+
+    return SkinLayout.from_cuffs(load_robot(robot).description.cuffs)
+
+
+def _parse_fault(text: str) -> tuple[float, int, PadFault]:
+    """``T:PAD:KIND:TARGET`` → (t, pad, fault), e.g. ``3.5:4:open:x``."""
+    parts = text.split(":")
+    if len(parts) != 4:
+        raise SkinError(f"--fault {text!r}: expected T:PAD:KIND:TARGET, e.g. 3.5:4:open:x")
+    try:
+        t, pad = float(parts[0]), int(parts[1])
+    except ValueError as e:
+        raise SkinError(f"--fault {text!r}: time and pad must be numbers") from e
+    return t, pad, PadFault.parse(f"{parts[2]}:{parts[3]}")
+
+
+# -- simulate ------------------------------------------------------------------------------
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run a simulated board with a scripted touch pattern on a pty linked at --port."""
+    layout = _layout(args.robot)
+    p = layout.pad_count
+    skin = SimulatedSkin(p, rate_hz=args.rate, seed=args.seed)
+    script = None if args.idle_only else demo_script(p, args.period, args.idle, args.peak)
+    board = SimulatedBoard(skin, script, link=args.port)
+    for text in args.fault or []:
+        t, pad, fault = _parse_fault(text)
+        board.schedule_fault(t, pad, fault)
+    path = board.open()
+    print(
+        f"simulated board: {p} pads ({', '.join(c.name for c in layout.cuffs)}) at "
+        f"{args.rate:g} Hz on {board.port_name}, linked at {path}",
+        flush=True,
+    )
+    board.start()
+    try:
+        end = time.monotonic() + args.seconds if args.seconds else None
+        while end is None or time.monotonic() < end:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        board.stop()
+    print(f"frames written {board.frames_written}, dropped {board.frames_dropped}", flush=True)
+    return 0
+
+
+# -- monitor -------------------------------------------------------------------------------
+def _table(
+    layout: SkinLayout, readings: Any, status: Any, rate: float, ready: bool, port: str
+) -> Any:
+    from rich.table import Table
+
+    d = status.decoder
+    link = "connected" if status.connected else f"DISCONNECTED ({status.last_error})"
+    title = (
+        f"{port}: {link} · {rate:7.1f} frames/s · frames {d.frames} · crc errors "
+        f"{d.crc_errors} · bad headers {d.bad_headers} · gaps {d.gaps} · skipped bytes "
+        f"{d.bytes_skipped} · reconnects {status.reconnects}"
+        + ("" if ready else " · measuring baseline (keep the skin untouched)")
+    )
+    table = Table(title=title, title_justify="left")
+    for col in ("cuff", "pad", "touch", "force [N]", "u", "v", "fault"):
+        table.add_column(col)
+    if readings is None:
+        return table
+    for i in range(layout.pad_count):
+        cuff = layout.cuffs[int(layout.cuff_of_pad[i])].name
+        touched = bool(readings.touched[i])
+        fault = FAULT_REASONS[int(readings.fault[i])] or ""
+        table.add_row(
+            cuff,
+            str(int(layout.local_pad[i])),
+            "[bold red]TOUCH[/]" if touched else "·",
+            f"{readings.force[i]:6.2f}" if touched else "",
+            f"{readings.u[i]:.2f}" if touched else "",
+            f"{readings.v[i]:.2f}" if touched else "",
+            f"[yellow]{fault}[/]" if fault else "",
+        )
+    return table
+
+
+def cmd_monitor(args: argparse.Namespace) -> int:
+    """Show a live table of a board's pads and the link's counters."""
+    from rich.console import Console
+    from rich.live import Live
+
+    layout = _layout(args.robot)
+    p = layout.pad_count
+    cal = SkinCalibration.load(args.calibration) if args.calibration else SkinCalibration.nominal(p)
+    if cal.pad_count != p:
+        raise SkinError(f"calibration has {cal.pad_count} pads, robot {args.robot!r} has {p}")
+    decoder = TouchDecoder(cal, rate_hz=args.rate)
+    console = Console()
+    reader = SerialReader(args.port, baudrate=args.baud, pad_count=p).start()
+    readings = None
+    t_rate, n_rate, rate = time.monotonic(), 0, 0.0
+    end = time.monotonic() + args.seconds if args.seconds else None
+    try:
+        with Live(
+            _table(layout, None, reader.status, 0.0, False, args.port),
+            console=console,
+            auto_refresh=False,
+            transient=False,
+        ) as live:
+            next_draw = time.monotonic()
+            while end is None or time.monotonic() < end:
+                tf = reader.get(0.05)
+                batch = [tf] if tf is not None else []
+                batch += reader.get_all()
+                for item in batch:
+                    readings = decoder.update_frame(item.frame)
+                n_rate += len(batch)
+                now = time.monotonic()
+                if now - t_rate >= 1.0:
+                    rate, t_rate, n_rate = n_rate / (now - t_rate), now, 0
+                if now >= next_draw:
+                    live.update(
+                        _table(layout, readings, reader.status, rate, decoder.ready, args.port),
+                        refresh=True,
+                    )
+                    next_draw = now + 1.0 / args.refresh
+    except KeyboardInterrupt:
+        pass
+    finally:
+        reader.stop()
+    return 0
+
+
+# -- calibrate -----------------------------------------------------------------------------
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit a calibration from reference samples (CSV) or from the simulated board."""
+    if bool(args.samples) == bool(args.simulate):
+        raise SkinError("calibrate: give exactly one of --samples CSV or --simulate")
+    if args.simulate:
+        p = _layout(args.robot).pad_count
+        skin = SimulatedSkin(p, rate_hz=args.rate, seed=args.seed)
+        samples = simulate_reference_samples(skin)
+        if args.write_samples:
+            write_samples_csv(samples, args.write_samples)
+    else:
+        samples = read_samples_csv(args.samples)
+    cal = fit_calibration(samples)
+    cal.save(args.out)
+    top = [float(pc.force_map.y[-1]) for pc in cal.pads]
+    print(
+        f"calibration of {cal.pad_count} pads from {len(samples)} reference samples → "
+        f"{args.out}; foam hysteresis h = {cal.hysteresis:.3f}; force maps up to "
+        f"{np.min(top):.1f}…{np.max(top):.1f} N"
+    )
+    return 0
+
+
+# -- registration --------------------------------------------------------------------------
+def add_parser(subparsers: Any) -> None:
+    """Add the ``skin`` command with ``simulate``, ``monitor`` and ``calibrate``."""
+    skin = subparsers.add_parser("skin", help="artificial skin: simulate, monitor, calibrate")
+    skin.set_defaults(func=lambda a: (skin.print_help(), 2)[1])
+    sub = skin.add_subparsers(dest="skin_command", metavar="SKIN_COMMAND")
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--robot", default="cora", help="robot whose cuffs the board covers")
+        p.add_argument("--rate", type=float, default=1000.0, help="frame rate (Hz)")
+
+    s = sub.add_parser("simulate", help="a simulated board with a scripted touch pattern")
+    s.add_argument("--port", required=True, help="path of the symlink to the board's pty")
+    common(s)
+    s.add_argument("--seed", type=int, default=0, help="seed of the pads' variation and noise")
+    s.add_argument("--seconds", type=float, default=0.0, help="run time (0: until Ctrl-C)")
+    s.add_argument("--period", type=float, default=2.0, help="seconds per pad in the pattern")
+    s.add_argument("--idle", type=float, default=1.0, help="untouched seconds at the start")
+    s.add_argument("--peak", type=float, default=12.0, help="peak force of the pattern (N)")
+    s.add_argument("--idle-only", action="store_true", help="never touch (no pattern)")
+    s.add_argument(
+        "--fault", action="append", metavar="T:PAD:KIND:TARGET", help="inject e.g. 3:4:open:x"
+    )
+    s.set_defaults(func=cmd_simulate)
+
+    m = sub.add_parser("monitor", help="live table of pads, touches, faults and counters")
+    m.add_argument("--port", required=True, help="pyserial URL or device (e.g. /dev/ttyUSB0)")
+    common(m)
+    m.add_argument("--baud", type=int, default=2_000_000, help="baud rate of a real port")
+    m.add_argument("--calibration", help="calibration file (default: nominal)")
+    m.add_argument("--seconds", type=float, default=0.0, help="run time (0: until Ctrl-C)")
+    m.add_argument("--refresh", type=float, default=10.0, help="table refreshes per second")
+    m.set_defaults(func=cmd_monitor)
+
+    c = sub.add_parser("calibrate", help="fit a calibration file from reference loads")
+    c.add_argument("--out", required=True, help="calibration file to write (JSON)")
+    c.add_argument("--samples", help="reference samples CSV (pad,u,v,force_n,branch,x,…,iy)")
+    c.add_argument("--simulate", action="store_true", help="run the reference procedure on the sim")
+    common(c)
+    c.add_argument("--seed", type=int, default=0, help="seed of the simulated board")
+    c.add_argument("--write-samples", help="also write the simulated reference samples (CSV)")
+    c.set_defaults(func=cmd_calibrate)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m safetouch.skin.cli``: the ``skin`` command on its own."""
+    parser = argparse.ArgumentParser(prog="safetouch-skin")
+    add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["skin", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return int(args.func(args))
+    except SafetouchError as e:
+        print(f"safetouch skin: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""``safetouch skin``: calibrate, simulate and monitor, through the real command line."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safetouch.skin.calibration import SkinCalibration
+from safetouch.skin.cli import main
+
+
+def test_calibrate_simulated_and_from_samples(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, csv = tmp_path / "cal.json", tmp_path / "ref.csv"
+    assert (
+        main(
+            [
+                "calibrate",
+                "--simulate",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+                "--write-samples",
+                str(csv),
+            ]
+        )
+        == 0
+    )
+    assert "calibration of 32 pads" in capsys.readouterr().out
+    cal = SkinCalibration.load(out)
+    assert cal.pad_count == 32
+    out2 = tmp_path / "cal2.json"
+    assert main(["calibrate", "--samples", str(csv), "--out", str(out2)]) == 0
+    cal2 = SkinCalibration.load(out2)
+    for a, b in zip(cal.pads, cal2.pads, strict=True):
+        np.testing.assert_allclose(a.force_map.y, b.force_map.y, rtol=1e-9)
+
+
+def test_calibrate_needs_a_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["calibrate", "--out", str(tmp_path / "x.json")]) == 1
+    assert "exactly one of --samples CSV or --simulate" in capsys.readouterr().err
+
+
+def test_monitor_of_an_unopenable_port_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["monitor", "--port", str(tmp_path / "absent"), "--seconds", "0.5"]) == 1
+    assert "cannot open serial port" in capsys.readouterr().err
+
+
+def test_skin_is_registered_in_the_safetouch_command() -> None:
+    from safetouch.cli import build_parser
+
+    args = build_parser().parse_args(["skin", "calibrate", "--simulate", "--out", "x.json"])
+    assert args.func.__name__ == "cmd_calibrate"
+
+
+def test_simulate_and_monitor_over_a_pty(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    link = tmp_path / "skin"
+    monkeypatch.setenv("COLUMNS", "160")
+    env = dict(os.environ, COLUMNS="150")
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "safetouch.skin.cli", "simulate", "--port", str(link),
+         "--seconds", "8", "--idle", "1.5", "--period", "10", "--fault", "2.5:20:short:x"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )  # fmt: skip
+    try:
+        end = time.monotonic() + 20
+        while not link.is_symlink() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert link.is_symlink(), "the simulated board did not come up"
+        assert main(["monitor", "--port", str(link), "--seconds", "3", "--refresh", "2"]) == 0
+    finally:
+        sim.terminate()
+        out_sim, _ = sim.communicate(timeout=10)
+    out = capsys.readouterr().out
+    assert "frames/s" in out
+    assert "TOUCH" in out
+    assert "shorted electrodes (x layer)" in out
+    assert "simulated board: 32 pads" in out_sim
