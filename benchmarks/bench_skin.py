@@ -1,0 +1,215 @@
+"""Skin benchmark: frame decoding throughput (pad-samples/s) against the naive parser a
+user would write (``struct`` per frame + a pure-Python CRC loop), the touch decoder's
+cost, and the end-to-end pty link at 1 kHz (frame loss, latency).
+
+    python benchmarks/bench_skin.py [--quick]
+
+Standalone (no pytest); finishes in < 60 s (``--quick``: a few seconds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import struct
+import sys
+import time
+
+import numpy as np
+
+from safetouch.skin.calibration import SkinCalibration
+from safetouch.skin.protocol import HEADER_SIZE, SYNC, FrameDecoder, encode_frame
+
+TARGET = 1e6  # pad-samples/s, issue 5
+
+
+# -- the naive alternative -------------------------------------------------------------------
+def _crc_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+        table.append(crc)
+    return table
+
+
+_TABLE = _crc_table()
+
+
+def crc16_table_py(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE, table-driven pure Python (what one writes without crcmod)."""
+    crc = 0xFFFF
+    for b in data:
+        crc = ((crc << 8) & 0xFFFF) ^ _TABLE[((crc >> 8) ^ b) & 0xFF]
+    return crc
+
+
+def naive_parse(buf: bytes) -> list[tuple[int, int, tuple[int, ...]]]:
+    """A straightforward per-frame parser: find sync, struct.unpack, Python CRC."""
+    out = []
+    pos = 0
+    n_buf = len(buf)
+    while True:
+        i = buf.find(SYNC, pos)
+        if i < 0 or n_buf - i < HEADER_SIZE:
+            break
+        _sync, ver, pads, seq, stamp, _status = struct.unpack_from("<HBBHIH", buf, i)
+        size = HEADER_SIZE + 13 * pads + 2
+        if ver != 1 or pads == 0 or n_buf - i < size:
+            pos = i + 1
+            continue
+        (crc,) = struct.unpack_from("<H", buf, i + size - 2)
+        if crc16_table_py(buf[i + 2 : i + size - 2]) != crc:
+            pos = i + 1
+            continue
+        channels = struct.unpack_from(f"<{6 * pads}H", buf, i + HEADER_SIZE)
+        out.append((seq, stamp, channels))
+        pos = i + size
+    return out
+
+
+# -- measurements ----------------------------------------------------------------------------
+def stream(pads: int, frames: int) -> bytes:
+    rng = np.random.default_rng(0)
+    ch = rng.integers(0, 4096, (frames, pads, 6))
+    return b"".join(encode_frame(k, 1000 * k, ch[k]) for k in range(frames))
+
+
+def best_time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return float(best)
+
+
+def bench_decoding(quick: bool) -> list[tuple[str, int, float, float]]:
+    rows = []
+    frames = 2000 if quick else 20000
+    naive_frames = 300 if quick else 2000
+    for pads in (16, 32, 64):
+        data = stream(pads, frames)
+        chunks = [data[i : i + 4096] for i in range(0, len(data), 4096)]
+
+        def vec_big(data: bytes = data) -> None:
+            FrameDecoder().feed_batch(data)
+
+        def vec_chunks(chunks: list[bytes] = chunks) -> None:
+            d = FrameDecoder()
+            for c in chunks:
+                d.feed_batch(c)
+
+        def frames_chunks(chunks: list[bytes] = chunks) -> None:
+            d = FrameDecoder()
+            for c in chunks:
+                d.feed(c)
+
+        small = stream(pads, naive_frames)
+        assert len(naive_parse(small)) == naive_frames
+        assert sum(len(b) for b in FrameDecoder().feed_batch(data)) == frames
+        t_naive = best_time(lambda s=small: naive_parse(s), 1 if quick else 2) / naive_frames
+        for name, fn in (
+            ("vectorised, one buffer", vec_big),
+            ("vectorised, 4 kB reads", vec_chunks),
+            ("Frame objects, 4 kB reads", frames_chunks),
+        ):
+            t = best_time(fn, 2 if quick else 3) / frames
+            rows.append((name, pads, pads / t, t_naive / t))
+        rows.append(("naive struct + Python CRC", pads, pads / t_naive, 1.0))
+    return rows
+
+
+def bench_touch(quick: bool) -> list[tuple[int, float, float]]:
+    from safetouch.skin.pad_model import SimulatedSkin
+    from safetouch.skin.touch import TouchDecoder
+
+    rows = []
+    n = 500 if quick else 3000
+    for pads in (16, 32, 64):
+        skin = SimulatedSkin(pads, seed=1)
+        force = np.where(np.arange(pads) % 5 == 0, 5.0, 0.0)
+        chans = [skin.step(0.4, 0.6, force if k > 600 else 0.0) for k in range(n + 600)]
+        dec = TouchDecoder(SkinCalibration.nominal(pads))
+        for c in chans[:600]:
+            dec.update_arrays(c)
+        t0 = time.perf_counter()
+        for c in chans[600:]:
+            dec.update_arrays(c)
+        t = (time.perf_counter() - t0) / n
+        rows.append((pads, t * 1e6, pads / t))
+    return rows
+
+
+def bench_pty(seconds: float) -> dict[str, float]:
+    import safetouch
+    from safetouch.skin.cuff import SkinLayout
+    from safetouch.skin.serial_link import BoardProcess, BoardSpec, SerialReader
+    from safetouch.skin.touch import TouchDecoder
+
+    layout = SkinLayout.from_cuffs(safetouch.load_robot("cora").description.cuffs)
+    p = layout.pad_count
+    dec = TouchDecoder(SkinCalibration.nominal(p))
+    seqs: list[int] = []
+    lat: list[float] = []
+    with BoardProcess(BoardSpec(p, period=0.5, idle=0.6)) as board:
+        reader = SerialReader(board.port_name, pad_count=p).start()
+        try:
+            end = time.perf_counter() + seconds
+            while time.perf_counter() < end:
+                tf = reader.get(0.1)
+                if tf is None:
+                    continue
+                seqs.append(tf.frame.seq)
+                if layout.contacts(dec.update_frame(tf.frame), tf.frame.stamp_us * 1e-6):
+                    lat.append(time.perf_counter() - board.write_times[tf.frame.seq])
+            status = reader.status
+        finally:
+            reader.stop()
+        dropped = board.frames_dropped
+    la = np.array(lat) * 1e3
+    return {
+        "seconds": seconds,
+        "received": len(seqs),
+        "lost": (seqs[-1] - seqs[0] + 1) - len(seqs) if seqs else -1,
+        "gaps": status.decoder.gaps,
+        "crc": status.decoder.crc_errors,
+        "dropped": dropped,
+        "median_ms": float(np.median(la)),
+        "p99_ms": float(np.percentile(la, 99)),
+        "max_ms": float(la.max()),
+        "n_lat": la.size,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("--quick", action="store_true", help="small sizes, 2 s pty run")
+    ap.add_argument("--pty-seconds", type=float, default=None, help="pty run length (s)")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+
+    print("skin frame decoding (pad-samples/s; 1 pad-sample = one pad's 6 channels)")
+    print(f"{'decoder':30s} {'pads':>5s} {'pad-samples/s':>15s} {'× naive':>9s} {'≥1e6':>5s}")
+    for name, pads, rate, ratio in bench_decoding(args.quick):
+        ok = "yes" if rate >= TARGET else "no"
+        print(f"{name:30s} {pads:5d} {rate:15.3e} {ratio:9.1f} {ok:>5s}")
+    print("\ntouch decoding (TouchDecoder.update_arrays, one frame at a time)")
+    print(f"{'pads':>5s} {'µs/frame':>10s} {'pad-samples/s':>15s} {'core at 1 kHz':>14s}")
+    for pads, us, rate in bench_touch(args.quick):
+        print(f"{pads:5d} {us:10.1f} {rate:15.3e} {us / 1000 * 100:13.1f}%")
+    seconds = args.pty_seconds if args.pty_seconds is not None else (2.0 if args.quick else 10.0)
+    r = bench_pty(seconds)
+    print(
+        f"\npty end to end at 1 kHz, 32 pads, board in its own process, {r['seconds']:.0f} s:"
+        f"\n  frames received {r['received']}, lost {r['lost']} (decoder gaps {r['gaps']}, "
+        f"crc errors {r['crc']}, board FIFO drops {r['dropped']})"
+        f"\n  board write → SkinContact latency: median {r['median_ms']:.2f} ms, "
+        f"p99 {r['p99_ms']:.2f} ms, max {r['max_ms']:.2f} ms over {r['n_lat']} frames"
+    )
+    print(f"\n(total {time.perf_counter() - t_start:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
