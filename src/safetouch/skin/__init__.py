@@ -1,6 +1,27 @@
 """The artificial skin: foam pad physics, the board protocol, the serial link, touch
-decoding and cuff contacts (paper §2.1–2.2)."""
+decoding and cuff contacts (paper §2.1–2.2). See ``docs/skin.md``."""
 
+from safetouch.skin.calibration import (
+    PadCalibration,
+    PiecewiseLinear,
+    ReferenceSamples,
+    SkinCalibration,
+    fit_calibration,
+    fit_piecewise_linear,
+    raw_features,
+    read_samples_csv,
+    simulate_reference_samples,
+    write_samples_csv,
+)
+from safetouch.skin.cuff import (
+    BaseContact,
+    SkinContact,
+    SkinLayout,
+    contacts_at_configuration,
+    contacts_in_base,
+    pad_surface,
+    surface_to_pad,
+)
 from safetouch.skin.pad_model import (
     CHANNELS,
     ElectricalParameters,
@@ -21,22 +42,61 @@ from safetouch.skin.protocol import (
     encode_frame,
     frame_size,
 )
+from safetouch.skin.serial_link import (
+    BoardProcess,
+    BoardSpec,
+    LinkStatus,
+    SerialReader,
+    SimulatedBoard,
+    TimedFrame,
+    demo_script,
+)
+from safetouch.skin.touch import FAULT_REASONS, PadArrays, PadReading, TouchConfig, TouchDecoder
 
 __all__ = [
     "CHANNELS",
+    "FAULT_REASONS",
+    "BaseContact",
+    "BoardProcess",
+    "BoardSpec",
     "DecoderStats",
     "ElectricalParameters",
     "FoamParameters",
     "Frame",
     "FrameBatch",
     "FrameDecoder",
+    "LinkStatus",
+    "PadArrays",
+    "PadCalibration",
     "PadFault",
+    "PadReading",
+    "PiecewiseLinear",
+    "ReferenceSamples",
+    "SerialReader",
+    "SimulatedBoard",
     "SimulatedSkin",
+    "SkinCalibration",
+    "SkinContact",
+    "SkinLayout",
+    "TimedFrame",
     "Touch",
+    "TouchConfig",
+    "TouchDecoder",
     "contact_resistance",
+    "contacts_at_configuration",
+    "contacts_in_base",
     "crc16_ccitt",
+    "demo_script",
     "encode_frame",
+    "fit_calibration",
+    "fit_piecewise_linear",
     "force_for_resistance",
     "frame_size",
     "ideal_channels",
+    "pad_surface",
+    "raw_features",
+    "read_samples_csv",
+    "simulate_reference_samples",
+    "surface_to_pad",
+    "write_samples_csv",
 ]
