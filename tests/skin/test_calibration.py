@@ -153,3 +153,72 @@ def test_samples_csv_round_trip(samples, tmp_path: Path) -> None:  # type: ignor
     path.write_text("\n".join(text))
     with pytest.raises(CalibrationError, match=r"s.csv:4"):
         read_samples_csv(path)
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=20,
+)
+
+
+@given(
+    st.dictionaries(
+        st.sampled_from(["format", "version", "electrical", "hysteresis", "pads", "x"]), json_values
+    )
+)
+def test_calibration_parser_only_raises_calibration_errors(data: dict) -> None:  # type: ignore[type-arg]
+    try:
+        SkinCalibration.from_dict(data, source="fuzz.json")
+    except CalibrationError as e:
+        assert str(e).startswith("fuzz.json")
+
+
+@given(st.integers(0, 2), st.sampled_from(["pads", "electrical", "hysteresis"]), json_values)
+def test_calibration_parser_names_a_corrupted_field(pad: int, key: str, value: object) -> None:
+    data = GOOD.to_dict()
+    if key == "pads":
+        data["pads"][pad]["force_map"] = value  # type: ignore[index]
+    else:
+        data[key] = value
+    try:
+        SkinCalibration.from_dict(data, source="c.json")
+    except CalibrationError as e:
+        assert str(e).startswith("c.json: ")
+        assert key in str(e) or "pads" in str(e)
+
+
+@given(st.text(max_size=300))
+def test_samples_csv_parser_only_raises_calibration_errors(text: str) -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "s.csv"
+        path.write_text("pad,u,v,force_n,branch,x,y,z1,z2,ix,iy\n" + text)
+        try:
+            read_samples_csv(path)
+        except CalibrationError:
+            pass
+
+
+GOOD = fit_calibration(
+    simulate_reference_samples(SimulatedSkin(3, seed=12), positions=4, repeats=1)
+)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("hysteresis", float("nan"), "hysteresis"),
+        ("hysteresis", 1.5, "hysteresis"),
+        ("electrical", {"r_x": "1k"}, "electrical"),
+        ("electrical", {"r_in": -5.0}, "electrical"),
+    ],
+)
+def test_calibration_file_values_are_validated(key: str, value: object, message: str) -> None:
+    data = GOOD.to_dict()
+    data[key] = value
+    with pytest.raises(CalibrationError, match=rf"c.json: {message}"):
+        SkinCalibration.from_dict(data, source="c.json")

@@ -10,9 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration
-from safetouch.skin.cli import main
+from safetouch.skin.cli import _parse_fault, main
 
 
 def test_calibrate_simulated_and_from_samples(
@@ -88,3 +91,13 @@ def test_simulate_and_monitor_over_a_pty(
     assert "TOUCH" in out
     assert "shorted electrodes (x layer)" in out
     assert "simulated board: 32 pads" in out_sim
+
+
+@given(st.text(max_size=30))
+def test_cli_fault_parser_only_raises_skin_errors(text: str) -> None:
+    try:
+        t, pad, fault = _parse_fault(text)
+    except SkinError:
+        return
+    parts = text.split(":")
+    assert (t, pad, fault.kind) == (float(parts[0]), int(parts[1]), parts[2])

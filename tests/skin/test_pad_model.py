@@ -165,3 +165,13 @@ def test_stuck_channel_freezes_at_its_last_value() -> None:
     skin.inject_fault(0, PadFault.parse("stuck:x"))
     vals = {int(skin.step(u, 0.4, 3.0)[0, 0]) for u in np.linspace(0, 1, 20)}
     assert vals == {int(last[0])}
+
+
+@given(st.text(max_size=20))
+def test_fault_parser_only_raises_skin_errors(text: str) -> None:
+    try:
+        fault = PadFault.parse(text)
+    except SkinError:
+        return
+    assert fault.kind in ("open", "short", "stuck", "saturated")
+    assert f"{fault.kind}:{fault.layer or fault.channel}" == text

@@ -253,6 +253,16 @@ def _stack(maps: Sequence[PiecewiseLinear]) -> tuple[FloatArray, FloatArray]:
     return np.stack([m.x for m in padded]), np.stack([m.y for m in padded])
 
 
+def _positive(name: str, value: object) -> float:
+    """A finite positive number from a file field, or ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name}: {value!r} is not a number")
+    v = float(value)
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name}: {v!r} must be finite and > 0")
+    return v
+
+
 @dataclass(frozen=True, eq=False)
 class SkinCalibration:
     """Calibration of every pad of a board.
@@ -340,9 +350,14 @@ class SkinCalibration:
             )
         field = "electrical"
         try:
-            electrical = ElectricalParameters(**data["electrical"])
+            el = data["electrical"]
+            if not isinstance(el, dict):
+                raise TypeError("not a table")
+            electrical = ElectricalParameters(**{k: _positive(k, v) for k, v in el.items()})
             field = "hysteresis"
             hyst = float(data.get("hysteresis", 0.0))
+            if not (0.0 <= hyst < 1.0):
+                raise ValueError(f"{hyst!r} is not a fraction in [0, 1)")
             pads = []
             for i, pd in enumerate(data["pads"]):
                 field = f"pads[{i}]"
@@ -355,14 +370,17 @@ class SkinCalibration:
                         np.asarray(pd[name]["x"]), np.asarray(pd[name]["y"])
                     )
                 field = f"pads[{i}]"
+                baseline = float(pd["baseline_g"])
+                if not np.isfinite(baseline):
+                    raise ValueError(f"baseline_g {baseline!r} is not finite")
                 pads.append(
                     PadCalibration(
                         maps["u_map"],
                         maps["v_map"],
                         maps["force_map"],
-                        float(pd["baseline_g"]),
-                        float(pd["ix_nominal"]),
-                        float(pd["iy_nominal"]),
+                        baseline,
+                        _positive("ix_nominal", pd["ix_nominal"]),
+                        _positive("iy_nominal", pd["iy_nominal"]),
                     )
                 )
         except CalibrationError as e:
