@@ -39,16 +39,25 @@ import numpy as np
 import safetouch
 
 warnings.filterwarnings("ignore")
+ROUNDS = 5
+"""Rounds per timing; the best (min) round's median is reported."""
 
 
-def _median_time(fn: Callable[[int], object], n: int) -> tuple[float, list[object]]:
-    times = np.empty(n)
-    out = []
-    for i in range(n):
-        t0 = time.perf_counter()
-        out.append(fn(i))
-        times[i] = time.perf_counter() - t0
-    return float(np.median(times)), out
+def _median_time(
+    fn: Callable[[int], object], n: int, rounds: int = 1
+) -> tuple[float, list[object]]:
+    """Median time per call over n calls, best (min) of ``rounds`` rounds (noisy machine)."""
+    best = np.inf
+    out: list[object] = []
+    for _ in range(rounds):
+        times = np.empty(n)
+        out = []
+        for i in range(n):
+            t0 = time.perf_counter()
+            out.append(fn(i))
+            times[i] = time.perf_counter() - t0
+        best = min(best, float(np.median(times)))
+    return best, out
 
 
 def _pose_err(robot: safetouch.Robot, q: np.ndarray, T: np.ndarray) -> float:
@@ -71,11 +80,20 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
         def row(solver: str, t: float, succ: float, inlim: float, err: float) -> None:
             rows.append(dict(robot=name, solver=solver, t=t, succ=succ, inlim=inlim, err=err, n=n))
 
-        # warm-up
+        # warm-up: the first call of each compiled kernel compiles it (or loads numba's
+        # on-disk cache); timed here, excluded from the measurements.
+        t0 = time.perf_counter()
         robot.ik(T[0], A[0], prefix=Q[0, :p])
+        robot.ik(T[0], A[0], near=near[0])
+        robot.ik_batch(T[:2], A[:2], Q[:2, :p])
+        robot.feasible_arm_angles(
+            T[0], prefix=Q[0, :p], obstacles=[safetouch.Sphere(T[0, :3, 3], 0.01)]
+        )
+        warm = time.perf_counter() - t0
+        print(f"{name}: first calls (JIT compile or cache load) {warm:.2f} s", flush=True)
 
         # --- safetouch, all branches within limits
-        t_all, sols = _median_time(lambda i: robot.ik(T[i], A[i], prefix=Q[i, :p]), n)
+        t_all, sols = _median_time(lambda i: robot.ik(T[i], A[i], prefix=Q[i, :p]), n, ROUNDS)
         found = [
             np.abs(s - Q[i]).max(axis=1).min() < 1e-8 if len(s) else False
             for i, s in enumerate(sols)
@@ -91,7 +109,9 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
         )
 
         # --- safetouch, near=
-        t_near, sols_n = _median_time(lambda i: robot.ik(T[i], A[i], near=near[i]), n)
+        t_near, sols_n = _median_time(
+            lambda i: robot.ik(T[i], A[i], prefix=Q[i, :p], near=near[i]), n, ROUNDS
+        )
         qn = np.array(sols_n)
         row(
             "safetouch ik near=",
@@ -108,7 +128,7 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
         AB = np.asarray(robot.arm_angle(QB))
         robot.ik_batch(TB[:10], AB[:10], QB[:10, :p])
         tb = []
-        for _ in range(3 if n < 1000 else 5):
+        for _ in range(2 * ROUNDS):
             t0 = time.perf_counter()
             sb = robot.ik_batch(TB, AB, QB[:, :p])
             tb.append(time.perf_counter() - t0)
@@ -128,6 +148,7 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
         t_iv, _ = _median_time(
             lambda i: robot.feasible_arm_angles(T[i], prefix=Q[i, :p], branch=int(b[i])),
             min(n, 300),
+            ROUNDS,
         )
         obstacles = []
         for i in range(min(n, 300)):
@@ -145,12 +166,14 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
                 T[i], prefix=Q[i, :p], branch=int(b[i]), obstacles=obstacles[i][:1], margin=0.02
             ),
             min(n, 300),
+            ROUNDS,
         )
         t_iv_c, _ = _median_time(
             lambda i: robot.feasible_arm_angles(
                 T[i], prefix=Q[i, :p], branch=int(b[i]), obstacles=obstacles[i], margin=0.02
             ),
             min(n, 300),
+            ROUNDS,
         )
         rows.append(
             dict(
@@ -172,7 +195,7 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
         R = rtb.Robot.URDF(str(urdf))
         tool = robot.description.tool_name
         R.ik_LM(T[0], end=tool)
-        t_lm, sols_lm = _median_time(lambda i: R.ik_LM(T[i], end=tool), n)
+        t_lm, sols_lm = _median_time(lambda i: R.ik_LM(T[i], end=tool), n, ROUNDS)
         q_lm = np.array([s.q for s in sols_lm])
         row(
             "rtb ik_LM",
@@ -251,6 +274,7 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
                 t_batch=t_batch,
                 t_iv=t_iv,
                 t_iv_s=t_iv_s,
+                t_iv_c=t_iv_c,
                 t_lm=t_lm,
                 t_ikpy=t_ikpy,
                 t_clik=t_clik,
@@ -294,7 +318,7 @@ def main() -> None:
             cmp = "≥" if higher else "≤"
             print(
                 f"  {r['robot']:8} {label:52} {value:9.2f}{unit} (target {cmp} {goal:g}{unit}) "
-                f"{'PASS' if ok else 'MISS'}"
+                f"{'PASS' if ok else 'FAIL'}"
             )
 
         check("all branches: ik_LM / safetouch", g["t_lm"] / g["t_all"], 5, True)
@@ -302,6 +326,10 @@ def main() -> None:
         check("ik_batch per pose (µs)", g["t_batch"] * 1e6, 1.0, False, " µs")
         check("feasible intervals, limits + wrist (µs)", g["t_iv"] * 1e6, 200, False, " µs")
         check("feasible intervals, + sphere (µs)", g["t_iv_s"] * 1e6, 200, False, " µs")
+        print(
+            f"  {r['robot']:8} {'feasible intervals, + sphere + capsule (µs)':52} "
+            f"{g['t_iv_c'] * 1e6:9.2f} µs (no target: as fast as reasonable)"
+        )
         check("success on in-limit poses (%)", g["found"] * 100, 100, True, " %")
         print(
             f"  {r['robot']:8} {'ikpy / safetouch all branches':52} "
@@ -311,7 +339,10 @@ def main() -> None:
             f"  {r['robot']:8} {'pinocchio CLIK / safetouch all branches':52} "
             f"{g['t_clik'] / g['t_all']:9.0f}×"
         )
-    print("\n(median of single solves, time.perf_counter; ik_batch: best of repeated runs)")
+    print(
+        f"\n(median of single solves, best of {ROUNDS} rounds, time.perf_counter; "
+        "ik_batch: best of repeated runs; ikpy, CLIK: one round)"
+    )
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import safetouch
-from safetouch.errors import NoFeasibleArmAngleError
+from safetouch.errors import NoFeasibleArmAngleError, SingularPoseError, UnreachableError
 from safetouch.model import arm_angles as aa
 from safetouch.model import srs
 from safetouch.model.geometry import segment_distance
@@ -218,3 +218,31 @@ def test_no_feasible_arm_angle_raises_when_required() -> None:
     # Without constraints: the whole circle.
     free = robot.feasible_arm_angles(T, prefix=q[:1], joint_limits=False, wrist_rule=False)
     assert aa.measure(free) == pytest.approx(2 * math.pi)
+
+
+@pytest.mark.parametrize("name", ["cora", "iiwa14", "rotated"])
+def test_compiled_intervals_equal_the_numpy_reference(name: str) -> None:
+    """Robot.feasible_arm_angles (numba kernel) against arm_angles.feasible (numpy), on
+    random poses, branches, spheres and capsules: the same intervals to 1e-9 rad."""
+    robot = safetouch.load_robot(FIXTURE if name == "rotated" else name)
+    rng = np.random.default_rng(31)
+    p = robot.n_prefix
+    for k, q in enumerate(robot.random_configuration(rng, 400)):
+        T = robot.fk(q)
+        branch = None if k % 2 == 0 else int(rng.integers(8))
+        obstacles = _obstacles(rng, robot, q) if k % 2 == 1 else []
+        if k % 4 == 3:
+            obstacles = obstacles[:1]
+        kw = dict(branch=branch, obstacles=obstacles, margin=0.02 if k % 3 else 0.0)
+        kw["joint_limits"] = k % 7 != 0
+        kw["wrist_rule"] = k % 5 != 0
+        pre = q[:p] if k % 6 else None
+        try:
+            ref = robot._feasible_reference(T, pre, **kw)  # type: ignore[arg-type]
+        except (UnreachableError, SingularPoseError) as e:  # the trunk rule's prefix
+            with pytest.raises(type(e)):
+                robot.feasible_arm_angles(T, prefix=pre, **kw)  # type: ignore[arg-type]
+            continue
+        fast = robot.feasible_arm_angles(T, prefix=pre, **kw)  # type: ignore[arg-type]
+        assert fast.shape == ref.shape, (k, fast.tolist(), ref.tolist())
+        assert np.abs(fast - ref).max(initial=0.0) < 1e-9

@@ -247,3 +247,62 @@ def test_pose_from_approach_poses_are_solved_on_cora() -> None:
     sols = robot.ik(T, 0.5, within_limits=False)
     assert np.abs(robot.fk(sols) - T).max() <= 1e-9
     assert srs.BRANCH_SIGNS.shape == (8, 3)
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_compiled_kernels_agree_with_the_reference_paths(name: str) -> None:
+    """The numba kernels behind ik / ik_batch equal the pure-Python ScalarSolver and the
+    numpy solve_batch: 3000 random poses, all branches, near=, no prefix, errors."""
+    robot = ROBOTS[name]
+    rng = np.random.default_rng(21)
+    p = robot.n_prefix
+    Q = robot.random_configuration(rng, 3000)
+    T = robot.fk(Q)
+    A = np.asarray(robot.arm_angle(Q)) + rng.normal(0.0, 0.5, len(Q))
+    for i in range(len(Q)):
+        within = i % 3 != 0
+        pre = Q[i, :p] if i % 5 else None
+        try:
+            ref = robot._ik_reference(T[i], A[i], prefix=pre, within_limits=within)
+        except (UnreachableError, SingularPoseError) as e:  # the trunk rule's prefix
+            with pytest.raises(type(e)):
+                robot.ik(T[i], A[i], prefix=pre, within_limits=within)
+            continue
+        fast = robot.ik(T[i], A[i], prefix=pre, within_limits=within)
+        assert fast.shape == ref.shape
+        assert np.abs(fast - ref).max(initial=0.0) < 1e-10
+        q2 = Q[i] + rng.normal(0.0, 0.3, robot.dof)
+        q2[:p] = Q[i, :p]
+        try:
+            want = robot._ik_reference(T[i], A[i], near=q2, within_limits=within)
+        except NoSolutionError:
+            with pytest.raises(NoSolutionError):
+                robot.ik(T[i], A[i], near=q2, within_limits=within)
+            continue
+        got = robot.ik(T[i], A[i], near=q2, within_limits=within)
+        assert np.abs(got - want).max() < 1e-10
+    for prefix in (Q[:, :p], None):
+        fast_b = robot.ik_batch(T, A, prefix)
+        ref_b = robot._ik_batch_reference(T, A, prefix)
+        assert np.array_equal(fast_b.reachable, ref_b.reachable)
+        assert np.array_equal(fast_b.within_limits, ref_b.within_limits)
+        assert np.abs(fast_b.q - ref_b.q).max() < 1e-10
+    # Errors: the same exception, with the amount, from the fast entry points.
+    circ = robot.redundancy_circle(T[0], prefix=Q[0, :p])
+    far = T[0].copy()
+    far[:3, 3] += 2.0 * circ.u[0]
+    with pytest.raises(UnreachableError) as ei:
+        robot.ik(far, 0.0, prefix=Q[0, :p], near=Q[0])
+    assert ei.value.distance > 1.0
+    with pytest.raises(UnreachableError):
+        robot.feasible_arm_angles(far, prefix=Q[0, :p])
+    bad = T[0].copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(PoseInputError):
+        robot.ik(bad, 0.0, prefix=Q[0, :p])
+    with pytest.raises(PoseInputError):
+        robot.ik_batch(np.stack([T[0], bad]), [0.0, 0.0])
+    nan_near = Q[0].copy()
+    nan_near[-1] = np.inf
+    with pytest.raises(ValueError, match="near"):
+        robot.ik(T[0], 0.0, near=nan_near)

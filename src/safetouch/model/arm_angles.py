@@ -44,6 +44,10 @@ TWO_PI = 2.0 * math.pi
 _EMPTY = np.zeros((0, 2))
 FULL: FloatArray = np.array([[-PI, PI]])
 FULL.flags.writeable = False
+CAPSULE_SAMPLES = 360
+"""Arm angles sampled per capsule before bisecting the sign changes."""
+NO_SPHERES: FloatArray = np.zeros((0, 4))
+NO_CAPSULES: FloatArray = np.zeros((0, 7))
 
 
 # --------------------------------------------------------------------------- intervals
@@ -335,7 +339,7 @@ def arm_clearance(circ: srs.Circle, i: int, alpha: FloatArray, obstacle: Capsule
 
 
 def capsule_forbidden(
-    circ: srs.Circle, i: int, capsule: Capsule, margin: float, samples: int = 360
+    circ: srs.Circle, i: int, capsule: Capsule, margin: float, samples: int = CAPSULE_SAMPLES
 ) -> FloatArray:
     """Arm angles where the arm comes nearer than ``margin`` to a capsule, as intervals.
 

@@ -192,6 +192,26 @@ class Robot:
     def _scalar(self) -> _srs.ScalarSolver:
         return _srs.ScalarSolver(self.srs)
 
+    @cached_property
+    def _jit(self) -> tuple[_srs.Kernels, FloatArray]:
+        """The compiled kernels (:mod:`safetouch.model.srs_kernels`, imported on first use so
+        that ``import safetouch`` does not load numba) and this arm's packed constants."""
+        from safetouch.model import srs_kernels
+
+        return srs_kernels, srs_kernels.pack(self.srs)
+
+    def _fast_prefix(self, prefix: ArrayLike | None) -> FloatArray | None:
+        """``prefix`` as a C-contiguous float64 (p,) array without copying, or None if it
+        needs the general (validating) path."""
+        if (
+            type(prefix) is np.ndarray
+            and prefix.dtype == _srs.F64
+            and prefix.shape == (self.n_prefix,)
+            and prefix.flags.c_contiguous
+        ):
+            return prefix
+        return None
+
     @property
     def n_prefix(self) -> int:
         """Number of prefix joints before the SRS arm."""
@@ -244,6 +264,58 @@ class Robot:
             SingularPoseError: wrist on the shoulder or straight elbow.
             NoSolutionError: ``near`` given and no branch within the limits.
         """
+        kern, C = self._jit
+        n = self.dof
+        alpha = float(arm_angle) if isinstance(arm_angle, float | int) else None
+        if (
+            alpha is not None
+            and math.isfinite(alpha)
+            and type(pose) is np.ndarray
+            and pose.dtype == _srs.F64
+            and pose.shape == (4, 4)
+            and pose.flags.c_contiguous
+        ):
+            if prefix is None:
+                pre: FloatArray | None = _srs.NO_ARRAY
+                mode = 1 if near is None else 2
+            else:
+                pre, mode = self._fast_prefix(prefix), 0
+            if near is None:
+                if pre is not None:
+                    out = np.empty((8, n))
+                    cnt = kern.ik_one(
+                        pose, alpha, pre, mode, _srs.NO_ARRAY, C, bool(within_limits), out
+                    )
+                    if cnt >= 0:
+                        return out[:cnt]
+            elif (
+                pre is not None
+                and type(near) is np.ndarray
+                and near.dtype == _srs.F64
+                and near.shape == (n,)
+                and near.flags.c_contiguous
+            ):
+                out = np.empty((1, n))
+                cnt = kern.ik_one(pose, alpha, pre, mode, near, C, bool(within_limits), out)
+                if cnt == 1:
+                    return out[0]
+                if cnt == 0:
+                    raise NoSolutionError(
+                        f"no IK branch at arm angle {alpha:.6g} rad is within the joint limits"
+                    )
+        # General inputs, or an error to report: the reference path (same results).
+        return self._ik_reference(pose, arm_angle, prefix, near, within_limits)
+
+    def _ik_reference(
+        self,
+        pose: ArrayLike,
+        arm_angle: float,
+        prefix: ArrayLike | None = None,
+        near: ArrayLike | None = None,
+        within_limits: bool = True,
+    ) -> FloatArray:
+        """:meth:`ik` by the pure-Python :class:`~safetouch.model.srs.ScalarSolver`: any
+        array-like input, and the exact exception for bad input or an unreachable pose."""
         Tl = _srs.pose_list(pose)
         alpha = float(arm_angle)
         if not math.isfinite(alpha):
@@ -281,6 +353,48 @@ class Robot:
             ``reachable`` (N,) and ``within_limits`` (N, 8). Unreachable or singular
             poses get zeros (never NaN) and ``reachable = False``.
         """
+        fast = self._ik_batch_fast(poses, arm_angles, prefix)
+        if fast is not None:
+            return fast
+        return self._ik_batch_reference(poses, arm_angles, prefix)
+
+    def _ik_batch_fast(
+        self, poses: ArrayLike, arm_angles: ArrayLike, prefix: ArrayLike | None
+    ) -> _srs.BatchSolution | None:
+        """:meth:`ik_batch` by the compiled kernel, or None if the input needs the
+        reference path (to raise its exact error)."""
+        if not isinstance(poses, np.ndarray) or poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            return None
+        T = np.ascontiguousarray(poses, dtype=float)
+        N = T.shape[0]
+        a = np.asarray(arm_angles, dtype=float)
+        if a.shape not in ((), (N,)):
+            return None
+        a = np.ascontiguousarray(np.broadcast_to(a, (N,)))
+        if not np.isfinite(a).all():
+            return None
+        p = self.n_prefix
+        if prefix is None:
+            P = np.empty((N, p))
+        else:
+            P = np.asarray(prefix, dtype=float)
+            if P.shape == (p,):
+                P = np.broadcast_to(P, (N, p))
+            if P.shape != (N, p):
+                return None
+            P = np.array(P, dtype=float, order="C")  # a copy: the kernel writes the trunk rule
+        kern, C = self._jit
+        q = np.empty((N, 8, p + 7))
+        reachable = np.empty(N, dtype=bool)
+        within = np.empty((N, 8), dtype=bool)
+        if kern.ik_many(T, a, P, prefix is None, C, q, reachable, within) < 0:
+            return None
+        return _srs.BatchSolution(q=q, reachable=reachable, within_limits=within)
+
+    def _ik_batch_reference(
+        self, poses: ArrayLike, arm_angles: ArrayLike, prefix: ArrayLike | None = None
+    ) -> _srs.BatchSolution:
+        """:meth:`ik_batch` by the numpy reference :func:`~safetouch.model.srs.solve_batch`."""
         T = _srs.check_pose(poses, batch=True)
         a = np.broadcast_to(np.asarray(arm_angles, dtype=float), (T.shape[0],))
         if not np.isfinite(a).all():
@@ -348,6 +462,86 @@ class Robot:
             raise ValueError(f"branch must be 0–7 or None, got {branch!r}")
         if not math.isfinite(float(margin)) or margin < 0.0:
             raise ValueError(f"margin must be finite and >= 0 (m), got {margin!r}")
+        out = self._feasible_fast(
+            pose, prefix, branch, obstacles, float(margin), joint_limits, wrist_rule
+        )
+        if out is None:
+            out = self._feasible_reference(
+                pose, prefix, branch, obstacles, float(margin), joint_limits, wrist_rule
+            )
+        if require and len(out) == 0:
+            raise NoFeasibleArmAngleError(
+                "no arm angle satisfies the constraints "
+                f"(branch={branch}, {len(obstacles)} obstacle(s), margin={margin} m)"
+            )
+        return out
+
+    def _feasible_fast(
+        self,
+        pose: ArrayLike,
+        prefix: ArrayLike | None,
+        branch: int | None,
+        obstacles: Sequence[Sphere | Capsule],
+        margin: float,
+        joint_limits: bool,
+        wrist_rule: bool,
+    ) -> FloatArray | None:
+        """:meth:`feasible_arm_angles` by the compiled kernel, or None if the input needs
+        the reference path (general array-likes, or an error to raise)."""
+        if not (
+            type(pose) is np.ndarray
+            and pose.dtype == _srs.F64
+            and pose.shape == (4, 4)
+            and pose.flags.c_contiguous
+        ):
+            return None
+        if prefix is None:
+            pre: FloatArray | None = _srs.NO_ARRAY
+        else:
+            pre = self._fast_prefix(prefix)
+            if pre is None:
+                return None
+        sph: list[list[float]] = []
+        cap: list[list[float]] = []
+        for ob in obstacles:
+            if isinstance(ob, Sphere):
+                c = ob.center
+                sph.append([c[0], c[1], c[2], ob.radius + margin])
+            elif isinstance(ob, Capsule):
+                a, b = ob.a, ob.b
+                cap.append([a[0], a[1], a[2], b[0], b[1], b[2], ob.radius])
+            else:
+                return None
+        kern, C = self._jit
+        status, out = kern.feasible_one(
+            pose,
+            pre,
+            0 if prefix is not None else 1,
+            C,
+            -1 if branch is None else int(branch),
+            np.array(sph, dtype=float) if sph else _aa.NO_SPHERES,
+            np.array(cap, dtype=float) if cap else _aa.NO_CAPSULES,
+            margin,
+            bool(joint_limits),
+            bool(wrist_rule),
+            _aa.CAPSULE_SAMPLES,
+        )
+        if status < 0:
+            return None
+        result: FloatArray = out
+        return result
+
+    def _feasible_reference(
+        self,
+        pose: ArrayLike,
+        prefix: ArrayLike | None,
+        branch: int | None,
+        obstacles: Sequence[Sphere | Capsule],
+        margin: float,
+        joint_limits: bool,
+        wrist_rule: bool,
+    ) -> FloatArray:
+        """:meth:`feasible_arm_angles` by the numpy reference :func:`arm_angles.feasible`."""
         T = _srs.check_pose(pose)
         pre = np.array(self._prefix_for(T.tolist(), prefix)).reshape(1, self.n_prefix)
         circ = _srs.circle(self.srs, T[None], pre)
@@ -365,9 +559,4 @@ class Robot:
             joint_limits=joint_limits,
             wrist_rule=wrist_rule,
         )
-        if require and len(out) == 0:
-            raise NoFeasibleArmAngleError(
-                "no arm angle satisfies the constraints "
-                f"(branch={branch}, {len(obstacles)} obstacle(s), margin={margin} m)"
-            )
         return out

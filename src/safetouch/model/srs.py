@@ -56,6 +56,12 @@ from safetouch.model.description import RobotDescription
 from safetouch.model.lie import FloatArray
 
 BoolArray = NDArray[np.bool_]
+Kernels = Any
+"""The compiled-kernel module :mod:`safetouch.model.srs_kernels` (imported lazily)."""
+F64 = np.dtype(np.float64)
+NO_ARRAY: FloatArray = np.zeros(0)
+"""An empty float64 array: "no prefix" / "no near" for the compiled kernels (left
+writeable: numba compiles read-only arrays as a separate type)."""
 
 _DOWN = np.array([0.0, 0.0, -1.0])
 _FALLBACK = np.array([1.0, 0.0, 0.0])
