@@ -120,7 +120,7 @@ def bench_decoding(quick: bool) -> list[tuple[str, int, float, float]]:
     return rows
 
 
-def bench_touch(quick: bool) -> list[tuple[int, float, float]]:
+def bench_touch(quick: bool) -> list[tuple[int, int, float, float]]:
     from safetouch.skin.pad_model import SimulatedSkin
     from safetouch.skin.touch import TouchDecoder
 
@@ -137,7 +137,14 @@ def bench_touch(quick: bool) -> list[tuple[int, float, float]]:
         for c in chans[600:]:
             dec.update_arrays(c)
         t = (time.perf_counter() - t0) / n
-        rows.append((pads, t * 1e6, pads / t))
+        rows.append((pads, 1, t * 1e6, pads / t))
+        block = np.stack(chans[600:])
+        for size in (8, 32):
+            t0 = time.perf_counter()
+            for i in range(0, n, size):
+                dec.update_batch(block[i : i + size])
+            t = (time.perf_counter() - t0) / n
+            rows.append((pads, size, t * 1e6, pads / t))
     return rows
 
 
@@ -160,9 +167,12 @@ def bench_pty(seconds: float) -> dict[str, float]:
                 tf = reader.get(0.1)
                 if tf is None:
                     continue
-                seqs.append(tf.frame.seq)
-                if layout.contacts(dec.update_frame(tf.frame), tf.frame.stamp_us * 1e-6):
-                    lat.append(time.perf_counter() - board.write_times[tf.frame.seq])
+                items = [tf, *reader.get_all()]  # decode what has arrived as one batch
+                batch = dec.update_frames([i.frame for i in items])
+                for j, item in enumerate(items):
+                    seqs.append(item.frame.seq)
+                    if layout.contacts(batch.row(j), item.frame.stamp_us * 1e-6):
+                        lat.append(time.perf_counter() - board.write_times[item.frame.seq])
             status = reader.status
         finally:
             reader.stop()
@@ -194,10 +204,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, pads, rate, ratio in bench_decoding(args.quick):
         ok = "yes" if rate >= TARGET else "no"
         print(f"{name:30s} {pads:5d} {rate:15.3e} {ratio:9.1f} {ok:>5s}")
-    print("\ntouch decoding (TouchDecoder.update_arrays, one frame at a time)")
-    print(f"{'pads':>5s} {'µs/frame':>10s} {'pad-samples/s':>15s} {'core at 1 kHz':>14s}")
-    for pads, us, rate in bench_touch(args.quick):
-        print(f"{pads:5d} {us:10.1f} {rate:15.3e} {us / 1000 * 100:13.1f}%")
+    print("\ntouch decoding (TouchDecoder: update_arrays per frame, update_batch per k frames)")
+    print(f"{'pads':>5s} {'k':>4s} {'µs/frame':>10s} {'pad-samples/s':>15s} {'core at 1 kHz':>14s}")
+    for pads, k, us, rate in bench_touch(args.quick):
+        print(f"{pads:5d} {k:4d} {us:10.1f} {rate:15.3e} {us / 1000 * 100:13.1f}%")
     seconds = args.pty_seconds if args.pty_seconds is not None else (2.0 if args.quick else 10.0)
     r = bench_pty(seconds)
     print(

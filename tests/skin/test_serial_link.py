@@ -72,11 +72,14 @@ def test_pty_end_to_end_at_1khz_no_frame_lost_and_latency() -> None:
                 tf = reader.get(0.1)
                 if tf is None:
                     continue
-                seqs.append(tf.frame.seq)
-                found = LAYOUT.contacts(dec.update_frame(tf.frame), tf.frame.stamp_us * 1e-6)
-                if found:
-                    contacts += len(found)
-                    latency.append(time.perf_counter() - board.write_times[tf.frame.seq])
+                items = [tf, *reader.get_all()]  # decode what has arrived as one batch
+                batch = dec.update_frames([i.frame for i in items])
+                for j, item in enumerate(items):
+                    seqs.append(item.frame.seq)
+                    found = LAYOUT.contacts(batch.row(j), item.frame.stamp_us * 1e-6)
+                    if found:
+                        contacts += len(found)
+                        latency.append(time.perf_counter() - board.write_times[item.frame.seq])
             status = reader.status
         finally:
             reader.stop()

@@ -12,10 +12,16 @@ import pytest
 
 import safetouch
 from safetouch.errors import SkinError
-from safetouch.skin.calibration import SkinCalibration, fit_calibration, simulate_reference_samples
+from safetouch.skin.calibration import (
+    SkinCalibration,
+    eval_piecewise_linear,
+    fit_calibration,
+    simulate_reference_samples,
+)
 from safetouch.skin.cuff import pad_surface
 from safetouch.skin.pad_model import CHANNELS, PadFault, SimulatedSkin
 from safetouch.skin.protocol import Frame
+from safetouch.skin.serial_link import demo_script
 from safetouch.skin.touch import FAULT_REASONS, TouchConfig, TouchDecoder
 
 CUFF = safetouch.load_robot("cora").description.cuffs[0]  # the default cuff
@@ -136,11 +142,13 @@ def test_no_false_touch_in_sixty_seconds_untouched() -> None:
     touched = 0
     faults = 0
     base0 = dec.baseline.copy()
-    for _ in range(60_000):  # 60 s at 1 kHz, drift and noise on
-        r = dec.update_arrays(skin.step(0.5, 0.5, 0.0))
+    for _ in range(60_000 // 50):  # 60 s at 1 kHz, drift and noise on
+        r = dec.update_batch(np.stack([skin.step(0.5, 0.5, 0.0) for _ in range(50)]))
         touched += int(r.touched.sum())
         faults += int((r.fault != 0).sum())
-    tracked = np.max(np.abs(dec.baseline - base0) / base0) * 100
+    cal_maps = cal.stacked()
+    # the force the drift would have read as, had the baseline not followed it
+    tracked = eval_piecewise_linear(np.abs(dec.baseline - base0), cal_maps.f_x, cal_maps.f_y).max()
     print(
         f"\n60 s untouched × {P} pads: {touched} touched pad-frames, {faults} faulty pad-frames, "
         f"baseline tracked the drift by up to {tracked:.0f} % ({time.perf_counter() - t0:.1f} s)"
@@ -157,8 +165,11 @@ def test_sustained_touch_survives_thirty_seconds(freeze: bool) -> None:
     skin, cal = board(seed=7, rate_hz=rate)
     dec = started(skin, cal, TouchConfig(freeze_baseline_when_touched=freeze))
     force = 2.0
-    for _ in range(int(30 * rate)):
-        r = dec.update_arrays(skin.step(0.4, 0.6, force), dt=1 / rate)
+    for _ in range(int(30 * rate) // 25):
+        batch = dec.update_batch(
+            np.stack([skin.step(0.4, 0.6, force) for _ in range(25)]), dt=1 / rate
+        )
+    r = batch.row(-1)
     print(
         f"\nfreeze={freeze}: after 30 s at {force} N: touched {int(r.touched.sum())}/{P} pads, "
         f"force {np.median(r.force):.2f} N (creep +{skin.foam.creep * np.log10(31) * 100:.1f} %)"
@@ -231,3 +242,45 @@ def test_config_and_shape_errors_are_named() -> None:
     dec = TouchDecoder(SkinCalibration.nominal(2))
     with pytest.raises(SkinError, match=r"expected shape \(2, 6\)"):
         dec.update_arrays(np.zeros((3, 6)))
+
+
+def test_batches_decode_like_single_frames() -> None:
+    skin = SimulatedSkin(P, seed=2)
+    script = demo_script(P, 0.3, 0.6)
+    chans = []
+    for k in range(3000):
+        if k == 2000:
+            skin.inject_fault(5, PadFault.parse("stuck:x"))
+        chans.append(skin.step(*script(k * 1e-3)))
+    ch = np.array(chans)
+    cal = SkinCalibration.nominal(P)
+    single = TouchDecoder(cal)
+    rows = [single.update_arrays(c) for c in ch]
+    batched = TouchDecoder(cal)
+    parts = [batched.update_batch(ch[i : i + 37]) for i in range(0, len(ch), 37)]
+    touched = np.concatenate([b.touched for b in parts])
+    assert touched.sum() > 1000
+    np.testing.assert_array_equal(touched, [r.touched for r in rows])
+    np.testing.assert_array_equal(np.concatenate([b.fault for b in parts]), [r.fault for r in rows])
+    # the force differs only by the baseline drift inside a batch
+    np.testing.assert_allclose(
+        np.concatenate([b.force for b in parts]), [r.force for r in rows], atol=1e-3
+    )
+    np.testing.assert_allclose(
+        np.concatenate([b.u for b in parts]), [r.u for r in rows], atol=1e-12
+    )
+
+
+def test_update_frames_splits_long_backlogs() -> None:
+    skin = SimulatedSkin(P, seed=3)
+    cal = SkinCalibration.nominal(P)
+    frames = [
+        Frame(k, 1000 * k, 0, skin.step(0.5, 0.5, 8.0 if k > 600 else 0.0), np.zeros(P, np.uint8))
+        for k in range(800)
+    ]
+    a, b = TouchDecoder(cal), TouchDecoder(cal)
+    whole = a.update_frames(frames)
+    rows = [b.update_frame(f) for f in frames]
+    assert whole.touched.shape == (800, P)
+    np.testing.assert_array_equal(whole.touched, [r.touched for r in rows])
+    assert whole.touched[-1].all() and not whole.ready[0] and whole.ready[-1]

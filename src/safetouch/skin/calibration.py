@@ -93,7 +93,8 @@ def eval_piecewise_linear(q: FloatArray, knots_x: FloatArray, knots_y: FloatArra
     """Evaluate piecewise-linear maps, one per row, with linear extrapolation.
 
     Args:
-        q: (P,) query points, or any shape when the knots are 1-D.
+        q: (P,) or (k, P) query points (row p uses map p), or any shape when the
+            knots are 1-D.
         knots_x: (K,) or (P, K) increasing knots.
         knots_y: same shape, values.
 
@@ -105,8 +106,8 @@ def eval_piecewise_linear(q: FloatArray, knots_x: FloatArray, knots_y: FloatArra
         x0, x1 = knots_x[seg], knots_x[seg + 1]
         y0, y1 = knots_y[seg], knots_y[seg + 1]
     else:
-        seg = (q[:, None] >= knots_x[:, 1:-1]).sum(axis=1)
-        rows = np.arange(q.shape[0])
+        seg = (q[..., None] >= knots_x[:, 1:-1]).sum(axis=-1)
+        rows = np.arange(knots_x.shape[0])
         x0, x1 = knots_x[rows, seg], knots_x[rows, seg + 1]
         y0, y1 = knots_y[rows, seg], knots_y[rows, seg + 1]
     return y0 + (q - x0) * (y1 - y0) / (x1 - x0)

@@ -145,8 +145,8 @@ def cmd_monitor(args: argparse.Namespace) -> int:
                 tf = reader.get(0.05)
                 batch = [tf] if tf is not None else []
                 batch += reader.get_all()
-                for item in batch:
-                    readings = decoder.update_frame(item.frame)
+                if batch:
+                    readings = decoder.update_frames([i.frame for i in batch]).row(-1)
                 n_rate += len(batch)
                 now = time.monotonic()
                 if now - t_rate >= 1.0:

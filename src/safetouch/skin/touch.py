@@ -18,6 +18,7 @@ Per frame and pad, vectorised over pads:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +49,8 @@ _STUCK0 = 5 + N_CHANNELS
 _BOARD_OC = 5 + 2 * N_CHANNELS
 _BOARD_ADC = _BOARD_OC + 1
 _RAIL_BAND = 12  # counts near the rails where equal samples are expected (clipping)
+_MAX_BATCH = 64  # frames per update_batch call in update_frames
+_BATCH_FIELDS = ("touched", "u", "v", "force", "fault", "ready")
 
 
 @dataclass(frozen=True)
@@ -146,6 +149,29 @@ class PadArrays:
         return [PadReading(i, t[i], u[i], v[i], f[i], FAULT_REASONS[c[i]]) for i in range(len(t))]
 
 
+@dataclass(frozen=True, eq=False)
+class PadBatch:
+    """Readings of k consecutive frames (arrays of shape (k, P); see :class:`PadArrays`).
+
+    Attributes:
+        touched, u, v, force, fault: as in :class:`PadArrays`, one row per frame.
+        ready: (k,) False for frames inside the start-baseline measurement.
+    """
+
+    touched: BoolArray
+    u: FloatArray
+    v: FloatArray
+    force: FloatArray
+    fault: npt.NDArray[np.int64]
+    ready: BoolArray
+
+    def row(self, j: int) -> PadArrays:
+        """Frame j as :class:`PadArrays`."""
+        return PadArrays(
+            self.touched[j], self.u[j], self.v[j], self.force[j], self.fault[j], bool(self.ready[j])
+        )
+
+
 class TouchDecoder:
     """Stateful decoder of touches for one board (see the module docstring).
 
@@ -214,6 +240,36 @@ class TouchDecoder:
         self._last_stamp = frame.stamp_us
         return self.update_arrays(frame.channels, frame.pad_status, dt)
 
+    def update_frames(self, frames: Sequence[Frame]) -> PadBatch:
+        """Decode consecutive frames in batches of ≤ 64 (see :meth:`update_batch`).
+
+        The time step is the mean stamp difference (µs, wrap-safe); 1/rate_hz for one
+        frame without a previous stamp.
+        """
+        if not frames:
+            raise SkinError("update_frames: no frames")
+        if len(frames) > _MAX_BATCH:
+            parts = [
+                self.update_frames(frames[i : i + _MAX_BATCH])
+                for i in range(0, len(frames), _MAX_BATCH)
+            ]
+            return PadBatch(
+                *(np.concatenate([getattr(b, f) for b in parts]) for f in _BATCH_FIELDS)
+            )
+        stamps = np.array([f.stamp_us for f in frames], dtype=np.int64)
+        if self._last_stamp is not None:
+            stamps = np.concatenate([[self._last_stamp], stamps])
+        self._last_stamp = frames[-1].stamp_us
+        dt = 1.0 / self.rate_hz
+        if stamps.shape[0] > 1:
+            steps = np.diff(stamps) % (1 << 32)
+            mean = float(steps.mean())
+            if 0 < mean < 1_000_000:
+                dt = mean * 1e-6
+        channels = np.stack([f.channels for f in frames])
+        status = np.stack([f.pad_status for f in frames])
+        return self.update_batch(channels, status, dt)
+
     def update_arrays(
         self,
         channels: npt.ArrayLike,
@@ -234,79 +290,135 @@ class TouchDecoder:
         p = self.pad_count
         if ch.shape != (p, N_CHANNELS):
             raise SkinError(f"channels: expected shape ({p}, {N_CHANNELS}), got {ch.shape}")
+        ps = None if pad_status is None else np.asarray(pad_status)[None]
+        b = self.update_batch(ch[None], ps, dt)
+        return PadArrays(b.touched[0], b.u[0], b.v[0], b.force[0], b.fault[0], bool(b.ready[0]))
+
+    def update_batch(
+        self,
+        channels: npt.ArrayLike,
+        pad_status: npt.ArrayLike | None = None,
+        dt: float | None = None,
+    ) -> PadBatch:
+        """Decode k consecutive frames at once (the same state machine, fewer array calls).
+
+        Features, force maps and fault conditions are evaluated for all k frames together;
+        only the per-frame state machine (filters, debounce, hysteresis branch) loops.
+        Within one batch the force uses the baseline of the batch start (it moves by
+        less than k·dt/drift_tau); use batches of a few tens of frames at most.
+
+        Args:
+            channels: (k, P, 6) raw counts, oldest first.
+            pad_status: (k, P) board pad status bits, or None.
+            dt: time between frames (s); 1/rate_hz if None.
+
+        Returns:
+            The readings, arrays of shape (k, P).
+        """
+        ch = np.asarray(channels)
+        p = self.pad_count
+        if ch.ndim != 3 or ch.shape[1:] != (p, N_CHANNELS):
+            raise SkinError(f"channels: expected shape (k, {p}, {N_CHANNELS}), got {ch.shape}")
+        k = ch.shape[0]
         cfg = self.config
         cal = self._cal
         step = 1.0 / self.rate_hz if dt is None else float(dt)
-        self.frames += 1
         feats = raw_features(ch, self.calibration.electrical)
         alpha = 1.0 - np.exp(-step / cfg.filter_tau) if cfg.filter_tau > 0 else 1.0
-        if self.frames == 1:
-            self._gf = feats.g.copy()
-        else:
-            self._gf += alpha * (feats.g - self._gf)
+        gf = np.empty((k, p))
+        prev = feats.g[0] if self.frames == 0 else self._gf
+        for j in range(k):
+            prev = prev + alpha * (feats.g[j] - prev)
+            gf[j] = prev
+        self._gf = prev.copy()
+        self.frames += k
         fault = self._check_faults(ch, pad_status)
 
+        touched_out = np.zeros((k, p), dtype=bool)
+        force_out = np.zeros((k, p))
+        xif = np.zeros((k, p))
+        etaf = np.zeros((k, p))
+        ready = np.ones(k, dtype=bool)
+        j0 = 0
         if not self.ready:
-            self._n_start += 1
-            self._g_sum += feats.g
-            self._g_sq += feats.g**2
+            j0 = min(cfg.baseline_frames - self._n_start, k)
+            self._n_start += j0
+            self._g_sum += feats.g[:j0].sum(axis=0)
+            self._g_sq += (feats.g[:j0] ** 2).sum(axis=0)
+            ready[:j0] = False
             if self.ready:
                 n = self._n_start
                 self.baseline = self._g_sum / n
                 self.noise_g = np.sqrt(np.maximum(self._g_sq / n - self.baseline**2, 0.0))
-                press_g = eval_piecewise_linear(
-                    np.full(p, cfg.press_n), cal.f_y, cal.f_x
-                )  # inverse map: N → g (monotone knots)
+                # inverse force map (N → g; the knot values increase strictly)
+                press_g = eval_piecewise_linear(np.full(p, cfg.press_n), cal.f_y, cal.f_x)
                 self._g_press = np.maximum(press_g, cfg.noise_sigmas * self.noise_g)
-            zeros = np.zeros(p)
-            return PadArrays(np.zeros(p, dtype=bool), zeros, zeros, zeros, fault, False)
+        if j0 < k:
+            g_rel = gf[j0:] - self.baseline
+            force_load = np.maximum(eval_piecewise_linear(g_rel, cal.f_x, cal.f_y), 0.0)
+            # noise floor: below the σ-based threshold the force counts as zero
+            force_load = np.where(
+                g_rel >= self._g_press, force_load, np.minimum(force_load, cfg.release_n * 0.999)
+            )
+            alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
+            for j in range(j0, k):
+                force = self._hysteresis(force_load[j - j0])
+                touched = self._step_state(force, feats.xi[j], feats.eta[j], fault[j], alpha)
+                # drift compensation, frozen while touched and shortly after a release
+                if cfg.freeze_baseline_when_touched:
+                    adapt = (
+                        (self._below > 0)
+                        & (self._above == 0)
+                        & ~touched
+                        & (self._since_release > cfg.release_holdoff)
+                    )
+                    self.baseline = np.where(
+                        adapt, self.baseline + alpha_b * (gf[j] - self.baseline), self.baseline
+                    )
+                else:
+                    self.baseline = self.baseline + alpha_b * (gf[j] - self.baseline)
+                touched_out[j] = touched
+                force_out[j] = np.where(touched, force, 0.0)
+                xif[j] = self._xif
+                etaf[j] = self._etaf
+        u = np.minimum(np.maximum(eval_piecewise_linear(xif, cal.u_x, cal.u_y), 0.0), 1.0)
+        v = np.minimum(np.maximum(eval_piecewise_linear(etaf, cal.v_x, cal.v_y), 0.0), 1.0)
+        u[:j0] = 0.0
+        v[:j0] = 0.0
+        return PadBatch(touched_out, u, v, force_out, fault, ready)
 
-        g_rel = self._gf - self.baseline
-        force_load = np.maximum(eval_piecewise_linear(g_rel, cal.f_x, cal.f_y), 0.0)
-        # noise floor: below the σ-based threshold the force counts as zero
-        force_load = np.where(
-            g_rel >= self._g_press, force_load, np.minimum(force_load, cfg.release_n * 0.999)
-        )
-        force = self._hysteresis(force_load)
-
+    def _step_state(
+        self,
+        force: FloatArray,
+        xi: FloatArray,
+        eta: FloatArray,
+        fault: npt.NDArray[np.int64],
+        alpha: float,
+    ) -> BoolArray:
+        """One frame of debounce, press/release and the position filter; returns touched."""
+        cfg = self.config
         above = force >= cfg.press_n
-        below = force < cfg.release_n
         self._above = np.where(above, self._above + 1, 0)
-        self._below = np.where(below, self._below + 1, 0)
+        self._below = np.where(force < cfg.release_n, self._below + 1, 0)
         # restart the position filter when a press begins
         start = above & (self._above == 1) & ~self.touched
-        self._xif = np.where(start, feats.xi, self._xif + alpha * (feats.xi - self._xif))
-        self._etaf = np.where(start, feats.eta, self._etaf + alpha * (feats.eta - self._etaf))
+        self._xif = np.where(start, xi, self._xif + alpha * (xi - self._xif))
+        self._etaf = np.where(start, eta, self._etaf + alpha * (eta - self._etaf))
         press = ~self.touched & (self._above >= cfg.press_frames)
         release = self.touched & (self._below >= cfg.release_frames)
         touched = (self.touched | press) & ~release & (fault == 0)
         self._since_release = np.where(touched, 0, self._since_release + 1)
         self.touched = touched
-
-        # drift compensation, frozen while touched and shortly after a release
-        alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
-        adapt = below & (self._above == 0)
-        if cfg.freeze_baseline_when_touched:
-            adapt &= ~touched & (self._since_release > cfg.release_holdoff)
-        else:
-            adapt = np.ones(p, dtype=bool)
-        self.baseline = np.where(
-            adapt, self.baseline + alpha_b * (self._gf - self.baseline), self.baseline
-        )
-
         self._peak = np.where(touched, self._peak, 0.0)
         self._unloading &= touched
-        u = np.minimum(np.maximum(eval_piecewise_linear(self._xif, cal.u_x, cal.u_y), 0.0), 1.0)
-        v = np.minimum(np.maximum(eval_piecewise_linear(self._etaf, cal.v_x, cal.v_y), 0.0), 1.0)
-        return PadArrays(touched, u, v, np.where(touched, force, 0.0), fault, True)
+        return touched
 
     def _hysteresis(self, y: FloatArray) -> FloatArray:
         """Loading/unloading branch tracking; returns the compensated force (N)."""
         if not self.config.compensate_hysteresis or self._h <= 0:
             return y
         # branch logic on a slower low-pass so that noise does not flip the branch
-        self._ys += self._alpha_branch * (y - self._ys)
-        ys = np.where(self.touched, self._ys, y)
+        ys = np.where(self.touched, self._ys + self._alpha_branch * (y - self._ys), y)
         self._ys = ys
         margin = 0.05 * ys + 0.1
         load = ~self._unloading
@@ -321,12 +433,13 @@ class TouchDecoder:
     def _check_faults(
         self, ch: npt.NDArray[np.generic], pad_status: npt.ArrayLike | None
     ) -> npt.NDArray[np.int64]:
-        """Plausibility checks → confirmed fault code per pad (P,)."""
+        """Plausibility checks → confirmed fault code per frame and pad (k, P)."""
         cfg = self.config
-        c = ch.astype(np.int64)
-        ix, iy = c[:, 4], c[:, 5]
+        c = ch.astype(np.int64)  # (k, P, 6)
+        k = c.shape[0]
+        ix, iy = c[..., 4], c[..., 5]
         ixn, iyn = self._cal.ix_nominal, self._cal.iy_nominal
-        code = np.zeros(self.pad_count, dtype=np.int64)
+        code = np.zeros(c.shape[:2], dtype=np.int64)
 
         def first(cond: npt.ArrayLike, value: int | npt.NDArray[np.int64]) -> None:
             np.copyto(code, value, where=(code == 0) & cond)
@@ -336,28 +449,35 @@ class TouchDecoder:
         first((ix > 1.8 * ixn) & (ix < ADC_MAX), 3)
         first((iy > 1.8 * iyn) & (iy < ADC_MAX), 4)
         sat = c >= ADC_MAX
-        sat[:, 3] &= c[:, 2] >= 40  # z2 sits at full scale whenever nobody touches
-        sat[:, 0] |= c[:, 0] <= 0
-        sat[:, 1] |= c[:, 1] <= 0
-        any_sat = sat.any(axis=1)
-        first(any_sat, _SAT0 + np.argmax(sat, axis=1))
-        same = (c == self._prev) & (c > _RAIL_BAND) & (c < ADC_MAX - _RAIL_BAND)
-        self._run = np.where(same, self._run + 1, 1)
-        self._prev = c
-        stuck = self._run >= cfg.stuck_frames
-        first(stuck.any(axis=1), _STUCK0 + np.argmax(stuck, axis=1))
+        sat[..., 3] &= c[..., 2] >= 40  # z2 sits at full scale whenever nobody touches
+        sat[..., 0] |= c[..., 0] <= 0
+        sat[..., 1] |= c[..., 1] <= 0
+        first(sat.any(axis=-1), _SAT0 + np.argmax(sat, axis=-1))
+        # runs of identical values away from the rails (a stuck channel)
+        before = np.concatenate([self._prev[None], c[:-1]])
+        same = (c == before) & (c > _RAIL_BAND) & (c < ADC_MAX - _RAIL_BAND)
+        idx = np.arange(k)[:, None, None]
+        last_reset = np.maximum.accumulate(np.where(same, -1, idx), axis=0)
+        run = np.where(last_reset >= 0, idx - last_reset + 1, self._run + idx + 1)
+        self._run = run[-1]
+        self._prev = c[-1]
+        stuck = run >= cfg.stuck_frames
+        first(stuck.any(axis=-1), _STUCK0 + np.argmax(stuck, axis=-1))
         if pad_status is not None:
             ps = np.asarray(pad_status, dtype=np.int64)
             first((ps & PAD_OVERCURRENT) != 0, _BOARD_OC)
             first((ps & PAD_ADC_ERROR) != 0, _BOARD_ADC)
-        # confirmation (stuck is already a run) and clearing
-        same_cond = (code == self._cond_code) & (code != 0)
-        self._cond_count = np.where(same_cond, self._cond_count + 1, np.where(code != 0, 1, 0))
-        self._cond_code = code
-        confirmed = (code != 0) & (
-            (self._cond_count >= cfg.fault_confirm_frames) | (code >= _STUCK0) & (code < _BOARD_OC)
-        )
-        self.fault = np.where(confirmed & (self.fault == 0), code, self.fault)
-        self._good = np.where(code == 0, self._good + 1, 0)
-        self.fault = np.where(self._good >= cfg.fault_clear_frames, 0, self.fault)
-        return self.fault.copy()
+        # confirmation (stuck is already a run) and clearing, frame by frame
+        out = np.empty_like(code)
+        instant = (code >= _STUCK0) & (code < _BOARD_OC)
+        for j in range(k):
+            cj = code[j]
+            same_cond = (cj == self._cond_code) & (cj != 0)
+            self._cond_count = np.where(same_cond, self._cond_count + 1, (cj != 0).astype(np.int64))
+            self._cond_code = cj
+            confirmed = (cj != 0) & ((self._cond_count >= cfg.fault_confirm_frames) | instant[j])
+            self.fault = np.where(confirmed & (self.fault == 0), cj, self.fault)
+            self._good = np.where(cj == 0, self._good + 1, 0)
+            self.fault = np.where(self._good >= cfg.fault_clear_frames, 0, self.fault)
+            out[j] = self.fault
+        return out
