@@ -159,7 +159,7 @@ def bench_pty(seconds: float) -> dict[str, float]:
     dec = TouchDecoder(SkinCalibration.nominal(p))
     seqs: list[int] = []
     lat: list[float] = []
-    with BoardProcess(BoardSpec(p, period=0.5, idle=0.6)) as board:
+    with BoardProcess(BoardSpec(p, period=0.5, idle=0.6, fifo_bytes=512 * 1024)) as board:
         reader = SerialReader(board.port_name, pad_count=p).start()
         try:
             end = time.perf_counter() + seconds

@@ -63,7 +63,7 @@ def test_pty_end_to_end_at_1khz_no_frame_lost_and_latency() -> None:
     seconds = 3.0
     cal = SkinCalibration.nominal(P)
     dec = TouchDecoder(cal)
-    with BoardProcess(BoardSpec(P, period=0.4, idle=0.6)) as board:
+    with BoardProcess(BoardSpec(P, period=0.4, idle=0.6, fifo_bytes=512 * 1024)) as board:
         reader = SerialReader(board.port_name, pad_count=P).start()
         try:
             seqs, latency, contacts = [], [], 0

@@ -492,6 +492,7 @@ class BoardSpec:
         idle: untouched seconds before the demo script starts.
         peak: peak force of the demo script (N).
         faults: ``(t, pad, "kind:target")`` faults to inject at board time t (s).
+        fifo_bytes: the board's output FIFO (bytes), see :class:`SimulatedBoard`.
     """
 
     pad_count: int
@@ -502,6 +503,7 @@ class BoardSpec:
     idle: float = 1.0
     peak: float = 12.0
     faults: tuple[tuple[float, int, str], ...] = ()
+    fifo_bytes: int = 64 * 1024
 
 
 def _board_main(
@@ -514,7 +516,7 @@ def _board_main(
 ) -> None:  # pragma: no cover - runs in the child process
     skin = SimulatedSkin(spec.pad_count, rate_hz=spec.rate_hz, seed=spec.seed)
     script = demo_script(spec.pad_count, spec.period, spec.idle, spec.peak) if spec.demo else None
-    board = SimulatedBoard(skin, script, link=link)
+    board = SimulatedBoard(skin, script, link=link, fifo_bytes=spec.fifo_bytes)
     board.write_times = np.frombuffer(times, dtype=np.float64)  # type: ignore[call-overload]
     for t, pad, text in spec.faults:
         board.schedule_fault(t, pad, PadFault.parse(text))
