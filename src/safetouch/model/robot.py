@@ -193,12 +193,13 @@ class Robot:
         return _srs.ScalarSolver(self.srs)
 
     @cached_property
-    def _jit(self) -> tuple[_srs.Kernels, FloatArray]:
+    def _jit(self) -> tuple[_srs.Kernels, FloatArray, int, int]:
         """The compiled kernels (:mod:`safetouch.model.srs_kernels`, imported on first use so
-        that ``import safetouch`` does not load numba) and this arm's packed constants."""
+        that ``import safetouch`` does not load numba), this arm's packed constants, the
+        number of joints n and of prefix joints p."""
         from safetouch.model import srs_kernels
 
-        return srs_kernels, srs_kernels.pack(self.srs)
+        return srs_kernels, srs_kernels.pack(self.srs), self.dof, self.n_prefix
 
     def _fast_prefix(self, prefix: ArrayLike | None) -> FloatArray | None:
         """``prefix`` as a C-contiguous float64 (p,) array without copying, or None if it
@@ -264,44 +265,51 @@ class Robot:
             SingularPoseError: wrist on the shoulder or straight elbow.
             NoSolutionError: ``near`` given and no branch within the limits.
         """
-        kern, C = self._jit
-        n = self.dof
-        alpha = float(arm_angle) if isinstance(arm_angle, float | int) else None
+        kern, C, n, p = self._jit
+        # Fast path: float64 C-contiguous arrays and a float arm angle (the control loop).
         if (
-            alpha is not None
-            and math.isfinite(alpha)
-            and type(pose) is np.ndarray
-            and pose.dtype == _srs.F64
+            type(pose) is np.ndarray
             and pose.shape == (4, 4)
+            and pose.dtype == _srs.F64
             and pose.flags.c_contiguous
+            and isinstance(arm_angle, float)
+            and math.isfinite(arm_angle)
         ):
             if prefix is None:
                 pre: FloatArray | None = _srs.NO_ARRAY
                 mode = 1 if near is None else 2
-            else:
-                pre, mode = self._fast_prefix(prefix), 0
-            if near is None:
-                if pre is not None:
-                    out = np.empty((8, n))
-                    cnt = kern.ik_one(
-                        pose, alpha, pre, mode, _srs.NO_ARRAY, C, bool(within_limits), out
-                    )
-                    if cnt >= 0:
-                        return out[:cnt]
             elif (
-                pre is not None
-                and type(near) is np.ndarray
-                and near.dtype == _srs.F64
+                type(prefix) is np.ndarray
+                and prefix.shape == (p,)
+                and prefix.dtype == _srs.F64
+                and prefix.flags.c_contiguous
+            ):
+                pre, mode = prefix, 0
+            else:
+                pre = None
+            wl = within_limits if type(within_limits) is bool else bool(within_limits)
+            if pre is None:
+                pass
+            elif near is None:
+                out = np.empty((8, n))
+                cnt = kern.ik_one(pose, arm_angle, pre, mode, _srs.NO_ARRAY, C, wl, out)
+                if cnt == 8:
+                    return out
+                if cnt >= 0:
+                    return out[:cnt]
+            elif (
+                type(near) is np.ndarray
                 and near.shape == (n,)
+                and near.dtype == _srs.F64
                 and near.flags.c_contiguous
             ):
                 out = np.empty((1, n))
-                cnt = kern.ik_one(pose, alpha, pre, mode, near, C, bool(within_limits), out)
+                cnt = kern.ik_one(pose, arm_angle, pre, mode, near, C, wl, out)
                 if cnt == 1:
                     return out[0]
                 if cnt == 0:
                     raise NoSolutionError(
-                        f"no IK branch at arm angle {alpha:.6g} rad is within the joint limits"
+                        f"no IK branch at arm angle {arm_angle:.6g} rad is within the joint limits"
                     )
         # General inputs, or an error to report: the reference path (same results).
         return self._ik_reference(pose, arm_angle, prefix, near, within_limits)
@@ -383,11 +391,11 @@ class Robot:
             if P.shape != (N, p):
                 return None
             P = np.array(P, dtype=float, order="C")  # a copy: the kernel writes the trunk rule
-        kern, C = self._jit
+        kern, C, _, _ = self._jit
         q = np.empty((N, 8, p + 7))
         reachable = np.empty(N, dtype=bool)
         within = np.empty((N, 8), dtype=bool)
-        if kern.ik_many(T, a, P, prefix is None, C, q, reachable, within) < 0:
+        if kern.ik_many_threaded(T, a, P, prefix is None, C, q, reachable, within) < 0:
             return None
         return _srs.BatchSolution(q=q, reachable=reachable, within_limits=within)
 
@@ -512,7 +520,7 @@ class Robot:
                 cap.append([a[0], a[1], a[2], b[0], b[1], b[2], ob.radius])
             else:
                 return None
-        kern, C = self._jit
+        kern, C, _, _ = self._jit
         status, out = kern.feasible_one(
             pose,
             pre,

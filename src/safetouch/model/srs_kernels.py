@@ -3,8 +3,10 @@
 The same equations as :mod:`safetouch.model.srs` (eqs. 3–5, Shimizu's joint
 decomposition) and :mod:`safetouch.model.arm_angles` (joint-limit roots, the wrist rule
 of eqs. 6–13, sphere and capsule sectors), written as scalar loops over plain float64
-arrays and compiled with ``@njit(cache=True, nogil=True)``. The numpy / pure-Python
-implementations there stay the readable reference; the tests check that both agree.
+arrays and compiled with ``@njit(cache=True, nogil=True, error_model="numpy")`` (no
+ZeroDivisionError checks: every division here has a non-zero divisor by construction).
+The numpy / pure-Python implementations there stay the readable reference; the tests
+check that both agree.
 
 This module is imported lazily (first IK call), so ``import safetouch`` does not load
 numba; each kernel compiles on its first call (or loads from numba's on-disk cache).
@@ -35,7 +37,11 @@ raises the documented exception with its exact message.
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
@@ -80,6 +86,8 @@ G_TH4 = 18  # θ₄ for ε = +1
 G_RT = 19  # (9) tool rotation, row-major
 G_K = 28  # (2×10×3) sinusoid coefficients
 G_SIZE = 88
+W_SIZE = 48  # scratch of _setup
+Q_SIZE = 23  # joint angles (13) and quantity values (10) of _angles
 
 
 def pack(arm: object) -> FloatArray:
@@ -125,7 +133,7 @@ def pack(arm: object) -> FloatArray:
 # --------------------------------------------------------------------------- input checks
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _pose_ok(T: FloatArray, row_tol: float) -> bool:  # pragma: no cover - compiled
     """Finite, last row (0, 0, 0, 1) to ``row_tol``, rotation orthonormal to 1e-6 with
     det > 0 — the checks of :func:`srs.pose_list` (row_tol 0) / :func:`srs.check_pose`."""
@@ -158,7 +166,7 @@ def _pose_ok(T: FloatArray, row_tol: float) -> bool:  # pragma: no cover - compi
 # --------------------------------------------------------------------------- geometry
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _prefix(C: FloatArray, theta: FloatArray, RP: FloatArray) -> None:  # pragma: no cover
     """Prefix product g_P = exp(ξ̂₁θ₁)···exp(ξ̂_pθ_p) (Rodrigues per joint):
     RP[0:9] rotation (row-major), RP[9:12] translation."""
@@ -202,7 +210,7 @@ def _prefix(C: FloatArray, theta: FloatArray, RP: FloatArray) -> None:  # pragma
     RP[9], RP[10], RP[11] = t0, t1, t2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _trunk_rule(C: FloatArray, T: FloatArray, out: FloatArray) -> None:  # pragma: no cover
     """The paper's "turn the shoulder towards the object" (see ``ScalarSolver.trunk_rule``):
     the first prefix joint turns the shoulder centre towards the wrist centre about its
@@ -234,15 +242,15 @@ def _trunk_rule(C: FloatArray, T: FloatArray, out: FloatArray) -> None:  # pragm
         out[0] = min(max(th, C[HEAD]), C[HEAD + n])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _setup(
-    C: FloatArray, T: FloatArray, prefix: FloatArray, G: FloatArray
+    C: FloatArray, T: FloatArray, prefix: FloatArray, G: FloatArray, W: FloatArray
 ) -> int:  # pragma: no cover
     """Redundancy circle (eqs. 3–4), reference frame and sinusoid coefficients of one
-    pose into the work vector G. Returns 0, or 1 (wrist on shoulder), 2 (out of reach),
-    3 (straight elbow, r ≈ 0)."""
+    pose into the work vector G (W: scratch of W_SIZE floats). Returns 0, or 1 (wrist on
+    shoulder), 2 (out of reach), 3 (straight elbow, r ≈ 0)."""
     p = int(C[NPRE])
-    RP = np.empty(12)
+    RP = W[0:12]
     _prefix(C, prefix, RP)
     sx_, sy_, sz_ = C[S_REF], C[S_REF + 1], C[S_REF + 2]
     s0 = RP[0] * sx_ + RP[1] * sy_ + RP[2] * sz_ + RP[9]
@@ -284,7 +292,6 @@ def _setup(
             G[G_RT + 3 * i + j] = T[i, j]
     # Projections (x·u, x·n0, x·b0) of the 6 base-frame x vectors: shoulder R_P x
     # (x = a, b, a×b), wrist R_T (R0ᵀ x) (x = c, b, c×b).
-    X = np.empty((6, 3))
     for k in range(6):
         o = (SH_X if k < 3 else WR_X) + 3 * (k % 3)
         v0, v1, v2 = C[o], C[o + 1], C[o + 2]
@@ -299,16 +306,15 @@ def _setup(
             y0 = T[0, 0] * v0 + T[0, 1] * v1 + T[0, 2] * v2
             y1 = T[1, 0] * v0 + T[1, 1] * v1 + T[1, 2] * v2
             y2 = T[2, 0] * v0 + T[2, 1] * v1 + T[2, 2] * v2
-        X[k, 0] = y0 * ux + y1 * uy + y2 * uz
-        X[k, 1] = y0 * nx + y1 * ny + y2 * nz
-        X[k, 2] = y0 * bx + y1 * by + y2 * bz
+        W[12 + 3 * k] = y0 * ux + y1 * uy + y2 * uz  # X[k] = (x·u, x·n0, x·b0)
+        W[13 + 3 * k] = y0 * nx + y1 * ny + y2 * nz
+        W[14 + 3 * k] = y0 * bx + y1 * by + y2 * bz
     c4 = (d2 - l_u * l_u - l_f * l_f) / (2.0 * l_u * l_f)
     c4 = 1.0 if c4 > 1.0 else (-1.0 if c4 < -1.0 else c4)
     s4 = math.sqrt(1.0 - c4 * c4)
     G[G_TH4] = math.acos(c4)
     cx = (l_u + l_f * c4) / d
     S = l_f * s4 / d
-    A = np.empty((6, 3))
     for ei in range(2):
         e = 1.0 if ei == 0 else -1.0
         # (A₁, A₂, A₃) of the 6 arm-frame v vectors: shoulder c, b, c×b; wrist R₄(a, b, a×b).
@@ -321,9 +327,9 @@ def _setup(
                 vu = c4 * C[o] + e * s4 * C[o + 1]
                 vm = c4 * C[o + 2] + e * s4 * C[o + 3]
                 vw = C[o + 4]
-            A[k, 0] = cx * vu + e * S * vm
-            A[k, 1] = S * vu - e * cx * vm
-            A[k, 2] = -e * vw
+            W[30 + 3 * k] = cx * vu + e * S * vm  # A[k] = (A₁, A₂, A₃)
+            W[31 + 3 * k] = S * vu - e * cx * vm
+            W[32 + 3 * k] = -e * vw
         for j in range(10):
             # quantity j = (x index, v index): shoulder f, b·Rc, (a×b)·Rc, a·Rb, a·R(c×b);
             # wrist f, c·Rb, c·R(a×b), b·Ra, (c×b)·Ra.
@@ -335,8 +341,8 @@ def _setup(
                 xi, vi = 3, j - 2
             else:
                 xi, vi = j - 4, 3
-            xu, xn, xb = X[xi, 0], X[xi, 1], X[xi, 2]
-            a1, a2, a3 = A[vi, 0], A[vi, 1], A[vi, 2]
+            xu, xn, xb = W[12 + 3 * xi], W[13 + 3 * xi], W[14 + 3 * xi]
+            a1, a2, a3 = W[30 + 3 * vi], W[31 + 3 * vi], W[32 + 3 * vi]
             o = G_K + 30 * ei + 3 * j
             G[o] = a2 * xb + a3 * xn
             G[o + 1] = a2 * xn - a3 * xb
@@ -344,20 +350,40 @@ def _setup(
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _wrap(x: float) -> float:  # pragma: no cover
-    return (x + PI) % TWO_PI - PI
+    """x wrapped to [−π, π) (as ``srs.wrap``, for x within 2π of that range)."""
+    if x >= PI:
+        x -= TWO_PI
+        return x if x >= -PI else (x + PI) % TWO_PI - PI
+    if x < -PI:
+        x += TWO_PI
+        return x if x < PI else (x + PI) % TWO_PI - PI
+    return x
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
+def _flip(theta: float, y: float, x: float) -> float:  # pragma: no cover
+    """atan2(y, x) for (y, x) = −(the arguments of θ = atan2(−y, −x)): the other
+    branch σ = −1 of a tangent-type joint is θ ∓ π — one libm call saved per joint
+    (equal to within one ulp of π; the sign-of-zero cases θ = ±0 call atan2)."""
+    if theta > 0.0:
+        return theta - PI
+    if theta < 0.0:
+        return theta + PI
+    return math.atan2(y, x)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _angles(
     C: FloatArray, G: FloatArray, ei: int, sa: float, ca: float, Q: FloatArray
 ) -> None:  # pragma: no cover
     """Arm joint angles of the 4 branches of elbow index ei at (sin α, cos α):
     Q[0:3] shoulder σ = +1, Q[3:6] shoulder σ = −1, Q[6:9] wrist σ = +1, Q[9:12] wrist
-    σ = −1 (before any limit fitting), Q[12] the elbow θ₄ = ε arccos(cos θ₄)."""
+    σ = −1 (before any limit fitting), Q[12] the elbow θ₄ = ε arccos(cos θ₄); Q[13:23]
+    the 10 quantity values."""
     o = G_K + 30 * ei
-    v = np.empty(10)
+    v = Q[13:23]
     for j in range(10):
         v[j] = sa * G[o + 3 * j] + ca * G[o + 3 * j + 1] + G[o + 3 * j + 2]
     fs = v[0]
@@ -370,22 +396,22 @@ def _angles(
     Q[0] = math.atan2(v[1], -v[2])
     Q[1] = _wrap(phs + acs)
     Q[2] = math.atan2(v[3], v[4])
-    Q[3] = math.atan2(-v[1], v[2])
+    Q[3] = _flip(Q[0], -v[1], v[2])
     Q[4] = _wrap(phs - acs)
-    Q[5] = math.atan2(-v[3], -v[4])
+    Q[5] = _flip(Q[2], -v[3], -v[4])
     Q[6] = math.atan2(v[6], -v[7])
     Q[7] = _wrap(phw + acw)
     Q[8] = math.atan2(v[8], v[9])
-    Q[9] = math.atan2(-v[6], v[7])
+    Q[9] = _flip(Q[6], -v[6], v[7])
     Q[10] = _wrap(phw - acw)
-    Q[11] = math.atan2(-v[8], -v[9])
+    Q[11] = _flip(Q[8], -v[8], -v[9])
     Q[12] = G[G_TH4] if ei == 0 else -G[G_TH4]
 
 
 # --------------------------------------------------------------------------- single solve
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _group(
     C: FloatArray, Q: FloatArray, q0: int, j0: int, out: FloatArray
 ) -> bool:  # pragma: no cover
@@ -430,7 +456,7 @@ def _group(
     return ok
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def ik_one(
     T: FloatArray,
     alpha: float,
@@ -473,12 +499,13 @@ def ik_one(
         for i in range(p):
             pre[i] = near[i]
     G = np.empty(G_SIZE)
-    if _setup(C, T, pre, G) != 0:
+    W = np.empty(W_SIZE)
+    if _setup(C, T, pre, G, W) != 0:
         return -1
     sa = math.sin(alpha)
     ca = math.cos(alpha)
     lo4, hi4 = C[HEAD + p + 3], C[HEAD + n + p + 3]
-    Q = np.empty(13)
+    Q = np.empty(Q_SIZE)
     g = np.empty(3)
     if not has_near:
         # Per elbow sign: shoulder σ± and wrist σ± triples, shifted / clamped, and fits.
@@ -571,7 +598,7 @@ def ik_one(
 # --------------------------------------------------------------------------- batch
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def ik_many(
     T: FloatArray,
     alpha: FloatArray,
@@ -601,9 +628,13 @@ def ik_many(
             if not math.isfinite(prefix[i, k]):
                 return -1
     G = np.empty(G_SIZE)
-    Q = np.empty(13)
-    qa = np.empty(7)
+    W = np.empty(W_SIZE)
+    Q = np.empty(Q_SIZE)
+    fit = np.empty(13, dtype=np.bool_)
     pre = np.empty(p)
+    lo = C[lo0 + p : lo0 + p + 7].copy()
+    hi = C[hi0 + p : hi0 + p + 7].copy()
+    qf = q.reshape(N * 8, n)
     for i in range(N):
         if trunk_rule:
             # srs.choose_prefix_batch: the trunk rule, clipped to the limits.
@@ -621,47 +652,101 @@ def ik_many(
                 pre_ok = False
         for b in range(8):
             for k in range(p):
-                q[i, b, k] = pre[k]
-        ok = _setup(C, T[i], pre, G) == 0
+                qf[8 * i + b, k] = pre[k]
+        ok = _setup(C, T[i], pre, G, W) == 0
         reachable[i] = ok
         if not ok:
             for b in range(8):
                 within[i, b] = False
                 for k in range(7):
-                    q[i, b, p + k] = 0.0
+                    qf[8 * i + b, p + k] = 0.0
             continue
         sa = math.sin(alpha[i])
         ca = math.cos(alpha[i])
         for ei in range(2):
             _angles(C, G, ei, sa, ca, Q)
+            # Fit (±2π where a limit reaches beyond ±π) and clamp (within LIMIT_TOL) each
+            # of the 13 angles once (Q layout of _angles); then assemble the 4 branches.
+            for k in range(13):
+                j = _Q_JOINT[k]
+                x = Q[k]
+                if any_shift:
+                    if x < lo[j] and x + TWO_PI <= hi[j]:
+                        x += TWO_PI
+                    elif x > hi[j] and x - TWO_PI >= lo[j]:
+                        x -= TWO_PI
+                fit[k] = lo[j] - LIMIT_TOL <= x <= hi[j] + LIMIT_TOL
+                Q[k] = min(max(x, lo[j]), hi[j]) if fit[k] else x
             for si in range(2):
+                s_ok = pre_ok and fit[3 * si] and fit[3 * si + 1] and fit[3 * si + 2] and fit[12]
                 for wi in range(2):
                     b = 4 * si + 2 * ei + wi
-                    qa[0], qa[1], qa[2] = Q[3 * si], Q[3 * si + 1], Q[3 * si + 2]
-                    qa[3] = Q[12]
-                    qa[4], qa[5], qa[6] = Q[6 + 3 * wi], Q[7 + 3 * wi], Q[8 + 3 * wi]
-                    inl = pre_ok
-                    for k in range(7):
-                        x = qa[k]
-                        lo, hi = C[lo0 + p + k], C[hi0 + p + k]
-                        if any_shift:
-                            if x < lo and x + TWO_PI <= hi:
-                                x += TWO_PI
-                            elif x > hi and x - TWO_PI >= lo:
-                                x -= TWO_PI
-                        if lo - LIMIT_TOL <= x <= hi + LIMIT_TOL:
-                            x = min(max(x, lo), hi)
-                        else:
-                            inl = False
-                        q[i, b, p + k] = x
-                    within[i, b] = inl
+                    r = 8 * i + b
+                    qf[r, p], qf[r, p + 1], qf[r, p + 2] = Q[3 * si], Q[3 * si + 1], Q[3 * si + 2]
+                    qf[r, p + 3] = Q[12]
+                    qf[r, p + 4], qf[r, p + 5] = Q[6 + 3 * wi], Q[7 + 3 * wi]
+                    qf[r, p + 6] = Q[8 + 3 * wi]
+                    within[i, b] = s_ok and fit[6 + 3 * wi] and fit[7 + 3 * wi] and fit[8 + 3 * wi]
     return 0
+
+
+PARALLEL_MIN = 4096
+"""Batches at least this large are split over the CPU cores (Python threads; the
+kernels release the GIL)."""
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
+
+
+def _workers() -> int:
+    try:
+        return min(len(os.sched_getaffinity(0)), 8)
+    except AttributeError:  # pragma: no cover - not Linux
+        return min(os.cpu_count() or 1, 8)
+
+
+def ik_many_threaded(
+    T: FloatArray,
+    alpha: FloatArray,
+    prefix: FloatArray,
+    trunk_rule: bool,
+    C: FloatArray,
+    q: FloatArray,
+    reachable: np.ndarray,
+    within: np.ndarray,
+) -> int:
+    """:func:`ik_many`, split into one contiguous slice of poses per core for large
+    batches (each slice is independent; the results are identical)."""
+    global _pool
+    N = T.shape[0]
+    workers = _workers()
+    if N < PARALLEL_MIN or workers < 2:
+        return int(ik_many(T, alpha, prefix, trunk_rule, C, q, reachable, within))
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(workers, thread_name_prefix="safetouch-ik")
+        pool = _pool
+    bounds = np.linspace(0, N, workers + 1).astype(int)
+    futures = [
+        pool.submit(
+            ik_many,
+            T[a:b],
+            alpha[a:b],
+            prefix[a:b],
+            trunk_rule,
+            C,
+            q[a:b],
+            reachable[a:b],
+            within[a:b],
+        )
+        for a, b in itertools.pairwise(bounds)
+    ]
+    return min(int(f.result()) for f in futures)
 
 
 # --------------------------------------------------------------------------- intervals
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _add_sector(centre: float, half: float, F: FloatArray, nf: int) -> int:  # pragma: no cover
     """``arm_angles.sector``: append the arc centre ± half (split at ±π) to F; new count."""
     width = 2.0 * half
@@ -680,7 +765,7 @@ def _add_sector(centre: float, half: float, F: FloatArray, nf: int) -> int:  # p
     return nf + 2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _roots(P: float, Qc: float, R: float, out: FloatArray, k: int) -> int:  # pragma: no cover
     """``arm_angles.sinusoid_roots`` of P sin α + Q cos α + R = 0: α = β ± arccos(−R/ρ),
     ρ = √(P² + Q²), β = atan2(P, Q); appended to out from k; new count."""
@@ -697,7 +782,7 @@ def _roots(P: float, Qc: float, R: float, out: FloatArray, k: int) -> int:  # pr
     return k + 2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _seg_dist(
     p0x: float,
     p0y: float,
@@ -737,7 +822,7 @@ def _seg_dist(
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _capsule_bad(
     G: FloatArray, cap: FloatArray, margin: float, alpha: float
 ) -> bool:  # pragma: no cover
@@ -754,7 +839,7 @@ def _capsule_bad(
     return min(d1, d2) - cap[6] - margin < 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _capsule(
     G: FloatArray, cap: FloatArray, margin: float, samples: int, F: FloatArray, nf: int
 ) -> int:  # pragma: no cover
@@ -803,7 +888,7 @@ def _capsule(
     return nf
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _sphere(
     G: FloatArray, sph: FloatArray, l_u: float, l_f: float, F: FloatArray, nf: int
 ) -> int:  # pragma: no cover
@@ -843,7 +928,7 @@ def _sphere(
     return _add_sector(kappa, half, F, nf)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _wrist_rule(C: FloatArray, G: FloatArray, F: FloatArray, nf: int) -> int:  # pragma: no cover
     """``arm_angles.wrist_rule_sector`` (exact cone form of eqs. 6–13): forbidden
     κ ± δ with δ = arccos((c cos φ − l_f cos θ_lim)/(r sin φ)), c = d − h."""
@@ -869,13 +954,16 @@ def _wrist_rule(C: FloatArray, G: FloatArray, F: FloatArray, nf: int) -> int:  #
     return _add_sector(kappa, math.acos(xr), F, nf)
 
 
+# Arm joint of each entry of the _angles layout Q[0:13].
+_Q_JOINT = np.array([0, 1, 2, 0, 1, 2, 4, 5, 6, 4, 5, 6, 3])
+
 # Tangent-type joints (arm joint, numerator quantity, sign, denominator, sign) and
 # cosine-type joints (arm joint, quantity, φ offset) — arm_angles._TANGENT / _COSINE.
 _TAN = np.array([[0, 1, 1, 2, -1], [2, 3, 1, 4, 1], [4, 6, 1, 7, -1], [6, 8, 1, 9, 1]])
 _COS = np.array([[1, 0, PHI_S], [5, 5, PHI_W]])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def feasible_one(
     T: FloatArray,
     prefix: FloatArray,
@@ -920,7 +1008,8 @@ def feasible_one(
     else:
         _trunk_rule(C, T, pre)
     G = np.empty(G_SIZE)
-    if _setup(C, T, pre, G) != 0:
+    W = np.empty(W_SIZE)
+    if _setup(C, T, pre, G, W) != 0:
         return -1, empty
     lo0, hi0 = HEAD, HEAD + n
     if joint_limits:
@@ -980,7 +1069,7 @@ def feasible_one(
         ne += 1
     out = np.empty((ne, 2))
     no = 0
-    Q = np.empty(13)
+    Q = np.empty(Q_SIZE)
     for i in range(ne - 1):
         a, b = edges[i], edges[i + 1]
         mid = 0.5 * (a + b)
