@@ -175,3 +175,14 @@ def test_fault_parser_only_raises_skin_errors(text: str) -> None:
         return
     assert fault.kind in ("open", "short", "stuck", "saturated")
     assert f"{fault.kind}:{fault.layer or fault.channel}" == text
+
+
+def test_step_touches_matches_array_step() -> None:
+    a, b = SimulatedSkin(3, seed=4), SimulatedSkin(3, seed=4)
+    touches = [Touch(0.2, 0.3, 4.0), None, Touch(0.9, 0.1, 0.5)]
+    got = a.step_touches(touches)
+    want = b.step(np.array([0.2, 0.5, 0.9]), np.array([0.3, 0.5, 0.1]), np.array([4.0, 0.0, 0.5]))
+    np.testing.assert_array_equal(got, want)
+    assert got[1, 2] < 10 and got[0, 2] > 100  # z1: untouched vs pressed
+    with pytest.raises(SkinError, match="2 touches for 3 pads"):
+        a.step_touches(touches[:2])

@@ -48,6 +48,7 @@ value), ``saturated`` (a channel at full scale).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -445,6 +446,19 @@ class SimulatedSkin:
         s.last = counts
         self.t += self.dt
         return counts.astype(np.uint16)
+
+    def step_touches(self, touches: Sequence[Touch | None]) -> np.ndarray:
+        """Sample every pad once, one :class:`Touch` (or None = untouched) per pad.
+
+        Returns:
+            (P, 6) uint16 ADC counts.
+        """
+        if len(touches) != self.pad_count:
+            raise SkinError(f"step_touches: {len(touches)} touches for {self.pad_count} pads")
+        u = np.array([0.5 if t is None else t.u for t in touches])
+        v = np.array([0.5 if t is None else t.v for t in touches])
+        f = np.array([0.0 if t is None else t.force for t in touches])
+        return self.step(u, v, f)
 
     def _apply_electrode_faults(self, raw: FloatArray) -> None:
         s = self._s
