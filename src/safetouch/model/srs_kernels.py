@@ -823,11 +823,12 @@ def _seg_dist(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _capsule_bad(
+def _capsule_gap(
     G: FloatArray, cap: FloatArray, margin: float, alpha: float
-) -> bool:  # pragma: no cover
-    """``arm_angles.arm_clearance`` − margin < 0: the upper arm s–e(α) or forearm e(α)–w
-    nearer than radius + margin to the capsule axis a–b; e(α) by eq. (5)."""
+) -> float:  # pragma: no cover
+    """``arm_angles.arm_clearance`` − margin: distance (m) of the upper arm s–e(α) and
+    forearm e(α)–w to the capsule axis a–b, minus its radius and the margin; e(α) by
+    eq. (5). Negative: the capsule forbids α."""
     h, r = G[G_H], G[G_R]
     ca, sa = math.cos(alpha), math.sin(alpha)
     ex = G[G_S] + h * G[G_U] + r * (ca * G[G_N] + sa * G[G_B])
@@ -836,50 +837,65 @@ def _capsule_bad(
     ax, ay, az, bx, by, bz = cap[0], cap[1], cap[2], cap[3], cap[4], cap[5]
     d1 = _seg_dist(G[G_S], G[G_S + 1], G[G_S + 2], ex, ey, ez, ax, ay, az, bx, by, bz)
     d2 = _seg_dist(ex, ey, ez, G[G_W], G[G_W + 1], G[G_W + 2], ax, ay, az, bx, by, bz)
-    return min(d1, d2) - cap[6] - margin < 0.0
+    return min(d1, d2) - cap[6] - margin
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _capsule(
     G: FloatArray, cap: FloatArray, margin: float, samples: int, F: FloatArray, nf: int
 ) -> int:  # pragma: no cover
-    """``arm_angles.capsule_forbidden``: sample the clearance at ``samples`` arm angles,
-    bisect every sign change (36 halvings, to ~1e-12 rad), decide each arc between the
-    roots at its midpoint; the forbidden arcs appended to F; new count."""
-    grid = np.linspace(-PI, PI, samples + 1)
-    bad = np.empty(samples + 1, dtype=np.bool_)
-    nbad = 0
-    for i in range(samples + 1):
-        bad[i] = _capsule_bad(G, cap, margin, grid[i])
-        if bad[i]:
-            nbad += 1
-    if nbad == samples + 1:
-        F[nf, 0], F[nf, 1] = -PI, PI
-        return nf + 1
-    if nbad == 0:
-        return nf
-    edges = np.empty(samples + 2)
+    """``arm_angles.capsule_forbidden`` with Lipschitz-adaptive sampling; the forbidden
+    arcs appended to F; new count.
+
+    Every point of the arm moves at most r |Δα| when α changes by Δα (upper-arm point
+    s + t(e − s) at speed t r, forearm point at (1 − t) r), so the gap g(α) (see
+    :func:`_capsule_gap`) is r-Lipschitz and cannot change sign within |g(α)|/r of α.
+    The scan therefore steps by max(0.99 |g|/r, 2π/samples): never coarser than the
+    reference's uniform grid of ``samples`` angles, and a handful of evaluations for an
+    obstacle that is clear of (or engulfs) the arm. Every sign change is bisected
+    (40 halvings, < 1e-11 rad); the arcs between roots are decided at their midpoints.
+    """
+    r = G[G_R]
+    h_min = TWO_PI / samples
+    edges = np.empty(samples + 3)
     edges[0] = -PI
     ne = 1
-    for i in range(samples):
-        if bad[i] != bad[i + 1]:
-            lo, hi = grid[i], grid[i + 1]
-            lo_bad = bad[i]
-            for _ in range(36):
+    a = -PI
+    ga = _capsule_gap(G, cap, margin, a)
+    any_bad = ga < 0.0
+    any_good = not any_bad
+    while a < PI:
+        b = min(a + max(0.99 * abs(ga) / r, h_min), PI)
+        gb = _capsule_gap(G, cap, margin, b)
+        if (gb < 0.0) != (ga < 0.0):
+            lo, hi = a, b
+            lo_bad = ga < 0.0
+            for _ in range(40):
                 mid = 0.5 * (lo + hi)
-                if _capsule_bad(G, cap, margin, mid) == lo_bad:
+                if (_capsule_gap(G, cap, margin, mid) < 0.0) == lo_bad:
                     lo = mid
                 else:
                     hi = mid
-            edges[ne] = 0.5 * (lo + hi)
-            ne += 1
+            if ne < samples + 2:
+                edges[ne] = 0.5 * (lo + hi)
+                ne += 1
+        if gb < 0.0:
+            any_bad = True
+        else:
+            any_good = True
+        a, ga = b, gb
+    if not any_good:
+        F[nf, 0], F[nf, 1] = -PI, PI
+        return nf + 1
+    if not any_bad:
+        return nf
     edges[ne] = PI
     ne += 1
     # Forbidden arcs between consecutive roots, merged where they touch.
     start = nf
     for i in range(ne - 1):
         a, b = edges[i], edges[i + 1]
-        if b > a and _capsule_bad(G, cap, margin, 0.5 * (a + b)):
+        if b > a and _capsule_gap(G, cap, margin, 0.5 * (a + b)) < 0.0:
             if nf > start and a <= F[nf - 1, 1]:
                 F[nf - 1, 1] = max(F[nf - 1, 1], b)
             else:
