@@ -254,3 +254,12 @@ def test_fuzz_hundred_thousand_random_and_mutated_strings() -> None:
         f"1e5 mutated streams in {mutated_time:.2f} s, intact frames lost: {lost_intact}"
     )
     assert lost_intact == 0
+
+
+@given(st.one_of(st.none(), st.integers(), st.text(max_size=10), st.lists(st.integers(0, 255))))
+def test_non_bytes_input_decodes_to_nothing(value: object) -> None:
+    dec = FrameDecoder()
+    assert dec.feed(value) == []  # type: ignore[arg-type]
+    assert dec.stats.bytes_in == 0
+    # and the decoder still works afterwards
+    assert len(dec.feed(make_frames(1, 2)[0])) == 1

@@ -282,9 +282,11 @@ class FrameDecoder:
         return self._feed(data)
 
     def _feed(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
+        if not isinstance(data, bytes | bytearray | memoryview):
+            return []  # not bytes at all: nothing to decode (and never an exception)
         try:
             chunk = bytes(data)
-        except TypeError:
+        except (TypeError, ValueError, BufferError):
             return []
         self._bytes_in += len(chunk)
         buf = self._pending + chunk if self._pending else chunk
