@@ -151,10 +151,11 @@ def test_no_false_touch_in_sixty_seconds_untouched() -> None:
     tracked = eval_piecewise_linear(np.abs(dec.baseline - base0), cal_maps.f_x, cal_maps.f_y).max()
     print(
         f"\n60 s untouched × {P} pads: {touched} touched pad-frames, {faults} faulty pad-frames, "
-        f"baseline tracked the drift by up to {tracked:.0f} % ({time.perf_counter() - t0:.1f} s)"
+        f"baseline followed drift worth {tracked:.3f} N ({time.perf_counter() - t0:.1f} s)"
     )
     assert touched == 0
     assert faults == 0
+    assert tracked > 0.005  # the drift compensation did follow the drift
 
 
 @pytest.mark.parametrize("freeze", [True, False])

@@ -130,7 +130,7 @@ class PadArrays:
 
     Attributes:
         touched: (P,) debounced touch state.
-        u, v: (P,) position, [0, 1].
+        u, v: (P,) position, [0, 1] (0 where untouched).
         force: (P,) force (N), 0 where untouched.
         fault: (P,) fault code, index into :data:`FAULT_REASONS` (0 = none).
         ready: False while the start baseline is being measured.
@@ -361,6 +361,11 @@ class TouchDecoder:
                 g_rel >= self._g_press, force_load, np.minimum(force_load, cfg.release_n * 0.999)
             )
             alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
+            if not self.touched.any() and not (force_load >= cfg.press_n).any():
+                # nobody touches and nobody can press within this batch: the state
+                # machine reduces to counters and the baseline (the common, idle case)
+                self._quiet(force_load, gf[j0:], alpha_b)
+                j0 = k
             for j in range(j0, k):
                 force = self._hysteresis(force_load[j - j0])
                 touched = self._step_state(force, feats.xi[j], feats.eta[j], fault[j], alpha)
@@ -383,9 +388,39 @@ class TouchDecoder:
                 etaf[j] = self._etaf
         u = np.minimum(np.maximum(eval_piecewise_linear(xif, cal.u_x, cal.u_y), 0.0), 1.0)
         v = np.minimum(np.maximum(eval_piecewise_linear(etaf, cal.v_x, cal.v_y), 0.0), 1.0)
-        u[:j0] = 0.0
-        v[:j0] = 0.0
+        u[~touched_out] = 0.0
+        v[~touched_out] = 0.0
         return PadBatch(touched_out, u, v, force_out, fault, ready)
+
+    def _quiet(self, force: FloatArray, gf: FloatArray, alpha_b: float) -> None:
+        """Advance the state over k frames in which no pad is or becomes touched.
+
+        Equivalent to k steps of :meth:`_hysteresis` and :meth:`_step_state` with every
+        force below ``press_n`` and no pad touched: (k, P) ``force`` and filtered ``gf``.
+        """
+        cfg = self.config
+        k = force.shape[0]
+        below = force < cfg.release_n
+        idx = np.arange(k)[:, None]
+        last_not_below = np.where(below, -1, idx).max(axis=0)
+        self._below = np.where(last_not_below >= 0, k - 1 - last_not_below, self._below + k)
+        since = self._since_release + idx + 1
+        if cfg.freeze_baseline_when_touched:
+            adapt = below & (since > cfg.release_holdoff)
+            b = self.baseline
+            for j in range(k):
+                b = np.where(adapt[j], b + alpha_b * (gf[j] - b), b)
+            self.baseline = b
+        else:
+            b = self.baseline
+            for j in range(k):
+                b = b + alpha_b * (gf[j] - b)
+            self.baseline = b
+        self._since_release = since[-1]
+        self._above = np.zeros_like(self._above)
+        self._ys = force[-1].copy()
+        self._peak = np.zeros_like(self._peak)
+        self._unloading = np.zeros_like(self._unloading)
 
     def _step_state(
         self,
@@ -468,6 +503,14 @@ class TouchDecoder:
             first((ps & PAD_OVERCURRENT) != 0, _BOARD_OC)
             first((ps & PAD_ADC_ERROR) != 0, _BOARD_ADC)
         # confirmation (stuck is already a run) and clearing, frame by frame
+        if not code.any():  # no condition anywhere in the batch: only clearing
+            good = self._good + np.arange(1, k + 1)[:, None]
+            out = np.where(good >= cfg.fault_clear_frames, 0, self.fault)
+            self._good = good[-1]
+            self._cond_count = np.zeros_like(self._cond_count)
+            self._cond_code = np.zeros_like(self._cond_code)
+            self.fault = out[-1].copy()
+            return out
         out = np.empty_like(code)
         instant = (code >= _STUCK0) & (code < _BOARD_OC)
         for j in range(k):
