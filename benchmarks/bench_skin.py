@@ -86,7 +86,7 @@ def best_time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
 
 def bench_decoding(quick: bool) -> list[tuple[str, int, float, float]]:
     rows = []
-    frames = 2000 if quick else 20000
+    frames = 2000 if quick else 10000
     naive_frames = 300 if quick else 2000
     for pads in (16, 32, 64):
         data = stream(pads, frames)
@@ -120,31 +120,31 @@ def bench_decoding(quick: bool) -> list[tuple[str, int, float, float]]:
     return rows
 
 
-def bench_touch(quick: bool) -> list[tuple[int, int, float, float]]:
+def bench_touch(quick: bool) -> list[tuple[str, int, int, float, float]]:
     from safetouch.skin.pad_model import SimulatedSkin
     from safetouch.skin.touch import TouchDecoder
 
     rows = []
-    n = 500 if quick else 3000
-    for pads in (16, 32, 64):
-        skin = SimulatedSkin(pads, seed=1)
-        force = np.where(np.arange(pads) % 5 == 0, 5.0, 0.0)
-        chans = [skin.step(0.4, 0.6, force if k > 600 else 0.0) for k in range(n + 600)]
-        dec = TouchDecoder(SkinCalibration.nominal(pads))
-        for c in chans[:600]:
-            dec.update_arrays(c)
-        t0 = time.perf_counter()
-        for c in chans[600:]:
-            dec.update_arrays(c)
-        t = (time.perf_counter() - t0) / n
-        rows.append((pads, 1, t * 1e6, pads / t))
-        block = np.stack(chans[600:])
-        for size in (8, 32):
-            t0 = time.perf_counter()
-            for i in range(0, n, size):
-                dec.update_batch(block[i : i + size])
-            t = (time.perf_counter() - t0) / n
-            rows.append((pads, size, t * 1e6, pads / t))
+    n = 512 if quick else 2048
+    for scene in ("idle", "1 pad in 5 touched"):
+        for pads in (16, 32, 64):
+            skin = SimulatedSkin(pads, seed=1)
+            touched = scene != "idle"
+            force = np.where((np.arange(pads) % 5 == 0) & touched, 5.0, 0.0)
+            chans = [skin.step(0.4, 0.6, force if k > 600 else 0.0) for k in range(n + 600)]
+            block = np.stack(chans[600:])
+            for size in (1, 8, 32):
+                dec = TouchDecoder(SkinCalibration.nominal(pads))
+                dec.update_batch(np.stack(chans[:600]))
+                t0 = time.perf_counter()
+                if size == 1:
+                    for c in chans[600:]:
+                        dec.update_arrays(c)
+                else:
+                    for i in range(0, n, size):
+                        dec.update_batch(block[i : i + size])
+                t = (time.perf_counter() - t0) / n
+                rows.append((scene, pads, size, t * 1e6, pads / t))
     return rows
 
 
@@ -204,10 +204,13 @@ def main(argv: list[str] | None = None) -> int:
     for name, pads, rate, ratio in bench_decoding(args.quick):
         ok = "yes" if rate >= TARGET else "no"
         print(f"{name:30s} {pads:5d} {rate:15.3e} {ratio:9.1f} {ok:>5s}")
-    print("\ntouch decoding (TouchDecoder: update_arrays per frame, update_batch per k frames)")
-    print(f"{'pads':>5s} {'k':>4s} {'µs/frame':>10s} {'pad-samples/s':>15s} {'core at 1 kHz':>14s}")
-    for pads, k, us, rate in bench_touch(args.quick):
-        print(f"{pads:5d} {k:4d} {us:10.1f} {rate:15.3e} {us / 1000 * 100:13.1f}%")
+    print("\ntouch decoding (TouchDecoder: k = 1 update_arrays, k > 1 update_batch)")
+    print(
+        f"{'scene':20s} {'pads':>5s} {'k':>4s} {'µs/frame':>10s} {'pad-samples/s':>15s} "
+        f"{'core at 1 kHz':>14s}"
+    )
+    for scene, pads, k, us, rate in bench_touch(args.quick):
+        print(f"{scene:20s} {pads:5d} {k:4d} {us:10.1f} {rate:15.3e} {us / 1000 * 100:13.1f}%")
     seconds = args.pty_seconds if args.pty_seconds is not None else (2.0 if args.quick else 10.0)
     r = bench_pty(seconds)
     print(

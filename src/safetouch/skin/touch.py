@@ -386,10 +386,14 @@ class TouchDecoder:
                 force_out[j] = np.where(touched, force, 0.0)
                 xif[j] = self._xif
                 etaf[j] = self._etaf
-        u = np.minimum(np.maximum(eval_piecewise_linear(xif, cal.u_x, cal.u_y), 0.0), 1.0)
-        v = np.minimum(np.maximum(eval_piecewise_linear(etaf, cal.v_x, cal.v_y), 0.0), 1.0)
-        u[~touched_out] = 0.0
-        v[~touched_out] = 0.0
+        if touched_out.any():
+            u = np.minimum(np.maximum(eval_piecewise_linear(xif, cal.u_x, cal.u_y), 0.0), 1.0)
+            v = np.minimum(np.maximum(eval_piecewise_linear(etaf, cal.v_x, cal.v_y), 0.0), 1.0)
+            u[~touched_out] = 0.0
+            v[~touched_out] = 0.0
+        else:
+            u = np.zeros((k, p))
+            v = np.zeros((k, p))
         return PadBatch(touched_out, u, v, force_out, fault, ready)
 
     def _quiet(self, force: FloatArray, gf: FloatArray, alpha_b: float) -> None:
