@@ -21,7 +21,11 @@ constraint holds:
   paper's formula at θ_lim = π/2.
 * **Obstacles** (paper §2.3.3, fig. 5): a sphere forbids an arc κ_o ± δ_o, in closed form
   (:func:`sphere_sector`); a capsule forbids arcs found by sampling 360 arm angles and
-  bisecting every sign change to 1e-10 rad (:func:`capsule_forbidden`).
+  bisecting every sign change to 1e-10 rad (:func:`capsule_forbidden`; the compiled
+  path in :mod:`safetouch.model.srs_kernels` samples Lipschitz-adaptively instead).
+
+This module is the readable numpy reference; ``Robot.feasible_arm_angles`` runs the same
+algorithm compiled (:func:`safetouch.model.srs_kernels.feasible_one`, ~10 µs a call).
 
 Intervals are ``(k, 2)`` arrays of ``[start, end]`` (rad) with −π ≤ start < end ≤ π,
 sorted and disjoint; an arc across ±π is split in two.
