@@ -3,6 +3,7 @@ in its own process, frame loss, latency, a lost port and reconnection."""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -59,8 +60,10 @@ def test_unopenable_port_is_a_clear_error(tmp_path: Path) -> None:
 
 
 def test_pty_end_to_end_at_1khz_no_frame_lost_and_latency() -> None:
-    """Board process → pty → pyserial reader thread → frames → touches → SkinContact."""
-    seconds = 3.0
+    """Board process → pty → pyserial reader thread → frames → touches → SkinContact.
+
+    3 s by default; ``SAFETOUCH_PTY_SECONDS=10`` runs the issue's 10 s check."""
+    seconds = float(os.environ.get("SAFETOUCH_PTY_SECONDS", "3"))
     cal = SkinCalibration.nominal(P)
     dec = TouchDecoder(cal)
     with BoardProcess(BoardSpec(P, period=0.4, idle=0.6, fifo_bytes=512 * 1024)) as board:
