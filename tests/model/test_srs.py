@@ -281,9 +281,13 @@ def test_compiled_kernels_agree_with_the_reference_paths(name: str) -> None:
             continue
         got = robot.ik(T[i], A[i], near=q2, within_limits=within)
         assert np.abs(got - want).max() < 1e-10
-    for prefix in (Q[:, :p], None):
-        fast_b = robot.ik_batch(T, A, prefix)
-        ref_b = robot._ik_batch_reference(T, A, prefix)
+    # Batches: below and above the size that is split over threads.
+    QB = robot.random_configuration(rng, 5000)
+    TB = robot.fk(QB)
+    AB = np.asarray(robot.arm_angle(QB)) + rng.normal(0.0, 0.5, len(QB))
+    for prefix, n_b in ((QB[:, :p], 5000), (None, 5000), (QB[:300, :p], 300)):
+        fast_b = robot.ik_batch(TB[:n_b], AB[:n_b], prefix)
+        ref_b = robot._ik_batch_reference(TB[:n_b], AB[:n_b], prefix)
         assert np.array_equal(fast_b.reachable, ref_b.reachable)
         assert np.array_equal(fast_b.within_limits, ref_b.within_limits)
         assert np.abs(fast_b.q - ref_b.q).max() < 1e-10
