@@ -202,13 +202,15 @@ class Robot:
         return srs_kernels, srs_kernels.pack(self.srs), self.dof, self.n_prefix
 
     def _fast_prefix(self, prefix: ArrayLike | None) -> FloatArray | None:
-        """``prefix`` as a C-contiguous float64 (p,) array without copying, or None if it
-        needs the general (validating) path."""
+        """``prefix`` as a C-contiguous, writeable float64 (p,) array without copying, or
+        None if it needs the general (validating) path. (numba compiles read-only and
+        non-contiguous arrays as other types: those take the reference path instead.)"""
         if (
             type(prefix) is np.ndarray
             and prefix.dtype == _srs.F64
             and prefix.shape == (self.n_prefix,)
-            and prefix.flags.c_contiguous
+            and (fl := prefix.flags).c_contiguous
+            and fl.writeable
         ):
             return prefix
         return None
@@ -271,7 +273,8 @@ class Robot:
             type(pose) is np.ndarray
             and pose.shape == (4, 4)
             and pose.dtype == _srs.F64
-            and pose.flags.c_contiguous
+            and (fl := pose.flags).c_contiguous
+            and fl.writeable
             and isinstance(arm_angle, float)
             and math.isfinite(arm_angle)
         ):
@@ -282,7 +285,8 @@ class Robot:
                 type(prefix) is np.ndarray
                 and prefix.shape == (p,)
                 and prefix.dtype == _srs.F64
-                and prefix.flags.c_contiguous
+                and (fl := prefix.flags).c_contiguous
+                and fl.writeable
             ):
                 pre, mode = prefix, 0
             else:
@@ -301,7 +305,8 @@ class Robot:
                 type(near) is np.ndarray
                 and near.shape == (n,)
                 and near.dtype == _srs.F64
-                and near.flags.c_contiguous
+                and (fl := near.flags).c_contiguous
+                and fl.writeable
             ):
                 out = np.empty((1, n))
                 cnt = kern.ik_one(pose, arm_angle, pre, mode, near, C, wl, out)
@@ -374,11 +379,13 @@ class Robot:
         if not isinstance(poses, np.ndarray) or poses.ndim != 3 or poses.shape[1:] != (4, 4):
             return None
         T = np.ascontiguousarray(poses, dtype=float)
+        if not T.flags.writeable:  # numba types read-only arrays separately: copy
+            T = T.copy()
         N = T.shape[0]
         a = np.asarray(arm_angles, dtype=float)
         if a.shape not in ((), (N,)):
             return None
-        a = np.ascontiguousarray(np.broadcast_to(a, (N,)))
+        a = np.array(np.broadcast_to(a, (N,)), dtype=float)  # a writeable C copy
         if not np.isfinite(a).all():
             return None
         p = self.n_prefix
@@ -500,7 +507,8 @@ class Robot:
             type(pose) is np.ndarray
             and pose.dtype == _srs.F64
             and pose.shape == (4, 4)
-            and pose.flags.c_contiguous
+            and (fl := pose.flags).c_contiguous
+            and fl.writeable
         ):
             return None
         if prefix is None:
