@@ -128,7 +128,7 @@ def bench_robot(name: str, n: int, n_slow: int, rows: list[dict[str, object]]) -
         AB = np.asarray(robot.arm_angle(QB))
         robot.ik_batch(TB[:10], AB[:10], QB[:10, :p])
         tb = []
-        for _ in range(2 * ROUNDS):
+        for _ in range(6 * ROUNDS):
             t0 = time.perf_counter()
             sb = robot.ik_batch(TB, AB, QB[:, :p])
             tb.append(time.perf_counter() - t0)
