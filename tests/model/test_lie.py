@@ -112,3 +112,15 @@ def test_log_batched_mixes_small_and_near_pi_angles() -> None:
     w = np.stack([axis * 0.0, axis * 1e-9, axis * 1.0, axis * (np.pi - 1e-6), axis * np.pi])
     R = lie.exp_so3(w)
     np.testing.assert_allclose(lie.exp_so3(lie.log_so3(R)), R, atol=1e-9)
+
+
+@given(arrays(np.float64, (4, 3), elements=finite), arrays(np.float64, 3, elements=finite))
+def test_cross_matches_numpy(a: np.ndarray, b: np.ndarray) -> None:
+    np.testing.assert_allclose(lie.cross(a, b), np.cross(a, b), rtol=1e-12, atol=1e-12)
+
+
+@given(vec3)
+def test_single_and_batched_paths_agree(w: np.ndarray) -> None:
+    R = lie.exp_so3(w)
+    np.testing.assert_allclose(R, lie.exp_so3(w[None])[0], atol=1e-13)
+    np.testing.assert_allclose(lie.log_so3(R), lie.log_so3(R[None])[0], atol=1e-10)

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from safetouch.errors import JointInputError
 from safetouch.model.description import RobotDescription
-from safetouch.model.lie import FloatArray, hat_se3, inverse, revolute_twist
+from safetouch.model.lie import FloatArray, cross, hat_se3, inverse, revolute_twist
 
 _I4 = np.eye(4)
 #: Batches at least this large use the axis-frame scheme.
@@ -299,13 +299,6 @@ def joint_frames(chain: Chain, q: FloatArray) -> FloatArray:
     return fk_and_frames(chain, q)[1]
 
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """a × b over the last axis (faster than np.cross on small arrays)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def _space_columns(chain: Chain, F: FloatArray) -> FloatArray:
     """Space-Jacobian columns (..., n, 6) from link frames F (..., n, 4, 4).
 
@@ -314,7 +307,7 @@ def _space_columns(chain: Chain, F: FloatArray) -> FloatArray:
     ξ'ᵢ = (−ωᵢ' × qᵢ', ωᵢ').
     """
     w = (F[..., :3, :3] @ chain.axes[:, :, None])[..., 0]
-    return np.concatenate([_cross(F[..., :3, 3], w), w], axis=-1)
+    return np.concatenate([cross(F[..., :3, 3], w), w], axis=-1)
 
 
 def jacobian_space(chain: Chain, q: FloatArray) -> FloatArray:
@@ -341,12 +334,12 @@ def jacobian_body(chain: Chain, q: FloatArray) -> FloatArray:
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
     w = cols[..., 3:]
     # Ad(T⁻¹) = [[Rᵀ, −Rᵀ p̂], [0, Rᵀ]]:  v_b = Rᵀ (v − p × ω),  ω_b = Rᵀ ω
-    v = cols[..., :3] - _cross(np.broadcast_to(T[..., None, :3, 3], w.shape), w)
+    v = cols[..., :3] - cross(np.broadcast_to(T[..., None, :3, 3], w.shape), w)
     return np.concatenate([Rt @ np.swapaxes(v, -1, -2), Rt @ np.swapaxes(w, -1, -2)], axis=-2)
 
 
-def arm_points(chain: Chain, q: FloatArray) -> FloatArray:
-    """Shoulder centre, elbow and wrist centre in the base frame.
+def points_from_frames(chain: Chain, F: FloatArray) -> FloatArray:
+    """Shoulder centre, elbow and wrist centre from link frames F (..., n, 4, 4).
 
     A point on joint k's axis is fixed by joint k, so each point moves with the joints
     before it: the shoulder centre with the prefix, the elbow with the shoulder too and
@@ -356,8 +349,7 @@ def arm_points(chain: Chain, q: FloatArray) -> FloatArray:
     Returns:
         (..., 3, 3): index −2 is (shoulder, elbow, wrist), index −1 is (x, y, z) in m.
     """
-    _, F = fk_and_frames(chain, q)
-    out = np.empty((*q.shape[:-1], 3, 3))
+    out = np.empty((*F.shape[:-3], 3, 3))
     for k, nj in enumerate(chain.point_joint):
         p = chain.points_ref[k, :3]
         if nj == 0:
@@ -366,3 +358,13 @@ def arm_points(chain: Chain, q: FloatArray) -> FloatArray:
             local = p - chain.M_links[nj - 1, :3, 3]
             out[..., k, :] = (F[..., nj - 1, :3, :3] @ local) + F[..., nj - 1, :3, 3]
     return out
+
+
+def arm_points(chain: Chain, q: FloatArray) -> FloatArray:
+    """Shoulder centre, elbow and wrist centre of q (..., n): (..., 3, 3), base frame (m)."""
+    return points_from_frames(chain, fk_and_frames(chain, q)[1])
+
+
+def space_columns(chain: Chain, F: FloatArray) -> FloatArray:
+    """Space-Jacobian columns (..., n, 6), rows (v, ω), from link frames F (..., n, 4, 4)."""
+    return _space_columns(chain, F)

@@ -7,6 +7,8 @@ al. and pinocchio: linear part first, then angular.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -41,6 +43,15 @@ def vee(W: ArrayLike) -> FloatArray:
     return np.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], axis=-1)
 
 
+def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """a × b over the last axis, broadcasting; faster than ``np.cross`` on small arrays."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def hat_se3(xi: ArrayLike) -> FloatArray:
     """se(3) hat map of a twist ξ = (v, ω): (..., 6) → (..., 4, 4) ``[[ω̂, v], [0, 0]]``."""
     xi = np.asarray(xi, dtype=float)
@@ -66,6 +77,8 @@ def exp_so3(w: ArrayLike) -> FloatArray:
         (..., 3, 3) rotation matrix. Exact to rounding also for tiny θ (Taylor series).
     """
     w = np.asarray(w, dtype=float)
+    if w.shape == (3,):
+        return _exp_so3_one(float(w[0]), float(w[1]), float(w[2]))
     theta2 = np.sum(w * w, axis=-1)
     theta = np.sqrt(theta2)
     small = theta2 < 1e-8
@@ -82,6 +95,8 @@ def log_so3(R: ArrayLike) -> FloatArray:
     Robust near θ = 0 and θ = π (where the axis comes from the symmetric part of R).
     """
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        return _log_so3_one(R)
     cos_t = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
     skew = vee(R - np.swapaxes(R, -1, -2)) / 2.0  # = sinθ · axis
     sin_t = np.linalg.norm(skew, axis=-1)
@@ -105,6 +120,36 @@ def log_so3(R: ArrayLike) -> FloatArray:
         out = np.array(out)
         out[near_pi] = axis * (sign * tp)[:, None]
     return out
+
+
+def _exp_so3_one(x: float, y: float, z: float) -> FloatArray:
+    """Rodrigues for one rotation vector, in scalar arithmetic (the control-cycle path)."""
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    return np.array(
+        [
+            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
+
+
+def _log_so3_one(R: FloatArray) -> FloatArray:
+    """log of one rotation in scalar arithmetic; falls back to the batched form near π."""
+    r = R.tolist()
+    c = (r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0
+    sx, sy, sz = (r[2][1] - r[1][2]) / 2.0, (r[0][2] - r[2][0]) / 2.0, (r[1][0] - r[0][1]) / 2.0
+    s = math.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = math.atan2(s, max(-1.0, min(1.0, c)))
+    if theta > math.pi - 1e-3:
+        return log_so3(R[None])[0]
+    k = 1.0 + theta * theta / 6.0 if theta < 1e-6 else theta / s
+    return np.array([sx * k, sy * k, sz * k])
 
 
 def exp_se3(xi: ArrayLike, theta: ArrayLike = 1.0) -> FloatArray:
