@@ -1,0 +1,205 @@
+"""Goal motion of the hand by attractor dynamics (Iossifidis & Schöner 2004/2006).
+
+The behavioural variables are the **heading** h (unit vector of the hand's velocity,
+a vector form on S² free of the azimuth/elevation poles) and the **speed** s:
+
+    ḣ = λ_tar P_h(u_tar) + Σᵢ λᵢ(dᵢ) · βᵢ exp(−βᵢ²/(2σᵢ²)) · (−P_h(uᵢ)/|P_h(uᵢ)|)
+    ṡ = −λ_s (s − min(s_max, k·d_tar))
+
+where P_h(x) = x − (x·h)h projects on the tangent plane at h, u_tar is the unit vector
+to the target (the attractor; |P_h(u_tar)| = sin of the heading error, the 3D form of
+−λ sin(φ − ψ_tar)), uᵢ the unit vector to obstacle i's closest point and βᵢ the angle
+between h and uᵢ (the repellor), with distance-dependent strength and range
+(references §3):
+
+    λᵢ = β₁ exp(−dᵢ/β₂),    σᵢ = atan(tan(Δθ/2) + Rᵢ/(Rᵢ + dᵢ)).
+
+The speed goes to zero at the target, so the hand comes to rest there. On top, a
+barrier that is provably safe for convex obstacles: the executed velocity never closes
+more than a share κ of the remaining gap to an obstacle's margin in one step, so the
+hand never enters radius + margin. The orientation relaxes to the target orientation:
+ω = k log(Rᵀ R_tar), |ω| ≤ ω_max (body frame), with k = min(k_R, s/d_tar) while the hand
+travels, so that orientation and position arrive together.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from safetouch.control.config import AttractorConfig
+from safetouch.model.geometry import Capsule, Sphere
+from safetouch.model.lie import FloatArray, exp_so3, log_so3
+
+_MIN_KICK = 0.05  # rad: repellor strength floor that breaks exact alignment
+
+
+@dataclass(frozen=True, eq=False)
+class HandState:
+    """Behavioural state of the goal motion.
+
+    Attributes:
+        position: (3,) desired hand position (m, base frame).
+        rotation: (3, 3) desired hand orientation R_base_tool.
+        heading: (3,) unit heading of the hand velocity.
+        speed: speed along the heading (m/s), ≥ 0.
+        velocity: (3,) the velocity last executed (m/s), after the acceleration limit
+            and the barrier.
+    """
+
+    position: FloatArray
+    rotation: FloatArray
+    heading: FloatArray
+    speed: float
+    velocity: FloatArray
+
+
+def closest_point(obstacle: Sphere | Capsule, x: FloatArray) -> tuple[FloatArray, float]:
+    """Closest point of the obstacle's core (centre or axis segment) to x, and its radius."""
+    if isinstance(obstacle, Sphere):
+        return obstacle.center, obstacle.radius
+    a, b = obstacle.a, obstacle.b
+    ab = b - a
+    L2 = float(ab @ ab)
+    t = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((x - a) @ ab) / L2))
+    return a + t * ab, obstacle.radius
+
+
+def _perpendicular(v: FloatArray) -> FloatArray:
+    """A deterministic unit vector ⟂ v."""
+    e = np.eye(3)[int(np.argmin(np.abs(v)))]
+    p = np.cross(v, e)
+    return p / np.linalg.norm(p)
+
+
+def heading_rate(
+    x: FloatArray,
+    h: FloatArray,
+    target: FloatArray,
+    obstacles: Sequence[Sphere | Capsule],
+    cfg: AttractorConfig,
+) -> FloatArray:
+    """ḣ (3,) of the heading dynamics above, tangent to S² at h (1/s)."""
+    to_target = target - x
+    dist = float(np.linalg.norm(to_target))
+    rate = np.zeros(3)
+    if dist > 1e-12:
+        u = to_target / dist
+        tangent = u - float(u @ h) * h
+        if float(u @ h) < -1.0 + 1e-9:  # exactly away from the target: pick a side
+            tangent = _perpendicular(h)
+        rate += cfg.lambda_target * tangent
+    tan_half = math.tan(cfg.delta_theta / 2.0)
+    for ob in obstacles:
+        c, radius = closest_point(ob, x)
+        r = c - x
+        dc = float(np.linalg.norm(r))
+        if dc < 1e-12:
+            continue
+        ui = r / dc
+        d = max(dc - radius, 0.0)
+        lam = cfg.beta1 * math.exp(-d / cfg.beta2)
+        sigma = math.atan(tan_half + radius / (radius + d + 1e-12))
+        cos_b = float(ui @ h)
+        away = -(ui - cos_b * h)
+        n_away = float(np.linalg.norm(away))
+        beta = math.atan2(n_away, cos_b)
+        if n_away < 1e-9:
+            away, n_away = _perpendicular(h), 1.0
+        mag = lam * max(beta, _MIN_KICK) * math.exp(-(beta * beta) / (2.0 * sigma * sigma))
+        rate += mag * away / n_away
+    return rate
+
+
+def barrier(
+    x: FloatArray,
+    v: FloatArray,
+    obstacles: Sequence[Sphere | Capsule],
+    margin: float,
+    gain: float,
+    dt: float,
+    accel: float = math.inf,
+) -> FloatArray:
+    """The velocity closest to v that keeps the hand out of every obstacle's margin.
+
+    For obstacle i with outward normal nᵢ at the hand and gap gᵢ to radius + margin,
+    enforce ``v·nᵢ ≥ −min(gain·gᵢ/dt, b(gᵢ))`` with b the discrete braking speed at
+    ``accel``: the approach slows down smoothly, and the next gap is at least
+    (1 − gain)·gᵢ ≥ 0 (projection on nᵢ bounds the distance to a convex core from
+    below), so the hand never enters the margin. Inside it (gᵢ < 0) the constraint
+    pushes the hand out.
+    """
+    out = v.copy()
+    for _ in range(2):  # a second pass settles neighbouring constraints
+        for ob in obstacles:
+            c, radius = closest_point(ob, x)
+            r = x - c
+            dc = float(np.linalg.norm(r))
+            n = r / dc if dc > 1e-12 else np.array([0.0, 0.0, 1.0])
+            gap = dc - radius - margin
+            floor = -gain * gap / dt
+            if gap > 0.0 and math.isfinite(accel):
+                brake = accel * (math.sqrt(dt * dt / 4.0 + 2.0 * gap / accel) - dt / 2.0)
+                floor = max(floor, -brake)
+            vn = float(out @ n)
+            if vn < floor:
+                out = out + (floor - vn) * n
+    return out
+
+
+def hand_step(
+    state: HandState,
+    target_position: FloatArray,
+    target_rotation: FloatArray,
+    obstacles: Sequence[Sphere | Capsule],
+    cfg: AttractorConfig,
+    dt: float,
+) -> tuple[HandState, FloatArray]:
+    """One forward-Euler step of the goal motion.
+
+    Returns:
+        The new state and the executed hand velocity (3,) (m/s, after the barrier).
+    """
+    x = state.position
+    dist = float(np.linalg.norm(target_position - x))
+    h = state.heading + dt * heading_rate(x, state.heading, target_position, obstacles, cfg)
+    h = h / np.linalg.norm(h)
+    s_des = min(cfg.speed_max, cfg.speed_gain * dist)
+    ds = dt * cfg.lambda_speed * (s_des - state.speed)
+    s = state.speed + max(-cfg.accel_max * dt, min(cfg.accel_max * dt, ds))
+    v = s * h
+    if dist <= cfg.arrive_tolerance:
+        # Arrived: the last step lands on the target exactly, unless a barrier objects.
+        v = (target_position - x) / dt
+        s = 0.0
+    else:
+        # The executed velocity changes by at most accel_max·dt per step (turns too).
+        dv = v - state.velocity
+        n_dv = float(np.linalg.norm(dv))
+        if n_dv > cfg.accel_max * dt:
+            v = state.velocity + dv * (cfg.accel_max * dt / n_dv)
+    margin = cfg.obstacle_margin + cfg.tracking_allowance
+    v = barrier(x, v, obstacles, margin, cfg.barrier_gain, dt, cfg.accel_max)
+    # Orientation: ω = k log(Rᵀ R_tar), body frame, saturated. While the hand travels,
+    # k = s/d makes the orientation error shrink at the rate the distance does, so
+    # position and orientation arrive together (the wrist centre then stays near the
+    # chord between its start and goal, inside the reach).
+    R = state.rotation
+    k = cfg.rotation_gain if dist < 1e-3 else min(cfg.rotation_gain, s / dist)
+    w = k * log_so3(R.T @ target_rotation)
+    wn = float(np.linalg.norm(w))
+    if wn > cfg.rotation_speed_max:
+        w *= cfg.rotation_speed_max / wn
+    R_new = R @ exp_so3(w * dt)
+    return HandState(x + v * dt, R_new, h, max(s, 0.0), v), v
+
+
+def initial_hand_state(position: FloatArray, rotation: FloatArray, target: FloatArray) -> HandState:
+    """At rest, heading towards the target (or +x if already there)."""
+    d = target - position
+    n = float(np.linalg.norm(d))
+    h = d / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+    return HandState(np.array(position, float), np.array(rotation, float), h, 0.0, np.zeros(3))

@@ -1,0 +1,323 @@
+"""Controller configuration: documented defaults, TOML loading, validated ranges.
+
+Every field has a unit and an allowed range (``_f(default, lo, hi, unit, doc)``); a
+TOML file may set any subset, and anything unknown or out of range is an error naming
+the field: ``control.toml: elbow.deadband: 80.0 N is outside [0, 20] N``. The shipped
+``safetouch/control/default.toml`` lists every field with its meaning (and a test keeps
+it equal to these defaults). See ``docs/control.md`` for the time-scale conditions the
+loader also checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from safetouch.errors import SafetouchError
+
+#: ISO/TS 15066 table A.2, maximum permissible quasi-static contact force by body region
+#: (N) — *widely cited, verify against the standard*; transient contact ≈ 2×.
+ISO_TS_15066_QUASI_STATIC_N: dict[str, float] = {
+    "skull": 130.0,
+    "face": 65.0,
+    "neck": 150.0,
+    "back": 210.0,
+    "chest": 140.0,
+    "abdomen": 110.0,
+    "pelvis": 180.0,
+    "upper_arm": 150.0,
+    "lower_arm": 160.0,
+    "hand": 140.0,
+    "thigh": 220.0,
+    "lower_leg": 130.0,
+}
+
+#: A stop threshold must stay at or below this share of the region's ISO limit.
+ISO_SHARE_MAX = 0.5
+
+
+class ConfigError(SafetouchError, ValueError):
+    """A controller configuration value is missing, unknown or out of range."""
+
+
+def _f(default: float, lo: float, hi: float, unit: str, doc: str) -> Any:
+    return field(default=default, metadata={"lo": lo, "hi": hi, "unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class CycleConfig:
+    """Fixed-rate cycle."""
+
+    rate_hz: float = _f(1000.0, 10.0, 10000.0, "Hz", "control rate")
+    joint_speed_share: float = _f(
+        0.3, 0.05, 1.0, "1", "task motion is slowed to keep joints below this share of v_max"
+    )
+
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class AttractorConfig:
+    """Goal motion of the hand: heading and speed dynamics (Iossifidis & Schöner)."""
+
+    lambda_target: float = _f(15.0, 0.1, 500.0, "1/s", "heading relaxation to the target")
+    beta1: float = _f(60.0, 0.0, 5000.0, "1/s", "obstacle repulsion strength at contact")
+    beta2: float = _f(0.05, 1e-3, 2.0, "m", "decay distance of the repulsion strength")
+    delta_theta: float = _f(0.3, 0.0, 1.5, "rad", "angular size of the hand in the range σ")
+    speed_max: float = _f(0.25, 0.01, 2.0, "m/s", "hand speed limit")
+    speed_gain: float = _f(3.0, 0.1, 100.0, "1/s", "desired speed per metre to the target")
+    lambda_speed: float = _f(40.0, 0.1, 1000.0, "1/s", "speed relaxation")
+    accel_max: float = _f(1.0, 0.01, 20.0, "m/s²", "limit on the speed's rate of change")
+    obstacle_margin: float = _f(0.03, 0.0, 0.5, "m", "the hand never enters radius + this")
+    barrier_gain: float = _f(0.5, 0.01, 1.0, "1", "share of the gap that one step may close")
+    tracking_allowance: float = _f(
+        0.005, 0.0, 0.1, "m", "extra margin for the joints lagging the hand's intent"
+    )
+    rotation_gain: float = _f(3.0, 0.1, 100.0, "1/s", "hand orientation relaxation")
+    rotation_speed_max: float = _f(1.0, 0.01, 10.0, "rad/s", "hand angular speed limit")
+    arrive_tolerance: float = _f(2e-4, 1e-6, 0.05, "m", "target reached below this distance")
+
+
+@dataclass(frozen=True)
+class ElbowConfig:
+    """Elbow self-motion: the arm angle α as a behavioural variable."""
+
+    lambda_preferred: float = _f(2.0, 0.0, 100.0, "1/s", "attraction of α to the preferred α")
+    admittance: float = _f(0.03, 0.0, 1.0, "m/(N·s)", "elbow speed per newton of tangential force")
+    deadband: float = _f(1.0, 0.0, 20.0, "N", "tangential forces below this are ignored")
+    rate_max: float = _f(1.5, 0.01, 10.0, "rad/s", "|α̇| limit")
+    accel_max: float = _f(4.0, 0.01, 100.0, "rad/s²", "|α̈| limit (joints must follow)")
+    repel_strength: float = _f(3.0, 0.0, 100.0, "rad/s", "repulsion from a forbidden sector's edge")
+    repel_range: float = _f(0.15, 1e-3, 1.0, "rad", "range of that repulsion")
+    boundary_margin: float = _f(0.03, 0.0, 0.5, "rad", "α stays this far inside its interval")
+    interval_period: float = _f(0.02, 0.0, 1.0, "s", "period of recomputing feasible α")
+    obstacle_margin: float = _f(0.05, 0.0, 0.5, "m", "arm clearance from known obstacles")
+
+
+@dataclass(frozen=True)
+class GuidingConfig:
+    """Hand guiding by admittance from forearm contacts."""
+
+    mass: float = _f(2.0, 0.05, 100.0, "kg", "virtual mass")
+    damping: float = _f(40.0, 0.1, 5000.0, "N·s/m", "virtual damping")
+    deadband: float = _f(2.0, 0.0, 20.0, "N", "forces below this are ignored")
+    force_max: float = _f(40.0, 1.0, 200.0, "N", "force saturation")
+    speed_max: float = _f(0.25, 0.01, 2.0, "m/s", "hand speed limit while guiding")
+    release_time: float = _f(0.2, 0.0, 5.0, "s", "time without force that ends guiding")
+    resume_task: bool = field(
+        default=False,
+        metadata={"doc": "after release: false = hold the new pose, true = resume the task"},
+    )
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Protective stop (IEC 60204-1 category 2: controlled stop, standstill held)."""
+
+    stop_force: float = _f(50.0, 1.0, 200.0, "N", "a contact above this stops the arm")
+    body_region: str = field(
+        default="hand",
+        metadata={"doc": "ISO/TS 15066 region stop_force protects (people touch with the hand)"},
+    )
+    rise_rate_stop: float = _f(1500.0, 10.0, 1e6, "N/s", "a force rising faster is a collision")
+    rise_force_min: float = _f(8.0, 0.0, 200.0, "N", "rises below this force are ignored")
+    moving_link_speed: float = _f(0.35, 0.01, 5.0, "m/s", "touch on a link faster than this")
+    moving_touch_force: float = _f(8.0, 0.0, 200.0, "N", "…with at least this force stops")
+    skin_period: float = _f(0.001, 1e-5, 1.0, "s", "nominal skin frame period")
+    watchdog_periods: float = _f(3.0, 1.0, 100.0, "1", "stop when frames are this many late")
+    stop_time: float = _f(0.5, 0.01, 10.0, "s", "bound on the time to standstill")
+    tracking_error_max: float = _f(0.2, 1e-3, 10.0, "rad", "measured vs commanded joint error")
+    resume_hold_time: float = _f(0.0, 0.0, 60.0, "s", "0: explicit resume only; else auto")
+    release_force: float = _f(1.0, 0.0, 50.0, "N", "contacts below this count as released")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """All controller settings (SI units, radians)."""
+
+    cycle: CycleConfig = field(default_factory=CycleConfig)
+    attractor: AttractorConfig = field(default_factory=AttractorConfig)
+    elbow: ElbowConfig = field(default_factory=ElbowConfig)
+    guiding: GuidingConfig = field(default_factory=GuidingConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    #: per-cuff overrides of safety.stop_force / safety.body_region
+    regions: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def stop_force_for(self, cuff: str) -> float:
+        """Stop threshold (N) of a cuff."""
+        return float(self.regions.get(cuff, {}).get("stop_force", self.safety.stop_force))
+
+    def with_changes(self, **sections: dict[str, Any]) -> ControllerConfig:
+        """A copy with some fields of some sections replaced, validated."""
+        data = to_dict(self)
+        for name, changes in sections.items():
+            data.setdefault(name, {}).update(changes)
+        return parse_config(data, "<with_changes>")
+
+
+_SECTIONS: dict[str, type] = {
+    "cycle": CycleConfig,
+    "attractor": AttractorConfig,
+    "elbow": ElbowConfig,
+    "guiding": GuidingConfig,
+    "safety": SafetyConfig,
+}
+
+
+def _section(cls: type, raw: Any, path: str, source: str) -> Any:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: {path}: expected a table")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    for key in raw:
+        if key not in known:
+            raise ConfigError(f"{source}: {path}.{key}: unknown field (known: {sorted(known)})")
+    values: dict[str, Any] = {}
+    for name, f in known.items():
+        if name not in raw:
+            continue
+        v = raw[name]
+        where = f"{source}: {path}.{name}"
+        if isinstance(f.default, bool):
+            if not isinstance(v, bool):
+                raise ConfigError(f"{where}: expected true or false, got {v!r}")
+        elif isinstance(f.default, str):
+            if not isinstance(v, str):
+                raise ConfigError(f"{where}: expected a string, got {v!r}")
+        else:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"{where}: expected a finite number, got {v!r}")
+            lo, hi, unit = f.metadata["lo"], f.metadata["hi"], f.metadata["unit"]
+            if not lo <= v <= hi:
+                raise ConfigError(f"{where}: {v} {unit} is outside [{lo}, {hi}] {unit}")
+            v = float(v)
+        values[name] = v
+    return cls(**values)
+
+
+def _check_region(source: str, path: str, force: float, region: str) -> None:
+    if region not in ISO_TS_15066_QUASI_STATIC_N:
+        raise ConfigError(
+            f"{source}: {path}.body_region: unknown region {region!r} "
+            f"(one of {sorted(ISO_TS_15066_QUASI_STATIC_N)})"
+        )
+    iso = ISO_TS_15066_QUASI_STATIC_N[region]
+    if force > ISO_SHARE_MAX * iso:
+        raise ConfigError(
+            f"{source}: {path}.stop_force: {force} N is not well below the ISO/TS 15066 "
+            f"limit for {region} ({iso} N); at most {ISO_SHARE_MAX * iso:g} N"
+        )
+
+
+def parse_config(data: dict[str, Any], source: str = "<memory>") -> ControllerConfig:
+    """Validate a parsed TOML table into a :class:`ControllerConfig`.
+
+    Raises:
+        ConfigError: an unknown section or field, a wrong type, a value out of range, a
+            stop threshold not well below ISO/TS 15066, or a violated time-scale condition.
+    """
+    known = {*_SECTIONS, "regions"}
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{source}: {key}: unknown section (known: {sorted(known)})")
+    parts = {
+        name: _section(cls, data.get(name, {}), name, source) for name, cls in _SECTIONS.items()
+    }
+    regions_raw = data.get("regions", {})
+    if not isinstance(regions_raw, dict):
+        raise ConfigError(f"{source}: regions: expected a table of cuff tables")
+    regions: dict[str, dict[str, Any]] = {}
+    for cuff, entry in regions_raw.items():
+        p = f"regions.{cuff}"
+        if not isinstance(entry, dict) or set(entry) - {"stop_force", "body_region"}:
+            raise ConfigError(f"{source}: {p}: expected {{stop_force, body_region}}")
+        force = entry.get("stop_force", parts["safety"].stop_force)
+        if isinstance(force, bool) or not isinstance(force, int | float) or not 1 <= force <= 200:
+            raise ConfigError(f"{source}: {p}.stop_force: expected a number in [1, 200] N")
+        region = entry.get("body_region", parts["safety"].body_region)
+        _check_region(source, p, float(force), str(region))
+        regions[cuff] = {"stop_force": float(force), "body_region": str(region)}
+    s = parts["safety"]
+    _check_region(source, "safety", s.stop_force, s.body_region)
+    cfg = ControllerConfig(regions=regions, **parts)
+    check_time_scales(cfg, source)
+    return cfg
+
+
+def check_time_scales(cfg: ControllerConfig, source: str = "<memory>") -> None:
+    """The time-scale conditions of the attractor dynamics (see ``docs/control.md``).
+
+    1. Every relaxation is resolved by the cycle: λ·dt ≤ 0.2 for the heading, speed,
+       orientation, elbow and admittance (D/M) rates (forward Euler stays monotone).
+    2. Obstacles act faster than the target: β₁ ≥ 2 λ_target, so a repellor wins over
+       the attractor near an obstacle.
+    3. The heading relaxes faster than the scene changes: the hand travels at most
+       ``speed_max / λ_target`` while the heading relaxes, which must not exceed the
+       obstacle decay distance β₂ (λ_target ≥ speed_max / β₂).
+    4. The heading tracks the target direction while the hand closes in: near the
+       target the direction to it turns at up to ``speed_gain`` rad/s, so
+       λ_target ≥ 2·speed_gain (otherwise the hand can orbit the target).
+    """
+    dt = cfg.cycle.dt
+    a, e, g = cfg.attractor, cfg.elbow, cfg.guiding
+    rates = {
+        "attractor.lambda_target": a.lambda_target,
+        "attractor.lambda_speed": a.lambda_speed,
+        "attractor.rotation_gain": a.rotation_gain,
+        "elbow.lambda_preferred": e.lambda_preferred,
+        "guiding.damping/guiding.mass": g.damping / g.mass,
+    }
+    for name, lam in rates.items():
+        if lam * dt > 0.2:
+            raise ConfigError(
+                f"{source}: {name}: {lam:g} 1/s is too fast for the {cfg.cycle.rate_hz:g} Hz "
+                f"cycle (λ·dt = {lam * dt:.3g} > 0.2)"
+            )
+    if a.beta1 > 0 and a.beta1 < 2 * a.lambda_target:
+        raise ConfigError(
+            f"{source}: attractor.beta1: obstacles must act faster than the target "
+            f"(β₁ = {a.beta1:g} < 2·λ_target = {2 * a.lambda_target:g} 1/s)"
+        )
+    if a.lambda_target < a.speed_max / a.beta2:
+        raise ConfigError(
+            f"{source}: attractor.lambda_target: the heading must relax faster than the "
+            f"scene changes (λ_target = {a.lambda_target:g} < speed_max/β₂ = "
+            f"{a.speed_max / a.beta2:g} 1/s)"
+        )
+
+    if a.lambda_target < 2 * a.speed_gain:
+        raise ConfigError(
+            f"{source}: attractor.lambda_target: the heading must track the target "
+            f"(λ_target = {a.lambda_target:g} < 2·speed_gain = {2 * a.speed_gain:g} 1/s)"
+        )
+
+
+def load_config(path: str | Path | None = None) -> ControllerConfig:
+    """Load a controller TOML file; ``None`` gives the defaults.
+
+    Raises:
+        ConfigError: unreadable file, invalid TOML or an invalid value (names the field).
+    """
+    if path is None:
+        return ControllerConfig()
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read ({e.strerror})") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path.name}: invalid TOML: {e}") from e
+    return parse_config(data, path.name)
+
+
+def to_dict(cfg: ControllerConfig) -> dict[str, Any]:
+    """The configuration as plain TOML-able tables."""
+    out: dict[str, Any] = {name: dataclasses.asdict(getattr(cfg, name)) for name in _SECTIONS}
+    out["regions"] = {k: dict(v) for k, v in cfg.regions.items()}
+    return out

@@ -1,0 +1,114 @@
+"""Joint commands that never leave the robot's position, velocity or acceleration limits."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safetouch.model.lie import FloatArray
+
+
+def braking_speed(distance: FloatArray, accel: FloatArray, dt: float) -> FloatArray:
+    """Largest speed from which braking at ``accel`` per step stops within ``distance``.
+
+    In discrete time, braking from v = (m + f)·a·dt (0 ≤ f < 1) covers
+    ``dt·Σ_{j=0..m}(v − j·a·dt) = v²/(2a) + v·dt/2 + f(1 − f)·a·dt²/2``; with the last
+    term at most a·dt²/8, ``v = a(−dt/2 + sqrt(dt²/4 + 2(d − a·dt²/8)/a))`` always stops
+    within d. The curve is consistent from step to step: braking at exactly a from a speed
+    on it stays on it, so the acceleration limit never has to give way near a limit.
+
+    Args:
+        distance: (n,) distance to the limit (m or rad), clipped at 0.
+        accel: (n,) deceleration available (> 0).
+        dt: control period (s).
+    """
+    d = np.maximum(distance - accel * dt * dt / 8.0, 0.0)
+    return accel * (np.sqrt(dt * dt / 4.0 + 2.0 * d / accel) - dt / 2.0)
+
+
+def velocity_bounds(
+    q: FloatArray,
+    qd_prev: FloatArray,
+    dt: float,
+    lower: FloatArray,
+    upper: FloatArray,
+    v_max: FloatArray,
+    a_max: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Admissible joint velocities [lo, hi] for the next period, per joint (rad/s).
+
+    Constraints, in order of priority (a lower one gives way if they conflict):
+
+    1. position: ``lower ≤ q + qd·dt ≤ upper``;
+    2. velocity: ``|qd| ≤ v_max``;
+    3. braking: ``qd`` no faster than :func:`braking_speed` towards either limit, so the
+       arm can always stop before it;
+    4. acceleration: ``|qd − qd_prev| ≤ a_max·dt``.
+
+    With 3 kept every cycle, 4 never has to give way (up to rounding).
+
+    Args:
+        q, qd_prev: (n,) current commanded position (rad) and velocity (rad/s).
+        dt: period (s).
+        lower, upper, v_max, a_max: (n,) limits.
+    """
+    # Safe set: position, velocity and braking.
+    safe_hi = np.minimum(v_max, braking_speed(upper - q, a_max, dt))
+    safe_lo = np.maximum(-v_max, -braking_speed(q - lower, a_max, dt))
+    safe_hi = np.minimum(safe_hi, (upper - q) / dt)
+    safe_lo = np.maximum(safe_lo, (lower - q) / dt)
+    # Acceleration.
+    acc_lo = qd_prev - a_max * dt
+    acc_hi = qd_prev + a_max * dt
+    lo = np.maximum(safe_lo, acc_lo)
+    hi = np.minimum(safe_hi, acc_hi)
+    # If they conflict (a braking curve met exactly, up to rounding, or a state that
+    # started outside it), the safe set wins, with the least acceleration beyond a_max.
+    conflict = lo > hi
+    if np.any(conflict):
+        pick = np.where(acc_lo > safe_hi, safe_hi, safe_lo)
+        lo = np.where(conflict, pick, lo)
+        hi = np.where(conflict, pick, hi)
+    return lo, hi
+
+
+def limit_velocity(
+    q: FloatArray,
+    qd_prev: FloatArray,
+    qd_wanted: FloatArray,
+    dt: float,
+    lower: FloatArray,
+    upper: FloatArray,
+    v_max: FloatArray,
+    a_max: FloatArray,
+) -> FloatArray:
+    """The admissible joint velocity (:func:`velocity_bounds`) closest to ``qd_wanted``."""
+    lo, hi = velocity_bounds(q, qd_prev, dt, lower, upper, v_max, a_max)
+    return np.clip(qd_wanted, lo, hi)
+
+
+def feasible_scale(
+    qd_full: FloatArray, lo: FloatArray, hi: FloatArray, s_max: float = 2.0
+) -> float:
+    """The s closest to 1 in [0, s_max] with ``lo ≤ s·qd_full ≤ hi`` (time scaling).
+
+    Scaling the whole task-space step (hand and arm angle) by s keeps the hand on its
+    path when the joints cannot follow the full step: s < 1 when the step asks for more
+    speed or acceleration than the joints have, s > 1 when the joints cannot slow down
+    as fast as the step does. To first order the joint step scales with it. When no s
+    is admissible, the one closest to admissible.
+    """
+    s_lo, s_hi = 0.0, s_max
+    for v, a, b in zip(qd_full.tolist(), lo.tolist(), hi.tolist(), strict=True):
+        if v > 1e-15:
+            s_lo, s_hi = max(s_lo, a / v), min(s_hi, b / v)
+        elif v < -1e-15:
+            s_lo, s_hi = max(s_lo, b / v), min(s_hi, a / v)
+    if s_lo <= s_hi:
+        return min(max(1.0, s_lo), s_hi)
+    return min(s_lo, s_max)
+
+
+def stopping_velocity(qd_prev: FloatArray, dt: float, decel: FloatArray) -> FloatArray:
+    """One step of a controlled stop: every joint slows by ``decel·dt`` towards zero."""
+    step = decel * dt
+    return np.where(np.abs(qd_prev) <= step, 0.0, qd_prev - np.sign(qd_prev) * step)

@@ -1,0 +1,80 @@
+"""The robot seen by a controller: read the joint state, send a command.
+
+:class:`KinematicRobot` applies commands ideally (no dynamics), so control can be tested
+without physics; the MuJoCo robot and hardware drivers implement the same protocol.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from safetouch.control.types import JointCommand, JointState
+from safetouch.errors import SafetouchError
+from safetouch.model.kinematics import check_q
+from safetouch.model.robot import Robot
+
+
+class RobotInterface(Protocol):
+    """What a controller needs of a robot."""
+
+    def read_state(self) -> JointState:
+        """The measured joint state now."""
+        ...
+
+    def send(self, command: JointCommand) -> None:
+        """Apply a joint command for the next period."""
+        ...
+
+
+class CommandRejectedError(SafetouchError, ValueError):
+    """A command that would break the robot's limits or contains NaN/inf."""
+
+
+class KinematicRobot:
+    """An ideal robot: the next measured state is exactly the last command.
+
+    It still checks every command against the limits (a controller bug must not pass
+    silently) and records the commands for inspection.
+
+    Args:
+        robot: the robot model (limits).
+        q0: (n,) initial joint positions (rad).
+        t0: initial time (s).
+        record: keep every command in :attr:`history`.
+    """
+
+    def __init__(self, robot: Robot, q0: ArrayLike, t0: float = 0.0, record: bool = False):
+        self.robot = robot
+        q = check_q(q0, robot.dof, "q0").copy()
+        if not robot.within_limits(q):
+            raise CommandRejectedError(f"q0 is outside the joint limits: {q}")
+        self._state = JointState(t0, q, np.zeros(robot.dof))
+        self.history: list[JointCommand] = []
+        self._record = record
+
+    def read_state(self) -> JointState:
+        """The state the last command produced."""
+        return self._state
+
+    def send(self, command: JointCommand) -> None:
+        """Apply ``command`` ideally after checking it.
+
+        Raises:
+            CommandRejectedError: NaN/inf, or outside position or velocity limits.
+        """
+        q, qd = np.asarray(command.q, float), np.asarray(command.qd, float)
+        if q.shape != (self.robot.dof,) or qd.shape != (self.robot.dof,):
+            raise CommandRejectedError(f"command shapes {q.shape}, {qd.shape}")
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            raise CommandRejectedError("command contains NaN or inf")
+        tol = 1e-9
+        if np.any(q < self.robot.lower - tol) or np.any(q > self.robot.upper + tol):
+            raise CommandRejectedError(f"position outside limits: {q}")
+        if np.any(np.abs(qd) > self.robot.velocity_limit + tol):
+            raise CommandRejectedError(f"velocity outside limits: {qd}")
+        self._state = JointState(command.t, q.copy(), qd.copy())
+        if self._record:
+            self.history.append(command)
