@@ -31,8 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from safetouch.control.config import AttractorConfig
+from safetouch.control.limits import braking_speed_scalar
 from safetouch.model.geometry import Capsule, Sphere
-from safetouch.model.lie import FloatArray, exp_so3, log_so3
+from safetouch.model.lie import FloatArray, exp_so3, log_so3, norm3
 
 _MIN_KICK = 0.05  # rad: repellor strength floor that breaks exact alignment
 
@@ -72,7 +73,7 @@ def _perpendicular(v: FloatArray) -> FloatArray:
     """A deterministic unit vector ⟂ v."""
     e = np.eye(3)[int(np.argmin(np.abs(v)))]
     p = np.cross(v, e)
-    return p / np.linalg.norm(p)
+    return p / norm3(p)
 
 
 def heading_rate(
@@ -84,7 +85,7 @@ def heading_rate(
 ) -> FloatArray:
     """ḣ (3,) of the heading dynamics above, tangent to S² at h (1/s)."""
     to_target = target - x
-    dist = float(np.linalg.norm(to_target))
+    dist = norm3(to_target)
     rate = np.zeros(3)
     if dist > 1e-12:
         u = to_target / dist
@@ -96,7 +97,7 @@ def heading_rate(
     for ob in obstacles:
         c, radius = closest_point(ob, x)
         r = c - x
-        dc = float(np.linalg.norm(r))
+        dc = norm3(r)
         if dc < 1e-12:
             continue
         ui = r / dc
@@ -105,7 +106,7 @@ def heading_rate(
         sigma = math.atan(tan_half + radius / (radius + d + 1e-12))
         cos_b = float(ui @ h)
         away = -(ui - cos_b * h)
-        n_away = float(np.linalg.norm(away))
+        n_away = norm3(away)
         beta = math.atan2(n_away, cos_b)
         if n_away < 1e-9:
             away, n_away = _perpendicular(h), 1.0
@@ -137,13 +138,12 @@ def barrier(
         for ob in obstacles:
             c, radius = closest_point(ob, x)
             r = x - c
-            dc = float(np.linalg.norm(r))
+            dc = norm3(r)
             n = r / dc if dc > 1e-12 else np.array([0.0, 0.0, 1.0])
             gap = dc - radius - margin
             floor = -gain * gap / dt
             if gap > 0.0 and math.isfinite(accel):
-                brake = accel * (math.sqrt(dt * dt / 4.0 + 2.0 * gap / accel) - dt / 2.0)
-                floor = max(floor, -brake)
+                floor = max(floor, -braking_speed_scalar(gap, accel, dt))
             vn = float(out @ n)
             if vn < floor:
                 out = out + (floor - vn) * n
@@ -164,9 +164,9 @@ def hand_step(
         The new state and the executed hand velocity (3,) (m/s, after the barrier).
     """
     x = state.position
-    dist = float(np.linalg.norm(target_position - x))
+    dist = norm3(target_position - x)
     h = state.heading + dt * heading_rate(x, state.heading, target_position, obstacles, cfg)
-    h = h / np.linalg.norm(h)
+    h = h / norm3(h)
     s_des = min(cfg.speed_max, cfg.speed_gain * dist)
     ds = dt * cfg.lambda_speed * (s_des - state.speed)
     s = state.speed + max(-cfg.accel_max * dt, min(cfg.accel_max * dt, ds))
@@ -178,7 +178,7 @@ def hand_step(
     else:
         # The executed velocity changes by at most accel_max·dt per step (turns too).
         dv = v - state.velocity
-        n_dv = float(np.linalg.norm(dv))
+        n_dv = norm3(dv)
         if n_dv > cfg.accel_max * dt:
             v = state.velocity + dv * (cfg.accel_max * dt / n_dv)
     margin = cfg.obstacle_margin + cfg.tracking_allowance
@@ -190,7 +190,7 @@ def hand_step(
     R = state.rotation
     k = cfg.rotation_gain if dist < 1e-3 else min(cfg.rotation_gain, s / dist)
     w = k * log_so3(R.T @ target_rotation)
-    wn = float(np.linalg.norm(w))
+    wn = norm3(w)
     if wn > cfg.rotation_speed_max:
         w *= cfg.rotation_speed_max / wn
     R_new = R @ exp_so3(w * dt)
@@ -200,6 +200,6 @@ def hand_step(
 def initial_hand_state(position: FloatArray, rotation: FloatArray, target: FloatArray) -> HandState:
     """At rest, heading towards the target (or +x if already there)."""
     d = target - position
-    n = float(np.linalg.norm(d))
+    n = norm3(d)
     h = d / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
     return HandState(np.array(position, float), np.array(rotation, float), h, 0.0, np.zeros(3))

@@ -47,7 +47,7 @@ from safetouch.control.types import (
 from safetouch.errors import SafetouchError
 from safetouch.model import kinematics as kin
 from safetouch.model.geometry import Capsule, Sphere
-from safetouch.model.lie import FloatArray, cross, exp_so3, log_so3
+from safetouch.model.lie import FloatArray, cross, exp_so3, log_so3, norm3
 from safetouch.model.robot import Robot
 from safetouch.skin.cuff import BaseContact, SkinContact
 
@@ -208,7 +208,7 @@ class HapticController:
             v = cols[: i + 1, :3] + cross(cols[: i + 1, 3:], b.point)
             out.append(b)
             links.append(i)
-            speeds.append(float(np.linalg.norm(qd[: i + 1] @ v)))
+            speeds.append(norm3(qd[: i + 1] @ v))
         return out, links, speeds
 
     def _stop_command(self, t: float) -> JointCommand:
@@ -296,7 +296,7 @@ class HapticController:
         # Hand: guiding (forearm) or goal motion.
         hand_prev, alpha_prev = self._hand, self._alpha
         f_hand = sum((c.force_vector for c in fore), np.zeros(3))
-        if float(np.linalg.norm(f_hand)) > cfg.guiding.deadband:
+        if norm3(f_hand) > cfg.guiding.deadband:
             self._last_guide_t = t
             self._guiding = True
         if self._guiding:
@@ -313,7 +313,7 @@ class HapticController:
             self._hand = attractor.HandState(h.position + v * dt, h.rotation, h.heading, 0.0, v)
             self._hand_v = v
             released = t - self._last_guide_t >= cfg.guiding.release_time
-            if released and float(np.linalg.norm(self._guide_v)) < 1e-3:
+            if released and norm3(self._guide_v) < 1e-3:
                 self._guiding = False
                 self._guide_v = np.zeros(3)
                 if not cfg.guiding.resume_task:
@@ -422,7 +422,7 @@ class HapticController:
         if float(np.max(np.abs(q_new - q_ik))) > 1e-9:
             # Limited: if the hand falls far behind its intent, the intent waits for it.
             T_cmd = self.robot.fk(q_new)
-            if float(np.linalg.norm(T_cmd[:3, 3] - T_des[:3, 3])) > _RESYNC_DISTANCE:
+            if norm3(T_cmd[:3, 3] - T_des[:3, 3]) > _RESYNC_DISTANCE:
                 self._sync(q_new, qd)
         return JointCommand(t, q_new.copy(), qd.copy())
 

@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 
 from safetouch.control.config import GuidingConfig
-from safetouch.model.lie import FloatArray
+from safetouch.model.lie import FloatArray, norm3
 
 
 def effective_force(force: FloatArray, cfg: GuidingConfig) -> FloatArray:
     """Deadband and saturation of a force (3,) (N)."""
-    n = float(np.linalg.norm(force))
+    n = norm3(force)
     if n <= cfg.deadband:
         return np.zeros(3)
     mag = min(n - cfg.deadband, cfg.force_max)
@@ -30,7 +30,7 @@ def admittance_step(
     """One forward-Euler step of the admittance: (3,) velocity (m/s) → new velocity."""
     f = effective_force(force, cfg)
     v = velocity + dt / cfg.mass * (f - cfg.damping * velocity)
-    n = float(np.linalg.norm(v))
+    n = norm3(v)
     if n > cfg.speed_max:
         v *= cfg.speed_max / n
     return v

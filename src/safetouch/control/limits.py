@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from safetouch.model.lie import FloatArray
@@ -23,6 +25,12 @@ def braking_speed(distance: FloatArray, accel: FloatArray, dt: float) -> FloatAr
     """
     d = np.maximum(distance - accel * dt * dt / 8.0, 0.0)
     return accel * (np.sqrt(dt * dt / 4.0 + 2.0 * d / accel) - dt / 2.0)
+
+
+def braking_speed_scalar(distance: float, accel: float, dt: float) -> float:
+    """:func:`braking_speed` for one joint or one variable (scalar arithmetic)."""
+    d = max(distance - accel * dt * dt / 8.0, 0.0)
+    return accel * (math.sqrt(dt * dt / 4.0 + 2.0 * d / accel) - dt / 2.0)
 
 
 def velocity_bounds(

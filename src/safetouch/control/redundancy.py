@@ -29,8 +29,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from safetouch.control.config import ElbowConfig
-from safetouch.control.limits import braking_speed
-from safetouch.model.lie import FloatArray, cross
+from safetouch.control.limits import braking_speed_scalar
+from safetouch.model.lie import FloatArray, cross, norm3
 from safetouch.skin.cuff import BaseContact
 
 TWO_PI = 2.0 * math.pi
@@ -44,10 +44,10 @@ def circle_geometry(points: FloatArray) -> tuple[FloatArray, FloatArray, FloatAr
     """
     s, e, w = points
     sw = w - s
-    u = sw / np.linalg.norm(sw)
+    u = sw / norm3(sw)
     c = s + float((e - s) @ u) * u
     radial = e - c
-    r = float(np.linalg.norm(radial))
+    r = norm3(radial)
     if r < 1e-9:
         return u, c, np.zeros(3), 0.0
     return u, c, cross(radial / r, u), r
@@ -158,8 +158,8 @@ def limit_rate(
     rate = min(max(rate, rate_prev - a * dt), rate_prev + a * dt)
     if arc is not None and math.isfinite(arc[0]):
         lo, hi = arc[0] + cfg.boundary_margin, arc[1] - cfg.boundary_margin
-        up = float(braking_speed(np.array([hi - alpha]), np.array([a]), dt)[0])
-        down = float(braking_speed(np.array([alpha - lo]), np.array([a]), dt)[0])
+        up = braking_speed_scalar(hi - alpha, a, dt)
+        down = braking_speed_scalar(alpha - lo, a, dt)
         rate = min(max(rate, -down), up)
     return rate
 

@@ -52,6 +52,11 @@ def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def norm3(v: FloatArray) -> float:
+    """Euclidean norm of one small vector, without ``np.linalg.norm``'s overhead."""
+    return math.sqrt(float(v @ v))
+
+
 def hat_se3(xi: ArrayLike) -> FloatArray:
     """se(3) hat map of a twist ξ = (v, ω): (..., 6) → (..., 4, 4) ``[[ω̂, v], [0, 0]]``."""
     xi = np.asarray(xi, dtype=float)

@@ -1,0 +1,124 @@
+"""Control-cycle time of the haptic controller (issue 4).
+
+Runs the 1 kHz cycle of ``HapticController`` against the ideal ``KinematicRobot`` with
+both cuffs touched (a 6 N push on the upper arm, 8 N on the forearm) and a target,
+for 10⁵ cycles (10⁴ with --quick), and prints median, p99 and max cycle time. The target
+is p99 ≤ 500 µs on one core. For comparison, the same cycle's two closed-form parts that
+a user would otherwise run through a numerical solver: one rtb ``ik_LM`` call per cycle.
+
+    .venv/bin/python benchmarks/bench_control.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+import safetouch
+from safetouch.control import HapticController, KinematicRobot
+from safetouch.skin.cuff import SkinContact
+
+Q0 = np.array([0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0])
+
+
+def touch(robot: safetouch.Robot, q: np.ndarray, cuff_name: str, force: float) -> SkinContact:
+    cuff = next(c for c in robot.description.cuffs if c.name == cuff_name)
+    inward = -cuff.zero
+    point = cuff.origin + 0.5 * cuff.length * cuff.axis + cuff.radius * cuff.zero
+    return SkinContact(cuff.name, cuff.link, point, inward, force, 0, 0.0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true")
+    n = 10_000 if ap.parse_args().quick else 100_000
+    robot = safetouch.load_robot("cora")
+    kin = KinematicRobot(robot, Q0)
+    ctl = HapticController(robot, obstacles=[safetouch.Sphere([0.3, 0.3, 0.3], 0.05)])
+    ctl.reset(kin.read_state())
+    T0 = robot.fk(Q0)
+    goals = [T0[:3, 3] + d for d in ([0.08, -0.08, 0.04], [-0.05, 0.06, -0.03])]
+    contacts = [touch(robot, Q0, "upper_arm_cuff", 6.0), touch(robot, Q0, "forearm_cuff", 8.0)]
+    # Warm-up: JIT compilation of the IK kernels and caches.
+    for k in range(200):
+        kin.send(ctl.step(kin.read_state(), contacts, k * ctl.dt))
+    times = np.empty(n)
+    t = 200 * ctl.dt
+    for k in range(n):
+        if k % 3000 == 0:
+            ctl.set_target(goals[(k // 3000) % 2])
+        # Touches ramp on and off in phases (as a hand would), so guiding, self-motion
+        # and goal motion all run: 0.5 s both cuffs, 0.5 s upper arm only, 1 s none.
+        phase = (k // 500) % 4
+        ramp = min(1.0, (k % 500) / 100.0)
+        skin = [
+            SkinContact(c.cuff, c.link, c.point, c.normal, c.force * ramp, c.pad, t)
+            for c in (contacts if phase == 0 else contacts[:1] if phase == 1 else [])
+        ]
+        s = kin.read_state()
+        t0 = time.perf_counter()
+        cmd = ctl.step(s, skin, t)
+        times[k] = time.perf_counter() - t0
+        kin.send(cmd)
+        t += ctl.dt
+    us = times * 1e6
+    # What a numerical IK per cycle would cost instead of the closed form.
+    import tempfile
+    from pathlib import Path
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import roboticstoolbox as rtb
+
+        with tempfile.TemporaryDirectory() as tmp:
+            urdf = Path(tmp) / "cora.urdf"
+            urdf.write_text(robot.urdf())
+            ets = rtb.Robot.URDF(str(urdf)).ets()
+    # One cycle's IK: the next pose 1 mm and 1 mrad of arm angle from the current one,
+    # warm-started from the current configuration (the best case for ik_LM).
+    rng = np.random.default_rng(0)
+    lm, ik = [], []
+    for q_now in robot.random_configuration(rng, 300) * 0.6:
+        T = robot.fk(q_now)
+        T[:3, 3] += 1e-3 * rng.normal(size=3) / np.sqrt(3)
+        a = float(robot.arm_angle(q_now)) + 1e-3
+        t0 = time.perf_counter()
+        try:
+            robot.ik(T, a, prefix=q_now[:1], near=q_now)
+        except safetouch.SafetouchError:
+            continue
+        ik.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ets.ik_LM(T, q0=q_now)
+        lm.append(time.perf_counter() - t0)
+    table = Table(
+        title=f"control cycle, cora, {n} cycles, both cuffs touched", title_justify="left"
+    )
+    for col in ("quantity", "value", "target"):
+        table.add_column(col)
+    p99 = float(np.percentile(us, 99))
+    table.add_row("median cycle", f"{np.median(us):.1f} µs", "")
+    table.add_row(
+        "p99 cycle", f"{p99:.1f} µs", "PASS (≤ 500 µs)" if p99 <= 500 else "FAIL (≤ 500 µs)"
+    )
+    table.add_row("max cycle", f"{us.max():.1f} µs", "")
+    table.add_row("cycles over 1 ms", f"{int((us > 1000).sum())}", "")
+    table.add_row("safety events", f"{len(ctl.events)}", "")
+    table.add_row(
+        "IK of one cycle, closed form (near=), median", f"{np.median(ik) * 1e6:.1f} µs", ""
+    )
+    table.add_row(
+        "the same with rtb ik_LM, warm-started, median",
+        f"{np.median(lm) * 1e6:.1f} µs",
+        f"{np.median(lm) / np.median(ik):.1f}× the closed form",
+    )
+    Console(width=120).print(table)
+
+
+if __name__ == "__main__":
+    main()
