@@ -40,7 +40,7 @@ format: $(STAMP)
 
 ## bench: speed against the libraries a user would pick instead (long; not in CI)
 bench: $(BENCH_STAMP)
-	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/run.py $(ARGS)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache .hypothesis
