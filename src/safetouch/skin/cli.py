@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from safetouch.errors import SafetouchError, SkinError
+from safetouch.errors import SkinError
 from safetouch.skin.calibration import (
     SkinCalibration,
     fit_calibration,
@@ -233,15 +233,10 @@ def add_parser(subparsers: Any) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m safetouch.skin.cli``: the ``skin`` command on its own."""
-    parser = argparse.ArgumentParser(prog="safetouch-skin")
-    add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["skin", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args))
-    except SafetouchError as e:
-        print(f"safetouch skin: error: {e}", file=sys.stderr)
-        return 1
+    """``python -m safetouch.skin.cli``: the ``skin`` command of :func:`safetouch.cli.main`."""
+    from safetouch.cli import main as safetouch_main
+
+    return safetouch_main(["skin", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
