@@ -46,6 +46,14 @@ def test_fk_and_joint_frames_match_pinocchio(
             worst_frame = max(worst_frame, np.abs(data.oMi[i + 1].homogeneous - frames[k, i]).max())
     assert worst_tool <= 1e-10
     assert worst_frame <= 1e-10
+    # The single-configuration path (compiled) against the same oracle.
+    for q in Q[:100]:
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        np.testing.assert_allclose(robot.fk(q), data.oMf[tool].homogeneous, atol=1e-10)
+        F = robot.joint_frames(q)
+        for i in range(robot.dof):
+            np.testing.assert_allclose(F[i], data.oMi[i + 1].homogeneous, atol=1e-10)
 
 
 @pytest.mark.parametrize("name", ["cora", "iiwa14"])

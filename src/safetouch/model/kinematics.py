@@ -5,7 +5,9 @@
 Two evaluation schemes give the same product (tests check them against each other
 and against pinocchio):
 
-* **Few configurations** (the control cycle): for a unit axis ξ̂³ = −ξ̂, so
+* **One configuration** (the control cycle): the axis-frame product below as compiled
+  scalar loops (:mod:`safetouch.model.kinematics_kernels`, numba), about 1 µs.
+* **A few configurations**: for a unit axis ξ̂³ = −ξ̂, so
   ``exp(ξ̂θ) = I + sinθ ξ̂ + (1 − cosθ) ξ̂²`` (Rodrigues in se(3)); :class:`Chain`
   precomputes ``[I, ξ̂, ξ̂²]`` and the exponentials of all joints come from one small
   matrix product; the chain product is a pairwise tree (⌈log₂ n⌉ numpy calls).
@@ -266,8 +268,39 @@ def _axis_frame_sweep(
 # --- public functions -------------------------------------------------------------------
 
 
+_KERNELS = None
+
+
+def _kernels():  # type: ignore[no-untyped-def]
+    """The compiled single-configuration kernels, imported on first use."""
+    global _KERNELS
+    if _KERNELS is None:
+        from safetouch.model import kinematics_kernels
+
+        _KERNELS = kinematics_kernels
+    return _KERNELS
+
+
+def _fk_one(chain: Chain, q: FloatArray, frames: bool) -> tuple[FloatArray, FloatArray]:
+    tool = np.empty((4, 4))
+    F = np.empty((chain.dof, 4, 4)) if frames else np.empty((1, 4, 4))
+    _kernels().fk_one(
+        np.ascontiguousarray(q, dtype=np.float64),
+        chain.B_first,
+        chain.C_next_T,
+        chain.C_tool_T,
+        chain.C_link_T,
+        tool,
+        F,
+        frames,
+    )
+    return tool, F
+
+
 def fk(chain: Chain, q: FloatArray) -> FloatArray:
     """Tool pose T_base_tool(θ), paper eq. (1): (..., n) → (..., 4, 4)."""
+    if q.ndim == 1:
+        return _fk_one(chain, q, frames=False)[0]
     lead = q.shape[:-1]
     N = int(np.prod(lead)) if lead else 1
     if N >= BATCH_THRESHOLD:
@@ -278,6 +311,8 @@ def fk(chain: Chain, q: FloatArray) -> FloatArray:
 
 def fk_and_frames(chain: Chain, q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Tool pose (..., 4, 4) and all link frames (..., n, 4, 4) in one sweep."""
+    if q.ndim == 1:
+        return _fk_one(chain, q, frames=True)
     lead = q.shape[:-1]
     N = int(np.prod(lead)) if lead else 1
     n = chain.dof

@@ -1,0 +1,93 @@
+"""Compiled (numba) single-configuration forward kinematics.
+
+The axis-frame form of the product of exponentials (see :mod:`safetouch.model.kinematics`):
+with Bᵢ a constant frame whose z axis is joint i's axis through qᵢ,
+``exp(ξ̂ᵢθ) = Bᵢ Rz(θ) Bᵢ⁻¹``, so
+
+    g_st(θ) = B₁ Rz(θ₁) (B₁⁻¹B₂) Rz(θ₂) ··· Rz(θₙ) (Bₙ⁻¹ g_st(0)),
+
+and link i's frame is the product up to Rz(θᵢ) times (Bᵢ⁻¹ Mᵢ). Written as scalar loops
+over 3×4 blocks (the last row of a rigid transform is constant) and compiled with
+``@njit(cache=True, nogil=True)``: one configuration costs about a microsecond instead of
+the ~10 µs of the numpy path, whose per-call overhead dominates for n = 7–8 joints.
+Imported lazily on the first single-configuration call; numba caches the machine code
+on disk, so the compile (about a second) happens once per checkout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from safetouch.model.lie import FloatArray
+
+
+@njit(cache=True, nogil=True)
+def _rotate(P: FloatArray, G: FloatArray, theta: float) -> None:
+    """P ← G Rz(θ) on 3×4 blocks (columns 0 and 1 mix, 2 and 3 copy)."""
+    s = math.sin(theta)
+    c = math.cos(theta)
+    for r in range(3):
+        g0 = G[r, 0]
+        g1 = G[r, 1]
+        P[r, 0] = g0 * c + g1 * s
+        P[r, 1] = g1 * c - g0 * s
+        P[r, 2] = G[r, 2]
+        P[r, 3] = G[r, 3]
+
+
+@njit(cache=True, nogil=True)
+def _times(out: FloatArray, P: FloatArray, CT: FloatArray) -> None:
+    """out ← P C for a 3×4 block P and a rigid C given transposed (CT = Cᵀ)."""
+    for r in range(3):
+        p0 = P[r, 0]
+        p1 = P[r, 1]
+        p2 = P[r, 2]
+        p3 = P[r, 3]
+        for j in range(3):
+            out[r, j] = p0 * CT[j, 0] + p1 * CT[j, 1] + p2 * CT[j, 2]
+        out[r, 3] = p0 * CT[3, 0] + p1 * CT[3, 1] + p2 * CT[3, 2] + p3
+
+
+@njit(cache=True, nogil=True)
+def fk_one(
+    q: FloatArray,
+    B_first: FloatArray,
+    C_next_T: FloatArray,
+    C_tool_T: FloatArray,
+    C_link_T: FloatArray,
+    tool: FloatArray,
+    frames: FloatArray,
+    want_frames: bool,
+) -> None:
+    """Tool pose (4, 4) and, if ``want_frames``, link frames (n, 4, 4) of one q (n,)."""
+    n = q.shape[0]
+    P = np.empty((3, 4))
+    G = np.empty((3, 4))
+    for r in range(3):
+        for j in range(4):
+            G[r, j] = B_first[r, j]
+    _rotate(P, G, q[0])
+    for i in range(n):
+        if i > 0:
+            _times(G, P, C_next_T[i - 1])
+            _rotate(P, G, q[i])
+        if want_frames:
+            _times(G, P, C_link_T[i])
+            for r in range(3):
+                for j in range(4):
+                    frames[i, r, j] = G[r, j]
+            frames[i, 3, 0] = 0.0
+            frames[i, 3, 1] = 0.0
+            frames[i, 3, 2] = 0.0
+            frames[i, 3, 3] = 1.0
+    _times(G, P, C_tool_T)
+    for r in range(3):
+        for j in range(4):
+            tool[r, j] = G[r, j]
+    tool[3, 0] = 0.0
+    tool[3, 1] = 0.0
+    tool[3, 2] = 0.0
+    tool[3, 3] = 1.0
