@@ -11,7 +11,8 @@ and against pinocchio):
   ``exp(ξ̂θ) = I + sinθ ξ̂ + (1 − cosθ) ξ̂²`` (Rodrigues in se(3)); :class:`Chain`
   precomputes ``[I, ξ̂, ξ̂²]`` and the exponentials of all joints come from one small
   matrix product; the chain product is a pairwise tree (⌈log₂ n⌉ numpy calls).
-* **Many configurations** (batches): with Bᵢ a constant frame whose z axis is joint i's
+* **Many configurations** (batches; the tool pose in a compiled kernel, link frames in
+  numpy): with Bᵢ a constant frame whose z axis is joint i's
   axis through qᵢ, ``exp(ξ̂ᵢθ) = Bᵢ Rz(θ) Bᵢ⁻¹``, so
   ``g_st(θ) = B₁ Rz(θ₁) (B₁⁻¹B₂) Rz(θ₂) ··· Rz(θₙ) (Bₙ⁻¹ g_st(0))``: each joint costs one
   BLAS product with a constant 4×4 matrix over the whole batch plus a plane rotation
@@ -297,6 +298,19 @@ def _fk_one(chain: Chain, q: FloatArray, frames: bool) -> tuple[FloatArray, Floa
     return tool, F
 
 
+def _fk_many(chain: Chain, q: FloatArray) -> FloatArray:
+    """Tool poses of q (N, n): sin/cos by one vectorised tan(θ/2), the axis-frame
+    product in a compiled kernel whose inner loops run over the batch."""
+    N = q.shape[0]
+    S, C = _sincos(np.ascontiguousarray(q.T))
+    P = np.empty((4, 3, N))
+    _kernels().fk_many(S, C, chain.B_first, chain.C_next_T, chain.C_tool_T, P, np.empty_like(P))
+    tool = np.empty((N, 4, 4))
+    tool[:, :3, :] = P.transpose(2, 1, 0)
+    tool[:, 3, :] = (0.0, 0.0, 0.0, 1.0)
+    return tool
+
+
 def fk(chain: Chain, q: FloatArray) -> FloatArray:
     """Tool pose T_base_tool(θ), paper eq. (1): (..., n) → (..., 4, 4)."""
     if q.ndim == 1:
@@ -304,8 +318,7 @@ def fk(chain: Chain, q: FloatArray) -> FloatArray:
     lead = q.shape[:-1]
     N = int(np.prod(lead)) if lead else 1
     if N >= BATCH_THRESHOLD:
-        tool, _ = _axis_frame_sweep(chain, q.reshape(N, chain.dof), links=False)
-        return tool.reshape(*lead, 4, 4)
+        return _fk_many(chain, q.reshape(N, chain.dof)).reshape(*lead, 4, 4)
     return _tree_product(_exponentials(q, chain.X_tool)).reshape(*lead, 4, 4)
 
 

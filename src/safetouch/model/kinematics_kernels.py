@@ -91,3 +91,62 @@ def fk_one(
     tool[3, 1] = 0.0
     tool[3, 2] = 0.0
     tool[3, 3] = 1.0
+
+
+@njit(cache=True, nogil=True)
+def fk_many(
+    S: FloatArray,
+    C: FloatArray,
+    B_first: FloatArray,
+    C_next_T: FloatArray,
+    C_tool_T: FloatArray,
+    P: FloatArray,
+    G: FloatArray,
+) -> None:
+    """Tool poses of N configurations from sin θ and cos θ, both (n, N), joint-major.
+
+    ``P`` and ``G`` are (4, 3, N) work arrays (column j, row r, configuration k); on
+    return ``P`` holds the tool poses' top 3×4 blocks. Every inner loop runs over the
+    contiguous configuration axis, so the compiler vectorises it.
+    """
+    n, N = S.shape
+    for r in range(3):
+        b0 = B_first[r, 0]
+        b1 = B_first[r, 1]
+        b2 = B_first[r, 2]
+        b3 = B_first[r, 3]
+        for k in range(N):
+            c = C[0, k]
+            s = S[0, k]
+            P[0, r, k] = b0 * c + b1 * s
+            P[1, r, k] = b1 * c - b0 * s
+            P[2, r, k] = b2
+            P[3, r, k] = b3
+    for i in range(1, n + 1):
+        CT = C_next_T[i - 1] if i < n else C_tool_T
+        for r in range(3):
+            for j in range(4):
+                c0 = CT[j, 0]
+                c1 = CT[j, 1]
+                c2 = CT[j, 2]
+                c3 = CT[j, 3] if j == 3 else 0.0
+                for k in range(N):
+                    G[j, r, k] = (
+                        P[0, r, k] * c0 + P[1, r, k] * c1 + P[2, r, k] * c2 + P[3, r, k] * c3
+                    )
+        if i == n:
+            for j in range(4):
+                for r in range(3):
+                    for k in range(N):
+                        P[j, r, k] = G[j, r, k]
+            return
+        for r in range(3):
+            for k in range(N):
+                c = C[i, k]
+                s = S[i, k]
+                g0 = G[0, r, k]
+                g1 = G[1, r, k]
+                P[0, r, k] = g0 * c + g1 * s
+                P[1, r, k] = g1 * c - g0 * s
+                P[2, r, k] = G[2, r, k]
+                P[3, r, k] = G[3, r, k]
