@@ -84,3 +84,15 @@ class CalibrationError(SkinError):
 
 class SerialLinkError(SafetouchError):
     """The serial link to a skin board failed: the port cannot be opened or was lost."""
+
+
+class ConfigError(SafetouchError, ValueError):
+    """A controller configuration value is missing, unknown or out of range."""
+
+
+class TargetError(SafetouchError, ValueError):
+    """A target pose or position that is malformed or not finite."""
+
+
+class CommandRejectedError(SafetouchError, ValueError):
+    """A joint command that would break the robot's limits or contains NaN/inf."""

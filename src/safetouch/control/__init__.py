@@ -3,17 +3,12 @@ protective stop — composed by :class:`HapticController` (paper §3)."""
 
 from safetouch.control.config import (
     ISO_TS_15066_QUASI_STATIC_N,
-    ConfigError,
     ControllerConfig,
     load_config,
     parse_config,
 )
-from safetouch.control.controller import HapticController, TargetError
-from safetouch.control.robot_interface import (
-    CommandRejectedError,
-    KinematicRobot,
-    RobotInterface,
-)
+from safetouch.control.controller import HapticController
+from safetouch.control.robot_interface import KinematicRobot, RobotInterface
 from safetouch.control.safety import SafetySupervisor
 from safetouch.control.types import (
     ControllerStatus,
@@ -22,6 +17,7 @@ from safetouch.control.types import (
     SafetyEvent,
     SkinInput,
 )
+from safetouch.errors import CommandRejectedError, ConfigError, TargetError
 
 __all__ = [
     "ISO_TS_15066_QUASI_STATIC_N",

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from safetouch.errors import SafetouchError
+from safetouch.errors import ConfigError
 
 #: ISO/TS 15066 table A.2, maximum permissible quasi-static contact force by body region
 #: (N) — *widely cited, verify against the standard*; transient contact ≈ 2×.
@@ -38,10 +38,6 @@ ISO_TS_15066_QUASI_STATIC_N: dict[str, float] = {
 
 #: A stop threshold must stay at or below this share of the region's ISO limit.
 ISO_SHARE_MAX = 0.5
-
-
-class ConfigError(SafetouchError, ValueError):
-    """A controller configuration value is missing, unknown or out of range."""
 
 
 def _f(default: float, lo: float, hi: float, unit: str, doc: str) -> Any:

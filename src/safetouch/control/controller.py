@@ -12,8 +12,10 @@ One call of :meth:`HapticController.step` is one fixed-rate cycle (default 1 kHz
    the forbidden sectors of :meth:`Robot.feasible_arm_angles`;
 4. the closed-form IK at (hand pose, α) gives the joint target, on the branch closest to
    the last command, with the prefix (trunk) held;
-5. :func:`~safetouch.control.limits.limit_velocity` turns it into a command that stays
-   inside the position, velocity and acceleration limits.
+5. if the joints cannot follow that step, the whole task-space step is time-scaled
+   (:func:`~safetouch.control.limits.feasible_scale`) so the hand stays on its path, and
+   :func:`~safetouch.control.limits.velocity_bounds` keeps the command inside the
+   position, velocity and acceleration limits.
 
 While stopped, the command decelerates every joint at its acceleration limit to
 standstill (within ``safety.stop_time`` by construction) and holds it.
@@ -28,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from safetouch.control import attractor, guidance, redundancy
-from safetouch.control.config import ConfigError, ControllerConfig
+from safetouch.control.config import ControllerConfig
 from safetouch.control.limits import (
     braking_speed,
     feasible_scale,
@@ -44,7 +46,7 @@ from safetouch.control.types import (
     SafetyEvent,
     SkinInput,
 )
-from safetouch.errors import SafetouchError
+from safetouch.errors import ConfigError, SafetouchError, TargetError
 from safetouch.model import kinematics as kin
 from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.lie import FloatArray, cross, exp_so3, log_so3, norm3
@@ -53,10 +55,6 @@ from safetouch.skin.cuff import BaseContact, SkinContact
 
 #: If the commanded hand lags its intent by more than this, the intent re-syncs (m).
 _RESYNC_DISTANCE = 0.02
-
-
-class TargetError(SafetouchError, ValueError):
-    """A target pose or position that is malformed or not finite."""
 
 
 def _pose(target: ArrayLike, rotation: FloatArray) -> FloatArray:

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from safetouch.control.types import JointCommand, JointState
-from safetouch.errors import SafetouchError
+from safetouch.errors import CommandRejectedError
 from safetouch.model.kinematics import check_q
 from safetouch.model.robot import Robot
 
@@ -27,10 +27,6 @@ class RobotInterface(Protocol):
     def send(self, command: JointCommand) -> None:
         """Apply a joint command for the next period."""
         ...
-
-
-class CommandRejectedError(SafetouchError, ValueError):
-    """A command that would break the robot's limits or contains NaN/inf."""
 
 
 class KinematicRobot:
