@@ -7,7 +7,14 @@ import pytest
 from control_helpers import CORA_Q0, make, run, touch
 
 import safetouch
-from safetouch.control import ControllerConfig, JointState, SkinInput, TargetError
+from safetouch.control import (
+    ControllerConfig,
+    HapticController,
+    JointState,
+    KinematicRobot,
+    SkinInput,
+    TargetError,
+)
 
 
 def _moving(cora: safetouch.Robot) -> tuple:
@@ -237,3 +244,16 @@ def test_random_cycles_never_exceed_a_limit(cora: safetouch.Robot) -> None:
     assert worst_acc <= 1.0 + 1e-9
     kinds = [e.kind for e in ctl.events]
     assert kinds.count("stop") > 20 and kinds.count("resume") > 20  # both were exercised
+
+
+def test_position_target_before_the_first_cycle_keeps_the_orientation(
+    cora: safetouch.Robot,
+) -> None:
+    kin = KinematicRobot(cora, CORA_Q0)
+    ctl = HapticController(cora)
+    goal = cora.fk(CORA_Q0)[:3, 3] + np.array([0.03, 0.0, 0.0])
+    ctl.set_target(goal)  # not reset yet: orientation comes from the first state
+    run(cora, ctl, kin, 3.0)
+    T = cora.fk(kin.read_state().q)
+    np.testing.assert_allclose(T[:3, 3], goal, atol=1e-3)
+    np.testing.assert_allclose(T[:3, :3], cora.fk(CORA_Q0)[:3, :3], atol=1e-6)

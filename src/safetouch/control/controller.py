@@ -120,7 +120,10 @@ class HapticController:
         q = kin.check_q(state.q, self.robot.dof, "state.q")
         if not self.robot.within_limits(q, tol=1e-9):
             raise ValueError(f"state.q is outside the joint limits: {q}")
-        self._sync(np.clip(q, self.robot.lower, self.robot.upper), np.zeros(self.robot.dof))
+        q = np.clip(q, self.robot.lower, self.robot.upper)
+        if self._target is not None and np.isnan(self._target[:3, :3]).any():
+            self._target[:3, :3] = self.robot.fk(q)[:3, :3]
+        self._sync(q, np.zeros(self.robot.dof))
         self._intervals: FloatArray = np.array([[-math.pi, math.pi]])
         self._next_intervals = -math.inf
         self._guiding = False
@@ -150,8 +153,13 @@ class HapticController:
         Raises:
             TargetError: malformed, NaN/inf or a non-rotation; the old target stays.
         """
-        rot = self._hand.rotation if self._ready else np.eye(3)
-        self._target = _pose(target, rot)
+        # Before the first cycle the hand's orientation is not known yet: a position-only
+        # target takes it at reset.
+        rot = self._hand.rotation if self._ready else np.full((3, 3), np.nan)
+        T = _pose(target, np.eye(3))
+        if np.asarray(target).shape == (3,):
+            T[:3, :3] = rot
+        self._target = T
         if self._ready:
             self._hand = attractor.initial_hand_state(
                 self._hand.position, self._hand.rotation, self._target[:3, 3]
