@@ -96,3 +96,8 @@ class TargetError(SafetouchError, ValueError):
 
 class CommandRejectedError(SafetouchError, ValueError):
     """A joint command that would break the robot's limits or contains NaN/inf."""
+
+
+class RenderError(SafetouchError):
+    """Offscreen rendering is impossible here (no OpenGL backend, or the world will not
+    load); callers can skip the rendered parts of a report with the message."""

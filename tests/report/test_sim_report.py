@@ -1,0 +1,452 @@
+"""The run report: plots, storyboard, animation, table and metrics.json.
+
+The recording is made here without the MuJoCo loop: the haptic controller drives an ideal
+(kinematic) CORA to a target past a known sphere while a scripted touch pushes the upper
+arm and, at the end, a hard impact triggers a protective stop.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from rich.console import Console
+
+import safetouch
+from safetouch.control import HapticController, KinematicRobot
+from safetouch.errors import RenderError, SafetouchError
+from safetouch.report import sim_report as sr
+from safetouch.sim.recording import ObstacleInfo, Recording
+from safetouch.skin.cuff import SkinContact
+
+Q0 = np.array([0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0])
+SECONDS = 1.5
+PARK = np.array([0.4, -0.6, 0.0])  # where the human hand waits when it is not in the scene
+
+
+def _push(t: float) -> float:
+    """Scripted touch force (N): a 35 N push on the upper arm, then a 70 N impact."""
+    if 0.3 < t < 0.9:
+        return 35.0 * math.sin(math.pi * (t - 0.3) / 0.6)
+    if t >= 1.2:
+        return min(70.0, 3500.0 * (t - 1.2))
+    return 0.0
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    s = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def _clearance(robot: safetouch.Robot, q: np.ndarray, centre: np.ndarray, r: float) -> float:
+    frames = robot.joint_frames(q)
+    best = math.inf
+    for i, link in enumerate(robot.description.links):
+        R, o = frames[i, :3, :3], frames[i, :3, 3]
+        for c in link.capsules:
+            d = _segment_distance(centre, R @ c.a + o, R @ c.b + o) - c.radius - r
+            best = min(best, d)
+    return best
+
+
+def _world(robot: safetouch.Robot, centre: np.ndarray, radius: float) -> str:
+    extra = (
+        f'    <geom name="box_obstacle" type="sphere" size="{radius}" '
+        f'pos="{centre[0]} {centre[1]} {centre[2]}" contype="0" conaffinity="0"/>\n'
+        f'    <body name="human_hand" mocap="true" pos="{PARK[0]} {PARK[1]} {PARK[2]}">\n'
+        '      <geom type="capsule" size="0.035 0.06" rgba="0.9 0.7 0.55 1" '
+        'contype="0" conaffinity="0"/>\n'
+        "    </body>\n"
+    )
+    xml = robot.mjcf()
+    return xml.replace("  </worldbody>", extra + "  </worldbody>", 1)
+
+
+def make_recording() -> Recording:
+    """About 1.5 s at 1 kHz of the controller on an ideal CORA (see the module docstring)."""
+    robot = safetouch.load_robot("cora")
+    p0 = robot.fk(Q0)[:3, 3]
+    elbow = robot.arm_points(Q0)[1]
+    centre, radius = elbow + np.array([0.02, 0.1, 0.16]), 0.06
+    kin = KinematicRobot(robot, Q0)
+    ctl = HapticController(robot, obstacles=[safetouch.Sphere(centre, radius)])
+    target = p0 + np.array([0.12, -0.08, 0.05])
+    ctl.set_target(target)
+    ctl.reset(kin.read_state())
+    cuff = next(c for c in robot.description.cuffs if c.name == "upper_arm_cuff")
+    link = robot.link_names.index(cuff.link)
+    n_cuffs = len(robot.description.cuffs)
+    cols: dict[str, list] = {
+        k: []
+        for k in ("t", "q", "qc", "hand", "alpha", "skin", "contact", "clear", "human", "mode")
+    }
+    steps = round(SECONDS / ctl.dt)
+    for k in range(steps):
+        t = k * ctl.dt
+        s = kin.read_state()
+        f = _push(t)
+        F = robot.joint_frames(s.q)[link]
+        d = F[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        d -= (d @ cuff.axis) * cuff.axis
+        inward = d / np.linalg.norm(d)
+        point = cuff.origin + 0.5 * cuff.length * cuff.axis - cuff.radius * inward
+        contacts = [SkinContact(cuff.name, cuff.link, point, inward, f, 0, t)] if f > 0 else []
+        cmd = ctl.step(s, contacts, t)
+        kin.send(cmd)
+        touch_base = F[:3, :3] @ (point + 0.04 * -inward) + F[:3, 3]
+        approach = np.clip((t - 0.1) / 0.2, 0.0, 1.0)
+        human = touch_base + (1.0 - approach) * np.array([0.0, 0.0, -0.2])
+        skin = np.zeros(n_cuffs)
+        skin[0] = f
+        cols["t"].append(t)
+        cols["q"].append(s.q)
+        cols["qc"].append(cmd.q)
+        cols["hand"].append(robot.fk(s.q)[:3, 3])
+        cols["alpha"].append(ctl.arm_angle)
+        cols["skin"].append(skin)
+        cols["contact"].append(f)
+        cols["clear"].append([_clearance(robot, s.q, centre, radius)])
+        cols["human"].append(human if t >= 0.1 else np.full(3, np.nan))
+        cols["mode"].append(ctl.status().mode)
+    q = np.array(cols["q"])
+    human = np.array(cols["human"])
+    mocap = np.where(np.isfinite(human), human, PARK)[:, None, :]
+    return Recording(
+        scenario="test-reach",
+        dt=ctl.dt,
+        t=np.array(cols["t"]),
+        q=q,
+        q_cmd=np.array(cols["qc"]),
+        hand=np.array(cols["hand"]),
+        arm_angle=np.array(cols["alpha"]),
+        skin_force=np.array(cols["skin"]),
+        contact_force=np.array(cols["contact"]),
+        clearance=np.array(cols["clear"]),
+        human=human,
+        mode=np.array(cols["mode"]),
+        lower=robot.lower.copy(),
+        upper=robot.upper.copy(),
+        joint_names=tuple(robot.joint_names),
+        cuff_names=tuple(c.name for c in robot.description.cuffs),
+        obstacles=(
+            ObstacleInfo("box_obstacle", "sphere", tuple(centre), tuple(centre), radius, True),
+        ),
+        target=target,
+        events=tuple({"t": e.t, "kind": e.kind, "reason": e.reason} for e in ctl.events),
+        wall_time_s=0.4,
+        snapshots=(0, 450, 900, steps - 1),
+        mjcf=_world(robot, centre, radius),
+        qpos=q.copy(),
+        mocap=mocap,
+    )
+
+
+def make_metrics(rec: Recording) -> dict:
+    """Metrics as the simulation would compute them (issue 6, item 5) plus the extras."""
+    err = float(np.linalg.norm(rec.hand[-1] - rec.target))
+    return {
+        "scenario": rec.scenario,
+        "duration_s": rec.duration_s,
+        "target_reached": bool(err < 0.01),
+        "final_position_error_m": np.float64(err),
+        "ee_deviation_max_m": 0.0012,
+        "arm_angle_range_rad": float(np.ptp(rec.arm_angle)),
+        "min_obstacle_clearance_m": float(rec.clearance.min()),
+        "peak_contact_force_n": np.float32(rec.contact_force.max()),
+        "safety_events": list(rec.events),
+        "realtime_factor": rec.duration_s / rec.wall_time_s,
+        "stop_force_n": 50.0,
+        "reference_hand": rec.hand[::10] + np.array([0.0, 0.0, 0.001]),
+        "checks": {
+            "target_reached": False,
+            "min_obstacle_clearance_m": True,
+            "safety stop recorded": bool(rec.events),
+        },
+        "n_cycles": np.int64(len(rec.t)),
+    }
+
+
+@pytest.fixture(scope="module")
+def rec() -> Recording:
+    return make_recording()
+
+
+@pytest.fixture(scope="module")
+def metrics(rec: Recording) -> dict:
+    return make_metrics(rec)
+
+
+def _colours(im: Image.Image) -> int:
+    small = np.asarray(im.convert("RGB").resize((200, 150))).reshape(-1, 3)
+    return len(np.unique(small, axis=0))
+
+
+def _skip_without_gl(err: RenderError) -> None:
+    pytest.skip(f"no offscreen OpenGL on this machine: {err}")
+
+
+# --- the recording used here is realistic ---------------------------------------------
+
+
+def test_recording_has_elbow_motion_a_stop_and_a_moving_hand(rec: Recording) -> None:
+    assert np.ptp(rec.arm_angle) > 0.05
+    assert any(e["kind"] == "stop" for e in rec.events)
+    assert np.linalg.norm(rec.hand[-1] - rec.hand[0]) > 0.03
+    assert "stopped" in set(rec.mode) or "stopping" in set(rec.mode)
+
+
+def test_recording_save_load_round_trip(rec: Recording, tmp_path: Path) -> None:
+    back = Recording.load(rec.save(tmp_path / "run"))
+    for name in Recording._ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(rec, name), err_msg=name)
+    assert back.target is not None and rec.target is not None
+    np.testing.assert_array_equal(back.target, rec.target)
+    assert back.obstacles == rec.obstacles
+    assert back.events == rec.events and back.snapshots == rec.snapshots
+    assert back.mjcf == rec.mjcf and back.joint_names == rec.joint_names
+
+
+# --- plots -------------------------------------------------------------------------------
+
+
+def test_plots_exist_are_images_and_not_blank(
+    rec: Recording, metrics: dict, tmp_path: Path
+) -> None:
+    paths = sr.write_plots(rec, metrics, tmp_path)
+    names = {p.name for p in paths}
+    assert {
+        "hand_path.png",
+        "arm_angle.png",
+        "skin_force.png",
+        "joints.png",
+        "clearance.png",
+        "summary.png",
+    } <= names
+    for p in paths:
+        with Image.open(p) as im:
+            im.verify()
+        with Image.open(p) as im:
+            assert im.format == "PNG"
+            assert im.width >= 900 and im.height >= 450, (p.name, im.size)
+            assert _colours(im) > 50, p.name
+
+
+def test_plots_cope_with_no_obstacles_no_target_no_human(rec: Recording, tmp_path: Path) -> None:
+    bare = Recording(
+        scenario="bare",
+        dt=rec.dt,
+        t=rec.t,
+        q=rec.q,
+        q_cmd=rec.q_cmd,
+        hand=rec.hand,
+        arm_angle=rec.arm_angle,
+        skin_force=rec.skin_force,
+        contact_force=rec.contact_force,
+        clearance=np.zeros((len(rec.t), 0)),
+        human=np.full_like(rec.hand, np.nan),
+        mode=np.array(["task"] * len(rec.t)),
+        lower=rec.lower,
+        upper=rec.upper,
+        joint_names=rec.joint_names,
+        cuff_names=rec.cuff_names,
+        obstacles=(),
+        target=None,
+    )
+    paths = sr.write_plots(bare, {"scenario": "bare"}, tmp_path)
+    assert len(paths) == 6
+    for p in paths:
+        with Image.open(p) as im:
+            # The clearance plot only says "no obstacles"; the others still draw data.
+            assert _colours(im) > (2 if p.name == "clearance.png" else 50), p.name
+
+
+def test_path_deviation_is_distance_to_the_polyline() -> None:
+    ref = np.array([[0.0, 0, 0], [1.0, 0, 0], [1.0, 1.0, 0]])
+    hand = np.array([[0.5, 0.2, 0.0], [1.3, 0.5, 0.0], [2.0, 2.0, 0.0], [0.0, 0.0, -0.1]])
+    np.testing.assert_allclose(
+        sr.path_deviation(hand, ref), [0.2, 0.3, math.sqrt(2.0), 0.1], atol=1e-12
+    )
+
+
+def test_capsule_mesh_lies_on_the_surface() -> None:
+    a, b, r = np.array([0.1, 0.2, 0.3]), np.array([0.4, -0.1, 0.5]), 0.07
+    X, Y, Z = sr.capsule_mesh(a, b, r)
+    pts = np.stack([X, Y, Z], axis=-1).reshape(-1, 3)
+    d = [_segment_distance(p, a, b) for p in pts]
+    np.testing.assert_allclose(d, r, atol=1e-12)
+
+
+# --- metrics.json and the table --------------------------------------------------------
+
+
+def test_metrics_json_round_trips_every_key(metrics: dict, tmp_path: Path) -> None:
+    path = sr.write_metrics(metrics | {"nan_metric": float("nan")}, tmp_path / "metrics.json")
+    back = json.loads(path.read_text())
+    assert set(back) == set(metrics) | {"nan_metric"}
+    assert back["nan_metric"] is None
+    for key in sr.METRIC_KEYS:
+        assert key in back
+    assert back["final_position_error_m"] == pytest.approx(metrics["final_position_error_m"])
+    assert back["peak_contact_force_n"] == pytest.approx(float(metrics["peak_contact_force_n"]))
+    assert back["n_cycles"] == metrics["n_cycles"] and isinstance(back["n_cycles"], int)
+    assert back["safety_events"] == metrics["safety_events"]
+    assert back["checks"] == metrics["checks"]
+    np.testing.assert_allclose(back["reference_hand"], metrics["reference_hand"])
+    # Lists of numbers stay on one line: the file is readable and small.
+    assert path.read_text().count("\n") < 60
+
+
+def test_summary_table_shows_units_and_verdicts(metrics: dict) -> None:
+    console = Console(width=140, record=True, color_system="truecolor")
+    sr.print_summary(metrics, console)
+    out = console.export_text(clear=False)
+    for key in sr.METRIC_KEYS:
+        assert key in out
+    assert "24.22" in out or "mm" in out
+    rows = {line.split("│")[1].strip(): line for line in out.splitlines() if line.count("│") > 3}
+    assert "mm" in rows["final_position_error_m"] and "N" in rows["peak_contact_force_n"]
+    assert "rad" in rows["arm_angle_range_rad"] and "s" in rows["duration_s"]
+    assert "FAIL" in out and "PASS" in out and "safety stop recorded" in out
+    assert "checks: 2/3 passed" in out
+    assert "reference_hand" not in out
+    html = console.export_html()
+    assert "#800000" in html or "#ff0000" in html  # red for the failed check
+
+
+def test_format_metric_units() -> None:
+    assert sr.format_metric("final_position_error_m", 0.00123) == "1.23 mm"
+    assert sr.format_metric("peak_contact_force_n", np.float32(12.5)) == "12.5 N"
+    assert sr.format_metric("target_reached", np.bool_(True)) == "yes"
+    assert sr.format_metric("realtime_factor", 7.456) == "7.46×"
+    assert sr.format_metric("safety_events", []) == "none"
+    assert "0.500 s stop: impact" in sr.format_metric(
+        "safety_events", [{"t": 0.5, "kind": "stop", "reason": "impact"}]
+    )
+
+
+# --- rendering ---------------------------------------------------------------------------
+
+
+def test_ensure_gl_backend_keeps_a_choice(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MUJOCO_GL", "OSMesa")
+    assert sr.ensure_gl_backend() == "osmesa"
+    monkeypatch.delenv("MUJOCO_GL")
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    assert sr.ensure_gl_backend() in ("egl", "osmesa")
+
+
+def test_render_error_is_a_safetouch_error(rec: Recording, tmp_path: Path) -> None:
+    assert issubclass(RenderError, SafetouchError)
+    broken = Recording(**{**rec.__dict__, "mjcf": "<mujoco><worldbody><geom/>"})
+    with pytest.raises(RenderError, match="MJCF"):
+        sr.write_storyboard(broken, tmp_path / "x.png")
+
+
+def test_storyboard_panels_show_the_arm_moving(rec: Recording, tmp_path: Path) -> None:
+    size = (240, 180)
+    try:
+        path = sr.write_storyboard(rec, tmp_path / "storyboard.png", size=size)
+    except RenderError as err:
+        _skip_without_gl(err)
+    (W, H), boxes = sr.storyboard_layout(len(rec.snapshots), size)
+    with Image.open(path) as im:
+        assert im.size == (W, H)
+        panels = [np.asarray(im.convert("RGB").crop(b), dtype=float) for b in boxes]
+    assert all(p.shape == (size[1], size[0], 3) for p in panels)
+    for p in panels:
+        assert len(np.unique(p.reshape(-1, 3), axis=0)) > 200  # shaded scene, not blank
+    for a, b in itertools.pairwise(panels):
+        assert np.abs(a - b).mean() > 0.5  # consecutive frames differ: the arm moved
+
+
+def test_storyboard_without_snapshots_uses_frames(rec: Recording, tmp_path: Path) -> None:
+    no_snaps = Recording(
+        **{**rec.__dict__, "snapshots": (), "qpos": np.zeros((0, 0)), "mocap": np.zeros((0, 0, 3))}
+    )
+    try:
+        path = sr.write_storyboard(no_snaps, tmp_path / "s.png", frames=3, size=(160, 120))
+    except RenderError as err:
+        _skip_without_gl(err)
+    with Image.open(path) as im:
+        assert im.size == sr.storyboard_layout(3, (160, 120))[0]
+
+
+def test_animation_frame_count_and_motion(rec: Recording, tmp_path: Path) -> None:
+    size = (160, 120)
+    try:
+        path = sr.write_animation(rec, tmp_path / "run.gif", fps=20, size=size)
+    except RenderError as err:
+        _skip_without_gl(err)
+    assert len(sr.animation_indices(rec, 20, 200)) == 30  # 1.5 s at 20 fps, real time
+    with Image.open(path) as im:
+        assert im.format == "GIF" and im.size == size
+        assert im.n_frames == 30
+        assert im.info["duration"] == 50
+        frames = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            frames.append(np.asarray(im.convert("RGB"), dtype=float))
+    assert np.abs(frames[0] - frames[-1]).mean() > 1.0
+    assert np.abs(frames[0] - frames[1]).max() > 0  # at least the time stamp changes
+
+
+def test_animation_is_thinned_to_max_frames(rec: Recording, tmp_path: Path) -> None:
+    idx = sr.animation_indices(rec, 20, 7)
+    assert len(idx) == 7 and idx[0] == 0 and idx[-1] == len(rec.t) - 1
+    try:
+        path = sr.write_animation(rec, tmp_path / "short.gif", size=(96, 72), max_frames=7)
+    except RenderError as err:
+        _skip_without_gl(err)
+    with Image.open(path) as im:
+        assert im.n_frames == 7
+
+
+# --- the whole report ------------------------------------------------------------------
+
+
+def test_write_report_writes_everything(
+    rec: Recording, metrics: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(sr, "write_storyboard", lambda r, p, **kw: _stub(p))
+    monkeypatch.setattr(sr, "write_animation", lambda r, p, **kw: _stub(p))
+    written = sr.write_report(rec, metrics, tmp_path / "out")
+    assert set(written) == {
+        "metrics",
+        "hand_path",
+        "arm_angle",
+        "skin_force",
+        "joints",
+        "clearance",
+        "summary",
+        "storyboard",
+        "animation",
+    }
+    assert all(p.exists() and p.parent == tmp_path / "out" for p in written.values())
+    assert json.loads(written["metrics"].read_text())["scenario"] == rec.scenario
+
+
+def _stub(p: Path) -> Path:
+    Path(p).write_bytes(b"x")
+    return Path(p)
+
+
+def test_write_report_skips_rendering_with_a_message(
+    rec: Recording, metrics: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_gl(*args: object, **kw: object) -> Path:
+        raise RenderError("no GL here")
+
+    monkeypatch.setattr(sr, "write_storyboard", no_gl)
+    console = Console(record=True, width=120)
+    written = sr.write_report(rec, metrics, tmp_path, console=console)
+    assert "storyboard" not in written and "animation" not in written
+    assert "rendering skipped: no GL here" in console.export_text()
+    with pytest.warns(UserWarning, match="no GL here"):
+        sr.write_report(rec, metrics, tmp_path / "again")
+    assert "storyboard" not in sr.write_report(rec, metrics, tmp_path / "nr", render=False)
