@@ -124,6 +124,7 @@ class SafetyConfig:
     )
     rise_rate_stop: float = _f(1500.0, 10.0, 1e6, "N/s", "a force rising faster is a collision")
     rise_force_min: float = _f(8.0, 0.0, 200.0, "N", "rises below this force are ignored")
+    rise_window: float = _f(0.02, 0.001, 0.5, "s", "window over which the rise rate is measured")
     moving_link_speed: float = _f(0.35, 0.01, 5.0, "m/s", "touch on a link faster than this")
     moving_touch_force: float = _f(8.0, 0.0, 200.0, "N", "…with at least this force stops")
     skin_period: float = _f(0.001, 1e-5, 1.0, "s", "nominal skin frame period")

@@ -373,7 +373,12 @@ class HapticController:
                 self._settling = False
             push = drive if felt else (0.0 if self._settling else None)
             rate = redundancy.arm_angle_rate(self._alpha, self._alpha_pref, push, arc, cfg.elbow)
-        rate = redundancy.limit_rate(rate, self._alpha_rate, self._alpha, arc, cfg.elbow, dt)
+        rate_cap, accel_cap = self._arm_angle_caps(T_des) if rate or self._alpha_rate else (
+            math.inf, math.inf
+        )
+        rate = redundancy.limit_rate(
+            rate, self._alpha_rate, self._alpha, arc, cfg.elbow, dt, rate_cap, accel_cap
+        )
         alpha = redundancy.clamp_to_arc(self._alpha + rate * dt, arc, cfg.elbow.boundary_margin)
         if self._settling:
             self._alpha_pref = alpha
@@ -431,6 +436,24 @@ class HapticController:
             if norm3(T_cmd[:3, 3] - T_des[:3, 3]) > _RESYNC_DISTANCE:
                 self._sync(q_new, qd)
         return JointCommand(t, q_new.copy(), qd.copy())
+
+    def _arm_angle_caps(self, T_des: FloatArray) -> tuple[float, float]:
+        """|α̇| and |α̈| the joints can follow, from ∂q/∂α by a finite difference of the IK.
+
+        Self-motion may use half of each joint's speed (the share left over when the hand
+        moves) and half of its acceleration; the other half stays for the hand.
+        """
+        h = 1e-4
+        try:
+            q_a = self.robot.ik(T_des, self._alpha, prefix=self._prefix, near=self._q_ik)
+            q_b = self.robot.ik(T_des, self._alpha + h, prefix=self._prefix, near=q_a)
+        except (SafetouchError, ValueError):
+            return math.inf, math.inf
+        dq = np.abs(q_b - q_a) / h + 1e-9
+        share = 0.5 * (1.0 if not self._hand_v.any() else self.config.cycle.joint_speed_share)
+        rate = float(np.min(share * self.robot.velocity_limit / dq))
+        accel = float(np.min(0.5 * self.robot.acceleration_limit / dq))
+        return rate, accel
 
     def _solve(self, T_des: FloatArray) -> FloatArray | None:
         """IK at the commanded α on the branch nearest the last target, or None."""

@@ -148,13 +148,17 @@ def limit_rate(
     arc: tuple[float, float] | None,
     cfg: ElbowConfig,
     dt: float,
+    rate_cap: float = math.inf,
+    accel_cap: float = math.inf,
 ) -> float:
-    """Limit α̈ to ``accel_max`` and brake before the arc's edges (minus the margin).
+    """Limit |α̇| and α̈ and brake before the arc's edges (minus the margin).
 
-    The arm angle slows down smoothly instead of stopping dead at a forbidden sector, so
+    ``rate_cap`` and ``accel_cap`` come from the joints (what ∂q/∂α lets them follow);
+    the arm angle slows down smoothly instead of stopping dead at a forbidden sector, so
     the joints can follow and the hand stays still.
     """
-    a = cfg.accel_max
+    a = min(cfg.accel_max, accel_cap)
+    rate = min(max(rate, -rate_cap), rate_cap)
     rate = min(max(rate, rate_prev - a * dt), rate_prev + a * dt)
     if arc is not None and math.isfinite(arc[0]):
         lo, hi = arc[0] + cfg.boundary_margin, arc[1] - cfg.boundary_margin

@@ -8,7 +8,8 @@ kept, standstill held). It stops on:
   ``[regions]``; the loader keeps each ≤ ½ of the ISO/TS 15066 quasi-static limit of the
   body region it protects);
 * a contact that looks like a collision, not a gesture: a force rising faster than
-  ``rise_rate_stop`` (N/s) once above ``rise_force_min``, or a touch of at least
+  ``rise_rate_stop`` (N/s, measured over ``rise_window``) once above ``rise_force_min``,
+  or a touch of at least
   ``moving_touch_force`` on a point moving faster than ``moving_link_speed``;
 * the skin watchdog: no new frame for more than ``watchdog_periods`` skin periods, or
   any pad reporting a fault;
@@ -22,6 +23,7 @@ long released. Every stop and resume is recorded as a :class:`SafetyEvent`.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 from safetouch.control.config import ControllerConfig
@@ -39,7 +41,7 @@ class SafetySupervisor:
         self._resume_requested = False
         self._released_since: float | None = None
         self._last_stamp: float | None = None
-        self._last_force: dict[str, float] = {}
+        self._history: deque[tuple[float, dict[str, float]]] = deque()
 
     @property
     def stop_reason(self) -> str | None:
@@ -95,18 +97,22 @@ class SafetySupervisor:
                     f"collision: {f:.1f} N on {cuff} moving at {v:.2f} m/s "
                     f"(> {s.moving_link_speed:g} m/s)"
                 )
-        new_frame = self._last_stamp is None or skin.stamp > self._last_stamp
-        if new_frame:
-            dt = None if self._last_stamp is None else skin.stamp - self._last_stamp
-            if dt is not None and dt > 0.0:
+        if self._last_stamp is None or skin.stamp > self._last_stamp:
+            # Rise rate over the last ``rise_window`` of frames: a collision rises faster
+            # than a gesture over tens of milliseconds, not just between two noisy frames.
+            self._history.append((skin.stamp, per_cuff))
+            while len(self._history) > 1 and skin.stamp - self._history[1][0] >= s.rise_window:
+                self._history.popleft()
+            t_old, old = self._history[0]
+            span = skin.stamp - t_old
+            if span >= 0.5 * s.rise_window:
                 for cuff, f in per_cuff.items():
-                    rate = (f - self._last_force.get(cuff, 0.0)) / dt
+                    rate = (f - old.get(cuff, 0.0)) / span
                     if reason is None and f >= s.rise_force_min and rate > s.rise_rate_stop:
                         reason = (
                             f"collision: force on {cuff} rising at {rate:.0f} N/s "
-                            f"(> {s.rise_rate_stop:g} N/s)"
+                            f"(> {s.rise_rate_stop:g} N/s over {span * 1e3:.0f} ms)"
                         )
-            self._last_force = per_cuff
             self._last_stamp = skin.stamp
         return reason
 

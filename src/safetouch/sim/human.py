@@ -1,0 +1,104 @@
+"""The scripted person: a hand that goes to a spot on a cuff, presses and lets go.
+
+The hand is a mocap wrist with a fingertip on a slide joint pointing at the robot; a
+force motor on the slide pushes with the scripted force, so MuJoCo's contact force on the
+cuff follows the profile (up to the damping of the slide). The spot is where the cuff's
+inward normal points closest to the push direction; with ``follow`` the person keeps
+their hand on that spot of the moving cuff. A ``moving`` hand instead travels through
+space at a fixed speed (the impact scenario) and resists being pushed back.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from safetouch.model.lie import FloatArray
+from safetouch.model.robot import Robot
+from safetouch.sim.scenario import HumanSpec
+from safetouch.sim.world import HUMAN_RADIUS, World
+
+_STANDOFF = 0.05  # m between fingertip and cuff when the hand is at rest on its spot
+
+
+def _quat_z_to(d: FloatArray) -> FloatArray:
+    """Quaternion (w, x, y, z) rotating +z onto the unit vector d."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ d)
+    if c < -1.0 + 1e-12:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    axis = np.cross(z, d)
+    q = np.array([1.0 + c, *axis])
+    return q / np.linalg.norm(q)
+
+
+class HumanScript:
+    """Moves the human hand of a world according to a :class:`HumanSpec`."""
+
+    def __init__(self, spec: HumanSpec, robot: Robot, world: World) -> None:
+        cuffs = {c.name: c for c in robot.description.cuffs}
+        if spec.cuff not in cuffs and not spec.moving:
+            raise ValueError(f"human.cuff: no cuff named {spec.cuff!r} (cuffs: {sorted(cuffs)})")
+        self.spec = spec
+        self.world = world
+        self.cuff = cuffs.get(spec.cuff)
+        self._body = world.model.body(self.cuff.link).id if self.cuff else -1
+        d = np.asarray(spec.direction, float)
+        self.direction = d / np.linalg.norm(d)
+
+    def force_at(self, t: float) -> float:
+        """The press force the script asks for at time t (N)."""
+        s = self.spec
+        t0, r, h = s.press_start, max(s.ramp, 1e-9), s.hold
+        if t < t0 or t > t0 + r + h + r:
+            return 0.0
+        if t < t0 + r:
+            return s.force * (t - t0) / r
+        if t <= t0 + r + h:
+            return s.force
+        return s.force * (t0 + 2 * r + h - t) / r
+
+    def _spot(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
+        """Spot on the cuff surface and the inward normal there, world frame."""
+        assert self.cuff is not None
+        c = self.cuff
+        R = data.xmat[self._body].reshape(3, 3)
+        d_link = R.T @ self.direction
+        d_perp = d_link - (d_link @ c.axis) * c.axis
+        inward = d_perp / np.linalg.norm(d_perp)
+        p_link = c.origin + self.spec.along * c.length * c.axis - c.radius * inward
+        return R @ p_link + data.xpos[self._body], R @ inward
+
+    def apply(self, data: mujoco.MjData) -> None:
+        """Place the hand and set the push force for the next physics step."""
+        s, w = self.spec, self.world
+        t = float(data.time)
+        if s.moving:
+            start = np.asarray(s.start, float)
+            travel = s.speed * min(max(t - s.press_start, 0.0), s.hold)
+            data.mocap_pos[w.human_mocap] = start + self.direction * travel
+            data.mocap_quat[w.human_mocap] = _quat_z_to(self.direction)
+            data.ctrl[w.human_act] = s.force  # the hand holds its ground with this force
+            return
+        # While positioning, the hand passes through nothing: it only collides once it is
+        # in place in front of its spot.
+        on = t >= s.approach
+        self.world.model.geom_contype[w.human_geom] = 2 if on else 0
+        self.world.model.geom_conaffinity[w.human_geom] = 1 if on else 0
+        spot, inward = self._spot(data)
+        rest = spot - inward * (HUMAN_RADIUS + _STANDOFF)
+        if t < s.approach:
+            # The person starts 40 cm off the spot and comes in along the normal, so the
+            # hand never passes through the arm.
+            far = spot - inward * 0.4
+            a = t / s.approach
+            rest = (1 - a) * far + a * rest
+        if s.follow or t < s.press_start:
+            data.mocap_pos[w.human_mocap] = rest
+            data.mocap_quat[w.human_mocap] = _quat_z_to(inward)
+        f = self.force_at(t)
+        data.ctrl[w.human_act] = f if f > 0 else -3.0  # pulled back when not pressing
+
+    def position(self, data: mujoco.MjData) -> FloatArray:
+        """Fingertip position (m)."""
+        return data.geom_xpos[self.world.human_geom].copy()

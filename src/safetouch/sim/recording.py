@@ -1,0 +1,167 @@
+"""What a simulation run records, and the metrics computed from it.
+
+A :class:`Recording` holds one sample per control cycle (arrays with leading length T)
+plus the scenario's static facts. It is written as ``recording.npz`` + ``meta.json`` so a
+report can be made again without re-running the simulation.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safetouch.model.lie import FloatArray
+
+
+@dataclass(frozen=True)
+class ObstacleInfo:
+    """An obstacle of the scenario.
+
+    Attributes:
+        name: geom name in the MuJoCo world.
+        kind: ``"sphere"`` or ``"capsule"``.
+        a: (3,) centre (sphere) or one end of the axis (capsule), base frame (m).
+        b: (3,) the other end (capsule; equals ``a`` for a sphere) (m).
+        radius: radius (m).
+        known: whether the controller knows it (as if seen by the vision system).
+    """
+
+    name: str
+    kind: str
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    radius: float
+    known: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One run of a scenario, sampled every control cycle.
+
+    Attributes:
+        scenario: scenario name.
+        dt: control period (s).
+        t: (T,) time (s).
+        q: (T, n) measured joint positions (rad).
+        q_cmd: (T, n) commanded joint positions (rad).
+        hand: (T, 3) measured tool position, base frame (m).
+        arm_angle: (T,) commanded arm angle α (rad).
+        skin_force: (T, C) total measured skin force per cuff (N), C = len(cuff_names).
+        contact_force: (T,) largest physical contact force on the robot (N, from MuJoCo).
+        clearance: (T, K) distance of the robot's geometry to each obstacle (m, negative =
+            penetration), K = len(obstacles).
+        human: (T, 3) position of the human hand (m); NaN when there is none.
+        mode: (T,) controller mode per cycle (``"task"``, ``"guiding"``, ``"stopped"`` …).
+        lower, upper: (n,) joint limits (rad).
+        joint_names: joint names.
+        cuff_names: cuff names (columns of ``skin_force``).
+        obstacles: the obstacles (columns of ``clearance``).
+        target: (3,) the hand's goal position (m), or None.
+        events: safety events as dicts ``{"t", "kind", "reason"}``.
+        wall_time_s: wall-clock duration of the simulation loop (s).
+        snapshots: (S,) cycle indices at which storyboard frames were taken.
+        mjcf: the MuJoCo world (XML) the run used, for rendering again.
+        qpos: (T, nq) full MuJoCo qpos per cycle (robot joints and any free bodies).
+        mocap: (T, nmocap, 3) mocap body positions per cycle (the human hand).
+    """
+
+    scenario: str
+    dt: float
+    t: FloatArray
+    q: FloatArray
+    q_cmd: FloatArray
+    hand: FloatArray
+    arm_angle: FloatArray
+    skin_force: FloatArray
+    contact_force: FloatArray
+    clearance: FloatArray
+    human: FloatArray
+    mode: np.ndarray
+    lower: FloatArray
+    upper: FloatArray
+    joint_names: tuple[str, ...]
+    cuff_names: tuple[str, ...]
+    obstacles: tuple[ObstacleInfo, ...]
+    target: FloatArray | None
+    events: tuple[dict[str, Any], ...] = ()
+    wall_time_s: float = 0.0
+    snapshots: tuple[int, ...] = ()
+    mjcf: str = ""
+    qpos: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    mocap: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+
+    _ARRAYS = (
+        "t",
+        "q",
+        "q_cmd",
+        "hand",
+        "arm_angle",
+        "skin_force",
+        "contact_force",
+        "clearance",
+        "human",
+        "mode",
+        "lower",
+        "upper",
+        "qpos",
+        "mocap",
+    )
+
+    @property
+    def duration_s(self) -> float:
+        """Simulated time covered (s)."""
+        return float(self.t[-1] - self.t[0] + self.dt) if len(self.t) else 0.0
+
+    def save(self, folder: str | Path) -> Path:
+        """Write ``recording.npz`` and ``meta.json`` into ``folder``; returns the folder."""
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        arrays = {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}
+        if self.target is not None:
+            arrays["target"] = np.asarray(self.target)
+        np.savez_compressed(out / "recording.npz", **arrays)  # type: ignore[arg-type]
+        meta = {
+            "scenario": self.scenario,
+            "dt": self.dt,
+            "joint_names": list(self.joint_names),
+            "cuff_names": list(self.cuff_names),
+            "obstacles": [o.__dict__ for o in self.obstacles],
+            "events": list(self.events),
+            "wall_time_s": self.wall_time_s,
+            "snapshots": list(self.snapshots),
+        }
+        (out / "meta.json").write_text(json.dumps(meta, indent=2))
+        (out / "world.xml").write_text(self.mjcf)
+        return out
+
+    @classmethod
+    def load(cls, folder: str | Path) -> Recording:
+        """Read a recording written by :meth:`save`."""
+        folder = Path(folder)
+        meta = json.loads((folder / "meta.json").read_text())
+        with np.load(folder / "recording.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in cls._ARRAYS}
+            target = z["target"] if "target" in z else None
+        obstacles = tuple(
+            ObstacleInfo(
+                o["name"], o["kind"], tuple(o["a"]), tuple(o["b"]), o["radius"], o["known"]
+            )
+            for o in meta["obstacles"]
+        )
+        return cls(
+            scenario=meta["scenario"],
+            dt=meta["dt"],
+            joint_names=tuple(meta["joint_names"]),
+            cuff_names=tuple(meta["cuff_names"]),
+            obstacles=obstacles,
+            target=target,
+            events=tuple(meta["events"]),
+            wall_time_s=meta["wall_time_s"],
+            snapshots=tuple(meta["snapshots"]),
+            mjcf=(folder / "world.xml").read_text(),
+            **arrays,
+        )

@@ -1,0 +1,198 @@
+"""The closed loop: physics, skin, controller — one scenario run, recorded.
+
+Each physics step (``scenario.physics_dt``, 1 kHz): the person's hand and the robot's
+motors are set, MuJoCo steps, and the skin board samples the contacts on the cuffs. Each
+control period (``scenario.control_rate``): the host decodes the board's bytes into
+``SkinContact``s and the controller computes the next command. The run is deterministic
+for a given seed (the board's noise; physics has none).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from safetouch.control import ControllerConfig, HapticController, SkinInput
+from safetouch.model.geometry import Capsule, Sphere
+from safetouch.model.robot import Robot, load_robot
+from safetouch.sim.human import HumanScript
+from safetouch.sim.recording import ObstacleInfo, Recording
+from safetouch.sim.robot import MujocoRobot
+from safetouch.sim.scenario import Scenario
+from safetouch.sim.skin_bridge import SkinBridge
+from safetouch.sim.world import World, build_world
+
+
+@dataclass
+class SimulationWarning(Exception):
+    """MuJoCo raised a simulation warning (instability, contact overflow …)."""
+
+    message: str
+
+
+def _controller_config(scenario: Scenario) -> ControllerConfig:
+    cfg = ControllerConfig()
+    changes = {k: dict(v) for k, v in scenario.config.items()}
+    changes.setdefault("cycle", {})["rate_hz"] = scenario.control_rate
+    return cfg.with_changes(**changes)
+
+
+def _known_obstacles(scenario: Scenario) -> list[Sphere | Capsule]:
+    out: list[Sphere | Capsule] = []
+    for o in scenario.obstacles:
+        if o.known:
+            out.append(Sphere(o.a, o.radius) if o.kind == "sphere" else Capsule(o.a, o.b, o.radius))
+    return out
+
+
+def _clearances(world: World, data: mujoco.MjData, fromto: np.ndarray) -> np.ndarray:
+    """Signed distance of the robot's geometry to each obstacle (m)."""
+    out = np.empty(len(world.obstacle_geoms))
+    for k, og in enumerate(world.obstacle_geoms):
+        best = math.inf
+        for g in world.robot_geoms:
+            best = min(best, mujoco.mj_geomDistance(world.model, data, int(g), og, 0.5, fromto))
+        out[k] = best
+    return out
+
+
+def run_scenario(
+    scenario: Scenario,
+    seed: int = 0,
+    robot: Robot | None = None,
+    progress: Callable[[float], None] | None = None,
+    snapshots: int = 4,
+) -> Recording:
+    """Simulate ``scenario`` and record every control cycle.
+
+    Args:
+        scenario: the experiment.
+        seed: seed of the skin board's variation and noise.
+        robot: the robot (loaded from ``scenario.robot`` if None).
+        progress: called with the share of the run done, now and then.
+        snapshots: number of evenly spread storyboard frames to mark.
+
+    Raises:
+        SimulationWarning: MuJoCo reported a warning (the run is not trustworthy).
+    """
+    robot = robot or load_robot(scenario.robot)
+    world = build_world(robot, scenario)
+    m = world.model
+    d = mujoco.MjData(m)
+    q0 = np.asarray(scenario.start, float)
+    if q0.shape != (robot.dof,):
+        raise ValueError(f"{scenario.source}: start: {robot.dof} joint angles expected")
+    d.qpos[world.robot_qpos] = q0
+    mujoco.mj_forward(m, d)
+    arm = MujocoRobot(world, d)
+    skin = SkinBridge(robot, world, seed=seed)
+    human = HumanScript(scenario.human, robot, world) if scenario.human else None
+    cfg = _controller_config(scenario)
+    ctl = HapticController(robot, cfg, obstacles=_known_obstacles(scenario))
+    ctl.reset(arm.read_state())
+    steps_per_cycle = max(1, round(cfg.cycle.dt / scenario.physics_dt))
+    n_cycles = round(scenario.duration / (steps_per_cycle * scenario.physics_dt))
+    n = robot.dof
+    rec: dict[str, Any] = {
+        k: []
+        for k in (
+            "t",
+            "q",
+            "q_cmd",
+            "hand",
+            "alpha",
+            "skin",
+            "contact",
+            "clear",
+            "human",
+            "mode",
+            "qpos",
+            "mocap",
+        )
+    }
+    fromto = np.zeros(6)
+    f6 = np.zeros(6)
+    target_set = scenario.target is None
+    robot_geoms = set(world.robot_geoms.tolist())
+    cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
+    wall0 = time.perf_counter()
+    for k in range(n_cycles):
+        t = float(d.time)
+        if not target_set and t >= scenario.target_time:
+            ctl.set_target(np.asarray(scenario.target, float))
+            target_set = True
+        contacts, faults = skin.read(t)
+        cmd = ctl.step(arm.read_state(), SkinInput(t, tuple(contacts), faults), t)
+        arm.send(cmd)
+        peak = 0.0
+        for _ in range(steps_per_cycle):
+            if human is not None:
+                human.apply(d)
+            arm.apply()
+            mujoco.mj_step(m, d)
+            skin.sense(d)
+            for i in range(d.ncon):
+                c = d.contact[i]
+                if c.geom1 in robot_geoms or c.geom2 in robot_geoms:
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    peak = max(peak, float(f6[0]))
+        if np.any(d.warning.number):
+            kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
+            raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
+        per_cuff = np.zeros(len(cuff_index))
+        for c in contacts:
+            per_cuff[cuff_index[c.cuff]] += c.force
+        state = arm.read_state()
+        rec["t"].append(t)
+        rec["q"].append(state.q)
+        rec["q_cmd"].append(cmd.q)
+        rec["hand"].append(d.site_xpos[m.site(robot.description.tool_name).id].copy())
+        rec["alpha"].append(ctl.arm_angle)
+        rec["skin"].append(per_cuff)
+        rec["contact"].append(peak)
+        rec["clear"].append(_clearances(world, d, fromto) if world.obstacle_geoms else [])
+        rec["human"].append(human.position(d) if human else np.full(3, np.nan))
+        rec["mode"].append(ctl.status().mode)
+        rec["qpos"].append(d.qpos.copy())
+        rec["mocap"].append(d.mocap_pos.copy())
+        if progress is not None and k % 50 == 0:
+            progress(k / n_cycles)
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(1.0)
+    T = len(rec["t"])
+    picks = tuple(round(x) for x in np.linspace(0, T - 1, snapshots)) if T else ()
+    return Recording(
+        scenario=scenario.name,
+        dt=cfg.cycle.dt,
+        t=np.array(rec["t"]),
+        q=np.array(rec["q"]).reshape(T, n),
+        q_cmd=np.array(rec["q_cmd"]).reshape(T, n),
+        hand=np.array(rec["hand"]).reshape(T, 3),
+        arm_angle=np.array(rec["alpha"]),
+        skin_force=np.array(rec["skin"]).reshape(T, len(cuff_index)),
+        contact_force=np.array(rec["contact"]),
+        clearance=np.array(rec["clear"]).reshape(T, len(world.obstacle_geoms)),
+        human=np.array(rec["human"]).reshape(T, 3),
+        mode=np.array(rec["mode"]),
+        lower=robot.lower.copy(),
+        upper=robot.upper.copy(),
+        joint_names=tuple(robot.joint_names),
+        cuff_names=tuple(cuff_index),
+        obstacles=tuple(
+            ObstacleInfo(o.name, o.kind, o.a, o.b, o.radius, o.known) for o in scenario.obstacles
+        ),
+        target=None if scenario.target is None else np.asarray(scenario.target, float),
+        events=tuple({"t": e.t, "kind": e.kind, "reason": e.reason} for e in ctl.events),
+        wall_time_s=wall,
+        snapshots=picks,
+        mjcf=world.xml,
+        qpos=np.array(rec["qpos"]),
+        mocap=np.array(rec["mocap"]).reshape(T, m.nmocap, 3),
+    )

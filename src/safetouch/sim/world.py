@@ -1,0 +1,204 @@
+"""The MuJoCo world of a scenario: the robot on its table, objects, obstacles, a human hand.
+
+Built with ``mujoco.MjSpec`` on top of the robot's own MJCF (:meth:`Robot.mjcf`), so the
+kinematics are exactly those of the robot description:
+
+* the robot's bodies get gravity compensation (``gravcomp = 1``) and its position servos
+  are replaced by torque motors driven by :class:`~safetouch.sim.robot.MujocoRobot`;
+* a table whose edge holds the trunk, as in the paper (the base sits on it);
+* obstacles (spheres, capsules) and the object to reach (a small sphere that does not
+  collide), all fixed;
+* a human hand: a mocap "wrist" the script moves, and a hand body on a slide joint
+  pointing at the robot, pushed by a force motor, so the press force is what the
+  script asks for (quasi-statically) and the contact is real MuJoCo contact.
+
+Collision bits: robot geoms contype 1 / conaffinity 2 (no self-collision), world
+objects and the human contype 2 / conaffinity 1 (they touch the robot, not each other).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from safetouch.model.robot import Robot
+from safetouch.sim.scenario import ObstacleSpec, Scenario
+
+HUMAN_RADIUS = 0.03  # m, a fingertip-sized sphere at the end of the hand
+HUMAN_TRAVEL = 0.12  # m, slide range of the hand towards the robot
+EFFORT = 150.0  # N·m, torque limit of the arm's motors
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """A compiled world and the ids the simulation needs.
+
+    Attributes:
+        model: the MuJoCo model.
+        xml: its MJCF text (for rendering again).
+        robot_qpos: (n,) qpos addresses of the robot joints.
+        robot_dof: (n,) dof addresses of the robot joints.
+        robot_act: (n,) actuator ids of the robot's torque motors.
+        robot_geoms: geom ids of the robot.
+        cuff_geoms: geom id → cuff name.
+        obstacle_geoms: geom id of each obstacle, scenario order.
+        human_mocap: mocap index of the human wrist, or -1.
+        human_act: actuator id of the human's push motor, or -1.
+        human_geom: geom id of the human hand, or -1.
+        target_site: site id of the object to reach, or -1.
+    """
+
+    model: mujoco.MjModel
+    xml: str
+    robot_qpos: np.ndarray
+    robot_dof: np.ndarray
+    robot_act: np.ndarray
+    robot_geoms: np.ndarray
+    cuff_geoms: dict[int, str]
+    obstacle_geoms: tuple[int, ...]
+    human_mocap: int
+    human_act: int
+    human_geom: int
+    target_site: int
+
+
+def _add_obstacle(world: mujoco.MjsBody, ob: ObstacleSpec) -> None:
+    g = world.add_geom()
+    g.name = ob.name
+    g.contype, g.conaffinity = 2, 1
+    g.rgba = [0.2, 0.45, 0.85, 1.0] if ob.known else [0.85, 0.25, 0.25, 1.0]
+    a, b = np.asarray(ob.a, float), np.asarray(ob.b, float)
+    if ob.kind == "sphere":
+        g.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        g.size = [ob.radius, 0, 0]
+        g.pos = a
+    else:
+        g.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+        g.fromto = np.concatenate([a, b])
+        g.size = [ob.radius, 0, 0]
+
+
+def build_world(robot: Robot, scenario: Scenario) -> World:
+    """Compose and compile the world of ``scenario`` around ``robot``.
+
+    Raises:
+        ValueError: MuJoCo rejects the model (the message names the element).
+    """
+    spec = mujoco.MjSpec.from_string(robot.mjcf())
+    spec.option.timestep = scenario.physics_dt
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+    for b in spec.bodies:
+        if b.name in robot.link_names:
+            b.gravcomp = 1.0
+    for act in list(spec.actuators):
+        spec.delete(act)
+    for j in robot.description.joints:
+        a = spec.add_actuator()
+        a.name = f"motor_{j.name}"
+        a.target = j.name
+        a.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        a.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        a.biastype = mujoco.mjtBias.mjBIAS_NONE
+        a.gainprm[0] = 1.0
+        a.ctrlrange = [-EFFORT, EFFORT]
+        a.ctrllimited = 1
+    world = spec.worldbody
+    # Light, floor and the table whose edge holds the trunk (paper fig. 1).
+    light = world.add_light()
+    light.pos, light.dir = [0.3, -0.6, 2.5], [0.0, 0.3, -1.0]
+    light.diffuse = [0.8, 0.8, 0.8]
+    floor = world.add_geom()
+    floor.name = "floor"
+    floor.type = mujoco.mjtGeom.mjGEOM_PLANE
+    floor.size = [3, 3, 0.05]
+    floor.pos = [0, 0, -scenario.table_height]
+    floor.rgba = [0.85, 0.85, 0.82, 1]
+    floor.contype, floor.conaffinity = 2, 1
+    table = world.add_geom()
+    table.name = "table"
+    table.type = mujoco.mjtGeom.mjGEOM_BOX
+    half_h = scenario.table_height / 2 - 0.01
+    table.size = [0.6, 0.45, half_h]
+    table.pos = [0.0, 0.45, -0.13 - half_h]
+    table.rgba = [0.55, 0.42, 0.3, 1]
+    table.contype, table.conaffinity = 2, 1
+    for ob in scenario.obstacles:
+        _add_obstacle(world, ob)
+    if scenario.target is not None:
+        s = world.add_site()
+        s.name = "object"
+        s.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        s.size = [0.02, 0, 0]
+        s.pos = list(scenario.target)
+        s.rgba = [0.1, 0.7, 0.2, 1]
+    if scenario.human is not None:
+        wrist = world.add_body()
+        wrist.name = "human_wrist"
+        wrist.mocap = True
+        wrist.pos = [0.0, -1.0, 1.0]
+        hand = wrist.add_body()
+        hand.name = "human_hand"
+        hand.gravcomp = 1.0
+        j = hand.add_joint()
+        j.name = "human_push"
+        j.type = mujoco.mjtJoint.mjJNT_SLIDE
+        j.axis = [0, 0, 1]
+        j.range = [0.0, HUMAN_TRAVEL]
+        j.limited = 1
+        j.damping = [30.0, 0.0, 0.0]
+        arm = hand.add_geom()
+        arm.name = "human_forearm"
+        arm.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+        arm.fromto = [0, 0, -0.25, 0, 0, -0.05]
+        arm.size = [0.025, 0, 0]
+        arm.rgba = [0.93, 0.78, 0.66, 1]
+        arm.contype = arm.conaffinity = 0
+        tip = hand.add_geom()
+        tip.name = "human_tip"
+        tip.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        tip.size = [HUMAN_RADIUS, 0, 0]
+        tip.mass = 0.3
+        tip.rgba = [0.93, 0.78, 0.66, 1]
+        tip.contype, tip.conaffinity = 2, 1
+        tip.solref = [0.01, 1.0]
+        arm.mass = 0.2
+        push = spec.add_actuator()
+        push.name = "human_push"
+        push.target = "human_push"
+        push.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        push.gainprm[0] = 1.0
+        push.ctrlrange = [-200.0, 200.0]
+        push.ctrllimited = 1
+    for k in list(spec.keys):
+        spec.delete(k)
+    try:
+        model = spec.compile()
+    except ValueError as e:  # pragma: no cover - a scenario error surfaces here
+        raise ValueError(f"scenario {scenario.name!r}: MuJoCo rejects the world: {e}") from e
+    xml = spec.to_xml()
+    jid = [model.joint(j.name).id for j in robot.description.joints]
+    robot_bodies = {model.body(name).id for name in robot.link_names}
+    robot_bodies.add(model.body(robot.description.base.name).id)
+    robot_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] in robot_bodies])
+    cuffs = {model.geom(f"cuff_{c.name}").id: c.name for c in robot.description.cuffs}
+    human = scenario.human is not None
+    return World(
+        model=model,
+        xml=xml,
+        robot_qpos=np.array([model.jnt_qposadr[j] for j in jid]),
+        robot_dof=np.array([model.jnt_dofadr[j] for j in jid]),
+        robot_act=np.array(
+            [model.actuator(f"motor_{j.name}").id for j in robot.description.joints]
+        ),
+        robot_geoms=robot_geoms,
+        cuff_geoms=cuffs,
+        obstacle_geoms=tuple(model.geom(ob.name).id for ob in scenario.obstacles),
+        human_mocap=int(model.body("human_wrist").mocapid[0]) if human else -1,
+        human_act=model.actuator("human_push").id if human else -1,
+        human_geom=model.geom("human_tip").id if human else -1,
+        target_site=model.site("object").id if scenario.target is not None else -1,
+    )
