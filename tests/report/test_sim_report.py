@@ -10,6 +10,9 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -450,3 +453,43 @@ def test_write_report_skips_rendering_with_a_message(
     with pytest.warns(UserWarning, match="no GL here"):
         sr.write_report(rec, metrics, tmp_path / "again")
     assert "storyboard" not in sr.write_report(rec, metrics, tmp_path / "nr", render=False)
+
+
+_LATE_IMPORT = """
+import mujoco  # before MUJOCO_GL is set: mujoco picks GLFW, which needs a display
+import numpy as np
+import safetouch
+from safetouch.errors import RenderError
+from safetouch.report import sim_report as sr
+from safetouch.sim.recording import Recording
+
+robot = safetouch.load_robot("cora")
+q = np.linspace(robot.lower * 0.1, robot.upper * 0.3, 3)
+rec = Recording(
+    scenario="late", dt=0.5, t=np.arange(3) * 0.5, q=q, q_cmd=q, hand=np.zeros((3, 3)),
+    arm_angle=np.zeros(3), skin_force=np.zeros((3, 2)), contact_force=np.zeros(3),
+    clearance=np.zeros((3, 0)), human=np.full((3, 3), np.nan), mode=np.array(["task"] * 3),
+    lower=robot.lower, upper=robot.upper, joint_names=tuple(robot.joint_names),
+    cuff_names=("a", "b"), obstacles=(), target=None, mjcf=robot.mjcf(),
+)
+try:
+    sr.write_storyboard(rec, "{out}", frames=3, size=(96, 72))
+    print("RENDERED")
+except RenderError as err:
+    print("RENDER-ERROR", err)
+"""
+
+
+def test_rendering_survives_mujoco_imported_before_the_backend(tmp_path: Path) -> None:
+    """The CLI or other tests may import mujoco first; rendering must then switch to the
+    offscreen backend or raise RenderError — never abort the process."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = tmp_path / "late.png"
+    code = _LATE_IMPORT.replace("{out}", str(out))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    if "RENDER-ERROR" in proc.stdout:
+        pytest.skip(f"no offscreen OpenGL on this machine: {proc.stdout.strip()}")
+    assert "RENDERED" in proc.stdout and out.exists()

@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import ctypes.util
 import dataclasses
+import importlib
 import itertools
 import json
 import math
 import os
+import sys
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -256,10 +258,15 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def _legend(ax: Axes, **kw: Any) -> None:
+def _legend(ax: Axes, outside: bool, loc: Any = "best") -> None:
+    """The axes' legend: right of the axes (``outside``) or inside at ``loc``."""
     handles, _ = ax.get_legend_handles_labels()
-    if handles:
-        ax.legend(fontsize=8, framealpha=0.9, **kw)
+    if not handles:
+        return
+    if outside:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    else:
+        ax.legend(fontsize=8, framealpha=0.9, loc=loc)
 
 
 # --- the panels ----------------------------------------------------------------------
@@ -386,10 +393,10 @@ def _panel_deviation(ax: Axes, rec: Recording, reference: FloatArray) -> None:
     ax.set_title("hand's distance from the reference path", fontsize=10)
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
-    _legend(ax, loc="upper left")
+    _legend(ax, False, "upper left")
 
 
-def _panel_alpha(ax: Axes, rec: Recording) -> None:
+def _panel_alpha(ax: Axes, rec: Recording, outside: bool = False) -> None:
     _shade_modes(ax, rec)
     alpha = np.asarray(rec.arm_angle, float)
     ax.plot(rec.t, alpha, color="#6a3d9a", lw=1.8, label="arm angle α (commanded)")
@@ -400,10 +407,10 @@ def _panel_alpha(ax: Axes, rec: Recording) -> None:
     ax.set_xlabel("t (s)")
     ax.set_ylabel("α (rad)")
     ax.grid(alpha=0.3)
-    _legend(ax, loc="best")
+    _legend(ax, outside)
 
 
-def _panel_skin(ax: Axes, rec: Recording, stop_force: float | None) -> None:
+def _panel_skin(ax: Axes, rec: Recording, stop_force: float | None, outside: bool = False) -> None:
     _shade_modes(ax, rec)
     force = np.asarray(rec.skin_force, float).reshape(len(rec.t), -1)
     palette = ("#ff7f0e", "#1f77b4", "#9467bd", "#8c564b", "#17becf")
@@ -431,10 +438,10 @@ def _panel_skin(ax: Axes, rec: Recording, stop_force: float | None) -> None:
     ax.set_ylabel("force (N)")
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
-    _legend(ax, loc="upper right")
+    _legend(ax, outside, "upper left")
 
 
-def _panel_clearance(ax: Axes, rec: Recording) -> None:
+def _panel_clearance(ax: Axes, rec: Recording, outside: bool = False) -> None:
     clear = np.asarray(rec.clearance, float).reshape(len(rec.t), -1)
     if not rec.obstacles or clear.shape[1] == 0:
         ax.text(
@@ -480,7 +487,7 @@ def _panel_clearance(ax: Axes, rec: Recording) -> None:
     ax.set_xlabel("t (s)")
     ax.set_ylabel("clearance (m)")
     ax.grid(alpha=0.3)
-    _legend(ax, loc="upper right")
+    _legend(ax, outside)
 
 
 def _joint_margin(rec: Recording) -> FloatArray:
@@ -780,13 +787,13 @@ def write_plots(rec: Recording, metrics: Mapping[str, Any], out_dir: str | Path)
     fig.suptitle(f"{name}: path of the hand", fontsize=13, weight="bold")
     written.append(_save(fig, out / "hand_path.png"))
 
-    fig = _new_figure(10.0, 4.6)
-    _panel_alpha(fig.add_subplot(), rec)
+    fig = _new_figure(12.0, 4.8)
+    _panel_alpha(fig.add_subplot(), rec, outside=True)
     fig.suptitle(f"{name}: elbow self-motion", fontsize=12, weight="bold")
     written.append(_save(fig, out / "arm_angle.png"))
 
-    fig = _new_figure(10.0, 4.6)
-    _panel_skin(fig.add_subplot(), rec, stop)
+    fig = _new_figure(12.0, 4.8)
+    _panel_skin(fig.add_subplot(), rec, stop, outside=True)
     fig.suptitle(f"{name}: what the skin feels", fontsize=12, weight="bold")
     written.append(_save(fig, out / "skin_force.png"))
 
@@ -797,8 +804,8 @@ def write_plots(rec: Recording, metrics: Mapping[str, Any], out_dir: str | Path)
     fig.suptitle(f"{name}: joints against their limits", fontsize=12, weight="bold")
     written.append(_save(fig, out / "joints.png"))
 
-    fig = _new_figure(10.0, 4.6)
-    _panel_clearance(fig.add_subplot(), rec)
+    fig = _new_figure(12.0, 4.8)
+    _panel_clearance(fig.add_subplot(), rec, outside=True)
     fig.suptitle(f"{name}: clearance to the obstacles", fontsize=12, weight="bold")
     written.append(_save(fig, out / "clearance.png"))
 
@@ -872,12 +879,53 @@ def ensure_gl_backend() -> str:
 
 
 def _import_mujoco() -> Any:
-    ensure_gl_backend()
+    """``mujoco``, with the offscreen backend of :func:`ensure_gl_backend` in effect."""
+    already = "mujoco" in sys.modules
+    want = ensure_gl_backend()
     try:
         import mujoco
     except Exception as err:  # pragma: no cover - mujoco is a dependency
         raise RenderError(f"cannot import mujoco: {err}") from err
+    if already:
+        _adopt_backend(want)
     return mujoco
+
+
+def _adopt_backend(want: str) -> None:
+    """Make MuJoCo's renderer use backend ``want`` although ``mujoco`` was imported before
+    ``MUJOCO_GL`` was set (it then picked GLFW, which needs a display and can abort the
+    process without one). The renderer looks its context class up at each construction,
+    so swapping it works as long as PyOpenGL is not yet bound to another platform.
+
+    Raises:
+        RenderError: the backend cannot be switched and the one in effect needs a display
+            that is not there.
+    """
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # pragma: no cover - layout of older mujoco releases
+        return
+    current = str(getattr(gl_context, "_MUJOCO_GL", want)).lower() or "glfw"
+    if current == want:
+        return
+    platform = os.environ.get("PYOPENGL_PLATFORM", "").lower()
+    if want in ("egl", "osmesa") and ("OpenGL" not in sys.modules or platform == want):
+        try:
+            module = importlib.import_module(f"mujoco.{want}")
+            gl_context.GLContext = module.GLContext
+            gl_context._MUJOCO_GL = want
+            return
+        except Exception:  # fall through to the check below
+            pass
+    headless = sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    if current in ("glfw", "glx", "enable", "enabled", "on", "true", "1") and headless:
+        raise RenderError(
+            f"mujoco was imported before MUJOCO_GL was set and chose {current!r}, which needs "
+            "a display; set MUJOCO_GL=egl (or osmesa) before starting, or call "
+            "safetouch.report.sim_report.ensure_gl_backend() before importing mujoco"
+        )
 
 
 def _sub(parent: ET.Element, tag: str) -> ET.Element:
@@ -1069,17 +1117,22 @@ class _FrameRenderer:
     def _frame_points(self, i: int) -> tuple[FloatArray, FloatArray]:
         """What must be in the picture at cycle ``i``: (P, 3) points (m) and (P,) margins
         (m) — geom centres or capsule ends with their radii, plus the scenario's objects.
-        Planes and large static geoms (tables, walls) are left out."""
+        Planes, large static geoms (tables, walls) and mocap bodies while the recording has
+        no human hand (NaN) are left out."""
         mj, m, d, rec = self.mj, self.m, self.d, self.rec
         self._set(m, d, i, self._joint_adr)
         pts: list[FloatArray] = []
         margins: list[float] = []
         G = mj.mjtGeom
+        no_human = not np.isfinite(np.asarray(rec.human[i], float)).all()
         for g in range(m.ngeom):
             kind = m.geom_type[g]
-            static = m.body_weldid[m.geom_bodyid[g]] == 0
+            body = m.geom_bodyid[g]
+            static = m.body_weldid[body] == 0 and m.body_mocapid[body] < 0
             if kind == G.mjGEOM_PLANE or (static and m.geom_rbound[g] > 0.4):
                 continue
+            if no_human and m.body_mocapid[body] >= 0:
+                continue  # the human hand waits out of the scene
             if m.geom_rgba[g, 3] == 0:
                 continue
             c = d.geom_xpos[g].copy()
