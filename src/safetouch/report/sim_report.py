@@ -555,7 +555,8 @@ def _panel_joints(fig: Figure, rec: Recording) -> None:
 
 
 def _unit_of(key: str) -> str:
-    for suffix, unit in (("_s", "s"), ("_m", "m"), ("_rad", "rad"), ("_n", "N"), ("_hz", "Hz")):
+    units = (("_s", "s"), ("_m", "m"), ("_rad", "rad"), ("_n", "N"), ("_hz", "Hz"), ("_deg", "°"))
+    for suffix, unit in units:
         if key.endswith(suffix):
             return unit
     return ""
@@ -571,7 +572,9 @@ def format_metric(key: str, value: Any, unit: bool = True) -> str:
     """
     text = _format_value(key, value)
     u = display_unit(key, value)
-    return f"{text} {u}" if unit and u and u != "×" else text + ("×" if u == "×" else "")
+    if not unit or not u:
+        return text
+    return text + u if u == "×" else f"{text} {u}"
 
 
 def display_unit(key: str, value: Any = 0.0) -> str:
@@ -607,7 +610,7 @@ def _format_value(key: str, value: Any) -> str:
         if not math.isfinite(x):
             return str(x)
         if _unit_of(key) == "m":
-            return f"{x * 1e3:.2f}"
+            return f"{x * 1e3:.3f}" if abs(x) < 1e-3 else f"{x * 1e3:.2f}"
         if key == "realtime_factor":
             return f"{x:.2f}"
         if isinstance(value, int | np.integer):
@@ -947,10 +950,12 @@ def _dress_world(mjcf: str, width: int, height: int, floor_z: float | None) -> s
     quality = _sub(visual, "quality")
     quality.set("shadowsize", quality.get("shadowsize", "2048"))
     quality.set("offsamples", quality.get("offsamples", "4"))
-    if not any(True for _ in root.iter("light")):
-        head = _sub(visual, "headlight")
-        head.set("ambient", "0.35 0.35 0.35")
-        head.set("diffuse", "0.45 0.45 0.45")
+    if visual.find("headlight") is None:
+        # Enough ambient light that shadows stay readable; less when the world has lights.
+        lit = any(True for _ in root.iter("light"))
+        head = ET.SubElement(visual, "headlight")
+        head.set("ambient", "0.3 0.3 0.3" if lit else "0.35 0.35 0.35")
+        head.set("diffuse", "0.25 0.25 0.25" if lit else "0.45 0.45 0.45")
         head.set("specular", "0.05 0.05 0.05")
     asset = _sub(root, "asset")
     if not any(t.get("type") == "skybox" for t in asset.iter("texture")):
