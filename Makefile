@@ -20,9 +20,11 @@ $(BENCH_STAMP): $(STAMP) requirements/bench.txt
 	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements/bench.txt
 	@touch $(BENCH_STAMP)
 
-## demo: the main job (model table, URDF/MJCF and a picture of CORA in out/)
+## demo: the main job — CORA's model and exports, then the paper's fig. 8 experiment
+## (and its no-human baseline) in MuJoCo, with metrics, plots, storyboard and animation
 demo: $(STAMP)
 	$(BIN)/safetouch demo --out out
+	$(BIN)/safetouch run fig8 fig8-no-human --out out
 
 ## test: the whole test suite
 test: $(STAMP)

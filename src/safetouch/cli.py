@@ -16,6 +16,7 @@ from safetouch.errors import SafetouchError
 # module path → it exposes add_parser(subparsers); each parser sets func(args) -> int.
 _COMMANDS = [
     "safetouch.report.model_cli",
+    "safetouch.sim.cli",
     "safetouch.skin.cli",
 ]
 

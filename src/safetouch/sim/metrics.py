@@ -59,7 +59,8 @@ def compute_metrics(
     unknown = [k for k, ob in enumerate(rec.obstacles) if not ob.known]
     if unknown:
         m["min_unknown_obstacle_clearance_m"] = float(rec.clearance[:, unknown].min())
-    if scenario.human is not None and not scenario.human.moving:
+    if scenario.human is not None and not scenario.human.moving and scenario.target is None:
+        # Hand guiding: how far and which way the hand went while pushed.
         h = scenario.human
         t0, t1 = h.press_start, h.press_start + 2 * h.ramp + h.hold
         i0 = int(np.searchsorted(rec.t, t0))

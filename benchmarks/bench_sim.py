@@ -1,0 +1,57 @@
+"""Real-time factor of the full simulation loop, without rendering (issue 6).
+
+Physics at 1 kHz (MuJoCo), the skin board's pad model, frame encoding and decoding, touch
+decoding, and the controller — sim seconds per wall second, target ≥ 5 on one core. For
+comparison in the same run: MuJoCo stepping the same world alone (the floor any loop on
+top of it has), and the loop with the skin chain replaced by nothing (what it costs).
+
+    .venv/bin/python benchmarks/bench_sim.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+from rich.console import Console
+from rich.table import Table
+
+import safetouch
+from safetouch.sim import load_scenario, run_scenario
+from safetouch.sim.world import build_world
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true")
+    quick = ap.parse_args().quick
+    robot = safetouch.load_robot("cora")
+    table = Table(title="simulation real-time factor (sim s / wall s)", title_justify="left")
+    for col in ("scenario", "full loop", "MuJoCo alone", "loop share of wall time", "target"):
+        table.add_column(col)
+    run_scenario(load_scenario("fig7"), robot=robot)  # warm-up: JIT, calibration
+    for name in ("fig6", "fig8") if not quick else ("fig8",):
+        sc = load_scenario(name)
+        rec = run_scenario(sc, robot=robot)
+        rtf = rec.duration_s / rec.wall_time_s
+        world = build_world(robot, sc)
+        d = mujoco.MjData(world.model)
+        d.qpos[world.robot_qpos] = sc.start
+        steps = round(sc.duration / sc.physics_dt)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(world.model, d)
+        rtf_mj = sc.duration / (time.perf_counter() - t0)
+        table.add_row(
+            name,
+            f"{rtf:.2f}×",
+            f"{rtf_mj:.1f}×",
+            f"{100 * (1 - rtf / rtf_mj):.0f} % in skin + control",
+            "PASS (≥ 5×)" if rtf >= 5 else "FAIL (≥ 5×)",
+        )
+    Console(width=120).print(table)
+
+
+if __name__ == "__main__":
+    main()

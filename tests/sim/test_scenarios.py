@@ -1,0 +1,135 @@
+"""The MuJoCo closed loop: scenarios load, step without warnings, and meet their checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import safetouch
+from safetouch.sim import (
+    ScenarioError,
+    available_scenarios,
+    compute_metrics,
+    load_scenario,
+    parse_scenario,
+    run_scenario,
+)
+from safetouch.sim.world import build_world
+
+
+def test_shipped_scenarios() -> None:
+    assert {"fig6", "fig7", "fig8", "impact"} <= set(available_scenarios())
+    s = load_scenario("fig8-no-human")
+    assert s.human is None and s.checks == {"collision_or_stop": True}
+    ref = load_scenario("fig8").reference()
+    assert ref.human is None and all(o.known for o in ref.obstacles)
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"name": "x", "duration": 1.0}, "start"),
+        ({"name": "x", "duration": 1.0, "start": [0.0], "speed": 1}, "speed: unknown field"),
+        ({"name": "x", "duration": -1.0, "start": [0.0]}, r"duration: -1.0 is outside"),
+        ({"name": "x", "duration": 1.0, "start": [0.0], "target": [0, 1]}, "target: expected 3"),
+        (
+            {
+                "name": "x",
+                "duration": 1.0,
+                "start": [0.0],
+                "obstacles": [{"kind": "cube", "a": [0, 0, 0], "radius": 0.1}],
+            },
+            "kind",
+        ),
+    ],
+)
+def test_bad_scenarios_name_the_field(data: dict, message: str) -> None:
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data, "mine.toml")
+
+
+def test_unknown_scenario(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match="unknown scenario 'fig9'"):
+        load_scenario("fig9")
+    (tmp_path / "bad.toml").write_text("name = [")
+    with pytest.raises(ScenarioError, match="invalid TOML"):
+        load_scenario(tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("name", ["fig6", "fig7", "fig8", "impact"])
+def test_every_world_steps_without_warnings(name: str) -> None:
+    robot = safetouch.load_robot("cora")
+    sc = load_scenario(name)
+    world = build_world(robot, sc)
+    d = mujoco.MjData(world.model)
+    d.qpos[world.robot_qpos] = sc.start
+    for _ in range(500):
+        mujoco.mj_step(world.model, d)
+    assert not np.any(d.warning.number)
+    # The cuffs are contact geoms of the robot, the obstacles are in the world.
+    assert len(world.cuff_geoms) == 2 and len(world.obstacle_geoms) == len(sc.obstacles)
+
+
+def _run(name: str, reference: bool = True) -> dict:
+    sc = load_scenario(name)
+    rec = run_scenario(sc)
+    ref = run_scenario(sc.reference()) if reference and sc.target is not None else None
+    return compute_metrics(rec, sc, ref)
+
+
+def test_fig6_elbow_moves_hand_keeps_its_path() -> None:
+    m = _run("fig6")
+    assert m["checks"] == {"ee_deviation_max_m": True, "arm_angle_range_rad": True}
+    assert m["ee_deviation_max_m"] <= 0.002 and m["arm_angle_range_rad"] >= 0.5
+    assert m["target_reached"] and not m["safety_events"]
+    assert m["peak_skin_force_n"] > 5.0  # the push went through the skin chain
+
+
+def test_fig7_hand_follows_the_forearm_push() -> None:
+    m = _run("fig7")
+    assert m["hand_displacement_m"] >= 0.05 and m["push_direction_error_deg"] <= 10.0
+    assert all(m["checks"].values())
+
+
+def test_fig8_touch_avoids_the_unseen_obstacle() -> None:
+    m = _run("fig8")
+    assert m["target_reached"]
+    assert m["min_unknown_obstacle_clearance_m"] > 0.0
+    assert m["ee_deviation_max_m"] <= 0.005
+    baseline = _run("fig8-no-human", reference=False)
+    assert baseline["collision_or_stop"]
+    assert baseline["min_unknown_obstacle_clearance_m"] < m["min_unknown_obstacle_clearance_m"]
+
+
+def test_impact_stops_the_arm() -> None:
+    m = _run("impact", reference=False)
+    assert m["safety_stop"]
+    stop = next(e for e in m["safety_events"] if e["kind"] == "stop")
+    assert "forearm_cuff" in stop["reason"]
+
+
+def test_randomised_touches_keep_limits_and_raise_nothing() -> None:
+    """Random touch place, force and timing on short runs of fig6."""
+    base = load_scenario("fig6")
+    rng = np.random.default_rng(3)
+    robot = safetouch.load_robot("cora")
+    from dataclasses import replace
+
+    for k in range(50):
+        h = replace(
+            base.human,
+            cuff=str(rng.choice(["upper_arm_cuff", "forearm_cuff"])),
+            direction=tuple(rng.normal(size=3)),
+            along=float(rng.uniform(0.1, 0.9)),
+            force=float(rng.uniform(2.0, 25.0)),
+            press_start=float(rng.uniform(0.4, 0.7)),
+            hold=float(rng.uniform(0.05, 0.3)),
+        )
+        sc = replace(base, human=h, duration=1.0, name=f"random{k}")
+        rec = run_scenario(sc, seed=k, robot=robot)
+        assert np.all(rec.q_cmd >= robot.lower - 1e-9) and np.all(rec.q_cmd <= robot.upper + 1e-9)
+        assert np.all(rec.q >= robot.lower - 0.01) and np.all(rec.q <= robot.upper + 0.01)
+        assert np.isfinite(rec.q).all()
