@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import os
 
-import pytest
-from hypothesis import HealthCheck, settings
+# MuJoCo picks its OpenGL backend when first imported; offscreen rendering needs EGL
+# (or OSMesa) on a machine without a display. `make test` exports the same default.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
-import safetouch
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+import safetouch  # noqa: E402
 
 settings.register_profile(
     "ci", max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow]
