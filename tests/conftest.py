@@ -8,10 +8,10 @@ import os
 # (or OSMesa) on a machine without a display. `make test` exports the same default.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import pytest  # noqa: E402
-from hypothesis import HealthCheck, settings  # noqa: E402
+import pytest
+from hypothesis import HealthCheck, settings
 
-import safetouch  # noqa: E402
+import safetouch
 
 settings.register_profile(
     "ci", max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow]
