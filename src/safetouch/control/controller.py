@@ -373,8 +373,8 @@ class HapticController:
                 self._settling = False
             push = drive if felt else (0.0 if self._settling else None)
             rate = redundancy.arm_angle_rate(self._alpha, self._alpha_pref, push, arc, cfg.elbow)
-        rate_cap, accel_cap = self._arm_angle_caps(T_des) if rate or self._alpha_rate else (
-            math.inf, math.inf
+        rate_cap, accel_cap = (
+            self._arm_angle_caps(T_des) if rate or self._alpha_rate else (math.inf, math.inf)
         )
         rate = redundancy.limit_rate(
             rate, self._alpha_rate, self._alpha, arc, cfg.elbow, dt, rate_cap, accel_cap
