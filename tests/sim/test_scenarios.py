@@ -104,11 +104,14 @@ def test_fig8_touch_avoids_the_unseen_obstacle() -> None:
     assert baseline["min_unknown_obstacle_clearance_m"] < m["min_unknown_obstacle_clearance_m"]
 
 
-def test_impact_stops_the_arm() -> None:
+def test_impact_stops_the_arm_below_the_iso_limit() -> None:
     m = _run("impact", reference=False)
     assert m["safety_stop"]
     stop = next(e for e in m["safety_events"] if e["kind"] == "stop")
     assert "forearm_cuff" in stop["reason"]
+    # ISO/TS 15066 quasi-static limit for the hand: 140 N.
+    assert m["peak_contact_force_n"] < 140.0
+    assert all(m["checks"].values())
 
 
 def test_randomised_touches_keep_limits_and_raise_nothing() -> None:

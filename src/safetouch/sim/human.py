@@ -78,7 +78,7 @@ class HumanScript:
             travel = s.speed * min(max(t - s.press_start, 0.0), s.hold)
             data.mocap_pos[w.human_mocap] = start + self.direction * travel
             data.mocap_quat[w.human_mocap] = _quat_z_to(self.direction)
-            data.ctrl[w.human_act] = s.force  # the hand holds its ground with this force
+            data.ctrl[w.human_act] = 0.0  # the springs of the arm hold the hand
             return
         # While positioning, the hand passes through nothing: it only collides once it is
         # in place in front of its spot.

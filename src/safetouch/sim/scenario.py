@@ -41,7 +41,7 @@ class HumanSpec:
         direction: (3,) the direction the person pushes, base frame; the spot on the cuff
             is where the inward normal points closest to it.
         along: where along the cuff (0 = its start, 1 = its end).
-        force: press force (N); for a ``moving`` hand, the force it holds its ground with.
+        force: press force (N); unused by a ``moving`` hand (it hangs on springs).
         approach: time the hand takes to reach its spot (s).
         press_start: when pressing starts (s).
         ramp: rise and fall time of the force (s).

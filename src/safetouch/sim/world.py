@@ -10,7 +10,8 @@ kinematics are exactly those of the robot description:
   collide), all fixed;
 * a human hand: a mocap "wrist" the script moves, and a hand body on a slide joint
   pointing at the robot, pushed by a force motor, so the press force is what the
-  script asks for (quasi-statically) and the contact is real MuJoCo contact.
+  script asks for (quasi-statically) and the contact is real MuJoCo contact; a hand
+  that moves into the arm hangs on springs instead, giving way like a person's arm.
 
 Collision bits: robot geoms contype 1 / conaffinity 2 (no self-collision), world
 objects and the human contype 2 / conaffinity 1 (they touch the robot, not each other).
@@ -28,6 +29,7 @@ from safetouch.sim.scenario import ObstacleSpec, Scenario
 
 HUMAN_RADIUS = 0.03  # m, a fingertip-sized sphere at the end of the hand
 HUMAN_TRAVEL = 0.12  # m, slide range of the hand towards the robot
+HUMAN_STIFFNESS = 2500.0  # N/m, how a person's arm gives way when hit (moving hand)
 EFFORT = 150.0  # N·m, torque limit of the arm's motors
 
 
@@ -143,13 +145,28 @@ def build_world(robot: Robot, scenario: Scenario) -> World:
         hand = wrist.add_body()
         hand.name = "human_hand"
         hand.gravcomp = 1.0
+        moving = scenario.human.moving
+        if moving:
+            # A hand moving into the arm gives way like a person's arm does: springs
+            # (HUMAN_STIFFNESS) on two sideways slides and on the pushing slide.
+            for name, axis in (("human_side_x", [1, 0, 0]), ("human_side_y", [0, 1, 0])):
+                js = hand.add_joint()
+                js.name = name
+                js.type = mujoco.mjtJoint.mjJNT_SLIDE
+                js.axis = axis
+                js.range = [-HUMAN_TRAVEL, HUMAN_TRAVEL]
+                js.limited = 1
+                js.stiffness = [HUMAN_STIFFNESS, 0.0, 0.0]
+                js.damping = [20.0, 0.0, 0.0]
         j = hand.add_joint()
         j.name = "human_push"
         j.type = mujoco.mjtJoint.mjJNT_SLIDE
         j.axis = [0, 0, 1]
-        j.range = [0.0, HUMAN_TRAVEL]
+        j.range = [-HUMAN_TRAVEL, HUMAN_TRAVEL] if moving else [0.0, HUMAN_TRAVEL]
         j.limited = 1
-        j.damping = [30.0, 0.0, 0.0]
+        j.damping = [20.0 if moving else 30.0, 0.0, 0.0]
+        if moving:
+            j.stiffness = [HUMAN_STIFFNESS, 0.0, 0.0]
         arm = hand.add_geom()
         arm.name = "human_forearm"
         arm.type = mujoco.mjtGeom.mjGEOM_CAPSULE
