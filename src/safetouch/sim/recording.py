@@ -15,27 +15,11 @@ from typing import Any
 import numpy as np
 
 from safetouch.model.lie import FloatArray
+from safetouch.sim.scenario import ObstacleSpec
 
-
-@dataclass(frozen=True)
-class ObstacleInfo:
-    """An obstacle of the scenario.
-
-    Attributes:
-        name: geom name in the MuJoCo world.
-        kind: ``"sphere"`` or ``"capsule"``.
-        a: (3,) centre (sphere) or one end of the axis (capsule), base frame (m).
-        b: (3,) the other end (capsule; equals ``a`` for a sphere) (m).
-        radius: radius (m).
-        known: whether the controller knows it (as if seen by the vision system).
-    """
-
-    name: str
-    kind: str
-    a: tuple[float, float, float]
-    b: tuple[float, float, float]
-    radius: float
-    known: bool
+#: An obstacle of the run: the scenario's own :class:`ObstacleSpec` (name, kind, a, b,
+#: radius, known).
+ObstacleInfo = ObstacleSpec
 
 
 @dataclass(frozen=True, eq=False)

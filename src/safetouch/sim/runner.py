@@ -22,7 +22,7 @@ from safetouch.control import ControllerConfig, HapticController, SkinInput
 from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.robot import Robot, load_robot
 from safetouch.sim.human import HumanScript
-from safetouch.sim.recording import ObstacleInfo, Recording
+from safetouch.sim.recording import Recording
 from safetouch.sim.robot import MujocoRobot
 from safetouch.sim.scenario import Scenario
 from safetouch.sim.skin_bridge import SkinBridge
@@ -185,9 +185,7 @@ def run_scenario(
         upper=robot.upper.copy(),
         joint_names=tuple(robot.joint_names),
         cuff_names=tuple(cuff_index),
-        obstacles=tuple(
-            ObstacleInfo(o.name, o.kind, o.a, o.b, o.radius, o.known) for o in scenario.obstacles
-        ),
+        obstacles=scenario.obstacles,
         target=None if scenario.target is None else np.asarray(scenario.target, float),
         events=tuple({"t": e.t, "kind": e.kind, "reason": e.reason} for e in ctl.events),
         wall_time_s=wall,
