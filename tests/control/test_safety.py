@@ -257,3 +257,13 @@ def test_position_target_before_the_first_cycle_keeps_the_orientation(
     T = cora.fk(kin.read_state().q)
     np.testing.assert_allclose(T[:3, 3], goal, atol=1e-3)
     np.testing.assert_allclose(T[:3, :3], cora.fk(CORA_Q0)[:3, :3], atol=1e-6)
+
+
+def test_clear_target_holds_the_pose(cora: safetouch.Robot) -> None:
+    ctl, kin, t = _moving(cora)
+    ctl.clear_target()
+    _, t = run(cora, ctl, kin, 1.0, t0=t)
+    assert ctl.status().mode == "hold" and ctl.target is None
+    p = cora.fk(kin.read_state().q)[:3, 3]
+    run(cora, ctl, kin, 0.3, t0=t)
+    assert np.linalg.norm(cora.fk(kin.read_state().q)[:3, 3] - p) < 1e-9

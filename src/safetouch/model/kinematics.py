@@ -175,12 +175,6 @@ def _exponentials(q: FloatArray, X: FloatArray) -> FloatArray:
     return (C @ X).reshape(n, N, 4, 4)
 
 
-def exponentials(chain: Chain, q: FloatArray) -> FloatArray:
-    """Joint exponentials exp(ξ̂ᵢθᵢ): (..., n) → (..., n, 4, 4). ``q`` is not validated."""
-    E = _exponentials(q, chain.X)
-    return np.moveaxis(E, 0, -3).reshape(*q.shape[:-1], chain.dof, 4, 4)
-
-
 def _tree_product(E: FloatArray) -> FloatArray:
     """E_1 ··· E_n over the leading axis by a pairwise tree: (n, N, 4, 4) → (N, 4, 4)."""
     while E.shape[0] > 1:

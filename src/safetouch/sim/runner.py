@@ -121,13 +121,14 @@ def run_scenario(
     target_set = scenario.target is None
     robot_geoms = set(world.robot_geoms.tolist())
     cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
+    tool_site = m.site(robot.description.tool_name).id
     wall0 = time.perf_counter()
     for k in range(n_cycles):
         t = float(d.time)
         if not target_set and t >= scenario.target_time:
             ctl.set_target(np.asarray(scenario.target, float))
             target_set = True
-        contacts, faults = skin.read(t)
+        contacts, faults = skin.read()
         cmd = ctl.step(arm.read_state(), SkinInput(t, tuple(contacts), faults), t)
         arm.send(cmd)
         peak = 0.0
@@ -152,7 +153,7 @@ def run_scenario(
         rec["t"].append(t)
         rec["q"].append(state.q)
         rec["q_cmd"].append(cmd.q)
-        rec["hand"].append(d.site_xpos[m.site(robot.description.tool_name).id].copy())
+        rec["hand"].append(d.site_xpos[tool_site].copy())
         rec["alpha"].append(ctl.arm_angle)
         rec["skin"].append(per_cuff)
         rec["contact"].append(peak)

@@ -67,9 +67,6 @@ class SkinBridge:
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
-        self.last_stamp = 0.0
-        self.true_force = np.zeros(len(cuffs))
-        self._cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
 
     def sense(self, data: mujoco.MjData) -> None:
         """One board sample from the current contacts (call after each physics step)."""
@@ -77,7 +74,6 @@ class SkinBridge:
         force = np.zeros(self.pad_count)
         uf = np.zeros(self.pad_count)
         vf = np.zeros(self.pad_count)
-        self.true_force[:] = 0.0
         for i in range(data.ncon):
             c = data.contact[i]
             cuff = self._cuff_of_geom.get(c.geom1) or self._cuff_of_geom.get(c.geom2)
@@ -95,7 +91,6 @@ class SkinBridge:
             force[k] += fn
             uf[k] += fn * float(u[0])
             vf[k] += fn * float(v[0])
-            self.true_force[self._cuff_index[cuff.name]] += fn
         touched = force > 0
         u = np.where(touched, uf / np.where(touched, force, 1.0), 0.5)
         v = np.where(touched, vf / np.where(touched, force, 1.0), 0.5)
@@ -104,7 +99,7 @@ class SkinBridge:
         self._buffer += encode_frame(self._seq, stamp_us, channels)
         self._seq += 1
 
-    def read(self, host_time: float) -> tuple[list[SkinContact], tuple[str, ...]]:
+    def read(self) -> tuple[list[SkinContact], tuple[str, ...]]:
         """Decode every byte the board sent since the last call.
 
         Returns:
@@ -116,7 +111,6 @@ class SkinBridge:
             return [], ()
         batch = self.touch.update_frames(frames)
         row = batch.row(-1)
-        self.last_stamp = host_time
         contacts = self.layout.contacts(row, frames[-1].stamp_us * 1e-6)
         faults = tuple(
             f"pad {k}: {FAULT_REASONS[int(code)]}" for k, code in enumerate(row.fault) if code
