@@ -11,6 +11,8 @@ from safetouch.control.limits import (
     feasible_scale,
     limit_velocity,
     stopping_velocity,
+    track,
+    velocity_bounds,
 )
 
 DT = 0.001
@@ -61,3 +63,54 @@ def test_feasible_scale() -> None:
     assert feasible_scale(np.array([2.0, 0.0]), lo, hi) == 0.5
     # Must keep moving (cannot slow down that fast): s > 1.
     assert feasible_scale(np.array([0.5, 0.0]), np.array([0.8, -1.0]), hi) == 1.6
+
+
+def _velocity_bounds_numpy(q, qd_prev, dt, lower, upper, v_max, a_max):  # type: ignore[no-untyped-def]
+    """The documented constraints in array form: the oracle for the compiled kernel."""
+    safe_hi = np.minimum(np.minimum(v_max, braking_speed(upper - q, a_max, dt)), (upper - q) / dt)
+    safe_lo = np.maximum(np.maximum(-v_max, -braking_speed(q - lower, a_max, dt)), (lower - q) / dt)
+    acc_lo, acc_hi = qd_prev - a_max * dt, qd_prev + a_max * dt
+    lo, hi = np.maximum(safe_lo, acc_lo), np.minimum(safe_hi, acc_hi)
+    pick = np.where(acc_lo > safe_hi, safe_hi, safe_lo)
+    conflict = lo > hi
+    return np.where(conflict, pick, lo), np.where(conflict, pick, hi)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_velocity_bounds_match_the_array_form(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 8
+    lower, upper = -rng.uniform(0.5, 3, n), rng.uniform(0.5, 3, n)
+    vmax, amax = rng.uniform(0.5, 3, n), rng.uniform(1, 10, n)
+    q = rng.uniform(lower, upper)
+    q[0] = upper[0]  # on a limit
+    qd = rng.normal(0, 2, n)  # often off the braking curve: conflicts happen
+    dt = float(rng.choice([1e-3, 2e-3, 4e-3]))
+    lo, hi = velocity_bounds(q, qd, dt, lower, upper, vmax, amax)
+    lo_ref, hi_ref = _velocity_bounds_numpy(q, qd, dt, lower, upper, vmax, amax)
+    np.testing.assert_allclose(lo, lo_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(hi, hi_ref, rtol=0, atol=1e-12)
+    assert np.all(lo <= hi)
+
+
+def test_track_reaches_a_still_target_without_overshoot() -> None:
+    n = 3
+    lower, upper, amax = np.full(n, -3.0), np.full(n, 3.0), np.full(n, 5.0)
+    vmax = np.full(n, 2.0)
+    q, qd = np.zeros(n), np.zeros(n)
+    goal = np.array([1.0, -0.5, 0.0])
+    for _ in range(3000):
+        lo, hi = velocity_bounds(q, qd, DT, lower, upper, vmax, amax)
+        out = track(q, goal, np.zeros(n), lo, hi, lower, upper, amax, DT)
+        assert out is not None
+        q, qd = out
+        assert np.all(np.sign(goal - q) * np.sign(goal) >= 0)  # never past the goal
+    # the braking curve is 0 within a·dt²/8 of the goal: the last bit is never closed
+    np.testing.assert_allclose(q, goal, rtol=0, atol=5.0 * DT * DT / 8.0 + 1e-12)
+
+
+def test_track_refuses_a_non_finite_target() -> None:
+    z, o = np.zeros(2), np.ones(2)
+    assert track(z, np.array([0.1, np.nan]), z, -o, o, -o, o, o, DT) is None
+    assert track(z, z, np.array([np.inf, 0.0]), -o, o, -o, o, o, DT) is None

@@ -29,13 +29,13 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from safetouch.control import attractor, guidance, redundancy
+from safetouch.control import attractor, guidance, limits_kernels, redundancy
 from safetouch.control.config import ControllerConfig
 from safetouch.control.limits import (
-    braking_speed,
     feasible_scale,
     limit_velocity,
     stopping_velocity,
+    track,
     velocity_bounds,
 )
 from safetouch.control.safety import SafetySupervisor
@@ -129,6 +129,7 @@ class HapticController:
         self._guiding = False
         self._guide_v = np.zeros(3)
         self._last_guide_t = -math.inf
+        limits_kernels.warm_up()  # compile or load now, not in the first cycle
         self._ready = True
 
     def _sync(self, q: FloatArray, qd: FloatArray) -> None:
@@ -422,13 +423,12 @@ class HapticController:
         # faster than the braking curve allows (no overshoot under the acceleration limit).
         v_ff = (q_ik - self._q_ik) / dt
         self._q_ik = q_ik
-        e = q_ik - self._q - v_ff * dt
-        brake = braking_speed(np.abs(e), self.robot.acceleration_limit, dt)
-        qd = np.clip(v_ff + np.sign(e) * np.minimum(np.abs(e) / dt, brake), lo, hi)
-        q_new = np.clip(self._q + qd * dt, self.robot.lower, self.robot.upper)
-        if not (np.isfinite(q_new).all() and np.isfinite(qd).all()):
+        r = self.robot
+        tracked = track(self._q, q_ik, v_ff, lo, hi, r.lower, r.upper, r.acceleration_limit, dt)
+        if tracked is None:
             self.safety.trigger(t, "internal: non-finite command suppressed")
             return self._stop_command(t)
+        q_new, qd = tracked
         self._q, self._qd = q_new, qd
         if float(np.max(np.abs(q_new - q_ik))) > 1e-9:
             # Limited: if the hand falls far behind its intent, the intent waits for it.
@@ -480,16 +480,18 @@ class HapticController:
         T[:3, :3], T[:3, 3] = R, p
         return T
 
+    @property
+    def mode(self) -> str:
+        """What the controller does now: task, guiding, hold, stopping or stopped."""
+        if self.safety.stopped:
+            return "stopping" if np.any(self._qd) else "stopped"
+        if self._guiding:
+            return "guiding"
+        return "task" if self._target is not None else "hold"
+
     def status(self) -> ControllerStatus:
         """A snapshot of the controller after the last cycle."""
-        if self.safety.stopped:
-            mode = "stopping" if np.any(self._qd) else "stopped"
-        elif self._guiding:
-            mode = "guiding"
-        elif self._target is not None:
-            mode = "task"
-        else:
-            mode = "hold"
+        mode = self.mode
         goal = self._target[:3, 3] if self._target is not None else self._hand.position
         return ControllerStatus(
             mode=mode,

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from safetouch.control import limits_kernels as _k
 from safetouch.model.lie import FloatArray
 
 
@@ -27,10 +26,8 @@ def braking_speed(distance: FloatArray, accel: FloatArray, dt: float) -> FloatAr
     return accel * (np.sqrt(dt * dt / 4.0 + 2.0 * d / accel) - dt / 2.0)
 
 
-def braking_speed_scalar(distance: float, accel: float, dt: float) -> float:
-    """:func:`braking_speed` for one joint or one variable (scalar arithmetic)."""
-    d = max(distance - accel * dt * dt / 8.0, 0.0)
-    return accel * (math.sqrt(dt * dt / 4.0 + 2.0 * d / accel) - dt / 2.0)
+braking_speed_scalar = _k.braking_speed_one
+""":func:`braking_speed` for one joint or one variable (floats, compiled)."""
 
 
 def velocity_bounds(
@@ -59,24 +56,55 @@ def velocity_bounds(
         dt: period (s).
         lower, upper, v_max, a_max: (n,) limits.
     """
-    # Safe set: position, velocity and braking.
-    safe_hi = np.minimum(v_max, braking_speed(upper - q, a_max, dt))
-    safe_lo = np.maximum(-v_max, -braking_speed(q - lower, a_max, dt))
-    safe_hi = np.minimum(safe_hi, (upper - q) / dt)
-    safe_lo = np.maximum(safe_lo, (lower - q) / dt)
-    # Acceleration.
-    acc_lo = qd_prev - a_max * dt
-    acc_hi = qd_prev + a_max * dt
-    lo = np.maximum(safe_lo, acc_lo)
-    hi = np.minimum(safe_hi, acc_hi)
-    # If they conflict (a braking curve met exactly, up to rounding, or a state that
-    # started outside it), the safe set wins, with the least acceleration beyond a_max.
-    conflict = lo > hi
-    if np.any(conflict):
-        pick = np.where(acc_lo > safe_hi, safe_hi, safe_lo)
-        lo = np.where(conflict, pick, lo)
-        hi = np.where(conflict, pick, hi)
+    lo = np.empty(np.shape(q))
+    hi = np.empty(np.shape(q))
+    f = _float
+    _k.velocity_bounds_into(f(q), f(qd_prev), dt, f(lower), f(upper), f(v_max), f(a_max), lo, hi)
     return lo, hi
+
+
+def track(
+    q: FloatArray,
+    q_ik: FloatArray,
+    v_ff: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    a_max: FloatArray,
+    dt: float,
+) -> tuple[FloatArray, FloatArray] | None:
+    """The next command towards an IK target, inside the bounds (rad, rad/s).
+
+    The target's velocity ``v_ff`` is fed forward and the residual error
+    ``e = q_ik − q − v_ff·dt`` is closed no faster than the braking curve allows (no
+    overshoot under the acceleration limit):
+    ``qd = clip(v_ff + sign(e)·min(|e|/dt, braking_speed(|e|)), lo, hi)`` and
+    ``q_new = clip(q + qd·dt, lower, upper)``.
+
+    Args:
+        q: (n,) commanded position now (rad).
+        q_ik: (n,) IK target of this cycle (rad).
+        v_ff: (n,) its velocity (rad/s).
+        lo, hi: (n,) admissible velocities (:func:`velocity_bounds`).
+        lower, upper, a_max: (n,) limits.
+        dt: period (s).
+
+    Returns:
+        ``(q_new, qd)``, or None if ``q_ik`` or ``v_ff`` is not finite.
+    """
+    q_new = np.empty(np.shape(q))
+    qd = np.empty(np.shape(q))
+    f = _float
+    args = (f(q), f(q_ik), f(v_ff), f(lo), f(hi), f(lower), f(upper), f(a_max))
+    if not np.isfinite(_k.track_into(*args, dt, q_new, qd)):
+        return None
+    return q_new, qd
+
+
+def _float(a: FloatArray) -> FloatArray:
+    """A contiguous float64 view (a copy only where needed) for the kernels."""
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def limit_velocity(

@@ -57,6 +57,8 @@ def touch_drive(
     contacts: Sequence[BaseContact], points: FloatArray, cfg: ElbowConfig
 ) -> tuple[float, bool]:
     """α̇ (rad/s) from upper-arm contacts and whether any tangential push is felt."""
+    if not contacts:
+        return 0.0, False
     s, e, _ = points
     _, _, t, r = circle_geometry(points)
     if r < 1e-6:
@@ -76,12 +78,14 @@ def touch_drive(
     return rate, felt
 
 
-def merge_wrap(intervals: FloatArray) -> FloatArray:
-    """Join the two pieces of an arc split at ±π: (k, 2) → (k', 2), ends may exceed π."""
-    iv = np.asarray(intervals, dtype=float).reshape(-1, 2)
-    if len(iv) >= 2 and iv[0, 0] <= -math.pi + 1e-12 and iv[-1, 1] >= math.pi - 1e-12:
-        joined = np.array([[iv[-1, 0], iv[0, 1] + TWO_PI]])
-        return np.concatenate([iv[1:-1], joined])
+def merge_wrap(intervals: FloatArray) -> list[tuple[float, float]]:
+    """Join the two pieces of an arc split at ±π: (k, 2) → k' arcs, ends may exceed π.
+
+    Returns Python floats: the callers run every control cycle on a handful of arcs.
+    """
+    iv = [(a, b) for a, b in np.asarray(intervals, dtype=float).reshape(-1, 2).tolist()]
+    if len(iv) >= 2 and iv[0][0] <= -math.pi + 1e-12 and iv[-1][1] >= math.pi - 1e-12:
+        return [*iv[1:-1], (iv[-1][0], iv[0][1] + TWO_PI)]
     return iv
 
 
@@ -90,8 +94,7 @@ def containing_arc(intervals: FloatArray, alpha: float) -> tuple[float, float] |
 
     A full circle gives (−inf, inf).
     """
-    iv = merge_wrap(intervals)
-    for a, b in iv:
+    for a, b in merge_wrap(intervals):
         if b - a >= TWO_PI - 1e-9:
             return (-math.inf, math.inf)
         k = math.floor((alpha - a) / TWO_PI)
@@ -103,9 +106,8 @@ def containing_arc(intervals: FloatArray, alpha: float) -> tuple[float, float] |
 
 def nearest_feasible(intervals: FloatArray, alpha: float) -> float | None:
     """The feasible α closest to α (unwrapped near α), or None if nothing is feasible."""
-    iv = merge_wrap(intervals)
     best, best_d = None, math.inf
-    for a, b in iv:
+    for a, b in merge_wrap(intervals):
         mid = (a + b) / 2.0
         k = round((alpha - mid) / TWO_PI)
         a2, b2 = a + k * TWO_PI, b + k * TWO_PI

@@ -15,6 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 _EPS = 1e-12
+_NEXT = np.array([1, 2, 0])  # component indices shifted by one, and by two
+_PREV = np.array([2, 0, 1])
 
 
 def hat(w: ArrayLike) -> FloatArray:
@@ -47,9 +49,12 @@ def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
     """a × b over the last axis, broadcasting; faster than ``np.cross`` on small arrays."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    if a.shape == (3,) and b.shape == (3,):  # one pair: scalar arithmetic
+        a0, a1, a2 = a.tolist()
+        b0, b1, b2 = b.tolist()
+        return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+    # (a₁b₂ − a₂b₁, a₂b₀ − a₀b₂, a₀b₁ − a₁b₀) as two cyclic shifts of the components
+    return a.take(_NEXT, -1) * b.take(_PREV, -1) - a.take(_PREV, -1) * b.take(_NEXT, -1)
 
 
 def norm3(v: FloatArray) -> float:

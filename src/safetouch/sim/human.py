@@ -10,6 +10,8 @@ space at a fixed speed (the impact scenario) and resists being pushed back.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -22,14 +24,15 @@ _STANDOFF = 0.05  # m between fingertip and cuff when the hand is at rest on its
 
 
 def _quat_z_to(d: FloatArray) -> FloatArray:
-    """Quaternion (w, x, y, z) rotating +z onto the unit vector d."""
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(z @ d)
+    """Quaternion (w, x, y, z) rotating +z onto the unit vector d (scalar arithmetic:
+    this runs every physics step)."""
+    dx, dy, c = float(d[0]), float(d[1]), float(d[2])
     if c < -1.0 + 1e-12:
         return np.array([0.0, 1.0, 0.0, 0.0])
-    axis = np.cross(z, d)
-    q = np.array([1.0 + c, *axis])
-    return q / np.linalg.norm(q)
+    # q ∝ (1 + z·d, z × d) with z × d = (−d_y, d_x, 0)
+    w = 1.0 + c
+    s = 1.0 / math.sqrt(w * w + dx * dx + dy * dy)
+    return np.array([w * s, -dy * s, dx * s, 0.0])
 
 
 class HumanScript:
@@ -45,6 +48,15 @@ class HumanScript:
         self._body = world.model.body(self.cuff.link).id if self.cuff else -1
         d = np.asarray(spec.direction, float)
         self.direction = d / np.linalg.norm(d)
+        self._start = np.asarray(spec.start, float) if spec.moving else np.zeros(3)
+        self._quat = _quat_z_to(self.direction)
+        self._colliding: bool | None = None
+        c = self.cuff
+        self._direction_list = self.direction.tolist()
+        self._axis_list = c.axis.tolist() if c is not None else [0.0, 0.0, 1.0]
+        self._spot_axis_list = (
+            (c.origin + spec.along * c.length * c.axis).tolist() if c is not None else [0.0] * 3
+        )  # the hand geom's collision flags, once set
 
     def force_at(self, t: float) -> float:
         """The press force the script asks for at time t (N)."""
@@ -61,39 +73,66 @@ class HumanScript:
     def _spot(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
         """Spot on the cuff surface and the inward normal there, world frame."""
         assert self.cuff is not None
-        c = self.cuff
-        R = data.xmat[self._body].reshape(3, 3)
-        d_link = R.T @ self.direction
-        d_perp = d_link - (d_link @ c.axis) * c.axis
-        inward = d_perp / np.linalg.norm(d_perp)
-        p_link = c.origin + self.spec.along * c.length * c.axis - c.radius * inward
-        return R @ p_link + data.xpos[self._body], R @ inward
+        # scalar arithmetic: this runs every physics step, on 3-vectors
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = data.xmat[self._body].tolist()
+        dx, dy, dz = self._direction_list
+        ax, ay, az = self._axis_list
+        # d_link = Rᵀ d, its part perpendicular to the cuff axis, normalised
+        lx = r00 * dx + r10 * dy + r20 * dz
+        ly = r01 * dx + r11 * dy + r21 * dz
+        lz = r02 * dx + r12 * dy + r22 * dz
+        along = lx * ax + ly * ay + lz * az
+        lx, ly, lz = lx - along * ax, ly - along * ay, lz - along * az
+        k = 1.0 / math.sqrt(lx * lx + ly * ly + lz * lz)
+        ix, iy, iz = lx * k, ly * k, lz * k
+        # the spot in the link frame, then both in the world frame
+        px, py, pz = (
+            a - self.cuff.radius * i
+            for a, i in zip(self._spot_axis_list, (ix, iy, iz), strict=True)
+        )
+        ox, oy, oz = data.xpos[self._body].tolist()
+        spot = np.array(
+            (
+                r00 * px + r01 * py + r02 * pz + ox,
+                r10 * px + r11 * py + r12 * pz + oy,
+                r20 * px + r21 * py + r22 * pz + oz,
+            )
+        )
+        inward = np.array(
+            (
+                r00 * ix + r01 * iy + r02 * iz,
+                r10 * ix + r11 * iy + r12 * iz,
+                r20 * ix + r21 * iy + r22 * iz,
+            )
+        )
+        return spot, inward
 
     def apply(self, data: mujoco.MjData) -> None:
         """Place the hand and set the push force for the next physics step."""
         s, w = self.spec, self.world
         t = float(data.time)
         if s.moving:
-            start = np.asarray(s.start, float)
             travel = s.speed * min(max(t - s.press_start, 0.0), s.hold)
-            data.mocap_pos[w.human_mocap] = start + self.direction * travel
-            data.mocap_quat[w.human_mocap] = _quat_z_to(self.direction)
+            data.mocap_pos[w.human_mocap] = self._start + self.direction * travel
+            data.mocap_quat[w.human_mocap] = self._quat
             data.ctrl[w.human_act] = 0.0  # the springs of the arm hold the hand
             return
         # While positioning, the hand passes through nothing: it only collides once it is
         # in place in front of its spot.
         on = t >= s.approach
-        self.world.model.geom_contype[w.human_geom] = 2 if on else 0
-        self.world.model.geom_conaffinity[w.human_geom] = 1 if on else 0
-        spot, inward = self._spot(data)
-        rest = spot - inward * (HUMAN_RADIUS + _STANDOFF)
-        if t < s.approach:
-            # The person starts 40 cm off the spot and comes in along the normal, so the
-            # hand never passes through the arm.
-            far = spot - inward * 0.4
-            a = t / s.approach
-            rest = (1 - a) * far + a * rest
+        if on != self._colliding:
+            self.world.model.geom_contype[w.human_geom] = 2 if on else 0
+            self.world.model.geom_conaffinity[w.human_geom] = 1 if on else 0
+            self._colliding = on
         if s.follow or t < s.press_start:
+            spot, inward = self._spot(data)
+            rest = spot - inward * (HUMAN_RADIUS + _STANDOFF)
+            if t < s.approach:
+                # The person starts 40 cm off the spot and comes in along the normal, so
+                # the hand never passes through the arm.
+                far = spot - inward * 0.4
+                a = t / s.approach
+                rest = (1 - a) * far + a * rest
             data.mocap_pos[w.human_mocap] = rest
             data.mocap_quat[w.human_mocap] = _quat_z_to(inward)
         f = self.force_at(t)

@@ -37,15 +37,16 @@ class MujocoRobot:
         self.kd = 2.0 * zeta * omega
         self._cmd: JointCommand | None = None
         self._acc = np.zeros(len(world.robot_dof))
-        self._M = np.zeros((world.model.nv, world.model.nv))
-        self._dof = world.robot_dof
+        self._dof = _as_index(world.robot_dof)
+        self._qpos = _as_index(world.robot_qpos)
+        self._act = _as_index(world.robot_act)
+        self._acc_full = np.zeros(world.model.nv)
+        self._tau_full = np.zeros(world.model.nv)
 
     def read_state(self) -> JointState:
         """Measured joint positions and velocities now."""
         d = self.data
-        return JointState(
-            float(d.time), d.qpos[self.world.robot_qpos].copy(), d.qvel[self._dof].copy()
-        )
+        return JointState(float(d.time), d.qpos[self._qpos].copy(), d.qvel[self._dof].copy())
 
     def send(self, command: JointCommand) -> None:
         """Track ``command`` from now on (its velocity change is fed forward)."""
@@ -57,13 +58,21 @@ class MujocoRobot:
         """Set the motor torques for the next physics step (call before ``mj_step``)."""
         d, m = self.data, self.world.model
         if self._cmd is None:
-            d.ctrl[self.world.robot_act] = 0.0
+            d.ctrl[self._act] = 0.0
             return
         c = self._cmd
-        q = d.qpos[self.world.robot_qpos]
+        q = d.qpos[self._qpos]
         qd = d.qvel[self._dof]
         q_ref = c.q + c.qd * (d.time - c.t)
-        acc = self._acc + self.kp * (q_ref - q) + self.kd * (c.qd - qd)
-        mujoco.mj_fullM(m, d, self._M)
-        M = self._M[np.ix_(self._dof, self._dof)]
-        d.ctrl[self.world.robot_act] = np.clip(M @ acc, -EFFORT, EFFORT)
+        # M[dof, dof] @ acc is (M @ a)[dof] for a = acc on the robot's dofs, 0 elsewhere.
+        self._acc_full[self._dof] = self._acc + self.kp * (q_ref - q) + self.kd * (c.qd - qd)
+        mujoco.mj_mulM(m, d, self._tau_full, self._acc_full)
+        d.ctrl[self._act] = np.clip(self._tau_full[self._dof], -EFFORT, EFFORT)
+
+
+def _as_index(ids: np.ndarray) -> slice | np.ndarray:
+    """A contiguous run of addresses as a slice (views, no gather), else the array."""
+    ids = np.asarray(ids, dtype=int)
+    if len(ids) and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids))):
+        return slice(int(ids[0]), int(ids[0]) + len(ids))
+    return ids

@@ -119,7 +119,8 @@ def run_scenario(
     fromto = np.zeros(6)
     f6 = np.zeros(6)
     target_set = scenario.target is None
-    robot_geoms = set(world.robot_geoms.tolist())
+    is_robot = np.zeros(m.ngeom, dtype=bool)  # geom id → part of the robot
+    is_robot[world.robot_geoms] = True
     cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
     tool_site = m.site(robot.description.tool_name).id
     wall0 = time.perf_counter()
@@ -138,9 +139,8 @@ def run_scenario(
             arm.apply()
             mujoco.mj_step(m, d)
             skin.sense(d)
-            for i in range(d.ncon):
-                c = d.contact[i]
-                if c.geom1 in robot_geoms or c.geom2 in robot_geoms:
+            if d.ncon:
+                for i in np.flatnonzero(is_robot[d.contact.geom].any(axis=1)).tolist():
                     mujoco.mj_contactForce(m, d, i, f6)
                     peak = max(peak, float(f6[0]))
         if np.any(d.warning.number):
@@ -159,7 +159,7 @@ def run_scenario(
         rec["contact"].append(peak)
         rec["clear"].append(_clearances(world, d, fromto) if world.obstacle_geoms else [])
         rec["human"].append(human.position(d) if human else np.full(3, np.nan))
-        rec["mode"].append(ctl.status().mode)
+        rec["mode"].append(ctl.mode)
         rec["qpos"].append(d.qpos.copy())
         rec["mocap"].append(d.mocap_pos.copy())
         if progress is not None and k % 50 == 0:

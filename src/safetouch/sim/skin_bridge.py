@@ -62,8 +62,16 @@ class SkinBridge:
         self.decoder = FrameDecoder(self.pad_count)
         self.touch = TouchDecoder(board_calibration(self.pad_count, seed))
         cuffs = {c.name: c for c in robot.description.cuffs}
-        self._cuff_of_geom = {g: cuffs[name] for g, name in world.cuff_geoms.items()}
         self._body_of_cuff = {c.name: world.model.body(c.link).id for c in robot.description.cuffs}
+        # geom id → index into self._cuffs, or -1 for every geom that is not a cuff
+        self._cuffs = [cuffs[name] for name in world.cuff_geoms.values()]
+        self._cuff_index = np.full(world.model.ngeom, -1, dtype=np.int64)
+        for j, g in enumerate(world.cuff_geoms):
+            self._cuff_index[g] = j
+        self._force = np.zeros(self.pad_count)  # per-step accumulators (N, N·u, N·v)
+        self._uf = np.zeros(self.pad_count)
+        self._vf = np.zeros(self.pad_count)
+        self._centre = np.full(self.pad_count, 0.5)
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
@@ -71,30 +79,35 @@ class SkinBridge:
     def sense(self, data: mujoco.MjData) -> None:
         """One board sample from the current contacts (call after each physics step)."""
         m = self.world.model
-        force = np.zeros(self.pad_count)
-        uf = np.zeros(self.pad_count)
-        vf = np.zeros(self.pad_count)
-        for i in range(data.ncon):
-            c = data.contact[i]
-            cuff = self._cuff_of_geom.get(c.geom1) or self._cuff_of_geom.get(c.geom2)
-            if cuff is None:
-                continue
-            mujoco.mj_contactForce(m, data, i, self._f6)
-            fn = float(self._f6[0])
-            if fn <= 0.0:
-                continue
-            b = self._body_of_cuff[cuff.name]
-            R = data.xmat[b].reshape(3, 3)
-            p_link = R.T @ (c.pos - data.xpos[b])
-            pad, u, v = surface_to_pad(cuff, p_link[None])
-            k = self.layout.board_pad(cuff.name, int(pad[0]))
-            force[k] += fn
-            uf[k] += fn * float(u[0])
-            vf[k] += fn * float(v[0])
-        touched = force > 0
-        u = np.where(touched, uf / np.where(touched, force, 1.0), 0.5)
-        v = np.where(touched, vf / np.where(touched, force, 1.0), 0.5)
-        channels = self.skin.step(u, v, force)
+        force = self._force
+        force[:] = 0.0
+        if data.ncon:
+            on_cuff = self._cuff_index[data.contact.geom]  # (ncon, 2), -1 off the cuffs
+            for i in np.flatnonzero(on_cuff.max(axis=1) >= 0).tolist():
+                mujoco.mj_contactForce(m, data, i, self._f6)
+                fn = float(self._f6[0])
+                if fn <= 0.0:
+                    continue
+                g1, g2 = on_cuff[i].tolist()
+                cuff = self._cuffs[g1 if g1 >= 0 else g2]
+                b = self._body_of_cuff[cuff.name]
+                R = data.xmat[b].reshape(3, 3)
+                p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
+                pad, u, v = surface_to_pad(cuff, p_link[None])
+                k = self.layout.board_pad(cuff.name, int(pad[0]))
+                force[k] += fn
+                self._uf[k] += fn * float(u[0])
+                self._vf[k] += fn * float(v[0])
+        if force.any():
+            touched = force > 0
+            safe = np.where(touched, force, 1.0)
+            u = np.where(touched, self._uf / safe, 0.5)
+            v = np.where(touched, self._vf / safe, 0.5)
+            self._uf[:] = 0.0
+            self._vf[:] = 0.0
+        else:
+            u = v = self._centre
+        channels = self.skin.step(u, v, force.copy())
         stamp_us = round(data.time * 1e6)
         self._buffer += encode_frame(self._seq, stamp_us, channels)
         self._seq += 1
