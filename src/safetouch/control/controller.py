@@ -57,6 +57,15 @@ from safetouch.skin.cuff import BaseContact, SkinContact
 _RESYNC_DISTANCE = 0.02
 
 
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
+
+
+def _finite(*arrays: FloatArray) -> bool:
+    """Whether every entry is finite (a sum of finite numbers is; NaN or ±inf is not)."""
+    return all(math.isfinite(float(a.sum())) for a in arrays)
+
+
 def _pose(target: ArrayLike, rotation: FloatArray) -> FloatArray:
     T = np.asarray(target, dtype=float)
     if T.shape == (3,):
@@ -109,6 +118,7 @@ class HapticController:
                 f"safety.stop_time {self.config.safety.stop_time:g} s is shorter than the "
                 f"{worst:.3g} s {robot.name} needs to stop from full speed"
             )
+        self._n = robot.dof
         self._ready = False
         self._target: FloatArray | None = None
         self.ik_failures = 0
@@ -211,11 +221,12 @@ class HapticController:
             if i is None:
                 raise ValueError(f"contact on unknown link {c.link!r}")
             b = c.in_base(F[i])
-            # Velocity of the surface point: Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ.
-            v = cols[: i + 1, :3] + cross(cols[: i + 1, 3:], b.point)
+            # Velocity of the surface point: Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ = v_s + ω_s × p for the
+            # link's spatial twist (v_s, ω_s) = Σⱼ≤ᵢ ξ'ⱼ q̇ⱼ.
+            twist = qd[: i + 1] @ cols[: i + 1]
             out.append(b)
             links.append(i)
-            speeds.append(norm3(qd[: i + 1] @ v))
+            speeds.append(norm3(twist[:3] + cross(twist[3:], b.point)))
         return out, links, speeds
 
     def _stop_command(self, t: float) -> JointCommand:
@@ -253,18 +264,18 @@ class HapticController:
         skin_in = SkinInput.coerce(skin, t)
         q_meas = np.asarray(state.q, dtype=float)
         qd_meas = np.asarray(state.qd, dtype=float)
-        n = self.robot.dof
+        n = self._n
         reason = None
         if q_meas.shape != (n,) or qd_meas.shape != (n,):
             reason = f"measured state has shapes {q_meas.shape}, {qd_meas.shape}, not ({n},)"
-        elif not (np.isfinite(q_meas).all() and np.isfinite(qd_meas).all()):
+        elif not _finite(q_meas, qd_meas):
             reason = "measured joint state contains NaN or inf"
         elif not math.isfinite(t) or not math.isfinite(skin_in.stamp):
             reason = "time or skin stamp is not finite"
         else:
             for c in skin_in.contacts:
-                vals = (np.asarray(c.point, float), np.asarray(c.normal, float), float(c.force))
-                if not all(np.isfinite(v).all() for v in vals):
+                point, normal = np.asarray(c.point, float), np.asarray(c.normal, float)
+                if not (_finite(point, normal) and math.isfinite(float(c.force))):
                     reason = f"contact on {c.cuff} contains NaN or inf"
                     break
         if reason is not None:
@@ -286,11 +297,12 @@ class HapticController:
                 self._sync(self._q, np.zeros(n))
                 self._next_intervals = -math.inf
             return cmd
-        return self._task_cycle(t, contacts, links, kin.points_from_frames(self.robot.chain, F))
+        return self._task_cycle(t, contacts, links, F)
 
     def _task_cycle(
-        self, t: float, contacts: list[BaseContact], links: list[int], points: FloatArray
+        self, t: float, contacts: list[BaseContact], links: list[int], F: FloatArray
     ) -> JointCommand:
+        """The task step (hand, arm angle, IK, limits); F: (n, 4, 4) measured link frames."""
         cfg, dt = self.config, self.dt
         touching = [
             (c, i)
@@ -302,8 +314,8 @@ class HapticController:
 
         # Hand: guiding (forearm) or goal motion.
         hand_prev, alpha_prev = self._hand, self._alpha
-        f_hand = sum((c.force_vector for c in fore), np.zeros(3))
-        if norm3(f_hand) > cfg.guiding.deadband:
+        f_hand = sum((c.force_vector for c in fore), np.zeros(3)) if fore else _ZERO3
+        if fore and norm3(f_hand) > cfg.guiding.deadband:
             self._last_guide_t = t
             self._guiding = True
         if self._guiding:
@@ -358,7 +370,11 @@ class HapticController:
                 self._intervals = np.zeros((0, 2))
             self._next_intervals = t + cfg.elbow.interval_period
         arc = redundancy.containing_arc(self._intervals, self._alpha)
-        drive, felt = redundancy.touch_drive(upper, points, cfg.elbow)
+        drive, felt = (
+            redundancy.touch_drive(upper, kin.points_from_frames(self.robot.chain, F), cfg.elbow)
+            if upper
+            else (0.0, False)
+        )
         if arc is None:
             # Outside every feasible arc (the constraints moved): head for the nearest.
             near = redundancy.nearest_feasible(self._intervals, self._alpha)

@@ -123,6 +123,7 @@ def run_scenario(
     is_robot[world.robot_geoms] = True
     cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
     tool_site = m.site(robot.description.tool_name).id
+    state = arm.read_state()
     wall0 = time.perf_counter()
     for k in range(n_cycles):
         t = float(d.time)
@@ -130,7 +131,7 @@ def run_scenario(
             ctl.set_target(np.asarray(scenario.target, float))
             target_set = True
         contacts, faults = skin.read()
-        cmd = ctl.step(arm.read_state(), SkinInput(t, tuple(contacts), faults), t)
+        cmd = ctl.step(state, SkinInput(t, tuple(contacts), faults), t)
         arm.send(cmd)
         peak = 0.0
         for _ in range(steps_per_cycle):
