@@ -21,6 +21,8 @@ import safetouch
 from safetouch.sim import load_scenario, run_scenario
 from safetouch.sim.world import build_world
 
+STAGES = ("physics", "skin_board", "skin_host", "controller", "person_servo", "other")
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
@@ -28,8 +30,12 @@ def main() -> None:
     quick = ap.parse_args().quick
     robot = safetouch.load_robot("cora")
     table = Table(title="simulation real-time factor (sim s / wall s)", title_justify="left")
-    for col in ("scenario", "full loop", "MuJoCo alone", "loop share of wall time", "target"):
+    for col in ("scenario", "full loop", "MuJoCo alone", "full loop / MuJoCo alone", "target"):
         table.add_column(col)
+    split = Table(title="where the wall time goes (µs per simulated ms)", title_justify="left")
+    split.add_column("scenario")
+    for stage in STAGES:
+        split.add_column(stage.replace("_", " "))
     run_scenario(load_scenario("fig7"), robot=robot)  # warm-up: JIT, calibration
     for name in ("fig6", "fig8") if not quick else ("fig8",):
         sc = load_scenario(name)
@@ -47,10 +53,14 @@ def main() -> None:
             name,
             f"{rtf:.2f}×",
             f"{rtf_mj:.1f}×",
-            f"{100 * (1 - rtf / rtf_mj):.0f} % in skin + control",
+            f"{rtf / rtf_mj:.3f}",
             "PASS (≥ 5×)" if rtf >= 5 else "FAIL (≥ 5×)",
         )
-    Console(width=120).print(table)
+        per_ms = 1e6 / (rec.duration_s * 1e3)
+        split.add_row(name, *(f"{rec.wall_split_s[k] * per_ms:.0f}" for k in STAGES))
+    console = Console(width=120)
+    console.print(table)
+    console.print(split)
 
 
 if __name__ == "__main__":

@@ -212,6 +212,7 @@ def test_recording_save_load_round_trip(rec: Recording, tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.target, rec.target)
     assert back.obstacles == rec.obstacles
     assert back.events == rec.events and back.snapshots == rec.snapshots
+    assert back.wall_split_s == rec.wall_split_s
     assert back.mjcf == rec.mjcf and back.joint_names == rec.joint_names
 
 

@@ -136,3 +136,6 @@ def test_randomised_touches_keep_limits_and_raise_nothing() -> None:
         assert np.all(rec.q_cmd >= robot.lower - 1e-9) and np.all(rec.q_cmd <= robot.upper + 1e-9)
         assert np.all(rec.q >= robot.lower - 0.01) and np.all(rec.q <= robot.upper + 0.01)
         assert np.isfinite(rec.q).all()
+        split = rec.wall_split_s  # the stages account for the loop's wall time
+        assert min(split.values()) >= 0.0 and split["physics"] > 0 and split["controller"] > 0
+        assert sum(split.values()) == pytest.approx(rec.wall_time_s, rel=1e-6)

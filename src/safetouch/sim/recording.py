@@ -47,6 +47,10 @@ class Recording:
         target: (3,) the hand's goal position (m), or None.
         events: safety events as dicts ``{"t", "kind", "reason"}``.
         wall_time_s: wall-clock duration of the simulation loop (s).
+        wall_split_s: where that time went (s): ``physics`` (MuJoCo), ``skin_board`` (pad
+            model and frame encoding), ``skin_host`` (frame and touch decoding),
+            ``controller``, ``person_servo`` (the scripted hand and the motors) and
+            ``other`` (contact forces, recording).
         snapshots: (S,) cycle indices at which storyboard frames were taken.
         mjcf: the MuJoCo world (XML) the run used, for rendering again.
         qpos: (T, nq) full MuJoCo qpos per cycle (robot joints and any free bodies).
@@ -73,6 +77,7 @@ class Recording:
     target: FloatArray | None
     events: tuple[dict[str, Any], ...] = ()
     wall_time_s: float = 0.0
+    wall_split_s: dict[str, float] = field(default_factory=dict)
     snapshots: tuple[int, ...] = ()
     mjcf: str = ""
     qpos: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
@@ -116,6 +121,7 @@ class Recording:
             "obstacles": [o.__dict__ for o in self.obstacles],
             "events": list(self.events),
             "wall_time_s": self.wall_time_s,
+            "wall_split_s": self.wall_split_s,
             "snapshots": list(self.snapshots),
         }
         (out / "meta.json").write_text(json.dumps(meta, indent=2))
@@ -145,6 +151,7 @@ class Recording:
             target=target,
             events=tuple(meta["events"]),
             wall_time_s=meta["wall_time_s"],
+            wall_split_s=meta.get("wall_split_s", {}),
             snapshots=tuple(meta["snapshots"]),
             mjcf=(folder / "world.xml").read_text(),
             **arrays,

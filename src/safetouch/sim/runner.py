@@ -124,22 +124,37 @@ def run_scenario(
     cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
     tool_site = m.site(robot.description.tool_name).id
     state = arm.read_state()
-    wall0 = time.perf_counter()
+    clock = time.perf_counter
+    # wall time per stage (s): physics, skin board, skin host, controller, person+servo
+    w_phys = w_board = w_host = w_ctl = w_drive = 0.0
+    wall0 = clock()
     for k in range(n_cycles):
         t = float(d.time)
         if not target_set and t >= scenario.target_time:
             ctl.set_target(np.asarray(scenario.target, float))
             target_set = True
+        c0 = clock()
         contacts, faults = skin.read()
+        c1 = clock()
         cmd = ctl.step(state, SkinInput(t, tuple(contacts), faults), t)
         arm.send(cmd)
+        c2 = clock()
+        w_host += c1 - c0
+        w_ctl += c2 - c1
         peak = 0.0
         for _ in range(steps_per_cycle):
+            c0 = clock()
             if human is not None:
                 human.apply(d)
             arm.apply()
+            c1 = clock()
             mujoco.mj_step(m, d)
+            c2 = clock()
             skin.sense(d)
+            c3 = clock()
+            w_drive += c1 - c0
+            w_phys += c2 - c1
+            w_board += c3 - c2
             if d.ncon:
                 for i in np.flatnonzero(is_robot[d.contact.geom].any(axis=1)).tolist():
                     mujoco.mj_contactForce(m, d, i, f6)
@@ -165,7 +180,15 @@ def run_scenario(
         rec["mocap"].append(d.mocap_pos.copy())
         if progress is not None and k % 50 == 0:
             progress(k / n_cycles)
-    wall = time.perf_counter() - wall0
+    wall = clock() - wall0
+    split = {
+        "physics": w_phys,
+        "skin_board": w_board,
+        "skin_host": w_host,
+        "controller": w_ctl,
+        "person_servo": w_drive,
+    }
+    split["other"] = max(wall - sum(split.values()), 0.0)
     if progress is not None:
         progress(1.0)
     T = len(rec["t"])
@@ -191,6 +214,7 @@ def run_scenario(
         target=None if scenario.target is None else np.asarray(scenario.target, float),
         events=tuple({"t": e.t, "kind": e.kind, "reason": e.reason} for e in ctl.events),
         wall_time_s=wall,
+        wall_split_s=split,
         snapshots=picks,
         mjcf=world.xml,
         qpos=np.array(rec["qpos"]),
