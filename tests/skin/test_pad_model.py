@@ -186,3 +186,87 @@ def test_step_touches_matches_array_step() -> None:
     assert got[1, 2] < 10 and got[0, 2] > 100  # z1: untouched vs pressed
     with pytest.raises(SkinError, match="2 touches for 3 pads"):
         a.step_touches(touches[:2])
+
+
+# -- the compiled step against the numpy model it replaced (tests/skin/reference_pad_model.py)
+def _scripted_run(skin, p: int, steps: int, seed: int, faults: bool):  # type: ignore[no-untyped-def]
+    """Counts of ``steps`` samples under a random touch script (with faults)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    u = rng.uniform(-0.2, 1.2, p)
+    v = rng.uniform(-0.2, 1.2, p)
+    force = np.zeros(p)
+    for k in range(steps):
+        if k % 37 == 0:  # new touches, releases, ramps, huge forces, scalars
+            u = rng.uniform(-0.2, 1.2, p)
+            v = rng.uniform(-0.2, 1.2, p)
+            force = np.where(rng.random(p) < 0.5, rng.choice([0.0, 0.3, 2.0, 60.0, 1e4], p), 0.0)
+        f = force * (1.0 + 0.5 * np.sin(k / 7.0)) if k % 3 else -force
+        if k % 101 == 50:
+            out.append(skin.step(0.25, 0.75, 3.0))  # scalars broadcast
+            continue
+        if faults and k % 53 == 17:
+            pad = int(rng.integers(0, p))
+            skin.inject_fault(pad, PadFault.parse(str(rng.choice(FAULT_TEXTS))))
+        if faults and k % 89 == 40:
+            skin.clear_faults(int(rng.integers(0, p)))
+        out.append(skin.step(u, v, f))
+    return np.array(out)
+
+
+FAULT_TEXTS = [
+    "open:x",
+    "open:y",
+    "short:x",
+    "short:y",
+    *(f"stuck:{c}" for c in CHANNELS),
+    *(f"saturated:{c}" for c in CHANNELS),
+]
+
+
+@pytest.mark.parametrize(("pads", "noise"), [(1, False), (7, False), (32, False), (32, True)])
+def test_compiled_step_equals_the_numpy_model(pads: int, noise: bool) -> None:
+    """Noise off, the counts are the numpy model's exactly; noise on (same seed) too: the
+    block-drawn Gaussian stream is the per-sample stream."""
+    from reference_pad_model import ReferenceSkin
+
+    for seed in (0, 1):
+        new = SimulatedSkin(pads, seed=seed, noise=noise)
+        old = ReferenceSkin(pads, seed=seed, noise=noise)
+        steps = 1500 if noise else 600
+        got = _scripted_run(new, pads, steps, seed + 10, faults=True)
+        want = _scripted_run(old, pads, steps, seed + 10, faults=True)
+        assert got.dtype == want.dtype == np.uint16
+        np.testing.assert_array_equal(got, want)
+        assert new.t == old.t
+        np.testing.assert_array_equal(new._s.f_hyst, old._s.f_hyst)
+        np.testing.assert_array_equal(new._s.t_load, old._s.t_load)
+
+
+def test_noise_blocks_refill_deterministically_per_seed() -> None:
+    """Across several noise blocks the stream is the per-sample stream of the seed."""
+    from reference_pad_model import ReferenceSkin
+
+    new, old = SimulatedSkin(16, seed=5), ReferenceSkin(16, seed=5)
+    rows = new._noise_rows
+    got = np.array([new.step(0.5, 0.5, 1.0) for _ in range(2 * rows + 3)])
+    want = np.array([old.step(0.5, 0.5, 1.0) for _ in range(2 * rows + 3)])
+    np.testing.assert_array_equal(got, want)
+    again = SimulatedSkin(16, seed=5)
+    np.testing.assert_array_equal(got, [again.step(0.5, 0.5, 1.0) for _ in range(2 * rows + 3)])
+    assert not np.array_equal(got, [SimulatedSkin(16, seed=6).step(0.5, 0.5, 1.0)] * len(got))
+
+
+def test_nan_force_changes_nothing_and_nan_position_warns_like_numpy() -> None:
+    skin = SimulatedSkin(2, seed=1)
+    skin.step(0.5, 0.5, 1.0)
+    t, fh = skin.t, skin._s.f_hyst.copy()
+    with pytest.raises(SkinError, match="NaN or inf"):
+        skin.step(0.5, 0.5, np.array([1.0, np.inf]))
+    assert skin.t == t
+    np.testing.assert_array_equal(skin._s.f_hyst, fh)
+    with pytest.warns(RuntimeWarning, match="invalid value encountered in cast"):
+        out = skin.step(np.array([np.nan, 0.5]), 0.5, 1.0)
+    assert out[0, 0] == 0  # what numpy's cast gave
+    with pytest.raises(ValueError, match="broadcast"):
+        skin.step(np.zeros(3), 0.5, 1.0)

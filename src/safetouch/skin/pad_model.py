@@ -48,6 +48,7 @@ value), ``saturated`` (a channel at full scale).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -266,6 +267,36 @@ class PadFault:
         return PadFault(kind, channel=target or None)
 
 
+NOISE_BLOCK_VALUES = 1 << 15
+"""Gaussian noise values :meth:`SimulatedSkin.step` draws at a time (P·6 per sample)."""
+_BAD_FORCE = 1  # pad_model_kernels.BAD_FORCE
+_F64 = np.dtype(np.float64)
+_KERNELS = None
+
+
+def _kernels():  # type: ignore[no-untyped-def]
+    """The compiled step (:mod:`safetouch.skin.pad_model_kernels`), imported on first use."""
+    global _KERNELS
+    if _KERNELS is None:
+        from safetouch.skin import pad_model_kernels
+
+        _KERNELS = pad_model_kernels
+    return _KERNELS
+
+
+def _per_pad(x: npt.ArrayLike, p: int) -> FloatArray:
+    """(p,) contiguous, writable float64 from a (p,) array or a scalar (broadcast as
+    numpy broadcasts, with numpy's error for other shapes)."""
+    if type(x) is np.ndarray:
+        f = x.flags
+        if x.dtype is _F64 and x.shape == (p,) and f.c_contiguous and f.writeable:
+            return x
+    elif isinstance(x, float | int):
+        return np.full(p, float(x))
+    # a fresh, writable copy: the kernel is compiled for writable C arrays only
+    return np.array(np.broadcast_to(np.asarray(x, dtype=np.float64), (p,)))
+
+
 @dataclass
 class _PadState:
     """Per-pad mutable state of the simulator (arrays of shape (P,))."""
@@ -341,6 +372,65 @@ class SimulatedSkin:
             short_y=np.zeros(p, dtype=bool),
             last=np.zeros((p, N_CHANNELS)),
         )
+        # constants of the compiled step (pad_model_kernels), derived once
+        el = self.electrical
+        rx = el.r_x * self.plate_scale
+        ry = el.r_y * self.plate_scale
+        rl = el.r_lead * self.plate_scale
+        self._pad_consts = np.ascontiguousarray(
+            np.stack(
+                [
+                    self.r_c,
+                    rx,
+                    ry,
+                    rl,
+                    self.a_x,
+                    self.a_y,
+                    self._leak_phase,
+                    ADC_SCALE * el.r_shunt / (el.r_shunt + 2.0 * rl + rx),
+                    ADC_SCALE * el.r_shunt / (el.r_shunt + 2.0 * rl + ry),
+                    ADC_SCALE * el.r_shunt / (el.r_shunt + 2.0 * rl),
+                ],
+                axis=1,
+            )
+        )
+        self._board_consts = np.array(
+            [
+                fo.hysteresis,
+                fo.creep,
+                fo.creep_tau,
+                fo.r_series,
+                fo.beta,
+                fo.g_leak,
+                fo.leak_drift,
+                fo.drift_period,
+                fo.offset_drift_lsb,
+                el.r_in,
+            ]
+        )
+        s = self._s
+        # the arrays the kernel reads or updates in place (inject_fault, clear_faults and
+        # effective_force write into the same arrays)
+        self._kernel_args = (
+            self._pad_consts,
+            self._board_consts,
+            self._offset_phase,
+            self._offset_period,
+            s.f_hyst,
+            s.t_load,
+            s.stuck_value,
+            s.saturated,
+            s.open_x,
+            s.open_y,
+            s.short_x,
+            s.short_y,
+            s.last,
+        )
+        # Gaussian noise, drawn NOISE_BLOCK_VALUES at a time (see step)
+        self._noise_rows = max(1, NOISE_BLOCK_VALUES // (p * N_CHANNELS))
+        self._noise_block = np.zeros((1, p, N_CHANNELS))
+        self._noise_next = self._noise_rows  # the first noisy step draws a block
+        _kernels()  # compile or load the kernel now, not at the first sample
 
     # -- faults ----------------------------------------------------------------------
     def inject_fault(self, pad: int, fault: PadFault) -> None:
@@ -378,13 +468,18 @@ class SimulatedSkin:
         s = self._s
         fo = self.foam
         f = np.maximum(force, 0.0)
-        s.f_hyst = np.clip(s.f_hyst, f, f * (1.0 + fo.hysteresis))
-        s.t_load = np.where(f > 0, s.t_load + self.dt, 0.0)
+        s.f_hyst[:] = np.clip(s.f_hyst, f, f * (1.0 + fo.hysteresis))
+        s.t_load[:] = np.where(f > 0, s.t_load + self.dt, 0.0)
         creep = 1.0 + fo.creep * np.log10(1.0 + s.t_load / fo.creep_tau) if self.noise else 1.0
         return s.f_hyst * creep
 
     def step(self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike) -> np.ndarray:
         """Sample every pad once.
+
+        Compiled (:mod:`~safetouch.skin.pad_model_kernels`); the Gaussian noise is drawn
+        from :attr:`rng` in blocks of about ``NOISE_BLOCK_VALUES`` values, which is the same
+        stream as one ``rng.normal`` draw per sample as long as nothing else draws from
+        :attr:`rng` in between.
 
         Args:
             u: (P,) or scalar touch position across each pad, [0, 1].
@@ -395,57 +490,37 @@ class SimulatedSkin:
             (P, 6) uint16 ADC counts, channel order :data:`CHANNELS`.
         """
         p = self.pad_count
-        uu = np.clip(np.broadcast_to(np.asarray(u, dtype=np.float64), (p,)), 0.0, 1.0)
-        vv = np.clip(np.broadcast_to(np.asarray(v, dtype=np.float64), (p,)), 0.0, 1.0)
-        ff = np.broadcast_to(np.asarray(force, dtype=np.float64), (p,))
-        if not np.all(np.isfinite(ff)):
-            raise SkinError("force contains NaN or inf")
-        fo = self.foam
-        el = self.electrical
-        f_eff = self.effective_force(ff)
-        touched = f_eff > 0
-        r_t = np.where(
-            touched,
-            fo.r_series + self.r_c * np.power(np.where(touched, f_eff, 1.0), -fo.beta),
-            np.inf,
-        )
-        if self.noise:
-            g_leak = fo.g_leak * (
-                1.0
-                + fo.leak_drift * np.sin(2 * np.pi * self.t / fo.drift_period + self._leak_phase)
+        uu = _per_pad(u, p)
+        vv = _per_pad(v, p)
+        ff = _per_pad(force, p)
+        noise = bool(self.noise)
+        if noise and self._noise_next >= self._noise_rows:
+            self._noise_block = self.rng.normal(
+                0.0, self.foam.noise_lsb, (self._noise_rows, p, N_CHANNELS)
             )
-        else:
-            g_leak = np.full(p, fo.g_leak)
-        g = 1.0 / r_t + g_leak
-        # the leak current flows at the pad centre when nobody touches
-        uu = np.where(touched, uu, 0.5)
-        vv = np.where(touched, vv, 0.5)
-        raw = ideal_channels(
+            self._noise_next = 0
+        out = np.empty((p, N_CHANNELS), dtype=np.uint16)
+        status = _kernels().step(
             uu,
             vv,
-            g,
-            r_x=el.r_x * self.plate_scale,
-            r_y=el.r_y * self.plate_scale,
-            r_lead=el.r_lead * self.plate_scale,
-            r_in=el.r_in,
-            r_shunt=el.r_shunt,
-            a_x=self.a_x,
-            a_y=self.a_y,
+            ff,
+            *self._kernel_args,
+            self._noise_block,
+            self._noise_next,
+            noise,
+            self.t,
+            self.dt,
+            out,
         )
-        self._apply_electrode_faults(raw)
-        if self.noise:
-            raw += fo.offset_drift_lsb * np.sin(
-                2 * np.pi * self.t / self._offset_period + self._offset_phase
-            )
-            raw += self.rng.normal(0.0, fo.noise_lsb, raw.shape)
-        counts = np.clip(np.rint(raw), 0, ADC_MAX)
-        s = self._s
-        stuck = ~np.isnan(s.stuck_value)
-        counts = np.where(stuck, s.stuck_value, counts)
-        counts = np.where(s.saturated, ADC_MAX, counts)
-        s.last = counts
+        if status:
+            if status == _BAD_FORCE:
+                raise SkinError("force contains NaN or inf")
+            # a NaN position on a touched pad: numpy's cast to uint16 warns and gives 0
+            warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=2)
+        if noise:
+            self._noise_next += 1
         self.t += self.dt
-        return counts.astype(np.uint16)
+        return out
 
     def step_touches(self, touches: Sequence[Touch | None]) -> np.ndarray:
         """Sample every pad once, one :class:`Touch` (or None = untouched) per pad.
@@ -459,27 +534,3 @@ class SimulatedSkin:
         v = np.array([0.5 if t is None else t.v for t in touches])
         f = np.array([0.0 if t is None else t.force for t in touches])
         return self.step(u, v, f)
-
-    def _apply_electrode_faults(self, raw: FloatArray) -> None:
-        s = self._s
-        el = self.electrical
-        rl = el.r_lead * self.plate_scale
-        short_current = ADC_SCALE * el.r_shunt / (el.r_shunt + 2.0 * rl)
-        # X+ disconnected: the X layer floats at X− (0 V); Z1 is read at X+ → 0.
-        ox = s.open_x
-        raw[ox, 0] = 0.0
-        raw[ox, 2] = 0.0
-        raw[ox, 4] = 0.0
-        # Y+ disconnected: no Y drive, no Z drive.
-        oy = s.open_y
-        raw[oy, 1] = 0.0
-        raw[oy, 2] = 0.0
-        raw[oy, 3] = 0.0
-        raw[oy, 5] = 0.0
-        # electrodes shorted together: the layer sits at mid-supply, the current rises.
-        sx = s.short_x
-        raw[sx, 0] = ADC_SCALE / 2
-        raw[sx, 4] = short_current[sx]
-        sy = s.short_y
-        raw[sy, 1] = ADC_SCALE / 2
-        raw[sy, 5] = short_current[sy]
