@@ -42,9 +42,16 @@ def test_crc_check_value() -> None:
     assert crc16_ccitt_py(b"123456789") == 0x29B1
 
 
-@given(st.binary(max_size=300))
-def test_crc_matches_pure_python_reference(data: bytes) -> None:
+@given(st.binary(max_size=300), st.integers(0, 0xFFFF))
+def test_crc_matches_pure_python_reference(data: bytes, init: int) -> None:
+    from safetouch.skin.protocol_kernels import crc16
+
     assert crc16_ccitt(data) == crc16_ccitt_py(data)
+    # the compiled, table-driven CRC of the encoder and the scanner: the same polynomial,
+    # init and bit order as binascii.crc_hqx
+    buf = np.frombuffer(b"." + data, dtype=np.uint8)
+    assert crc16(buf, 1, len(buf), init) == crc16_ccitt_py(data, init) == crc16_ccitt(data, init)
+    assert crc16(np.frombuffer(b"123456789", dtype=np.uint8), 0, 9, 0xFFFF) == 0x29B1
 
 
 @given(
@@ -263,3 +270,145 @@ def test_non_bytes_input_decodes_to_nothing(value: object) -> None:
     assert dec.stats.bytes_in == 0
     # and the decoder still works afterwards
     assert len(dec.feed(make_frames(1, 2)[0])) == 1
+
+
+# -- the compiled encoder and scanner against the code they replaced (reference_protocol.py)
+def _same_output(new: list, old: list) -> None:  # type: ignore[type-arg]
+    assert [(f.seq, f.stamp_us, f.status, f.pad_count) for f in new] == [
+        (f.seq, f.stamp_us, f.status, f.pad_count) for f in old
+    ]
+    for a, b in zip(new, old, strict=True):
+        assert a.channels.dtype == b.channels.dtype and a.pad_status.dtype == b.pad_status.dtype
+        np.testing.assert_array_equal(a.channels, b.channels)
+        np.testing.assert_array_equal(a.pad_status, b.pad_status)
+
+
+@given(
+    pads=st.integers(1, MAX_PADS),
+    seq=st.integers(-(2**20), 2**20),
+    stamp=st.integers(0, 2**40),
+    status=st.integers(0, 2**17),
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["uint16", "int64", "float64", "uint8", ">u2", "strided"]),
+    with_status=st.booleans(),
+)
+def test_encoder_is_byte_identical_to_the_numpy_encoder(
+    pads: int, seq: int, stamp: int, status: int, seed: int, kind: str, with_status: bool
+) -> None:
+    from reference_protocol import encode_frame as encode_old
+
+    rng = np.random.default_rng(seed)
+    ch = rng.integers(0, 256 if kind == "uint8" else 4096, (pads, 6))
+    if kind == "strided":
+        ch = np.repeat(ch.astype(np.uint16), 2, axis=1)[:, ::2]
+    else:
+        ch = ch.astype(kind)
+    ps = rng.integers(-3, 600, pads) if with_status else None
+    assert encode_frame(seq, stamp, ch, status=status, pad_status=ps) == encode_old(
+        seq, stamp, ch, status=status, pad_status=ps
+    )
+
+
+@pytest.mark.parametrize("bad", [4096, 65535, -1])
+def test_encoder_rejects_out_of_range_like_before(bad: int) -> None:
+    for dtype in (np.uint16, np.int64):
+        ch = np.zeros((3, 6), dtype=np.int64)
+        ch[2, 5] = bad
+        if dtype is np.uint16 and bad < 0:
+            continue
+        with pytest.raises(SkinError, match=r"12-bit counts in \[0, 4095\]"):
+            encode_frame(0, 0, ch.astype(dtype))
+
+
+def _compare_decoders(chunks: list[bytes], **kw: int) -> None:
+    from reference_protocol import ReferenceFrameDecoder
+
+    new, old = FrameDecoder(**kw), ReferenceFrameDecoder(**kw)
+    for c in chunks:
+        _same_output(new.feed(c), old.feed(c))
+        assert new.stats == old.stats
+        assert new.buffered == old.buffered
+    # and the stacked form
+    new, old = FrameDecoder(**kw), ReferenceFrameDecoder(**kw)
+    for c in chunks:
+        a, b = new.feed_batch(c), old.feed_batch(c)
+        _same_output([f for x in a for f in x.frames()], [f for x in b for f in x.frames()])
+        assert [len(x) for x in a] == [len(x) for x in b]
+    assert new.stats == old.stats
+
+
+@settings(max_examples=300)
+@given(
+    chunks=st.lists(st.binary(max_size=120), max_size=6),
+    frames=st.lists(st.tuples(st.integers(1, 5), st.integers(0, 70000)), max_size=6),
+    cuts=st.lists(st.integers(0, 2000), max_size=5),
+    flips=st.lists(st.tuples(st.integers(0, 3000), st.integers(0, 7)), max_size=3),
+    fixed=st.sampled_from([None, 2, 3]),
+)
+def test_decoder_equals_the_python_decoder_on_any_stream(
+    chunks: list[bytes],
+    frames: list[tuple[int, int]],
+    cuts: list[int],
+    flips: list[tuple[int, int]],
+    fixed: int | None,
+) -> None:
+    """Random bytes, valid frames of mixed pad counts, sync words, bit flips, and any
+    chunking: the same frames, counters and buffered bytes as the pure-Python decoder."""
+    rng = np.random.default_rng(len(chunks) + 7 * len(frames))
+    parts = []
+    for k, (pads, seq) in enumerate(frames):
+        parts.append(chunks[k] if k < len(chunks) else b"")
+        parts.append(
+            encode_frame(
+                seq, 1000 * k, rng.integers(0, 4096, (pads, 6)), pad_status=rng.integers(0, 4, pads)
+            )
+        )
+        if k % 2:
+            parts.append(SYNC + bytes([1, pads]))
+    stream = bytearray(b"".join(parts + chunks[len(frames) :]))
+    for pos, bit in flips:
+        if stream:
+            stream[pos % len(stream)] ^= 1 << bit
+    data = bytes(stream)
+    points = sorted({c % (len(data) + 1) for c in cuts})
+    pieces = [data[a:b] for a, b in zip([0, *points], [*points, len(data)], strict=True)]
+    _compare_decoders(pieces, **({} if fixed is None else {"pad_count": fixed}))
+
+
+def test_decoder_equals_the_python_decoder_on_mutated_streams() -> None:
+    """Deletions, insertions, bit flips, sync words and over-range values in 6-frame
+    streams, split in two: identical to the pure-Python decoder."""
+    rng = np.random.default_rng(99)
+    base = make_frames(6, 3, seed=1)
+    over = bytearray(encode_frame(9, 0, np.zeros((3, 6), dtype=int)))
+    over[12:14] = (5000).to_bytes(2, "little")
+    over[-2:] = crc16_ccitt(bytes(over[2:-2])).to_bytes(2, "little")
+    stream = b"".join(base[:3]) + bytes(over) + b"".join(base[3:])
+    for k in range(3000):
+        pos = int(rng.integers(0, len(stream)))
+        kind = k % 4
+        if kind == 0:
+            m = bytearray(stream)
+            m[pos] ^= 1 << int(rng.integers(0, 8))
+            mutated = bytes(m)
+        elif kind == 1:
+            mutated = stream[:pos] + stream[pos + int(rng.integers(1, 20)) :]
+        elif kind == 2:
+            junk = bytes(rng.integers(0, 256, int(rng.integers(1, 20)), dtype=np.uint8))
+            mutated = stream[:pos] + junk + stream[pos:]
+        else:
+            mutated = stream[:pos] + SYNC + stream[pos:]
+        cut = int(rng.integers(0, len(mutated) + 1))
+        _compare_decoders([mutated[:cut], mutated[cut:], b""])
+
+
+def test_encoder_errors_keep_their_precedence() -> None:
+    ch = np.full((3, 6), 4096, dtype=np.uint16)
+    for c in (ch, ch.astype(np.int64)):
+        with pytest.raises(SkinError, match="12-bit"):
+            encode_frame(0, 0, c, pad_status=[0, 0])
+    with pytest.raises(SkinError, match="pad_status"):
+        encode_frame(0, 0, np.zeros((3, 6), dtype=np.uint16), pad_status=[0, 0])
+    # any layout of the counts encodes the same bytes
+    t = np.arange(18, dtype=np.int64).reshape(6, 3).T
+    assert encode_frame(1, 2, t) == encode_frame(1, 2, np.ascontiguousarray(t))

@@ -35,6 +35,23 @@ HEADER_SIZE = 12
 CRC_SIZE = 2
 MAX_PADS = 64
 PAD_BYTES = 2 * N_CHANNELS + 1
+_RANGE_MESSAGE = f"channels: values must be 12-bit counts in [0, {ADC_MAX}]"
+_U8 = np.dtype(np.uint8)
+_U16 = np.dtype(np.uint16)
+_NO_PAD_STATUS = np.zeros(MAX_PADS, dtype=np.uint8)
+_MIN_FRAME = HEADER_SIZE + PAD_BYTES + CRC_SIZE  # one pad
+_KERNELS = None
+
+
+def _kernels():  # type: ignore[no-untyped-def]
+    """The compiled encoder and scanner (:mod:`safetouch.skin.protocol_kernels`)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from safetouch.skin import protocol_kernels
+
+        _KERNELS = protocol_kernels
+    return _KERNELS
+
 
 # frame status bits
 STATUS_OVERRUN = 1 << 0
@@ -206,20 +223,29 @@ def encode_frame(
     n = ch.shape[0]
     if not (1 <= n <= MAX_PADS):
         raise SkinError(f"channels: {n} pads, a frame carries 1 … {MAX_PADS}")
-    if ch.size and (ch.min() < 0 or ch.max() > ADC_MAX):
-        raise SkinError(f"channels: values must be 12-bit counts in [0, {ADC_MAX}]")
-    ps = np.zeros(n, np.uint8) if pad_status is None else np.asarray(pad_status)
-    if ps.shape != (n,):
-        raise SkinError(f"pad_status: expected shape ({n},), got {ps.shape}")
-    header = np.zeros(1, _HEADER_DTYPE)
-    header["sync"] = 0x5AA5
-    header["version"] = VERSION
-    header["pads"] = n
-    header["seq"] = seq & 0xFFFF
-    header["stamp"] = stamp_us & 0xFFFFFFFF
-    header["status"] = status & 0xFFFF
-    body = header.tobytes() + ch.astype("<u2").tobytes() + ps.astype(np.uint8).tobytes()
-    return body + crc16_ccitt(body[2:]).to_bytes(2, "little")
+    if ch.dtype is not _U16:  # uint16 (the pad model's counts) is checked in the kernel
+        if ch.size and (ch.min() < 0 or ch.max() > ADC_MAX):
+            raise SkinError(_RANGE_MESSAGE)
+        ch = ch.astype("<u2", order="C")
+    elif not (ch.flags.c_contiguous and ch.flags.writeable):
+        ch = np.array(ch)  # the kernel is compiled for writable C arrays
+    if pad_status is None:
+        ps = _NO_PAD_STATUS
+    else:
+        ps = np.asarray(pad_status)
+        if ps.shape != (n,):
+            if ch.max() > ADC_MAX:  # the range is checked first, as it always was
+                raise SkinError(_RANGE_MESSAGE)
+            raise SkinError(f"pad_status: expected shape ({n},), got {ps.shape}")
+        if ps.dtype is not _U8 or not (ps.flags.c_contiguous and ps.flags.writeable):
+            ps = ps.astype(np.uint8, order="C")
+    out = np.empty(HEADER_SIZE + PAD_BYTES * n + CRC_SIZE, dtype=np.uint8)
+    ok = _kernels().encode(
+        int(seq & 0xFFFF), int(stamp_us & 0xFFFFFFFF), int(status & 0xFFFF), ch, ps, out
+    )
+    if not ok:
+        raise SkinError(_RANGE_MESSAGE)
+    return out.tobytes()
 
 
 class FrameDecoder:
@@ -240,27 +266,27 @@ class FrameDecoder:
             raise SkinError(f"pad_count = {pad_count}: must be in 1 … {max_pads}")
         self.pad_count = pad_count
         self.max_pads = max_pads
+        _kernels()  # compile or load the scanner now, not at the first bytes
         self._pending = b""
         self._last_seq: int | None = None
         self._frames = 0
         self._bytes_in = 0
-        self._skipped = 0
-        self._crc = 0
-        self._bad_headers = 0
-        self._bad_values = 0
+        # bytes skipped, CRC errors, bad headers, bad values (the scan kernel adds to them)
+        self._counts = np.zeros(4, dtype=np.int64)
         self._gaps = 0
         self._gap_events = 0
 
     @property
     def stats(self) -> DecoderStats:
         """A snapshot of the counters."""
+        skipped, crc, bad_headers, bad_values = self._counts.tolist()
         return DecoderStats(
             frames=self._frames,
             bytes_in=self._bytes_in,
-            bytes_skipped=self._skipped,
-            crc_errors=self._crc,
-            bad_headers=self._bad_headers,
-            bad_values=self._bad_values,
+            bytes_skipped=skipped,
+            crc_errors=crc,
+            bad_headers=bad_headers,
+            bad_values=bad_values,
             gaps=self._gaps,
             gap_events=self._gap_events,
         )
@@ -273,15 +299,31 @@ class FrameDecoder:
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Feed bytes; return the frames completed by them, in order."""
         out: list[Frame] = []
-        for batch in self._feed(data):
-            out.extend(batch.frames())
+        for rec in self._feed(data):
+            seq = rec["seq"].tolist()
+            stamp = rec["stamp"].tolist()
+            status = rec["status"].tolist()
+            channels = rec["channels"]
+            pad_status = rec["pad_status"]
+            for k in range(len(seq)):
+                out.append(Frame(seq[k], stamp[k], status[k], channels[k], pad_status[k]))
         return out
 
     def feed_batch(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
         """Like :meth:`feed` but return stacked :class:`FrameBatch` es (one per pad count)."""
-        return self._feed(data)
+        return [
+            FrameBatch(
+                seq=rec["seq"],
+                stamp_us=rec["stamp"],
+                status=rec["status"],
+                channels=rec["channels"],
+                pad_status=rec["pad_status"],
+            )
+            for rec in self._feed(data)
+        ]
 
-    def _feed(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
+    def _feed(self, data: bytes | bytearray | memoryview) -> list[npt.NDArray[np.void]]:
+        """Scan the bytes; the valid frames as record arrays, one per run of a pad count."""
         if not isinstance(data, bytes | bytearray | memoryview):
             return []  # not bytes at all: nothing to decode (and never an exception)
         try:
@@ -290,81 +332,21 @@ class FrameDecoder:
             return []
         self._bytes_in += len(chunk)
         buf = self._pending + chunk if self._pending else chunk
-        n_buf = len(buf)
-        mv = memoryview(buf)
-        pos = 0
-        starts: list[int] = []
-        sizes: list[int] = []
-        fixed = self.pad_count
-        max_pads = self.max_pads
-        find = buf.find
-        crc = binascii.crc_hqx
-        while True:
-            i = find(SYNC, pos)
-            if i < 0:
-                # keep a trailing first sync byte: the word may straddle two chunks
-                keep = 1 if n_buf > pos and buf[-1] == 0xA5 else 0
-                self._skipped += n_buf - pos - keep
-                pos = n_buf - keep
-                break
-            self._skipped += i - pos
-            if n_buf - i < 4:
-                pos = i
-                break
-            n = buf[i + 3]
-            if buf[i + 2] != VERSION or n == 0 or n > max_pads or (fixed and n != fixed):
-                self._bad_headers += 1
-                self._skipped += 1
-                pos = i + 1
-                continue
-            size = HEADER_SIZE + PAD_BYTES * n + CRC_SIZE
-            if n_buf - i < size:
-                # a corrupted pad count can claim more bytes than the real frame has:
-                # if a complete valid frame starts inside the claimed span, the
-                # candidate is bogus and the decoder moves on without waiting for it
-                j = self._valid_frame_after(buf, mv, i)
-                if j < 0:
-                    pos = i
-                    break
-                self._crc += 1
-                self._skipped += j - i
-                pos = j
-                continue
-            end = i + size
-            if crc(mv[i + 2 : end - 2], 0xFFFF) != buf[end - 2] | (buf[end - 1] << 8):
-                self._crc += 1
-                self._skipped += 1
-                pos = i + 1
-                continue
-            starts.append(i)
-            sizes.append(n)
-            pos = end
-        self._pending = buf[pos:]
-        mv.release()
-        if not starts:
+        if not buf:
             return []
-        return self._stack(buf, starts, sizes)
+        raw = np.frombuffer(buf, dtype=np.uint8)
+        starts = np.empty(len(buf) // _MIN_FRAME + 1, dtype=np.int64)
+        m, pos = _kernels().scan(raw, self.pad_count or 0, self.max_pads, starts, self._counts)
+        self._pending = buf[pos:]
+        if not m:
+            return []
+        return self._records(buf, raw, starts[:m].tolist())
 
-    def _valid_frame_after(self, buf: bytes, mv: memoryview, i: int) -> int:
-        """Start of the first complete, CRC-valid frame after offset i, or −1."""
-        n_buf = len(buf)
-        j = buf.find(SYNC, i + 1)
-        while 0 <= j <= n_buf - 4:
-            n = buf[j + 3]
-            if (
-                buf[j + 2] == VERSION
-                and 0 < n <= self.max_pads
-                and (not self.pad_count or n == self.pad_count)
-            ):
-                end = j + HEADER_SIZE + PAD_BYTES * n + CRC_SIZE
-                if end <= n_buf and binascii.crc_hqx(mv[j + 2 : end - 2], 0xFFFF) == (
-                    buf[end - 2] | (buf[end - 1] << 8)
-                ):
-                    return j
-            j = buf.find(SYNC, j + 1)
-        return -1
-
-    def _stack(self, buf: bytes, starts: list[int], sizes: list[int]) -> list[FrameBatch]:
+    def _records(
+        self, buf: bytes, raw: npt.NDArray[np.uint8], starts: list[int]
+    ) -> list[npt.NDArray[np.void]]:
+        """Record arrays of the frames at ``starts`` (views when back to back)."""
+        sizes = [buf[i + 3] for i in starts]
         if min(sizes) == max(sizes):
             groups = [(starts, sizes[0])]
         else:  # consecutive runs of one pad count, in stream order
@@ -374,7 +356,7 @@ class FrameDecoder:
                 if k == len(sizes) or sizes[k] != sizes[first]:
                     groups.append((starts[first:k], sizes[first]))
                     first = k
-        batches: list[FrameBatch] = []
+        out = []
         for group, n in groups:
             dtype = _frame_dtype(n)
             size = dtype.itemsize
@@ -382,31 +364,12 @@ class FrameDecoder:
             if group[-1] - group[0] == (k - 1) * size:  # back-to-back frames: zero copy
                 rec = np.frombuffer(buf, dtype=dtype, count=k, offset=group[0])
             else:
-                raw = np.frombuffer(buf, dtype=np.uint8)
                 idx = np.asarray(group, dtype=np.int64)[:, None] + np.arange(size)
                 rec = raw[idx].reshape(-1).view(dtype)
-            channels = rec["channels"]
-            bad = channels > ADC_MAX
-            if bad.any():
-                good = ~bad.any(axis=(1, 2))
-                self._bad_values += int((~good).sum())
-                rec = rec[good]
-                if rec.shape[0] == 0:
-                    continue
-                channels = rec["channels"]
-            seq = rec["seq"]
-            self._count_gaps(seq)
-            self._frames += int(seq.shape[0])
-            batches.append(
-                FrameBatch(
-                    seq=seq,
-                    stamp_us=rec["stamp"],
-                    status=rec["status"],
-                    channels=channels,
-                    pad_status=rec["pad_status"],
-                )
-            )
-        return batches
+            self._count_gaps(rec["seq"])
+            self._frames += k
+            out.append(rec)
+        return out
 
     def _count_gaps(self, seq: npt.NDArray[np.uint16]) -> None:
         last = self._last_seq

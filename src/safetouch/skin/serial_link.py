@@ -338,6 +338,8 @@ class SimulatedBoard:
         self.skin = skin
         self.script = script
         self.link = Path(link) if link is not None else None
+        # compile or load the frame encoder now rather than in the first board period
+        encode_frame(0, 0, np.zeros((skin.pad_count, 6), dtype=np.uint16))
         self.frames_written = 0
         """Frames handed to the output FIFO."""
         self.frames_dropped = 0

@@ -1,0 +1,243 @@
+"""Compiled (numba) frame encoding and stream scanning for :mod:`safetouch.skin.protocol`.
+
+* :func:`crc16` — CRC-16/CCITT-FALSE, table-driven (the same values as
+  :func:`binascii.crc_hqx` with init ``0xFFFF``, which the tests check).
+* :func:`encode` — one frame into a byte buffer: header, little-endian channels, pad
+  status, CRC (:func:`~safetouch.skin.protocol.encode_frame`).
+* :func:`scan` — the decoder's search loop (sync word, header check, CRC, over-range
+  values, the recovery from corrupted lengths) over one buffer; it returns where the
+  valid frames start and what it skipped, the Python side builds the frames.
+
+The rules are those of ``docs/skin-protocol.md`` (§ Decoder behaviour), step by step as
+the earlier pure-Python loop did them. Imported on first use; ``cache=True``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+HEADER_SIZE = 12
+CRC_SIZE = 2
+PAD_BYTES = 13
+VERSION = 1
+SYNC0 = 0xA5
+SYNC1 = 0x5A
+ADC_MAX = 4095
+
+# counters filled by scan (index into its ``counts`` array)
+SKIPPED, CRC_ERRORS, BAD_HEADERS, BAD_VALUES = range(4)
+
+
+def _crc_tables() -> np.ndarray:
+    """(8, 256) tables: row 0 the classic byte table, row k the same byte followed by k
+    zero bytes (slicing-by-8: eight independent look-ups per 8 bytes)."""
+    tables = np.zeros((8, 256), dtype=np.int64)
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+        tables[0, byte] = crc
+    for k in range(1, 8):
+        for byte in range(256):
+            prev = int(tables[k - 1, byte])
+            tables[k, byte] = ((prev << 8) & 0xFFFF) ^ int(tables[0, prev >> 8])
+    return tables
+
+
+_TABLES = _crc_tables()
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def crc16(buf: np.ndarray, start: int, stop: int, crc: int) -> int:
+    """CRC-16/CCITT-FALSE of ``buf[start:stop]`` (uint8), starting from ``crc``.
+
+    Per byte ``crc = (crc << 8) ^ T[(crc >> 8) ^ b]``; eight bytes at a time by linearity:
+    the register meets the first two bytes, the other six only pass through tables.
+    """
+    t = _TABLES
+    c = crc & 0xFFFF
+    i = start
+    while i + 8 <= stop:
+        c = (
+            t[7, ((c >> 8) ^ buf[i]) & 0xFF]
+            ^ t[6, (c ^ buf[i + 1]) & 0xFF]
+            ^ t[5, buf[i + 2]]
+            ^ t[4, buf[i + 3]]
+            ^ t[3, buf[i + 4]]
+            ^ t[2, buf[i + 5]]
+            ^ t[1, buf[i + 6]]
+            ^ t[0, buf[i + 7]]
+        )
+        i += 8
+    while i < stop:
+        c = ((c << 8) & 0xFFFF) ^ t[0, ((c >> 8) ^ buf[i]) & 0xFF]
+        i += 1
+    return c
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def encode(
+    seq: int,
+    stamp: int,
+    status: int,
+    channels: np.ndarray,
+    pad_status: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """Frame of ``channels`` (n, 6) uint16 into ``out`` (uint8, ``14 + 13·n``).
+
+    ``seq``, ``stamp``, ``status`` are already reduced to their field widths;
+    ``pad_status`` (≥ n,) uint8. Returns False (and leaves ``out`` incomplete) if a
+    channel value exceeds 12 bits.
+    """
+    n = channels.shape[0]
+    out[0] = SYNC0
+    out[1] = SYNC1
+    out[2] = VERSION
+    out[3] = n
+    out[4] = seq & 0xFF
+    out[5] = (seq >> 8) & 0xFF
+    out[6] = stamp & 0xFF
+    out[7] = (stamp >> 8) & 0xFF
+    out[8] = (stamp >> 16) & 0xFF
+    out[9] = (stamp >> 24) & 0xFF
+    out[10] = status & 0xFF
+    out[11] = (status >> 8) & 0xFF
+    o = HEADER_SIZE
+    for p in range(n):
+        for c in range(6):
+            value = channels[p, c]
+            if value > ADC_MAX:
+                return False
+            out[o] = value & 0xFF
+            out[o + 1] = value >> 8
+            o += 2
+    for p in range(n):
+        out[o] = pad_status[p]
+        o += 1
+    crc = crc16(out, 2, o, 0xFFFF)
+    out[o] = crc & 0xFF
+    out[o + 1] = crc >> 8
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _header_ok(buf: np.ndarray, i: int, fixed: int, max_pads: int) -> bool:
+    n = buf[i + 3]
+    return buf[i + 2] == VERSION and 0 < n <= max_pads and (fixed == 0 or n == fixed)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _find_sync(buf: np.ndarray, start: int) -> int:
+    """Offset of the next ``A5 5A`` at or after ``start``, or −1."""
+    for i in range(start, buf.shape[0] - 1):
+        if buf[i] == SYNC0 and buf[i + 1] == SYNC1:
+            return i
+    return -1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _crc_ok(buf: np.ndarray, i: int, end: int) -> bool:
+    return crc16(buf, i + 2, end - 2, 0xFFFF) == (buf[end - 2] | (int(buf[end - 1]) << 8))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _valid_frame_after(buf: np.ndarray, i: int, fixed: int, max_pads: int) -> int:
+    """Start of the first complete, CRC-valid frame after offset i, or −1."""
+    n_buf = buf.shape[0]
+    j = _find_sync(buf, i + 1)
+    while 0 <= j <= n_buf - 4:
+        if _header_ok(buf, j, fixed, max_pads):
+            end = j + HEADER_SIZE + PAD_BYTES * int(buf[j + 3]) + CRC_SIZE
+            if end <= n_buf and _crc_ok(buf, j, end):
+                return j
+        j = _find_sync(buf, j + 1)
+    return -1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def scan(
+    buf: np.ndarray, fixed: int, max_pads: int, starts: np.ndarray, counts: np.ndarray
+) -> tuple[int, int]:
+    """Find the valid frames in ``buf`` (uint8).
+
+    Args:
+        buf: the pending bytes followed by the new chunk.
+        fixed: the decoder's fixed pad count, 0 if none.
+        max_pads: the largest pad count accepted.
+        starts: (≥ len(buf) // 27 + 1,) int64, filled with the start offsets of the
+            CRC-valid, in-range frames, in stream order.
+        counts: (4,) int64, incremented by the bytes skipped, CRC errors, bad headers and
+            bad values found (indices ``SKIPPED`` …).
+
+    Returns:
+        ``(m, pos)``: the number of frames in ``starts`` and the offset of the first byte
+        to keep for the next call.
+    """
+    n_buf = buf.shape[0]
+    pos = 0
+    m = 0
+    while True:
+        i = _find_sync(buf, pos)
+        if i < 0:
+            # keep a trailing first sync byte: the word may straddle two chunks
+            keep = 1 if n_buf > pos and buf[n_buf - 1] == SYNC0 else 0
+            counts[SKIPPED] += n_buf - pos - keep
+            pos = n_buf - keep
+            break
+        counts[SKIPPED] += i - pos
+        if n_buf - i < 4:
+            pos = i
+            break
+        if not _header_ok(buf, i, fixed, max_pads):
+            counts[BAD_HEADERS] += 1
+            counts[SKIPPED] += 1
+            pos = i + 1
+            continue
+        n = int(buf[i + 3])
+        size = HEADER_SIZE + PAD_BYTES * n + CRC_SIZE
+        if n_buf - i < size:
+            # a corrupted pad count can claim more bytes than the real frame has: if a
+            # complete valid frame starts inside the claimed span, the candidate is bogus
+            # and the decoder moves on without waiting for it
+            j = _valid_frame_after(buf, i, fixed, max_pads)
+            if j < 0:
+                pos = i
+                break
+            counts[CRC_ERRORS] += 1
+            counts[SKIPPED] += j - i
+            pos = j
+            continue
+        end = i + size
+        if not _crc_ok(buf, i, end):
+            counts[CRC_ERRORS] += 1
+            counts[SKIPPED] += 1
+            pos = i + 1
+            continue
+        # a CRC-valid frame with a channel above 12 bits is rejected (bad_values)
+        over = False
+        for o in range(i + HEADER_SIZE + 1, i + HEADER_SIZE + 12 * n, 2):
+            if buf[o] > 0x0F:
+                over = True
+                break
+        if over:
+            counts[BAD_VALUES] += 1
+        else:
+            starts[m] = i
+            m += 1
+        pos = end
+    return m, pos
+
+
+def _warm_up() -> None:
+    """Compile (or load from the cache) the kernels for the argument types the protocol
+    module passes, at import rather than at the first frame."""
+    out = np.empty(HEADER_SIZE + PAD_BYTES + CRC_SIZE, dtype=np.uint8)
+    encode(0, 0, 0, np.zeros((1, 6), dtype=np.uint16), np.zeros(64, dtype=np.uint8), out)
+    frame = np.frombuffer(out.tobytes(), dtype=np.uint8)  # read-only, as in the decoder
+    crc16(frame, 0, frame.shape[0], 0xFFFF)
+    scan(frame, 0, 64, np.empty(2, dtype=np.int64), np.zeros(4, dtype=np.int64))
+
+
+_warm_up()
