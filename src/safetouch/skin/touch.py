@@ -1,6 +1,6 @@
 """Raw channels → touch state, position and force per pad (:class:`TouchDecoder`).
 
-Per frame and pad, vectorised over pads:
+Per frame and pad (compiled, pad by pad: :mod:`safetouch.skin.touch_kernels`):
 
 1. features (:func:`~safetouch.skin.calibration.raw_features`): ξ, η, conductance g;
    a first-order low-pass with time constant ``TouchConfig.filter_tau`` (s).
@@ -14,6 +14,9 @@ Per frame and pad, vectorised over pads:
 4. press when ``F ≥ press_n`` for ``press_frames`` frames, release when
    ``F < release_n`` for ``release_frames`` frames.
 5. plausibility checks; a faulty pad is reported with a reason and never as touched.
+
+A batch of k frames (:meth:`TouchDecoder.update_batch`) runs the same steps frame by frame;
+only the force uses the baseline of the batch's first frame.
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ import numpy as np
 import numpy.typing as npt
 
 from safetouch.errors import SkinError
-from safetouch.skin.calibration import SkinCalibration, eval_piecewise_linear, raw_features
-from safetouch.skin.pad_model import ADC_MAX, CHANNELS, N_CHANNELS
-from safetouch.skin.protocol import PAD_ADC_ERROR, PAD_OVERCURRENT, Frame
+from safetouch.skin.calibration import SkinCalibration
+from safetouch.skin.pad_model import CHANNELS, N_CHANNELS
+from safetouch.skin.protocol import Frame
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -44,13 +47,22 @@ FAULT_REASONS: tuple[str | None, ...] = (
     "board: drive overcurrent",
     "board: ADC error",
 )
-_SAT0 = 5
-_STUCK0 = 5 + N_CHANNELS
-_BOARD_OC = 5 + 2 * N_CHANNELS
-_BOARD_ADC = _BOARD_OC + 1
-_RAIL_BAND = 12  # counts near the rails where equal samples are expected (clipping)
 _MAX_BATCH = 64  # frames per update_batch call in update_frames
 _BATCH_FIELDS = ("touched", "u", "v", "force", "fault", "ready")
+_U8 = np.dtype(np.uint8)
+_U16 = np.dtype(np.uint16)
+_NO_STATUS = np.zeros((1, 1), dtype=np.uint8)  # pad_status=None: never read
+_KERNELS = None
+
+
+def _kernels():  # type: ignore[no-untyped-def]
+    """The compiled decoder (:mod:`safetouch.skin.touch_kernels`), imported on first use."""
+    global _KERNELS
+    if _KERNELS is None:
+        from safetouch.skin import touch_kernels
+
+        _KERNELS = touch_kernels
+    return _KERNELS
 
 
 @dataclass(frozen=True)
@@ -175,6 +187,8 @@ class PadBatch:
 class TouchDecoder:
     """Stateful decoder of touches for one board (see the module docstring).
 
+    The per-frame work runs compiled (:mod:`~safetouch.skin.touch_kernels`), pad by pad.
+
     Args:
         calibration: the board's calibration (its pad count is the board's).
         config: thresholds and time constants.
@@ -190,34 +204,35 @@ class TouchDecoder:
         self.calibration = calibration
         self.config = config or TouchConfig()
         self.rate_hz = rate_hz
-        self._cal = calibration.stacked()
+        self._cal = cal = calibration.stacked()
         p = calibration.pad_count
         self.pad_count = p
         self._h = calibration.hysteresis
         self._n_start = 0
-        self._g_sum = np.zeros(p)
-        self._g_sq = np.zeros(p)
         self.baseline = np.array([pc.baseline_g for pc in calibration.pads], dtype=np.float64)
         self.noise_g = np.zeros(p)
         self._g_press = np.zeros(p)  # g − g₀ at the press threshold
-        self._gf = np.zeros(p)
-        self._xif = np.zeros(p)
-        self._etaf = np.zeros(p)
         self.touched = np.zeros(p, dtype=bool)
-        self._above = np.zeros(p, dtype=np.int64)
-        self._below = np.zeros(p, dtype=np.int64)
-        self._since_release = np.full(p, 10**9, dtype=np.int64)
-        self._peak = np.zeros(p)
-        self._trough = np.zeros(p)
-        self._unloading = np.zeros(p, dtype=bool)
-        self._ys = np.zeros(p)
-        self._alpha_branch = 1.0 - np.exp(-1.0 / (rate_hz * self.config.branch_tau))
+        self.fault = np.zeros(p, dtype=np.int64)
+        # the rest of the per-pad state, rows named in touch_kernels
+        _tk = _kernels()
+        self._sf = np.zeros((_tk.N_STATE_F, p))
+        self._si = np.zeros((_tk.N_STATE_I, p), dtype=np.int64)
+        self._si[_tk.SINCE_RELEASE] = 10**9
         self._prev = np.full((p, N_CHANNELS), -1, dtype=np.int64)
         self._run = np.zeros((p, N_CHANNELS), dtype=np.int64)
-        self._cond_count = np.zeros(p, dtype=np.int64)
-        self._cond_code = np.zeros(p, dtype=np.int64)
-        self.fault = np.zeros(p, dtype=np.int64)
-        self._good = np.zeros(p, dtype=np.int64)
+        self._alpha_branch = 1.0 - np.exp(-1.0 / (rate_hz * self.config.branch_tau))
+        self._maps = (
+            np.ascontiguousarray(np.stack([cal.u_x, cal.u_y])),
+            np.ascontiguousarray(np.stack([cal.v_x, cal.v_y])),
+            np.ascontiguousarray(np.stack([cal.f_x, cal.f_y])),
+            np.ascontiguousarray(np.stack([cal.ix_nominal, cal.iy_nominal]), dtype=np.float64),
+        )
+        self._params_for: tuple[object, ...] = ()
+        self._params: tuple[FloatArray, npt.NDArray[np.int64]] = (np.zeros(0), np.zeros(0, int))
+        self._alpha_step = np.nan  # the time step the filter constants were computed for
+        self._alpha_cfg: TouchConfig | None = None
+        self._alpha = self._alpha_b = 0.0
         self._last_stamp: int | None = None
         self.frames = 0
 
@@ -256,18 +271,29 @@ class TouchDecoder:
             return PadBatch(
                 *(np.concatenate([getattr(b, f) for b in parts]) for f in _BATCH_FIELDS)
             )
-        stamps = np.array([f.stamp_us for f in frames], dtype=np.int64)
-        if self._last_stamp is not None:
-            stamps = np.concatenate([[self._last_stamp], stamps])
-        self._last_stamp = frames[-1].stamp_us
+        stamps = [int(f.stamp_us) for f in frames]
+        last = self._last_stamp
+        self._last_stamp = stamps[-1]
         dt = 1.0 / self.rate_hz
-        if stamps.shape[0] > 1:
-            steps = np.diff(stamps) % (1 << 32)
-            mean = float(steps.mean())
+        n_steps = len(stamps) - (last is None)
+        if n_steps > 0:
+            total = 0
+            prev = stamps[0] if last is None else last
+            for s in stamps[1:] if last is None else stamps:
+                total += (s - prev) % (1 << 32)
+                prev = s
+            mean = total / n_steps
             if 0 < mean < 1_000_000:
                 dt = mean * 1e-6
-        channels = np.stack([f.channels for f in frames])
-        status = np.stack([f.pad_status for f in frames])
+        if len(frames) == 1:
+            f = frames[0]
+            return self.update_batch(f.channels[None], f.pad_status[None], dt)
+        try:  # np.array stacks equal shapes faster than np.stack
+            channels = np.array([f.channels for f in frames])
+            status = np.array([f.pad_status for f in frames])
+        except ValueError:  # frames of different pad counts: np.stack's own message
+            channels = np.stack([f.channels for f in frames])
+            status = np.stack([f.pad_status for f in frames])
         return self.update_batch(channels, status, dt)
 
     def update_arrays(
@@ -300,10 +326,9 @@ class TouchDecoder:
         pad_status: npt.ArrayLike | None = None,
         dt: float | None = None,
     ) -> PadBatch:
-        """Decode k consecutive frames at once (the same state machine, fewer array calls).
+        """Decode k consecutive frames at once (the same state machine as k single frames
+        but for the force's baseline).
 
-        Features, force maps and fault conditions are evaluated for all k frames together;
-        only the per-frame state machine (filters, debounce, hysteresis branch) loops.
         Within one batch the force uses the baseline of the batch start (it moves by
         less than k·dt/drift_tau); use batches of a few tens of frames at most.
 
@@ -320,211 +345,118 @@ class TouchDecoder:
         if ch.ndim != 3 or ch.shape[1:] != (p, N_CHANNELS):
             raise SkinError(f"channels: expected shape (k, {p}, {N_CHANNELS}), got {ch.shape}")
         k = ch.shape[0]
+        if k == 0:
+            raise SkinError("update_batch: no frames (channels has k = 0)")
         cfg = self.config
-        cal = self._cal
         step = 1.0 / self.rate_hz if dt is None else float(dt)
-        feats = raw_features(ch, self.calibration.electrical)
-        alpha = 1.0 - np.exp(-step / cfg.filter_tau) if cfg.filter_tau > 0 else 1.0
-        gf = np.empty((k, p))
-        prev = feats.g[0] if self.frames == 0 else self._gf
-        for j in range(k):
-            prev = prev + alpha * (feats.g[j] - prev)
-            gf[j] = prev
-        self._gf = prev.copy()
-        self.frames += k
-        fault = self._check_faults(ch, pad_status)
-
-        touched_out = np.zeros((k, p), dtype=bool)
-        force_out = np.zeros((k, p))
-        xif = np.zeros((k, p))
-        etaf = np.zeros((k, p))
-        ready = np.ones(k, dtype=bool)
+        # (the kernel is compiled for writable C arrays: decoded frames are read-only views)
+        if ch.dtype is _U16:  # frames from the board: one array serves both
+            ch_f = ch_i = ch if ch.flags.c_contiguous and ch.flags.writeable else np.array(ch)
+        else:  # as raw_features (float64) and the fault checks (int64) read them
+            ch_f = np.array(ch, dtype=np.float64, order="C")
+            ch_i = ch.astype(np.int64, order="C")
+        if pad_status is None:
+            ps = _NO_STATUS
+            has_status = False
+        else:
+            ps = np.asarray(pad_status)
+            if ps.dtype is not _U8:  # the checks read bits 0 and 1: wrap like int64 → u8
+                ps = np.asarray(ps, dtype=np.int64).astype(np.uint8)
+            if ps.shape != (k, p):  # broadcast as numpy did ((P,) or scalar status)
+                ps = np.broadcast_to(ps, (k, p))
+            if not (ps.flags.c_contiguous and ps.flags.writeable):
+                ps = np.array(ps)
+            has_status = True
+        if step != self._alpha_step or cfg is not self._alpha_cfg:
+            self._alpha = 1.0 - np.exp(-step / cfg.filter_tau) if cfg.filter_tau > 0 else 1.0
+            self._alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
+            self._alpha_step = step
+            self._alpha_cfg = cfg
+        alpha = self._alpha
+        alpha_b = self._alpha_b
+        n_start = int(self._n_start)
         j0 = 0
-        if not self.ready:
-            j0 = min(cfg.baseline_frames - self._n_start, k)
-            self._n_start += j0
-            self._g_sum += feats.g[:j0].sum(axis=0)
-            self._g_sq += (feats.g[:j0] ** 2).sum(axis=0)
-            ready[:j0] = False
-            if self.ready:
-                n = self._n_start
-                self.baseline = self._g_sum / n
-                self.noise_g = np.sqrt(np.maximum(self._g_sq / n - self.baseline**2, 0.0))
-                # inverse force map (N → g; the knot values increase strictly)
-                press_g = eval_piecewise_linear(np.full(p, cfg.press_n), cal.f_y, cal.f_x)
-                self._g_press = np.maximum(press_g, cfg.noise_sigmas * self.noise_g)
-        if j0 < k:
-            g_rel = gf[j0:] - self.baseline
-            force_load = np.maximum(eval_piecewise_linear(g_rel, cal.f_x, cal.f_y), 0.0)
-            # noise floor: below the σ-based threshold the force counts as zero
-            force_load = np.where(
-                g_rel >= self._g_press, force_load, np.minimum(force_load, cfg.release_n * 0.999)
-            )
-            alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
-            if not self.touched.any() and not (force_load >= cfg.press_n).any():
-                # nobody touches and nobody can press within this batch: the state
-                # machine reduces to counters and the baseline (the common, idle case)
-                self._quiet(force_load, gf[j0:], alpha_b)
-                j0 = k
-            for j in range(j0, k):
-                force = self._hysteresis(force_load[j - j0])
-                touched = self._step_state(force, feats.xi[j], feats.eta[j], fault[j], alpha)
-                # drift compensation, frozen while touched and shortly after a release
-                if cfg.freeze_baseline_when_touched:
-                    adapt = (
-                        (self._below > 0)
-                        & (self._above == 0)
-                        & ~touched
-                        & (self._since_release > cfg.release_holdoff)
-                    )
-                    self.baseline = np.where(
-                        adapt, self.baseline + alpha_b * (gf[j] - self.baseline), self.baseline
-                    )
-                else:
-                    self.baseline = self.baseline + alpha_b * (gf[j] - self.baseline)
-                touched_out[j] = touched
-                force_out[j] = np.where(touched, force, 0.0)
-                xif[j] = self._xif
-                etaf[j] = self._etaf
-        if touched_out.any():
-            u = np.minimum(np.maximum(eval_piecewise_linear(xif, cal.u_x, cal.u_y), 0.0), 1.0)
-            v = np.minimum(np.maximum(eval_piecewise_linear(etaf, cal.v_x, cal.v_y), 0.0), 1.0)
-            u[~touched_out] = 0.0
-            v[~touched_out] = 0.0
-        else:
-            u = np.zeros((k, p))
-            v = np.zeros((k, p))
-        return PadBatch(touched_out, u, v, force_out, fault, ready)
+        finish = False
+        if n_start < cfg.baseline_frames:
+            j0 = min(cfg.baseline_frames - n_start, k)
+            n_start += j0
+            finish = n_start >= cfg.baseline_frames
+            self._n_start = n_start
+            if finish:
+                self.noise_g = self.noise_g.copy()
+        first = self.frames == 0
+        self.frames += k
+        # fresh state arrays for the public attributes, as the numpy version had: a
+        # reference someone kept is a snapshot, not a view that keeps changing
+        self.baseline = baseline = np.array(self.baseline, dtype=np.float64)
+        self.touched = touched = np.array(self.touched, dtype=np.bool_)
+        self.fault = fault = np.array(self.fault, dtype=np.int64)
+        params_f, params_i = self._kernel_params()
+        touched_out = np.empty((k, p), dtype=np.bool_)
+        u = np.empty((k, p))
+        v = np.empty((k, p))
+        force = np.empty((k, p))
+        fault_out = np.empty((k, p), dtype=np.int64)
+        ready = np.empty(k, dtype=np.bool_)
+        _kernels().decode(
+            ch_f,
+            ch_i,
+            ps,
+            has_status,
+            *self._maps,
+            params_f,
+            params_i,
+            baseline,
+            self.noise_g,
+            self._g_press,
+            touched,
+            fault,
+            self._sf,
+            self._si,
+            self._prev,
+            self._run,
+            j0,
+            n_start,
+            finish,
+            first,
+            float(alpha),
+            float(alpha_b),
+            touched_out,
+            u,
+            v,
+            force,
+            fault_out,
+            ready,
+        )
+        return PadBatch(touched_out, u, v, force, fault_out, ready)
 
-    def _quiet(self, force: FloatArray, gf: FloatArray, alpha_b: float) -> None:
-        """Advance the state over k frames in which no pad is or becomes touched.
-
-        Equivalent to k steps of :meth:`_hysteresis` and :meth:`_step_state` with every
-        force below ``press_n`` and no pad touched: (k, P) ``force`` and filtered ``gf``.
-        """
+    def _kernel_params(self) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """Thresholds and constants as the kernel's arrays (rebuilt if they change)."""
         cfg = self.config
-        k = force.shape[0]
-        below = force < cfg.release_n
-        idx = np.arange(k)[:, None]
-        last_not_below = np.where(below, -1, idx).max(axis=0)
-        self._below = np.where(last_not_below >= 0, k - 1 - last_not_below, self._below + k)
-        since = self._since_release + idx + 1
-        if cfg.freeze_baseline_when_touched:
-            adapt = below & (since > cfg.release_holdoff)
-            b = self.baseline
-            for j in range(k):
-                b = np.where(adapt[j], b + alpha_b * (gf[j] - b), b)
-            self.baseline = b
-        else:
-            b = self.baseline
-            for j in range(k):
-                b = b + alpha_b * (gf[j] - b)
-            self.baseline = b
-        self._since_release = since[-1]
-        self._above = np.zeros_like(self._above)
-        self._ys = force[-1].copy()
-        self._peak = np.zeros_like(self._peak)
-        self._unloading = np.zeros_like(self._unloading)
-
-    def _step_state(
-        self,
-        force: FloatArray,
-        xi: FloatArray,
-        eta: FloatArray,
-        fault: npt.NDArray[np.int64],
-        alpha: float,
-    ) -> BoolArray:
-        """One frame of debounce, press/release and the position filter; returns touched."""
-        cfg = self.config
-        above = force >= cfg.press_n
-        self._above = np.where(above, self._above + 1, 0)
-        self._below = np.where(force < cfg.release_n, self._below + 1, 0)
-        # restart the position filter when a press begins
-        start = above & (self._above == 1) & ~self.touched
-        self._xif = np.where(start, xi, self._xif + alpha * (xi - self._xif))
-        self._etaf = np.where(start, eta, self._etaf + alpha * (eta - self._etaf))
-        press = ~self.touched & (self._above >= cfg.press_frames)
-        release = self.touched & (self._below >= cfg.release_frames)
-        touched = (self.touched | press) & ~release & (fault == 0)
-        self._since_release = np.where(touched, 0, self._since_release + 1)
-        self.touched = touched
-        self._peak = np.where(touched, self._peak, 0.0)
-        self._unloading &= touched
-        return touched
-
-    def _hysteresis(self, y: FloatArray) -> FloatArray:
-        """Loading/unloading branch tracking; returns the compensated force (N)."""
-        if not self.config.compensate_hysteresis or self._h <= 0:
-            return y
-        # branch logic on a slower low-pass so that noise does not flip the branch
-        ys = np.where(self.touched, self._ys + self._alpha_branch * (y - self._ys), y)
-        self._ys = ys
-        margin = 0.05 * ys + 0.1
-        load = ~self._unloading
-        self._peak = np.where(load, np.maximum(self._peak, ys), self._peak)
-        to_unload = load & (ys < self._peak - margin)
-        self._trough = np.where(to_unload, ys, np.minimum(self._trough, ys))
-        to_load = self._unloading & (ys > self._trough + margin)
-        self._unloading = (self._unloading | to_unload) & ~to_load
-        self._peak = np.where(to_load, ys, self._peak)
-        return np.where(self._unloading, y / (1.0 + self._h), y)
-
-    def _check_faults(
-        self, ch: npt.NDArray[np.generic], pad_status: npt.ArrayLike | None
-    ) -> npt.NDArray[np.int64]:
-        """Plausibility checks → confirmed fault code per frame and pad (k, P)."""
-        cfg = self.config
-        c = ch.astype(np.int64)  # (k, P, 6)
-        k = c.shape[0]
-        ix, iy = c[..., 4], c[..., 5]
-        ixn, iyn = self._cal.ix_nominal, self._cal.iy_nominal
-        code = np.zeros(c.shape[:2], dtype=np.int64)
-
-        def first(cond: npt.ArrayLike, value: int | npt.NDArray[np.int64]) -> None:
-            np.copyto(code, value, where=(code == 0) & cond)
-
-        first(ix < 0.1 * ixn, 1)
-        first(iy < 0.1 * iyn, 2)
-        first((ix > 1.8 * ixn) & (ix < ADC_MAX), 3)
-        first((iy > 1.8 * iyn) & (iy < ADC_MAX), 4)
-        sat = c >= ADC_MAX
-        sat[..., 3] &= c[..., 2] >= 40  # z2 sits at full scale whenever nobody touches
-        sat[..., 0] |= c[..., 0] <= 0
-        sat[..., 1] |= c[..., 1] <= 0
-        first(sat.any(axis=-1), _SAT0 + np.argmax(sat, axis=-1))
-        # runs of identical values away from the rails (a stuck channel)
-        before = np.concatenate([self._prev[None], c[:-1]])
-        same = (c == before) & (c > _RAIL_BAND) & (c < ADC_MAX - _RAIL_BAND)
-        idx = np.arange(k)[:, None, None]
-        last_reset = np.maximum.accumulate(np.where(same, -1, idx), axis=0)
-        run = np.where(last_reset >= 0, idx - last_reset + 1, self._run + idx + 1)
-        self._run = run[-1]
-        self._prev = c[-1]
-        stuck = run >= cfg.stuck_frames
-        first(stuck.any(axis=-1), _STUCK0 + np.argmax(stuck, axis=-1))
-        if pad_status is not None:
-            ps = np.asarray(pad_status, dtype=np.int64)
-            first((ps & PAD_OVERCURRENT) != 0, _BOARD_OC)
-            first((ps & PAD_ADC_ERROR) != 0, _BOARD_ADC)
-        # confirmation (stuck is already a run) and clearing, frame by frame
-        if not code.any():  # no condition anywhere in the batch: only clearing
-            good = self._good + np.arange(1, k + 1)[:, None]
-            out = np.where(good >= cfg.fault_clear_frames, 0, self.fault)
-            self._good = good[-1]
-            self._cond_count = np.zeros_like(self._cond_count)
-            self._cond_code = np.zeros_like(self._cond_code)
-            self.fault = out[-1].copy()
-            return out
-        out = np.empty_like(code)
-        instant = (code >= _STUCK0) & (code < _BOARD_OC)
-        for j in range(k):
-            cj = code[j]
-            same_cond = (cj == self._cond_code) & (cj != 0)
-            self._cond_count = np.where(same_cond, self._cond_count + 1, (cj != 0).astype(np.int64))
-            self._cond_code = cj
-            confirmed = (cj != 0) & ((self._cond_count >= cfg.fault_confirm_frames) | instant[j])
-            self.fault = np.where(confirmed & (self.fault == 0), cj, self.fault)
-            self._good = np.where(cj == 0, self._good + 1, 0)
-            self.fault = np.where(self._good >= cfg.fault_clear_frames, 0, self.fault)
-            out[j] = self.fault
-        return out
+        el = self.calibration.electrical
+        key = (cfg, el, self._h, self._alpha_branch)
+        old = self._params_for
+        if not (old and old[0] is cfg and old[1] is el and old[2:] == key[2:]):
+            _tk = _kernels()
+            pf = np.zeros(_tk.N_PARAMS_F)
+            pf[_tk.PRESS_N] = cfg.press_n
+            pf[_tk.RELEASE_N] = cfg.release_n
+            pf[_tk.NOISE_SIGMAS] = cfg.noise_sigmas
+            pf[_tk.H] = self._h
+            pf[_tk.ALPHA_BRANCH] = self._alpha_branch
+            pf[_tk.R_LEAD] = el.r_lead
+            pf[_tk.R_X] = el.r_x
+            pf[_tk.R_Y] = el.r_y
+            pf[_tk.R_IN] = el.r_in
+            pi = np.zeros(_tk.N_PARAMS_I, dtype=np.int64)
+            pi[_tk.PRESS_FRAMES] = cfg.press_frames
+            pi[_tk.RELEASE_FRAMES] = cfg.release_frames
+            pi[_tk.RELEASE_HOLDOFF] = cfg.release_holdoff
+            pi[_tk.FREEZE] = cfg.freeze_baseline_when_touched
+            pi[_tk.HYSTERESIS_ON] = cfg.compensate_hysteresis and not self._h <= 0
+            pi[_tk.CONFIRM_FRAMES] = cfg.fault_confirm_frames
+            pi[_tk.STUCK_FRAMES] = cfg.stuck_frames
+            pi[_tk.CLEAR_FRAMES] = cfg.fault_clear_frames
+            self._params = (pf, pi)
+            self._params_for = key
+        return self._params
