@@ -116,3 +116,86 @@ def test_contacts_in_the_base_frame_follow_the_link() -> None:
     origin_b = T[:3, :3] @ layout.cuffs[0].origin + T[:3, 3]
     rel = bc.point - origin_b
     assert np.linalg.norm(rel - (rel @ axis_b) * axis_b) == pytest.approx(layout.cuffs[0].radius)
+
+
+# -- the compiled geometry against the numpy code it replaced (tests/skin/reference_cuff.py)
+@given(
+    key=st.sampled_from(CUFFS),
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(0, 20),
+    scale=st.sampled_from([0.5, 1.0, 1.02, 3.0]),
+)
+def test_surface_to_pad_equals_the_numpy_version(key, seed, n, scale) -> None:  # type: ignore[no-untyped-def]
+    import reference_cuff as ref
+
+    cuff = cuff_of(key)
+    rng = np.random.default_rng(seed)
+    pad = rng.integers(0, cuff.pad_count, n)
+    pts, _ = ref.pad_surface(cuff, pad, rng.uniform(-0.1, 1.1, n), rng.uniform(-0.1, 1.1, n))
+    # off the surface, beyond the ends, exactly on pad borders
+    pts = cuff.origin + scale * (pts - cuff.origin) + rng.normal(0, 0.01, (n, 3))
+    for p in (pts, *(pts[i] for i in range(min(n, 2)))):
+        got, want = surface_to_pad(cuff, p), ref.surface_to_pad(cuff, p)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-12)
+        assert got[0].dtype == np.int64 and got[1].shape == want[1].shape
+
+
+@given(key=st.sampled_from(CUFFS), seed=st.integers(0, 2**32 - 1), n=st.integers(0, 20))
+def test_pad_surface_equals_the_numpy_version(key, seed, n) -> None:  # type: ignore[no-untyped-def]
+    import reference_cuff as ref
+
+    cuff = cuff_of(key)
+    rng = np.random.default_rng(seed)
+    pad = rng.integers(0, cuff.pad_count, n)
+    u, v = rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+    for args in ((pad, u, v), (pad, 0.5, v), (int(pad[0]) if n else 0, 0.25, 0.75)):
+        got, want = pad_surface(cuff, *args), ref.pad_surface(cuff, *args)
+        for a, b in zip(got, want, strict=True):
+            assert a.shape == b.shape
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-15)
+
+
+def test_nan_points_behave_like_numpy() -> None:
+    import reference_cuff as ref
+
+    cuff = ROBOTS["cora"].description.cuffs[1]
+    p = np.array([[np.nan, 0.0, 0.1], [0.01, 0.03, 0.1]])
+    with pytest.warns(RuntimeWarning, match="invalid value encountered in cast"):
+        got = surface_to_pad(cuff, p)
+    with pytest.warns(RuntimeWarning, match="invalid value encountered in cast"):
+        want = ref.surface_to_pad(cuff, p)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(SkinError, match=r"expected points of shape \(N, 3\)"):
+        surface_to_pad(cuff, np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_contacts_equal_the_numpy_version(name: str) -> None:
+    import reference_cuff as ref
+
+    layout = SkinLayout.from_cuffs(ROBOTS[name].description.cuffs)
+    p = layout.pad_count
+    rng = np.random.default_rng(4)
+    for trial in range(300):
+        touched = rng.random(p) < [0.0, 0.02, 0.2, 1.0][trial % 4]
+        fault = np.where(rng.random(p) < 0.1, rng.integers(1, 19, p), 0)
+        r = PadArrays(
+            touched, rng.uniform(0, 1, p), rng.uniform(0, 1, p), touched * 4.0, fault, True
+        )
+        got, want = layout.contacts(r, 0.5 * trial), ref.contacts(layout, r, 0.5 * trial)
+        assert [(c.cuff, c.link, c.pad, c.force, c.stamp) for c in got] == [
+            (c.cuff, c.link, c.pad, c.force, c.stamp) for c in want
+        ]
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_allclose(a.point, b.point, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(a.normal, b.normal, rtol=0, atol=1e-15)
+    with pytest.raises(SkinError, match="readings for 3 pads"):
+        layout.contacts(PadArrays(*(np.zeros(3),) * 5, True), 0.0)  # type: ignore[arg-type]
+    for b in range(p):  # board_pad (cached lookups) inverts the layout
+        ci, k = int(layout.cuff_of_pad[b]), int(layout.local_pad[b])
+        assert layout.board_pad(ci, k) == layout.board_pad(layout.cuffs[ci].name, k) == b
+    with pytest.raises(SkinError, match="no pad 99"):
+        layout.board_pad(0, 99)

@@ -12,14 +12,17 @@ scalar pressure of a pad is a force along that normal (paper §2.2): the contact
 vector is ``force·n_link``, the direction in which the touch pushes the limb.
 
 A board's pads are numbered cuff after cuff in the order of the robot description
-(:class:`SkinLayout`).
+(:class:`SkinLayout`). The formulas run compiled (:mod:`safetouch.skin.cuff_kernels`): a
+single point costs about a microsecond, which matters per MuJoCo contact.
 """
 
 from __future__ import annotations
 
+import warnings
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -32,6 +35,47 @@ if TYPE_CHECKING:
     from safetouch.model.robot import Robot
 
 FloatArray = npt.NDArray[np.float64]
+_BOOL = np.dtype(np.bool_)
+_I64 = np.dtype(np.int64)
+_F64 = np.dtype(np.float64)
+_KERNELS = None
+_GEOMETRY: weakref.WeakKeyDictionary[CuffSpec, FloatArray] = weakref.WeakKeyDictionary()
+
+
+def _kernels():  # type: ignore[no-untyped-def]
+    """The compiled geometry (:mod:`safetouch.skin.cuff_kernels`), imported on first use."""
+    global _KERNELS
+    if _KERNELS is None:
+        from safetouch.skin import cuff_kernels
+
+        _KERNELS = cuff_kernels
+    return _KERNELS
+
+
+def _geometry(cuff: CuffSpec) -> FloatArray:
+    """The cuff as one row for the kernels (cached per cuff; CuffSpec is frozen)."""
+    geo = _GEOMETRY.get(cuff)
+    if geo is None:
+        _check_cuff(cuff)
+        geo = np.concatenate(
+            [
+                np.asarray(cuff.origin, dtype=np.float64),
+                np.asarray(cuff.axis, dtype=np.float64),
+                np.asarray(cuff.zero, dtype=np.float64),
+                np.cross(cuff.axis, cuff.zero).astype(np.float64),
+                [cuff.length, cuff.radius, cuff.pads_around, cuff.pads_along],
+            ]
+        )
+        _GEOMETRY[cuff] = geo
+    return geo
+
+
+def _typed(a: npt.NDArray[Any], dtype: np.dtype[Any]) -> npt.NDArray[Any]:
+    """``a`` as a writable C array of ``dtype`` (no copy if it already is one; the
+    kernels are compiled for writable C arrays)."""
+    if a.dtype is dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=dtype, order="C")
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,20 +159,20 @@ def pad_surface(
     Raises:
         SkinError: a pad index outside the cuff.
     """
-    _check_cuff(cuff)
+    geo = _geometry(cuff)
     k = np.atleast_1d(np.asarray(pad, dtype=np.int64))
     if k.size and (k.min() < 0 or k.max() >= cuff.pad_count):
         raise SkinError(f"cuff {cuff.name!r}: pad index outside 0…{cuff.pad_count - 1}")
     uu = np.atleast_1d(np.asarray(u, dtype=np.float64))
     vv = np.atleast_1d(np.asarray(v, dtype=np.float64))
-    sector = k % cuff.pads_around
-    ring = k // cuff.pads_around
-    phi = (sector + uu) * (2.0 * np.pi / cuff.pads_around)
-    s = (ring + vv) * (cuff.length / cuff.pads_along)
-    side = np.cross(cuff.axis, cuff.zero)
-    radial = np.cos(phi)[:, None] * cuff.zero + np.sin(phi)[:, None] * side
-    p_link = cuff.origin + s[:, None] * cuff.axis + cuff.radius * radial
-    return p_link, -radial
+    k, uu, vv = (np.array(a, order="C") for a in np.broadcast_arrays(k, uu, vv))
+    if k.ndim != 1:
+        raise SkinError(f"pad_surface: pad, u, v must be 1-D, got shape {k.shape}")
+    n = k.shape[0]
+    pts = np.empty((n, 3))
+    nrm = np.empty((n, 3))
+    _kernels().pad_surface(k, uu, vv, geo, pts, nrm)
+    return pts, nrm
 
 
 def surface_to_pad(
@@ -145,17 +189,20 @@ def surface_to_pad(
     Returns:
         ``(pad, u, v)``, each (N,).
     """
-    _check_cuff(cuff)
-    p = np.atleast_2d(np.asarray(p_link, dtype=np.float64)) - cuff.origin
-    side = np.cross(cuff.axis, cuff.zero)
-    s = np.clip(p @ cuff.axis, 0.0, cuff.length)
-    phi = np.mod(np.arctan2(p @ side, p @ cuff.zero), 2.0 * np.pi)
-    a = phi / (2.0 * np.pi) * cuff.pads_around
-    b = s / cuff.length * cuff.pads_along
-    sector = np.minimum(np.floor(a), cuff.pads_around - 1)
-    ring = np.minimum(np.floor(b), cuff.pads_along - 1)
-    pad = (ring * cuff.pads_around + sector).astype(np.int64)
-    return pad, np.clip(a - sector, 0.0, 1.0), np.clip(b - ring, 0.0, 1.0)
+    geo = _geometry(cuff)
+    p = np.asarray(p_link, dtype=np.float64)
+    if p.ndim < 2:
+        p = p.reshape(1, -1)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise SkinError(f"p_link: expected points of shape (N, 3), got {p.shape}")
+    p = _typed(p, _F64)
+    n = p.shape[0]
+    pad = np.empty(n, dtype=np.int64)
+    u = np.empty(n)
+    v = np.empty(n)
+    if _kernels().surface_to_pad(p, geo, pad, u, v):
+        warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=2)
+    return pad, u, v
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,6 +228,7 @@ class SkinLayout:
             _check_cuff(c)
         cuff_of = np.concatenate([np.full(c.pad_count, i) for i, c in enumerate(cuffs)])
         local = np.concatenate([np.arange(c.pad_count) for c in cuffs])
+        _kernels()  # compile or load the geometry kernels now, not at the first contact
         return SkinLayout(tuple(cuffs), cuff_of.astype(np.int64), local.astype(np.int64))
 
     @property
@@ -193,17 +241,27 @@ class SkinLayout:
         ci = self._cuff_index(cuff)
         if not (0 <= local_pad < self.cuffs[ci].pad_count):
             raise SkinError(f"cuff {self.cuffs[ci].name!r}: no pad {local_pad}")
-        return int(np.flatnonzero(self.cuff_of_pad == ci)[local_pad])
+        pads = self.__dict__.get("_board_pads")  # per cuff, its board pads (cached)
+        if pads is None:
+            pads = [np.flatnonzero(self.cuff_of_pad == i) for i in range(len(self.cuffs))]
+            object.__setattr__(self, "_board_pads", pads)
+        return int(pads[ci][local_pad])
 
     def _cuff_index(self, cuff: str | int) -> int:
         if isinstance(cuff, int):
             if not (0 <= cuff < len(self.cuffs)):
                 raise SkinError(f"cuff index {cuff}: layout has {len(self.cuffs)} cuffs")
             return cuff
-        names = [c.name for c in self.cuffs]
-        if cuff not in names:
+        index = self.__dict__.get("_cuff_by_name")
+        if index is None:  # the first cuff of each name, as list.index found it
+            index = {}
+            for i, c in enumerate(self.cuffs):
+                index.setdefault(c.name, i)
+            object.__setattr__(self, "_cuff_by_name", index)
+        if cuff not in index:
+            names = [c.name for c in self.cuffs]
             raise SkinError(f"cuff {cuff!r}: not in the layout (cuffs: {names})")
-        return names.index(cuff)
+        return int(index[cuff])
 
     def contacts(self, readings: PadArrays, stamp: float) -> list[SkinContact]:
         """Contacts of the touched (and not faulty) pads of one frame.
@@ -216,18 +274,41 @@ class SkinLayout:
             raise SkinError(
                 f"readings for {readings.touched.shape[0]} pads, layout has {self.pad_count}"
             )
-        hit = np.flatnonzero(readings.touched & (readings.fault == 0))
-        out: list[SkinContact] = []
-        if hit.size == 0:
-            return out
-        cuff_idx = self.cuff_of_pad[hit]
-        for ci in np.unique(cuff_idx).tolist():
-            sel = hit[cuff_idx == ci]
-            cuff = self.cuffs[ci]
-            pts, nrm = pad_surface(cuff, self.local_pad[sel], readings.u[sel], readings.v[sel])
-            forces = readings.force[sel].tolist()
-            for j, bp in enumerate(sel.tolist()):
-                out.append(SkinContact(cuff.name, cuff.link, pts[j], nrm[j], forces[j], bp, stamp))
+        geos = self.__dict__.get("_geometry")
+        if geos is None:
+            geos = np.stack([_geometry(c) for c in self.cuffs])
+            object.__setattr__(self, "_geometry", geos)
+        p = self.pad_count
+        order = np.empty(p, dtype=np.int64)
+        pts = np.empty((p, 3))
+        nrm = np.empty((p, 3))
+        m = _kernels().contact_points(
+            _typed(readings.touched, _BOOL),
+            _typed(readings.fault, _I64),
+            _typed(readings.u, _F64),
+            _typed(readings.v, _F64),
+            _typed(self.cuff_of_pad, _I64),
+            _typed(self.local_pad, _I64),
+            geos,
+            order,
+            pts,
+            nrm,
+        )
+        if m <= 0:
+            if m == 0:
+                return []
+            if m == -1 - len(self.cuffs):
+                raise IndexError("tuple index out of range")
+            cuff = self.cuffs[-1 - m]
+            raise SkinError(f"cuff {cuff.name!r}: pad index outside 0…{cuff.pad_count - 1}")
+        pads = order[:m].tolist()
+        forces = readings.force[order[:m]].tolist()
+        cuffs = self.cuffs
+        cuff_of = self.cuff_of_pad
+        out = []
+        for j, bp in enumerate(pads):
+            cuff = cuffs[cuff_of[bp]]
+            out.append(SkinContact(cuff.name, cuff.link, pts[j], nrm[j], forces[j], bp, stamp))
         return out
 
 
