@@ -274,6 +274,10 @@ class SkinLayout:
             raise SkinError(
                 f"readings for {readings.touched.shape[0]} pads, layout has {self.pad_count}"
             )
+        touched = _typed(readings.touched, _BOOL)
+        fault = _typed(readings.fault, _I64)
+        if not _kernels().hits(touched, fault):
+            return []
         geos = self.__dict__.get("_geometry")
         if geos is None:
             geos = np.stack([_geometry(c) for c in self.cuffs])
@@ -283,8 +287,8 @@ class SkinLayout:
         pts = np.empty((p, 3))
         nrm = np.empty((p, 3))
         m = _kernels().contact_points(
-            _typed(readings.touched, _BOOL),
-            _typed(readings.fault, _I64),
+            touched,
+            fault,
             _typed(readings.u, _F64),
             _typed(readings.v, _F64),
             _typed(self.cuff_of_pad, _I64),

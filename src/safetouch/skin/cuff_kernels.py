@@ -101,6 +101,16 @@ def pad_surface(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def hits(touched: np.ndarray, fault: np.ndarray) -> int:
+    """Number of touched pads without a fault."""
+    n = 0
+    for i in range(touched.shape[0]):
+        if touched[i] and fault[i] == 0:
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def contact_points(
     touched: np.ndarray,
     fault: np.ndarray,
@@ -155,6 +165,7 @@ def _warm_up() -> None:
     i = np.zeros(1, dtype=np.int64)
     f = np.zeros(1)
     surface_to_pad(np.ones((1, 3)), geo, i, f, f.copy())
+    hits(np.ones(1, dtype=np.bool_), i)
     pad_surface(i, f, f.copy(), geo, np.empty((1, 3)), np.empty((1, 3)))
     contact_points(
         np.ones(1, dtype=np.bool_),
