@@ -1,10 +1,12 @@
-"""Skin benchmark: frame decoding throughput (pad-samples/s) against the naive parser a
-user would write (``struct`` per frame + a pure-Python CRC loop), the touch decoder's
-cost, and the end-to-end pty link at 1 kHz (frame loss, latency).
+"""Skin benchmark: the per-call cost of each stage of the simulation's skin chain against
+the numpy implementation it replaced, frame decoding throughput (pad-samples/s) against the
+naive parser a user would write (``struct`` per frame + a pure-Python CRC loop), the touch
+decoder's cost, and the end-to-end pty link at 1 kHz (frame loss, latency).
 
     python benchmarks/bench_skin.py [--quick]
 
-Standalone (no pytest); finishes in < 60 s (``--quick``: a few seconds).
+Standalone (no pytest); finishes in < 60 s (``--quick``: about 15 s). The numpy versions
+are the frozen copies in ``tests/skin/reference_*.py`` (the test oracles).
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import argparse
 import struct
 import sys
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -66,6 +70,92 @@ def naive_parse(buf: bytes) -> list[tuple[int, int, tuple[int, ...]]]:
         out.append((seq, stamp, channels))
         pos = i + size
     return out
+
+
+# -- per-call costs against the numpy implementation ---------------------------------------
+def per_call_us(fn: Callable[[], object], calls: int, rounds: int) -> float:
+    """Best over ``rounds`` of the mean time of ``calls`` calls (µs)."""
+    fn()  # warm-up (compilation, caches)
+    best = np.inf
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return float(best * 1e6)
+
+
+def bench_calls(quick: bool) -> list[tuple[str, float, float, float | None]]:
+    """(stage, µs now, µs numpy, target µs) for 32 pads, as the simulation calls them."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "skin"))
+    import reference_cuff
+    import reference_pad_model
+    import reference_protocol
+    import reference_touch
+
+    import safetouch
+    from safetouch.skin.cuff import SkinLayout, surface_to_pad
+    from safetouch.skin.pad_model import SimulatedSkin
+    from safetouch.skin.protocol import Frame
+    from safetouch.skin.touch import PadArrays, TouchDecoder
+
+    layout = SkinLayout.from_cuffs(safetouch.load_robot("cora").description.cuffs)
+    p = layout.pad_count
+    calls, rounds = (300, 5) if quick else (2000, 9)
+    rows: list[tuple[str, float, float, float | None]] = []
+
+    def row(name: str, new: Callable[[], object], old: Callable[[], object], target: float | None,
+            scale: int = 1) -> None:  # fmt: skip
+        n = max(calls // scale, 5)
+        rows.append((name, per_call_us(new, n, rounds), per_call_us(old, n, rounds), target))
+
+    # pad model
+    touch_force = np.where(np.arange(p) % 5 == 0, 5.0, 0.0)
+    u = np.full(p, 0.4)
+    v = np.full(p, 0.6)
+    zeros = np.zeros(p)
+    new_skin, old_skin = SimulatedSkin(p, seed=1), reference_pad_model.ReferenceSkin(p, seed=1)
+    row("SimulatedSkin.step, idle", lambda: new_skin.step(u, v, zeros),
+        lambda: old_skin.step(u, v, zeros), 15.0)  # fmt: skip
+    row("SimulatedSkin.step, 1 pad in 5 touched", lambda: new_skin.step(u, v, touch_force),
+        lambda: old_skin.step(u, v, touch_force), 15.0)  # fmt: skip
+    # frames: encode one, decode two
+    chans = [new_skin.step(u, v, touch_force if k > 600 else zeros) for k in range(900)]
+    row("encode_frame", lambda: encode_frame(7, 7000, chans[0]),
+        lambda: reference_protocol.encode_frame(7, 7000, chans[0]), 5.0)  # fmt: skip
+    two = encode_frame(1, 1000, chans[0]) + encode_frame(2, 2000, chans[1])
+    new_dec, old_dec = FrameDecoder(p), reference_protocol.ReferenceFrameDecoder(p)
+    row("FrameDecoder.feed, 2 frames", lambda: new_dec.feed(two), lambda: old_dec.feed(two), 15.0)
+    # touch decoding: after the start baseline, 2 frames per control cycle (and a backlog)
+    cal = SkinCalibration.nominal(p)
+    status = np.zeros(p, dtype=np.uint8)
+    frames = [Frame(k, 1000 * k, 0, c, status) for k, c in enumerate(chans)]
+    new_td, old_td = TouchDecoder(cal), reference_touch.ReferenceTouchDecoder(cal)
+    for d in (new_td, old_td):
+        d.update_frames(frames[:600])
+    idle, touched = frames[500:502], frames[700:702]
+    row("TouchDecoder.update_frames, 2 idle", lambda: new_td.update_frames(idle),
+        lambda: old_td.update_frames(idle), 40.0)  # fmt: skip
+    row("TouchDecoder.update_frames, 2 touched", lambda: new_td.update_frames(touched),
+        lambda: old_td.update_frames(touched), 40.0)  # fmt: skip
+    backlog = frames[600:700]
+    row("TouchDecoder.update_frames, 100 touched", lambda: new_td.update_frames(backlog),
+        lambda: old_td.update_frames(backlog), None, scale=50)  # fmt: skip
+    # contacts on the cuffs
+    none = PadArrays(np.zeros(p, bool), zeros, zeros, zeros, np.zeros(p, np.int64), True)
+    hit = np.zeros(p, dtype=bool)
+    hit[[2, 5]] = True  # two pads of the upper-arm cuff
+    one = PadArrays(hit, u, v, hit * 3.0, np.zeros(p, np.int64), True)
+    row("SkinLayout.contacts, nothing touched", lambda: layout.contacts(none, 1.0),
+        lambda: reference_cuff.contacts(layout, none, 1.0), 5.0)  # fmt: skip
+    row("SkinLayout.contacts, one cuff (2 pads)", lambda: layout.contacts(one, 1.0),
+        lambda: reference_cuff.contacts(layout, one, 1.0), 30.0)  # fmt: skip
+    cuff = layout.cuffs[0]
+    point = cuff.origin + 0.5 * cuff.length * cuff.axis + cuff.radius * cuff.zero
+    point = point[None] + 0.001
+    row("surface_to_pad, 1 point", lambda: surface_to_pad(cuff, point),
+        lambda: reference_cuff.surface_to_pad(cuff, point), 10.0)  # fmt: skip
+    return rows
 
 
 # -- measurements ----------------------------------------------------------------------------
@@ -199,6 +289,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
 
+    print("per-call cost of the simulation's skin chain, 32 pads (µs per call, best of rounds)")
+    print(f"{'stage':42s} {'now':>8s} {'numpy':>9s} {'× faster':>9s} {'target':>8s}")
+    for name, new, old, target in bench_calls(args.quick):
+        goal = "" if target is None else f"≤ {target:g}" + (" ok" if new <= target else " MISS")
+        print(f"{name:42s} {new:8.1f} {old:9.1f} {old / new:9.1f} {goal:>8s}")
+    print()
     print("skin frame decoding (pad-samples/s; 1 pad-sample = one pad's 6 channels)")
     print(f"{'decoder':30s} {'pads':>5s} {'pad-samples/s':>15s} {'× naive':>9s} {'≥1e6':>5s}")
     for name, pads, rate, ratio in bench_decoding(args.quick):
