@@ -20,7 +20,6 @@ The decoder never raises on any input: malformed data is counted in
 from __future__ import annotations
 
 import binascii
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,30 +62,6 @@ PAD_OVERCURRENT = 1 << 0
 """The board saw a drive current above its limit on this pad."""
 PAD_ADC_ERROR = 1 << 1
 """The ADC reported a conversion error on this pad."""
-
-_HEADER_DTYPE = np.dtype(
-    [
-        ("sync", "<u2"),
-        ("version", "u1"),
-        ("pads", "u1"),
-        ("seq", "<u2"),
-        ("stamp", "<u4"),
-        ("status", "<u2"),
-    ]
-)
-
-
-@functools.cache
-def _frame_dtype(pad_count: int) -> np.dtype[np.void]:
-    """Structured dtype of a whole frame with ``pad_count`` pads (packed, little-endian)."""
-    return np.dtype(
-        [
-            *((name, _HEADER_DTYPE[name]) for name in _HEADER_DTYPE.names or ()),
-            ("channels", "<u2", (pad_count, N_CHANNELS)),
-            ("pad_status", "u1", (pad_count,)),
-            ("crc", "<u2"),
-        ]
-    )
 
 
 def frame_size(pad_count: int) -> int:
@@ -268,18 +243,16 @@ class FrameDecoder:
         self.max_pads = max_pads
         _kernels()  # compile or load the scanner now, not at the first bytes
         self._pending = b""
-        self._last_seq: int | None = None
         self._frames = 0
         self._bytes_in = 0
-        # bytes skipped, CRC errors, bad headers, bad values (the scan kernel adds to them)
-        self._counts = np.zeros(4, dtype=np.int64)
-        self._gaps = 0
-        self._gap_events = 0
+        # bytes skipped, CRC errors, bad headers, bad values, gaps, gap events, last
+        # sequence number (−1: none yet), kept by the scan kernel
+        self._counts = np.array([0, 0, 0, 0, 0, 0, -1], dtype=np.int64)
 
     @property
     def stats(self) -> DecoderStats:
         """A snapshot of the counters."""
-        skipped, crc, bad_headers, bad_values = self._counts.tolist()
+        skipped, crc, bad_headers, bad_values, gaps, gap_events, _ = self._counts.tolist()
         return DecoderStats(
             frames=self._frames,
             bytes_in=self._bytes_in,
@@ -287,8 +260,8 @@ class FrameDecoder:
             crc_errors=crc,
             bad_headers=bad_headers,
             bad_values=bad_values,
-            gaps=self._gaps,
-            gap_events=self._gap_events,
+            gaps=gaps,
+            gap_events=gap_events,
         )
 
     @property
@@ -299,31 +272,29 @@ class FrameDecoder:
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Feed bytes; return the frames completed by them, in order."""
         out: list[Frame] = []
-        for rec in self._feed(data):
-            seq = rec["seq"].tolist()
-            stamp = rec["stamp"].tolist()
-            status = rec["status"].tolist()
-            channels = rec["channels"]
-            pad_status = rec["pad_status"]
-            for k in range(len(seq)):
-                out.append(Frame(seq[k], stamp[k], status[k], channels[k], pad_status[k]))
+        for header, channels, pad_status in self._feed(data):
+            for k, (seq, stamp, status) in enumerate(header.tolist()):
+                out.append(Frame(seq, stamp, status, channels[k], pad_status[k]))
         return out
 
     def feed_batch(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
         """Like :meth:`feed` but return stacked :class:`FrameBatch` es (one per pad count)."""
         return [
             FrameBatch(
-                seq=rec["seq"],
-                stamp_us=rec["stamp"],
-                status=rec["status"],
-                channels=rec["channels"],
-                pad_status=rec["pad_status"],
+                seq=header[:, 0].astype(np.uint16),
+                stamp_us=header[:, 1].astype(np.uint32),
+                status=header[:, 2].astype(np.uint16),
+                channels=channels,
+                pad_status=pad_status,
             )
-            for rec in self._feed(data)
+            for header, channels, pad_status in self._feed(data)
         ]
 
-    def _feed(self, data: bytes | bytearray | memoryview) -> list[npt.NDArray[np.void]]:
-        """Scan the bytes; the valid frames as record arrays, one per run of a pad count."""
+    def _feed(
+        self, data: bytes | bytearray | memoryview
+    ) -> list[tuple[npt.NDArray[np.int64], npt.NDArray[np.uint16], npt.NDArray[np.uint8]]]:
+        """Scan the bytes; the valid frames as (header (k, 3), channels (k, n, 6), pad
+        status (k, n)) arrays, one triple per run of frames with the same pad count."""
         if not isinstance(data, bytes | bytearray | memoryview):
             return []  # not bytes at all: nothing to decode (and never an exception)
         try:
@@ -336,60 +307,27 @@ class FrameDecoder:
             return []
         raw = np.frombuffer(buf, dtype=np.uint8)
         starts = np.empty(len(buf) // _MIN_FRAME + 1, dtype=np.int64)
-        m, pos = _kernels().scan(raw, self.pad_count or 0, self.max_pads, starts, self._counts)
+        k = _kernels()
+        m, pos = k.scan(raw, self.pad_count or 0, self.max_pads, starts, self._counts)
         self._pending = buf[pos:]
         if not m:
             return []
-        return self._records(buf, raw, starts[:m].tolist())
-
-    def _records(
-        self, buf: bytes, raw: npt.NDArray[np.uint8], starts: list[int]
-    ) -> list[npt.NDArray[np.void]]:
-        """Record arrays of the frames at ``starts`` (views when back to back)."""
-        sizes = [buf[i + 3] for i in starts]
-        if min(sizes) == max(sizes):
-            groups = [(starts, sizes[0])]
+        self._frames += m
+        if self.pad_count:
+            runs = [(0, m, self.pad_count)]
         else:  # consecutive runs of one pad count, in stream order
-            groups = []
+            sizes = [buf[i + 3] for i in starts[:m].tolist()]
+            runs = []
             first = 0
-            for k in range(1, len(sizes) + 1):
-                if k == len(sizes) or sizes[k] != sizes[first]:
-                    groups.append((starts[first:k], sizes[first]))
-                    first = k
+            for j in range(1, m + 1):
+                if j == m or sizes[j] != sizes[first]:
+                    runs.append((first, j, sizes[first]))
+                    first = j
         out = []
-        for group, n in groups:
-            dtype = _frame_dtype(n)
-            size = dtype.itemsize
-            k = len(group)
-            if group[-1] - group[0] == (k - 1) * size:  # back-to-back frames: zero copy
-                rec = np.frombuffer(buf, dtype=dtype, count=k, offset=group[0])
-            else:
-                idx = np.asarray(group, dtype=np.int64)[:, None] + np.arange(size)
-                rec = raw[idx].reshape(-1).view(dtype)
-            self._count_gaps(rec["seq"])
-            self._frames += k
-            out.append(rec)
+        for first, stop, n in runs:
+            header = np.empty((stop - first, 3), dtype=np.int64)
+            channels = np.empty((stop - first, n, N_CHANNELS), dtype=np.uint16)
+            pad_status = np.empty((stop - first, n), dtype=np.uint8)
+            k.unpack(raw, starts, first, stop, channels, pad_status, header)
+            out.append((header, channels, pad_status))
         return out
-
-    def _count_gaps(self, seq: npt.NDArray[np.uint16]) -> None:
-        last = self._last_seq
-        if seq.shape[0] <= 32:  # small batches: plain Python is cheaper
-            for s in seq.tolist():
-                if last is not None:
-                    missing = (s - last - 1) % 65536
-                    if missing:
-                        self._gap_events += 1
-                        # a step backwards (a repeated frame, a board restart) is a
-                        # discontinuity without a count of lost frames
-                        if missing < 32768:
-                            self._gaps += missing
-                last = s
-            self._last_seq = last
-            return
-        s_all = seq.astype(np.int64)
-        if last is not None:
-            s_all = np.concatenate([[last], s_all])
-        missing = (np.diff(s_all) - 1) % 65536
-        self._gap_events += int(np.count_nonzero(missing))
-        self._gaps += int(np.where(missing >= 32768, 0, missing).sum())
-        self._last_seq = int(s_all[-1])

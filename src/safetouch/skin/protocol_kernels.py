@@ -5,8 +5,10 @@
 * :func:`encode` — one frame into a byte buffer: header, little-endian channels, pad
   status, CRC (:func:`~safetouch.skin.protocol.encode_frame`).
 * :func:`scan` — the decoder's search loop (sync word, header check, CRC, over-range
-  values, the recovery from corrupted lengths) over one buffer; it returns where the
-  valid frames start and what it skipped, the Python side builds the frames.
+  values, the recovery from corrupted lengths, sequence gaps) over one buffer; it returns
+  where the valid frames start and updates the counters.
+* :func:`unpack` — the header fields, channels and pad status of those frames, copied
+  into arrays from which the Python side builds the frames.
 
 The rules are those of ``docs/skin-protocol.md`` (§ Decoder behaviour), step by step as
 the earlier pure-Python loop did them. Imported on first use; ``cache=True``.
@@ -25,8 +27,10 @@ SYNC0 = 0xA5
 SYNC1 = 0x5A
 ADC_MAX = 4095
 
-# counters filled by scan (index into its ``counts`` array)
-SKIPPED, CRC_ERRORS, BAD_HEADERS, BAD_VALUES = range(4)
+# the decoder's counters, kept and updated by scan (index into its ``counts`` array);
+# LAST_SEQ is the sequence number of the last frame, −1 before the first
+SKIPPED, CRC_ERRORS, BAD_HEADERS, BAD_VALUES, GAPS, GAP_EVENTS, LAST_SEQ = range(7)
+N_COUNTS = 7
 
 
 def _crc_tables() -> np.ndarray:
@@ -168,8 +172,11 @@ def scan(
         max_pads: the largest pad count accepted.
         starts: (≥ len(buf) // 27 + 1,) int64, filled with the start offsets of the
             CRC-valid, in-range frames, in stream order.
-        counts: (4,) int64, incremented by the bytes skipped, CRC errors, bad headers and
-            bad values found (indices ``SKIPPED`` …).
+        counts: (N_COUNTS,) int64, the decoder's counters (indices ``SKIPPED`` …),
+            updated: bytes skipped, CRC errors, bad headers, bad values, and the sequence
+            gaps of the accepted frames (``GAPS`` missing frames in ``GAP_EVENTS``
+            discontinuities; a step backwards — a repeated frame, a board restart — is a
+            discontinuity without a count) after ``LAST_SEQ``.
 
     Returns:
         ``(m, pos)``: the number of frames in ``starts`` and the offset of the first byte
@@ -226,8 +233,52 @@ def scan(
         else:
             starts[m] = i
             m += 1
+            seq = int(buf[i + 4]) | (int(buf[i + 5]) << 8)
+            last = counts[LAST_SEQ]
+            if last >= 0:
+                missing = (seq - last - 1) % 65536
+                if missing:
+                    counts[GAP_EVENTS] += 1
+                    if missing < 32768:
+                        counts[GAPS] += missing
+            counts[LAST_SEQ] = seq
         pos = end
     return m, pos
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def unpack(
+    buf: np.ndarray,
+    starts: np.ndarray,
+    first: int,
+    stop: int,
+    channels: np.ndarray,
+    pad_status: np.ndarray,
+    header: np.ndarray,
+) -> None:
+    """Copy the frames at ``starts[first:stop]`` (all with ``channels.shape[1]`` pads) out
+    of ``buf``: channels (k, n, 6) uint16, pad status (k, n) uint8 and the header fields
+    (k, 3) int64 sequence, board time, frame status."""
+    n = channels.shape[1]
+    for j in range(first, stop):
+        i = starts[j]
+        r = j - first
+        header[r, 0] = int(buf[i + 4]) | (int(buf[i + 5]) << 8)
+        header[r, 1] = (
+            int(buf[i + 6])
+            | (int(buf[i + 7]) << 8)
+            | (int(buf[i + 8]) << 16)
+            | (int(buf[i + 9]) << 24)
+        )
+        header[r, 2] = int(buf[i + 10]) | (int(buf[i + 11]) << 8)
+        o = i + HEADER_SIZE
+        for p in range(n):
+            for c in range(6):
+                channels[r, p, c] = buf[o] | (np.uint16(buf[o + 1]) << 8)
+                o += 2
+        for p in range(n):
+            pad_status[r, p] = buf[o]
+            o += 1
 
 
 def _warm_up() -> None:
@@ -237,7 +288,18 @@ def _warm_up() -> None:
     encode(0, 0, 0, np.zeros((1, 6), dtype=np.uint16), np.zeros(64, dtype=np.uint8), out)
     frame = np.frombuffer(out.tobytes(), dtype=np.uint8)  # read-only, as in the decoder
     crc16(frame, 0, frame.shape[0], 0xFFFF)
-    scan(frame, 0, 64, np.empty(2, dtype=np.int64), np.zeros(4, dtype=np.int64))
+    starts = np.zeros(2, dtype=np.int64)
+    counts = np.zeros(N_COUNTS, dtype=np.int64)
+    scan(frame, 0, 64, starts, counts)
+    unpack(
+        frame,
+        starts,
+        0,
+        1,
+        np.empty((1, 1, 6), dtype=np.uint16),
+        np.empty((1, 1), dtype=np.uint8),
+        np.empty((1, 3), dtype=np.int64),
+    )
 
 
 _warm_up()
