@@ -46,6 +46,7 @@ NAN_COUNT = 2
 
 _ADC_SCALE = 4096.0
 _ADC_MAX = 4095.0
+_SIN_HALF_PI = math.sin(np.pi * 0.5)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -143,8 +144,12 @@ def step(
         rx = pad[p, R_X]
         ry = pad[p, R_Y]
         rl = pad[p, R_LEAD]
-        fx = uu + pad[p, A_X] * math.sin(np.pi * uu)
-        fy = vv + pad[p, A_Y] * math.sin(np.pi * vv)
+        if touched:
+            fx = uu + pad[p, A_X] * math.sin(np.pi * uu)
+            fy = vv + pad[p, A_Y] * math.sin(np.pi * vv)
+        else:  # the pad centre: sin(π/2) is exactly 1.0
+            fx = uu + pad[p, A_X] * _SIN_HALF_PI
+            fy = vv + pad[p, A_Y] * _SIN_HALF_PI
         rt = 1.0 / g
         r_xb = rl + rx * fx
         r_xt = rl + rx * (1.0 - fx)
