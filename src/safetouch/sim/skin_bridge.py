@@ -71,46 +71,54 @@ class SkinBridge:
         self._force = np.zeros(self.pad_count)  # per-step accumulators (N, N·u, N·v)
         self._uf = np.zeros(self.pad_count)
         self._vf = np.zeros(self.pad_count)
-        self._centre = np.full(self.pad_count, 0.5)
+        self._centre = np.full(self.pad_count, 0.5)  # inputs of an untouched sample
+        self._untouched = np.zeros(self.pad_count)
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
 
     def sense(self, data: mujoco.MjData) -> None:
         """One board sample from the current contacts (call after each physics step)."""
-        m = self.world.model
-        force = self._force
-        force[:] = 0.0
-        if data.ncon:
-            on_cuff = self._cuff_index[data.contact.geom]  # (ncon, 2), -1 off the cuffs
-            for i in np.flatnonzero(on_cuff.max(axis=1) >= 0).tolist():
-                mujoco.mj_contactForce(m, data, i, self._f6)
-                fn = float(self._f6[0])
-                if fn <= 0.0:
-                    continue
-                g1, g2 = on_cuff[i].tolist()
-                cuff = self._cuffs[g1 if g1 >= 0 else g2]
-                b = self._body_of_cuff[cuff.name]
-                R = data.xmat[b].reshape(3, 3)
-                p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
-                pad, u, v = surface_to_pad(cuff, p_link[None])
-                k = self.layout.board_pad(cuff.name, int(pad[0]))
-                force[k] += fn
-                self._uf[k] += fn * float(u[0])
-                self._vf[k] += fn * float(v[0])
-        if force.any():
+        if data.ncon and self._accumulate(data):
+            force = self._force
             touched = force > 0
-            safe = np.where(touched, force, 1.0)
-            u = np.where(touched, self._uf / safe, 0.5)
-            v = np.where(touched, self._vf / safe, 0.5)
+            u = np.divide(self._uf, force, out=np.full(self.pad_count, 0.5), where=touched)
+            v = np.divide(self._vf, force, out=np.full(self.pad_count, 0.5), where=touched)
+            channels = self.skin.step(u, v, force)
+            force[:] = 0.0
             self._uf[:] = 0.0
             self._vf[:] = 0.0
-        else:
-            u = v = self._centre
-        channels = self.skin.step(u, v, force.copy())
-        stamp_us = round(data.time * 1e6)
-        self._buffer += encode_frame(self._seq, stamp_us, channels)
+        else:  # nobody touches (the common case): no per-pad arithmetic at all
+            channels = self.skin.step(self._centre, self._centre, self._untouched)
+        self._buffer += encode_frame(self._seq, round(data.time * 1e6), channels)
         self._seq += 1
+
+    def _accumulate(self, data: mujoco.MjData) -> bool:
+        """Add the normal force of each cuff contact to its pad (force-weighted u, v).
+
+        Returns:
+            Whether any pad got a force.
+        """
+        m = self.world.model
+        on_cuff = self._cuff_index[data.contact.geom]  # (ncon, 2), -1 off the cuffs
+        hit = False
+        for i in np.flatnonzero(on_cuff.max(axis=1) >= 0).tolist():
+            mujoco.mj_contactForce(m, data, i, self._f6)
+            fn = float(self._f6[0])
+            if fn <= 0.0:
+                continue
+            g1, g2 = on_cuff[i].tolist()
+            cuff = self._cuffs[g1 if g1 >= 0 else g2]
+            b = self._body_of_cuff[cuff.name]
+            R = data.xmat[b].reshape(3, 3)
+            p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
+            pad, u, v = surface_to_pad(cuff, p_link[None])
+            k = self.layout.board_pad(cuff.name, int(pad[0]))
+            self._force[k] += fn
+            self._uf[k] += fn * float(u[0])
+            self._vf[k] += fn * float(v[0])
+            hit = True
+        return hit
 
     def read(self) -> tuple[list[SkinContact], tuple[str, ...]]:
         """Decode every byte the board sent since the last call.
@@ -126,6 +134,7 @@ class SkinBridge:
         row = batch.row(-1)
         contacts = self.layout.contacts(row, frames[-1].stamp_us * 1e-6)
         faults = tuple(
-            f"pad {k}: {FAULT_REASONS[int(code)]}" for k, code in enumerate(row.fault) if code
+            f"pad {k}: {FAULT_REASONS[int(row.fault[k])]}"
+            for k in np.flatnonzero(row.fault).tolist()
         )
         return (contacts if row.ready else []), faults
