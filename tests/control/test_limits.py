@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -104,7 +105,8 @@ def test_track_reaches_a_still_target_without_overshoot() -> None:
         lo, hi = velocity_bounds(q, qd, DT, lower, upper, vmax, amax)
         out = track(q, goal, np.zeros(n), lo, hi, lower, upper, amax, DT)
         assert out is not None
-        q, qd = out
+        q, qd, held_back = out
+        assert held_back == pytest.approx(np.max(np.abs(q - goal)), abs=1e-15)
         assert np.all(np.sign(goal - q) * np.sign(goal) >= 0)  # never past the goal
     # the braking curve is 0 within a·dt²/8 of the goal: the last bit is never closed
     np.testing.assert_allclose(q, goal, rtol=0, atol=5.0 * DT * DT / 8.0 + 1e-12)
@@ -114,3 +116,20 @@ def test_track_refuses_a_non_finite_target() -> None:
     z, o = np.zeros(2), np.ones(2)
     assert track(z, np.array([0.1, np.nan]), z, -o, o, -o, o, o, DT) is None
     assert track(z, z, np.array([np.inf, 0.0]), -o, o, -o, o, o, DT) is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_feasible_scale_is_admissible_and_closest_to_one(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    v = rng.normal(0, 1, 8) * (rng.random(8) < 0.8)
+    lo = -rng.uniform(0.1, 2, 8) + rng.normal(0, 0.2, 8) * (rng.random() < 0.3)
+    hi = lo + rng.uniform(0.0, 3, 8)
+    s = feasible_scale(v, lo, hi)
+    grid = np.linspace(0.0, 2.0, 20001)
+    ok = np.all((grid[:, None] * v >= lo - 1e-12) & (grid[:, None] * v <= hi + 1e-12), axis=1)
+    if ok.any():
+        assert np.all(s * v >= lo - 1e-9) and np.all(s * v <= hi + 1e-9)
+        assert abs(s - 1.0) <= np.min(np.abs(grid[ok] - 1.0)) + 1e-4
+    else:
+        assert 0.0 <= s <= 2.0

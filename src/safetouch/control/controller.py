@@ -135,6 +135,7 @@ class HapticController:
             self._target[:3, :3] = self.robot.fk(q)[:3, :3]
         self._sync(q, np.zeros(self.robot.dof))
         self._intervals: FloatArray = np.array([[-math.pi, math.pi]])
+        self._arc: tuple[float, float] | None = None  # the arc of _intervals around α
         self._next_intervals = -math.inf
         self._guiding = False
         self._guide_v = np.zeros(3)
@@ -369,7 +370,11 @@ class HapticController:
             except (SafetouchError, ValueError):
                 self._intervals = np.zeros((0, 2))
             self._next_intervals = t + cfg.elbow.interval_period
-        arc = redundancy.containing_arc(self._intervals, self._alpha)
+            self._arc = None
+        # The arcs are disjoint: while α stays inside the last one, it is still the one.
+        arc = self._arc
+        if arc is None or not (arc[0] <= self._alpha <= arc[1]):
+            arc = self._arc = redundancy.containing_arc(self._intervals, self._alpha)
         drive, felt = (
             redundancy.touch_drive(upper, kin.points_from_frames(self.robot.chain, F), cfg.elbow)
             if upper
@@ -444,9 +449,9 @@ class HapticController:
         if tracked is None:
             self.safety.trigger(t, "internal: non-finite command suppressed")
             return self._stop_command(t)
-        q_new, qd = tracked
+        q_new, qd, held_back = tracked
         self._q, self._qd = q_new, qd
-        if float(np.max(np.abs(q_new - q_ik))) > 1e-9:
+        if held_back > 1e-9:
             # Limited: if the hand falls far behind its intent, the intent waits for it.
             T_cmd = self.robot.fk(q_new)
             if norm3(T_cmd[:3, 3] - T_des[:3, 3]) > _RESYNC_DISTANCE:

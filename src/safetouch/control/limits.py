@@ -73,7 +73,7 @@ def track(
     upper: FloatArray,
     a_max: FloatArray,
     dt: float,
-) -> tuple[FloatArray, FloatArray] | None:
+) -> tuple[FloatArray, FloatArray, float] | None:
     """The next command towards an IK target, inside the bounds (rad, rad/s).
 
     The target's velocity ``v_ff`` is fed forward and the residual error
@@ -91,15 +91,17 @@ def track(
         dt: period (s).
 
     Returns:
-        ``(q_new, qd)``, or None if ``q_ik`` or ``v_ff`` is not finite.
+        ``(q_new, qd, max |q_new − q_ik|)`` (the last is how far the limits held the
+        command back, rad), or None if ``q_ik`` or ``v_ff`` is not finite.
     """
     q_new = np.empty(np.shape(q))
     qd = np.empty(np.shape(q))
     f = _float
     args = (f(q), f(q_ik), f(v_ff), f(lo), f(hi), f(lower), f(upper), f(a_max))
-    if not np.isfinite(_k.track_into(*args, dt, q_new, qd)):
+    held_back = float(_k.track_into(*args, dt, q_new, qd))
+    if not np.isfinite(held_back):
         return None
-    return q_new, qd
+    return q_new, qd, held_back
 
 
 def _float(a: FloatArray) -> FloatArray:
@@ -133,15 +135,8 @@ def feasible_scale(
     as fast as the step does. To first order the joint step scales with it. When no s
     is admissible, the one closest to admissible.
     """
-    s_lo, s_hi = 0.0, s_max
-    for v, a, b in zip(qd_full.tolist(), lo.tolist(), hi.tolist(), strict=True):
-        if v > 1e-15:
-            s_lo, s_hi = max(s_lo, a / v), min(s_hi, b / v)
-        elif v < -1e-15:
-            s_lo, s_hi = max(s_lo, b / v), min(s_hi, a / v)
-    if s_lo <= s_hi:
-        return min(max(1.0, s_lo), s_hi)
-    return min(s_lo, s_max)
+    f = _float
+    return float(_k.feasible_scale_of(f(qd_full), f(lo), f(hi), float(s_max)))
 
 
 def stopping_velocity(qd_prev: FloatArray, dt: float, decel: FloatArray) -> FloatArray:

@@ -89,9 +89,28 @@ def track_into(
     return worst
 
 
+@njit(cache=True, nogil=True)
+def feasible_scale_of(qd_full: FloatArray, lo: FloatArray, hi: FloatArray, s_max: float) -> float:
+    """:func:`~safetouch.control.limits.feasible_scale` (all (n,))."""
+    s_lo = 0.0
+    s_hi = s_max
+    for i in range(qd_full.shape[0]):
+        v = qd_full[i]
+        if v > 1e-15:
+            s_lo = max(s_lo, lo[i] / v)
+            s_hi = min(s_hi, hi[i] / v)
+        elif v < -1e-15:
+            s_lo = max(s_lo, hi[i] / v)
+            s_hi = min(s_hi, lo[i] / v)
+    if s_lo <= s_hi:
+        return min(max(1.0, s_lo), s_hi)
+    return min(s_lo, s_max)
+
+
 def warm_up() -> None:
     """Compile (or load) the kernels now, outside any control loop."""
     z = np.zeros(1)
     o = np.ones(1)
     velocity_bounds_into(z, z, 1e-3, -o, o, o, o, z.copy(), z.copy())
     track_into(z, z, z, -o, o, -o, o, o, 1e-3, z.copy(), z.copy())
+    feasible_scale_of(o, -o, o, 2.0)
