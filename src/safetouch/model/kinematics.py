@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from safetouch.errors import JointInputError
 from safetouch.model.description import RobotDescription
@@ -71,6 +71,9 @@ class Chain:
         point_joint: number of joints that move each of those points (the shoulder
             centre moves with the prefix only, the elbow with the shoulder too, the
             wrist centre with the elbow too).
+        point_frame: (3,) index of the link frame that carries each point (0 for a point
+            no joint moves; see ``point_joint``).
+        points_local: (3, 3) each point in the coordinates of that link frame (m).
     """
 
     axes: FloatArray
@@ -85,6 +88,8 @@ class Chain:
     C_link_T: FloatArray
     points_ref: FloatArray
     point_joint: tuple[int, int, int]
+    point_frame: NDArray[np.intp]
+    points_local: FloatArray
 
     @property
     def dof(self) -> int:
@@ -113,6 +118,8 @@ class Chain:
         pts[1, :3] = desc.elbow_ref
         pts[2, :3] = desc.wrist_ref
         p = desc.n_prefix
+        point_joint = (p, p + 3, p + 4)
+        point_frame = np.maximum(np.array(point_joint, dtype=np.intp) - 1, 0)
         chain = cls(
             axes=axes,
             twists=twists,
@@ -125,7 +132,9 @@ class Chain:
             C_tool_T=np.ascontiguousarray((B_inv[-1] @ M_tool).T),
             C_link_T=np.ascontiguousarray(C_link_T),
             points_ref=pts,
-            point_joint=(p, p + 3, p + 4),
+            point_joint=point_joint,
+            point_frame=point_frame,
+            points_local=pts[:, :3] - M_links[point_frame, :3, 3],
         )
         for v in vars(chain).values():
             if isinstance(v, np.ndarray):
@@ -391,14 +400,11 @@ def points_from_frames(chain: Chain, F: FloatArray) -> FloatArray:
     Returns:
         (..., 3, 3): index −2 is (shoulder, elbow, wrist), index −1 is (x, y, z) in m.
     """
-    out = np.empty((*F.shape[:-3], 3, 3))
+    Fk = F[..., chain.point_frame, :, :]  # (..., 3, 4, 4) the carrying frames
+    out = (Fk[..., :3, :3] @ chain.points_local[:, :, None])[..., 0] + Fk[..., :3, 3]
     for k, nj in enumerate(chain.point_joint):
-        p = chain.points_ref[k, :3]
-        if nj == 0:
-            out[..., k, :] = p
-        else:
-            local = p - chain.M_links[nj - 1, :3, 3]
-            out[..., k, :] = (F[..., nj - 1, :3, :3] @ local) + F[..., nj - 1, :3, 3]
+        if nj == 0:  # moved by no joint (a robot without prefix joints)
+            out[..., k, :] = chain.points_ref[k, :3]
     return out
 
 
