@@ -119,8 +119,9 @@ def run_scenario(
     fromto = np.zeros(6)
     f6 = np.zeros(6)
     target_set = scenario.target is None
-    is_robot = np.zeros(m.ngeom, dtype=bool)  # geom id → part of the robot
-    is_robot[world.robot_geoms] = True
+    is_robot = [False] * m.ngeom  # geom id → part of the robot
+    for g in world.robot_geoms.tolist():
+        is_robot[g] = True
     cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
     tool_site = m.site(robot.description.tool_name).id
     state = arm.read_state()
@@ -155,8 +156,8 @@ def run_scenario(
             w_drive += c1 - c0
             w_phys += c2 - c1
             w_board += c3 - c2
-            if d.ncon:
-                for i in np.flatnonzero(is_robot[d.contact.geom].any(axis=1)).tolist():
+            for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
+                if is_robot[g1] or is_robot[g2]:
                     mujoco.mj_contactForce(m, d, i, f6)
                     peak = max(peak, float(f6[0]))
         if np.any(d.warning.number):

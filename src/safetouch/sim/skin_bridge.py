@@ -65,7 +65,7 @@ class SkinBridge:
         self._body_of_cuff = {c.name: world.model.body(c.link).id for c in robot.description.cuffs}
         # geom id → index into self._cuffs, or -1 for every geom that is not a cuff
         self._cuffs = [cuffs[name] for name in world.cuff_geoms.values()]
-        self._cuff_index = np.full(world.model.ngeom, -1, dtype=np.int64)
+        self._cuff_index = [-1] * world.model.ngeom
         for j, g in enumerate(world.cuff_geoms):
             self._cuff_index[g] = j
         self._force = np.zeros(self.pad_count)  # per-step accumulators (N, N·u, N·v)
@@ -100,15 +100,18 @@ class SkinBridge:
             Whether any pad got a force.
         """
         m = self.world.model
-        on_cuff = self._cuff_index[data.contact.geom]  # (ncon, 2), -1 off the cuffs
+        index = self._cuff_index
         hit = False
-        for i in np.flatnonzero(on_cuff.max(axis=1) >= 0).tolist():
+        # a few contacts per step: a Python scan beats array calls on (ncon, 2)
+        for i, (g1, g2) in enumerate(data.contact.geom.tolist()):
+            j = index[g1] if index[g1] >= 0 else index[g2]
+            if j < 0:
+                continue
             mujoco.mj_contactForce(m, data, i, self._f6)
             fn = float(self._f6[0])
             if fn <= 0.0:
                 continue
-            g1, g2 = on_cuff[i].tolist()
-            cuff = self._cuffs[g1 if g1 >= 0 else g2]
+            cuff = self._cuffs[j]
             b = self._body_of_cuff[cuff.name]
             R = data.xmat[b].reshape(3, 3)
             p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
