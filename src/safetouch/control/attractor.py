@@ -30,12 +30,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from safetouch.control import attractor_kernels as _k
 from safetouch.control.config import AttractorConfig
-from safetouch.control.limits import braking_speed_scalar
 from safetouch.model.geometry import Capsule, Sphere
-from safetouch.model.lie import FloatArray, exp_so3, log_so3, norm3
+from safetouch.model.lie import FloatArray, norm3
 
-_MIN_KICK = 0.05  # rad: repellor strength floor that breaks exact alignment
+_MIN_KICK = _k.MIN_KICK  # rad: repellor strength floor that breaks exact alignment
+
+Obstacles = Sequence[Sphere | Capsule] | FloatArray
+"""Obstacles as a sequence of shapes, or packed by :func:`pack_obstacles` (k, 7)."""
+
+_NO_OBSTACLES = np.empty((0, 7))
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,67 +63,106 @@ class HandState:
     velocity: FloatArray
 
 
+def pack_obstacles(obstacles: Obstacles) -> FloatArray:
+    """Obstacles as the kernels take them: a float array (k, 7) of rows a, b, radius.
+
+    A capsule is its axis segment a–b and radius; a sphere is a capsule with a == b.
+    An array already packed is returned as it is (as a contiguous float64 array).
+    Pack once and pass the array where the obstacles are used every cycle.
+
+    Raises:
+        ValueError: an array not of shape (k, 7).
+        TypeError: an element that is neither a Sphere nor a Capsule.
+    """
+    if isinstance(obstacles, np.ndarray):
+        packed = np.ascontiguousarray(obstacles, dtype=np.float64)
+        if packed.ndim != 2 or packed.shape[1] != 7:
+            raise ValueError(f"packed obstacles must be (k, 7), got shape {packed.shape}")
+        return packed
+    out = np.empty((len(obstacles), 7))
+    for i, ob in enumerate(obstacles):
+        if isinstance(ob, Sphere):
+            out[i, :3] = ob.center
+            out[i, 3:6] = ob.center
+        elif isinstance(ob, Capsule):
+            out[i, :3] = ob.a
+            out[i, 3:6] = ob.b
+        else:
+            raise TypeError(f"obstacle {i} is neither a Sphere nor a Capsule: {ob!r}")
+        out[i, 6] = ob.radius
+    return out
+
+
+def _packed(obstacles: Obstacles) -> FloatArray:
+    """The packed obstacles, without a copy when they already are."""
+    if type(obstacles) is np.ndarray:
+        return np.ascontiguousarray(obstacles, dtype=np.float64)  # shape: checked in kernels
+    if len(obstacles) == 0:
+        return _NO_OBSTACLES
+    return pack_obstacles(obstacles)
+
+
+def _float(a: FloatArray) -> FloatArray:
+    """A contiguous float64 view (a copy only where needed) for the kernels."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+_params_cache: list[tuple[AttractorConfig, FloatArray]] = []
+
+
+def _params(cfg: AttractorConfig) -> FloatArray:
+    """The settings array of the kernels (indices in ``attractor_kernels``), cached."""
+    if _params_cache and _params_cache[0][0] is cfg:
+        return _params_cache[0][1]
+    p = np.empty(_k.N_PARAMS)
+    p[_k.LAMBDA_TARGET] = cfg.lambda_target
+    p[_k.BETA1] = cfg.beta1
+    p[_k.BETA2] = cfg.beta2
+    p[_k.TAN_HALF] = math.tan(cfg.delta_theta / 2.0)
+    p[_k.SPEED_MAX] = cfg.speed_max
+    p[_k.SPEED_GAIN] = cfg.speed_gain
+    p[_k.LAMBDA_SPEED] = cfg.lambda_speed
+    p[_k.ACCEL_MAX] = cfg.accel_max
+    p[_k.MARGIN] = cfg.obstacle_margin + cfg.tracking_allowance
+    p[_k.BARRIER_GAIN] = cfg.barrier_gain
+    p[_k.ROTATION_GAIN] = cfg.rotation_gain
+    p[_k.ROTATION_SPEED_MAX] = cfg.rotation_speed_max
+    p[_k.ARRIVE_TOLERANCE] = cfg.arrive_tolerance
+    _params_cache[:] = [(cfg, p)]
+    return p
+
+
 def closest_point(obstacle: Sphere | Capsule, x: FloatArray) -> tuple[FloatArray, float]:
     """Closest point of the obstacle's core (centre or axis segment) to x, and its radius."""
-    if isinstance(obstacle, Sphere):
-        return obstacle.center, obstacle.radius
-    a, b = obstacle.a, obstacle.b
-    ab = b - a
-    L2 = float(ab @ ab)
-    t = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((x - a) @ ab) / L2))
-    return a + t * ab, obstacle.radius
-
-
-def _perpendicular(v: FloatArray) -> FloatArray:
-    """A deterministic unit vector ⟂ v."""
-    e = np.eye(3)[int(np.argmin(np.abs(v)))]
-    p = np.cross(v, e)
-    return p / norm3(p)
+    out = np.empty(3)
+    radius = _k.closest_point_into(pack_obstacles([obstacle]), 0, _float(x), out)
+    return out, float(radius)
 
 
 def heading_rate(
     x: FloatArray,
     h: FloatArray,
     target: FloatArray,
-    obstacles: Sequence[Sphere | Capsule],
+    obstacles: Obstacles,
     cfg: AttractorConfig,
 ) -> FloatArray:
-    """ḣ (3,) of the heading dynamics above, tangent to S² at h (1/s)."""
-    to_target = target - x
-    dist = norm3(to_target)
-    rate = np.zeros(3)
-    if dist > 1e-12:
-        u = to_target / dist
-        tangent = u - float(u @ h) * h
-        if float(u @ h) < -1.0 + 1e-9:  # exactly away from the target: pick a side
-            tangent = _perpendicular(h)
-        rate += cfg.lambda_target * tangent
-    tan_half = math.tan(cfg.delta_theta / 2.0)
-    for ob in obstacles:
-        c, radius = closest_point(ob, x)
-        r = c - x
-        dc = norm3(r)
-        if dc < 1e-12:
-            continue
-        ui = r / dc
-        d = max(dc - radius, 0.0)
-        lam = cfg.beta1 * math.exp(-d / cfg.beta2)
-        sigma = math.atan(tan_half + radius / (radius + d + 1e-12))
-        cos_b = float(ui @ h)
-        away = -(ui - cos_b * h)
-        n_away = norm3(away)
-        beta = math.atan2(n_away, cos_b)
-        if n_away < 1e-9:
-            away, n_away = _perpendicular(h), 1.0
-        mag = lam * max(beta, _MIN_KICK) * math.exp(-(beta * beta) / (2.0 * sigma * sigma))
-        rate += mag * away / n_away
-    return rate
+    """ḣ (3,) of the heading dynamics above, tangent to S² at h (1/s).
+
+    Exactly away from the target (h = −u_tar) the attractor pushes towards a fixed
+    perpendicular of h; exactly at an obstacle's closest point (h = uᵢ) the repellor
+    does the same, with strength at least λᵢ·0.05 rad (``_MIN_KICK``), so no alignment is
+    a fixed point. ``obstacles``: shapes or a packed (k, 7) array.
+    """
+    out = np.empty(3)
+    f = _float
+    _k.heading_rate_into(f(x), f(h), f(target), _packed(obstacles), _params(cfg), out)
+    return out
 
 
 def barrier(
     x: FloatArray,
     v: FloatArray,
-    obstacles: Sequence[Sphere | Capsule],
+    obstacles: Obstacles,
     margin: float,
     gain: float,
     dt: float,
@@ -131,22 +175,14 @@ def barrier(
     ``accel``: the approach slows down smoothly, and the next gap is at least
     (1 − gain)·gᵢ ≥ 0 (projection on nᵢ bounds the distance to a convex core from
     below), so the hand never enters the margin. Inside it (gᵢ < 0) the constraint
-    pushes the hand out.
+    pushes the hand out. Two passes over the obstacles settle neighbouring constraints.
+    ``obstacles``: shapes or a packed (k, 7) array.
     """
-    out = v.copy()
-    for _ in range(2):  # a second pass settles neighbouring constraints
-        for ob in obstacles:
-            c, radius = closest_point(ob, x)
-            r = x - c
-            dc = norm3(r)
-            n = r / dc if dc > 1e-12 else np.array([0.0, 0.0, 1.0])
-            gap = dc - radius - margin
-            floor = -gain * gap / dt
-            if gap > 0.0 and math.isfinite(accel):
-                floor = max(floor, -braking_speed_scalar(gap, accel, dt))
-            vn = float(out @ n)
-            if vn < floor:
-                out = out + (floor - vn) * n
+    out = np.empty(3)
+    f = _float
+    _k.barrier_into(
+        f(x), f(v), _packed(obstacles), float(margin), float(gain), float(dt), float(accel), out
+    )
     return out
 
 
@@ -154,47 +190,48 @@ def hand_step(
     state: HandState,
     target_position: FloatArray,
     target_rotation: FloatArray,
-    obstacles: Sequence[Sphere | Capsule],
+    obstacles: Obstacles,
     cfg: AttractorConfig,
     dt: float,
 ) -> tuple[HandState, FloatArray]:
     """One forward-Euler step of the goal motion.
 
+    The heading takes one step of ḣ (renormalised); the speed relaxes to
+    min(s_max, k·d) with |Δs| ≤ a_max·dt, and the executed velocity s·h changes by at
+    most a_max·dt per step (turns too). Within ``arrive_tolerance`` the step lands on the
+    target exactly (s = 0). The barrier then has the last word. Orientation: ω = k
+    log(Rᵀ R_tar), body frame, saturated at ``rotation_speed_max``; while the hand
+    travels, k = min(k_R, s/d) makes the orientation error shrink at the rate the
+    distance does, so position and orientation arrive together (the wrist centre then
+    stays near the chord between its start and goal, inside the reach).
+
+    ``obstacles``: shapes or a packed (k, 7) array (:func:`pack_obstacles`).
+
     Returns:
         The new state and the executed hand velocity (3,) (m/s, after the barrier).
     """
-    x = state.position
-    dist = norm3(target_position - x)
-    h = state.heading + dt * heading_rate(x, state.heading, target_position, obstacles, cfg)
-    h = h / norm3(h)
-    s_des = min(cfg.speed_max, cfg.speed_gain * dist)
-    ds = dt * cfg.lambda_speed * (s_des - state.speed)
-    s = state.speed + max(-cfg.accel_max * dt, min(cfg.accel_max * dt, ds))
-    v = s * h
-    if dist <= cfg.arrive_tolerance:
-        # Arrived: the last step lands on the target exactly, unless a barrier objects.
-        v = (target_position - x) / dt
-        s = 0.0
-    else:
-        # The executed velocity changes by at most accel_max·dt per step (turns too).
-        dv = v - state.velocity
-        n_dv = norm3(dv)
-        if n_dv > cfg.accel_max * dt:
-            v = state.velocity + dv * (cfg.accel_max * dt / n_dv)
-    margin = cfg.obstacle_margin + cfg.tracking_allowance
-    v = barrier(x, v, obstacles, margin, cfg.barrier_gain, dt, cfg.accel_max)
-    # Orientation: ω = k log(Rᵀ R_tar), body frame, saturated. While the hand travels,
-    # k = s/d makes the orientation error shrink at the rate the distance does, so
-    # position and orientation arrive together (the wrist centre then stays near the
-    # chord between its start and goal, inside the reach).
-    R = state.rotation
-    k = cfg.rotation_gain if dist < 1e-3 else min(cfg.rotation_gain, s / dist)
-    w = k * log_so3(R.T @ target_rotation)
-    wn = norm3(w)
-    if wn > cfg.rotation_speed_max:
-        w *= cfg.rotation_speed_max / wn
-    R_new = R @ exp_so3(w * dt)
-    return HandState(x + v * dt, R_new, h, max(s, 0.0), v), v
+    f = _float
+    x = np.empty(3)
+    R = np.empty((3, 3))
+    h = np.empty(3)
+    v = np.empty(3)
+    s = _k.hand_step_into(
+        f(state.position),
+        f(state.rotation),
+        f(state.heading),
+        float(state.speed),
+        f(state.velocity),
+        f(target_position),
+        f(target_rotation),
+        _packed(obstacles),
+        _params(cfg),
+        float(dt),
+        x,
+        R,
+        h,
+        v,
+    )
+    return HandState(x, R, h, s, v), v
 
 
 def initial_hand_state(position: FloatArray, rotation: FloatArray, target: FloatArray) -> HandState:

@@ -1,0 +1,523 @@
+"""Compiled (numba) attractor dynamics of the hand's goal motion.
+
+The same equations as :mod:`safetouch.control.attractor` (which documents them), written
+as scalar arithmetic on 3-vectors: the numpy form spent ~1 µs per operation on arrays of
+three, ~30 µs per ``hand_step``; one kernel call does the whole step (heading, speed,
+acceleration limit, barrier, orientation) in about a microsecond. numba caches the
+machine code on disk, so the compile happens once per checkout.
+
+Conventions shared by the kernels:
+
+* obstacles come packed as a float array (k, 7): a (3), b (3), radius — the axis
+  segment a–b of a capsule; a sphere is a capsule with a == b (its closest point is a);
+* the attractor settings come as a float array indexed by the constants below
+  (``attractor._params`` builds it from an ``AttractorConfig``, once per config);
+* the operations keep numpy's order, and Python's ``min``/``max`` (which numba
+  reproduces, NaN handling included) stay where the numpy version had them, so a NaN
+  propagates (or not) exactly as it did there;
+* a division by zero raises ``ZeroDivisionError`` where the numpy version divided
+  Python floats (as numba does by default) and gives inf/NaN (:func:`_div`) where it
+  divided arrays.
+
+Not tracked by numba's cache: :func:`~safetouch.control.limits_kernels.braking_speed_one`
+is compiled into these kernels, and a change to it does not invalidate their cache
+(numba only watches this file); touch this file, or clear ``__pycache__``, after
+changing it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from safetouch.control.limits_kernels import braking_speed_one
+from safetouch.model.lie import FloatArray
+
+MIN_KICK = 0.05  # rad: repellor strength floor that breaks exact alignment
+
+# Indices of the settings array (numba freezes these module constants at compile time).
+LAMBDA_TARGET = 0
+BETA1 = 1
+BETA2 = 2
+TAN_HALF = 3  # tan(Δθ/2)
+SPEED_MAX = 4
+SPEED_GAIN = 5
+LAMBDA_SPEED = 6
+ACCEL_MAX = 7
+MARGIN = 8  # obstacle_margin + tracking_allowance
+BARRIER_GAIN = 9
+ROTATION_GAIN = 10
+ROTATION_SPEED_MAX = 11
+ARRIVE_TOLERANCE = 12
+N_PARAMS = 13
+
+_PI = math.pi
+
+
+@njit(cache=True, nogil=True)
+def _div(a: float, b: float) -> float:
+    """a / b as numpy divides arrays: by zero, ±inf or NaN instead of an exception."""
+    if b == 0.0:
+        if a == 0.0 or math.isnan(a):
+            return math.nan
+        return math.copysign(math.inf, a) * math.copysign(1.0, b)
+    return a / b
+
+
+@njit(cache=True, nogil=True)
+def _perpendicular(v0: float, v1: float, v2: float) -> tuple[float, float, float]:
+    """A deterministic unit vector ⟂ v: v × e_k, k = argmin |vᵢ| (numpy's argmin)."""
+    a0 = abs(v0)
+    a1 = abs(v1)
+    a2 = abs(v2)
+    # np.argmin: the first minimum, and the first NaN if there is one.
+    k = 0
+    if not math.isnan(a0):
+        if math.isnan(a1):
+            k = 1
+        else:
+            m = a0
+            if a1 < m:
+                k = 1
+                m = a1
+            if math.isnan(a2) or a2 < m:
+                k = 2
+    e0 = 1.0 if k == 0 else 0.0
+    e1 = 1.0 if k == 1 else 0.0
+    e2 = 1.0 if k == 2 else 0.0
+    p0 = v1 * e2 - v2 * e1
+    p1 = v2 * e0 - v0 * e2
+    p2 = v0 * e1 - v1 * e0
+    n = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    return _div(p0, n), _div(p1, n), _div(p2, n)
+
+
+@njit(cache=True, nogil=True)
+def _closest(
+    obstacles: FloatArray, i: int, x0: float, x1: float, x2: float
+) -> tuple[float, float, float, float]:
+    """Closest point of obstacle i's core (segment a–b) to x, and its radius."""
+    a0 = obstacles[i, 0]
+    a1 = obstacles[i, 1]
+    a2 = obstacles[i, 2]
+    ab0 = obstacles[i, 3] - a0
+    ab1 = obstacles[i, 4] - a1
+    ab2 = obstacles[i, 5] - a2
+    radius = obstacles[i, 6]
+    L2 = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+    if L2 == 0.0:  # a sphere (or a degenerate capsule): its centre
+        return a0, a1, a2, radius
+    t = min(1.0, max(0.0, ((x0 - a0) * ab0 + (x1 - a1) * ab1 + (x2 - a2) * ab2) / L2))
+    return a0 + t * ab0, a1 + t * ab1, a2 + t * ab2, radius
+
+
+@njit(cache=True, nogil=True)
+def _heading_rate(
+    x0: float,
+    x1: float,
+    x2: float,
+    h0: float,
+    h1: float,
+    h2: float,
+    t0: float,
+    t1: float,
+    t2: float,
+    obstacles: FloatArray,
+    p: FloatArray,
+) -> tuple[float, float, float]:
+    """ḣ of the heading dynamics (see ``attractor.heading_rate``)."""
+    r0 = 0.0
+    r1 = 0.0
+    r2 = 0.0
+    d0 = t0 - x0
+    d1 = t1 - x1
+    d2 = t2 - x2
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if dist > 1e-12:
+        u0 = d0 / dist
+        u1 = d1 / dist
+        u2 = d2 / dist
+        uh = u0 * h0 + u1 * h1 + u2 * h2
+        if uh < -1.0 + 1e-9:  # exactly away from the target: pick a side
+            g0, g1, g2 = _perpendicular(h0, h1, h2)
+        else:
+            g0 = u0 - uh * h0
+            g1 = u1 - uh * h1
+            g2 = u2 - uh * h2
+        lt = p[LAMBDA_TARGET]
+        r0 = lt * g0
+        r1 = lt * g1
+        r2 = lt * g2
+    tan_half = p[TAN_HALF]
+    beta1 = p[BETA1]
+    beta2 = p[BETA2]
+    for i in range(obstacles.shape[0]):
+        c0, c1, c2, radius = _closest(obstacles, i, x0, x1, x2)
+        q0 = c0 - x0
+        q1 = c1 - x1
+        q2 = c2 - x2
+        dc = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        if dc < 1e-12:
+            continue
+        ui0 = q0 / dc
+        ui1 = q1 / dc
+        ui2 = q2 / dc
+        d = max(dc - radius, 0.0)
+        lam = beta1 * math.exp(-d / beta2)
+        sigma = math.atan(tan_half + radius / (radius + d + 1e-12))
+        cos_b = ui0 * h0 + ui1 * h1 + ui2 * h2
+        w0 = -(ui0 - cos_b * h0)
+        w1 = -(ui1 - cos_b * h1)
+        w2 = -(ui2 - cos_b * h2)
+        n_away = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        beta = math.atan2(n_away, cos_b)
+        if n_away < 1e-9:
+            w0, w1, w2 = _perpendicular(h0, h1, h2)
+            n_away = 1.0
+        mag = lam * max(beta, MIN_KICK) * math.exp(-(beta * beta) / (2.0 * sigma * sigma))
+        r0 += mag * w0 / n_away
+        r1 += mag * w1 / n_away
+        r2 += mag * w2 / n_away
+    return r0, r1, r2
+
+
+@njit(cache=True, nogil=True)
+def _barrier(
+    x0: float,
+    x1: float,
+    x2: float,
+    v0: float,
+    v1: float,
+    v2: float,
+    obstacles: FloatArray,
+    margin: float,
+    gain: float,
+    dt: float,
+    accel: float,
+) -> tuple[float, float, float]:
+    """The velocity closest to v outside every margin (see ``attractor.barrier``)."""
+    braking = math.isfinite(accel)
+    for _ in range(2):  # a second pass settles neighbouring constraints
+        for i in range(obstacles.shape[0]):
+            c0, c1, c2, radius = _closest(obstacles, i, x0, x1, x2)
+            q0 = x0 - c0
+            q1 = x1 - c1
+            q2 = x2 - c2
+            dc = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            if dc > 1e-12:
+                n0 = q0 / dc
+                n1 = q1 / dc
+                n2 = q2 / dc
+            else:
+                n0 = 0.0
+                n1 = 0.0
+                n2 = 1.0
+            gap = dc - radius - margin
+            floor = -gain * gap / dt
+            if gap > 0.0 and braking:
+                floor = max(floor, -braking_speed_one(gap, accel, dt))
+            vn = v0 * n0 + v1 * n1 + v2 * n2
+            if vn < floor:
+                push = floor - vn
+                v0 = v0 + push * n0
+                v1 = v1 + push * n1
+                v2 = v2 + push * n2
+    return v0, v1, v2
+
+
+@njit(cache=True, nogil=True)
+def _clip_unit(c: float) -> float:
+    """np.clip(c, −1, 1): a NaN stays NaN."""
+    if c < -1.0:
+        return -1.0
+    if c > 1.0:
+        return 1.0
+    return c
+
+
+@njit(cache=True, nogil=True)
+def _log_near_pi(M: FloatArray) -> tuple[float, float, float]:
+    """:func:`~safetouch.model.lie.log_so3` of one rotation by its batched form (θ ≈ π).
+
+    sym(R) = cosθ I + (1 − cosθ) a aᵀ: the axis from its largest column, the sign from
+    the skew part (which vanishes at θ = π).
+    """
+    cos_t = _clip_unit((M[0, 0] + M[1, 1] + M[2, 2] - 1.0) / 2.0)
+    sx = (M[2, 1] - M[1, 2]) / 2.0
+    sy = (M[0, 2] - M[2, 0]) / 2.0
+    sz = (M[1, 0] - M[0, 1]) / 2.0
+    sin_t = math.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = math.atan2(sin_t, cos_t)
+    if not theta > _PI - 1e-3:  # the batched form's own test disagrees (at the edge)
+        scale = 1.0 + theta**2 / 6.0 if theta < 1e-6 else theta / (sin_t + 1e-12)
+        return sx * scale, sy * scale, sz * scale
+    one_minus = 1.0 - cos_t
+    # diag(B) clipped at 0 (np.clip keeps a NaN), k = its argmax (the first NaN if any)
+    k = -1
+    best = 0.0
+    for j in range(3):
+        dj = _div(M[j, j] - cos_t, one_minus)
+        if dj < 0.0:
+            dj = 0.0
+        if math.isnan(dj):
+            k = j
+            best = dj
+            break
+        if k < 0 or dj > best:
+            k = j
+            best = dj
+    root = math.sqrt(best)
+    a = np.empty(3)
+    for j in range(3):
+        sym = (M[k, j] + M[j, k]) / 2.0
+        if j == k:
+            sym = sym - cos_t
+        a[j] = _div(_div(sym, one_minus), root)
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    a0 = _div(a[0], na)
+    a1 = _div(a[1], na)
+    a2 = _div(a[2], na)
+    sign = -1.0 if a0 * sx + a1 * sy + a2 * sz < 0.0 else 1.0
+    st = sign * theta
+    return a0 * st, a1 * st, a2 * st
+
+
+@njit(cache=True, nogil=True)
+def _log_so3(M: FloatArray) -> tuple[float, float, float]:
+    """:func:`~safetouch.model.lie.log_so3` of one rotation (its scalar path)."""
+    c = (M[0, 0] + M[1, 1] + M[2, 2] - 1.0) / 2.0
+    sx = (M[2, 1] - M[1, 2]) / 2.0
+    sy = (M[0, 2] - M[2, 0]) / 2.0
+    sz = (M[1, 0] - M[0, 1]) / 2.0
+    s = math.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = math.atan2(s, max(-1.0, min(1.0, c)))
+    if theta > _PI - 1e-3:
+        return _log_near_pi(M)
+    k = 1.0 + theta * theta / 6.0 if theta < 1e-6 else theta / s
+    return sx * k, sy * k, sz * k
+
+
+@njit(cache=True, nogil=True)
+def _exp_so3_into(E: FloatArray, x: float, y: float, z: float) -> None:
+    """E ← :func:`~safetouch.model.lie.exp_so3` of (x, y, z) (Rodrigues)."""
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        a = 1.0 - t2 / 6.0
+        b = 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a = math.sin(t) / t
+        b = (1.0 - math.cos(t)) / t2
+    E[0, 0] = 1.0 - b * (y * y + z * z)
+    E[0, 1] = b * x * y - a * z
+    E[0, 2] = b * x * z + a * y
+    E[1, 0] = b * x * y + a * z
+    E[1, 1] = 1.0 - b * (x * x + z * z)
+    E[1, 2] = b * y * z - a * x
+    E[2, 0] = b * x * z - a * y
+    E[2, 1] = b * y * z + a * x
+    E[2, 2] = 1.0 - b * (x * x + y * y)
+
+
+@njit(cache=True, nogil=True)
+def _check_obstacles(obstacles: FloatArray) -> None:
+    if obstacles.shape[1] != 7:
+        raise ValueError("obstacles must be packed as a (k, 7) array: a, b, radius")
+
+
+@njit(cache=True, nogil=True)
+def _check3(v: FloatArray) -> None:
+    if v.shape[0] != 3:
+        raise ValueError("expected a (3,) vector")
+
+
+@njit(cache=True, nogil=True)
+def closest_point_into(obstacles: FloatArray, i: int, x: FloatArray, out: FloatArray) -> float:
+    """out (3,) ← closest point of obstacle i's core to x (3,); returns its radius."""
+    _check_obstacles(obstacles)
+    _check3(x)
+    c0, c1, c2, radius = _closest(obstacles, i, x[0], x[1], x[2])
+    out[0] = c0
+    out[1] = c1
+    out[2] = c2
+    return radius
+
+
+@njit(cache=True, nogil=True)
+def heading_rate_into(
+    x: FloatArray,
+    h: FloatArray,
+    target: FloatArray,
+    obstacles: FloatArray,
+    params: FloatArray,
+    out: FloatArray,
+) -> None:
+    """out (3,) ← ḣ at position x, heading h towards target (all (3,))."""
+    _check3(x)
+    _check3(h)
+    _check3(target)
+    _check_obstacles(obstacles)
+    r0, r1, r2 = _heading_rate(
+        x[0], x[1], x[2], h[0], h[1], h[2], target[0], target[1], target[2], obstacles, params
+    )
+    out[0] = r0
+    out[1] = r1
+    out[2] = r2
+
+
+@njit(cache=True, nogil=True)
+def barrier_into(
+    x: FloatArray,
+    v: FloatArray,
+    obstacles: FloatArray,
+    margin: float,
+    gain: float,
+    dt: float,
+    accel: float,
+    out: FloatArray,
+) -> None:
+    """out (3,) ← the barrier's velocity at x for the wanted velocity v (both (3,))."""
+    _check3(x)
+    _check3(v)
+    _check_obstacles(obstacles)
+    o0, o1, o2 = _barrier(x[0], x[1], x[2], v[0], v[1], v[2], obstacles, margin, gain, dt, accel)
+    out[0] = o0
+    out[1] = o1
+    out[2] = o2
+
+
+@njit(cache=True, nogil=True)
+def hand_step_into(
+    x: FloatArray,
+    R: FloatArray,
+    heading: FloatArray,
+    speed: float,
+    velocity: FloatArray,
+    target_position: FloatArray,
+    target_rotation: FloatArray,
+    obstacles: FloatArray,
+    p: FloatArray,
+    dt: float,
+    x_new: FloatArray,
+    R_new: FloatArray,
+    h_new: FloatArray,
+    v_new: FloatArray,
+) -> float:
+    """One step of ``attractor.hand_step``: x_new, R_new, h_new, v_new ← the new state's
+    position (3,), rotation (3, 3), heading (3,) and executed velocity (3,); returns the
+    new speed."""
+    _check3(x)
+    _check3(heading)
+    _check3(velocity)
+    _check3(target_position)
+    _check_obstacles(obstacles)
+    if R.shape[0] != 3 or R.shape[1] != 3 or target_rotation.shape[0] != 3:
+        raise ValueError("rotations must be (3, 3)")
+    if target_rotation.shape[1] != 3:
+        raise ValueError("rotations must be (3, 3)")
+    x0 = x[0]
+    x1 = x[1]
+    x2 = x[2]
+    t0 = target_position[0]
+    t1 = target_position[1]
+    t2 = target_position[2]
+    d0 = t0 - x0
+    d1 = t1 - x1
+    d2 = t2 - x2
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    # Heading: one Euler step of ḣ, back onto the unit sphere.
+    h0 = heading[0]
+    h1 = heading[1]
+    h2 = heading[2]
+    r0, r1, r2 = _heading_rate(x0, x1, x2, h0, h1, h2, t0, t1, t2, obstacles, p)
+    h0 = h0 + dt * r0
+    h1 = h1 + dt * r1
+    h2 = h2 + dt * r2
+    nh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+    h0 = _div(h0, nh)
+    h1 = _div(h1, nh)
+    h2 = _div(h2, nh)
+    # Speed: relaxes to min(s_max, k·d), its change limited to accel_max·dt.
+    accel_max = p[ACCEL_MAX]
+    s_des = min(p[SPEED_MAX], p[SPEED_GAIN] * dist)
+    ds = dt * p[LAMBDA_SPEED] * (s_des - speed)
+    s = speed + max(-accel_max * dt, min(accel_max * dt, ds))
+    if dist <= p[ARRIVE_TOLERANCE]:
+        # Arrived: the last step lands on the target exactly, unless a barrier objects.
+        v0 = _div(d0, dt)
+        v1 = _div(d1, dt)
+        v2 = _div(d2, dt)
+        s = 0.0
+    else:
+        v0 = s * h0
+        v1 = s * h1
+        v2 = s * h2
+        # The executed velocity changes by at most accel_max·dt per step (turns too).
+        p0 = velocity[0]
+        p1 = velocity[1]
+        p2 = velocity[2]
+        e0 = v0 - p0
+        e1 = v1 - p1
+        e2 = v2 - p2
+        n_dv = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        if n_dv > accel_max * dt:
+            f = accel_max * dt / n_dv
+            v0 = p0 + e0 * f
+            v1 = p1 + e1 * f
+            v2 = p2 + e2 * f
+    v0, v1, v2 = _barrier(
+        x0, x1, x2, v0, v1, v2, obstacles, p[MARGIN], p[BARRIER_GAIN], dt, accel_max
+    )
+    # Orientation: ω = k log(Rᵀ R_tar), body frame, saturated; k = s/d while travelling.
+    gain = p[ROTATION_GAIN]
+    k = gain if dist < 1e-3 else min(gain, s / dist)
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = (
+                R[0, i] * target_rotation[0, j]
+                + R[1, i] * target_rotation[1, j]
+                + R[2, i] * target_rotation[2, j]
+            )
+    l0, l1, l2 = _log_so3(M)
+    w0 = k * l0
+    w1 = k * l1
+    w2 = k * l2
+    wn = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    w_max = p[ROTATION_SPEED_MAX]
+    if wn > w_max:
+        f = w_max / wn
+        w0 = w0 * f
+        w1 = w1 * f
+        w2 = w2 * f
+    _exp_so3_into(M, w0 * dt, w1 * dt, w2 * dt)
+    for i in range(3):
+        for j in range(3):
+            R_new[i, j] = R[i, 0] * M[0, j] + R[i, 1] * M[1, j] + R[i, 2] * M[2, j]
+    x_new[0] = x0 + v0 * dt
+    x_new[1] = x1 + v1 * dt
+    x_new[2] = x2 + v2 * dt
+    h_new[0] = h0
+    h_new[1] = h1
+    h_new[2] = h2
+    v_new[0] = v0
+    v_new[1] = v1
+    v_new[2] = v2
+    return max(s, 0.0)
+
+
+def warm_up() -> None:
+    """Compile (or load) the kernels now, outside any control loop."""
+    z = np.zeros(3)
+    o = np.array([1.0, 0.0, 0.0])
+    obs = np.array([[0.5, 0.5, 0.5, 0.5, 0.5, 0.6, 0.1]])
+    p = np.full(N_PARAMS, 0.5)
+    out = np.empty(3)
+    closest_point_into(obs, 0, z, out)
+    heading_rate_into(z, o, o, obs, p, out)
+    barrier_into(z, o, obs, 0.01, 0.5, 1e-3, 1.0, out)
+    hand_step_into(
+        z, np.eye(3), o, 0.0, z, o, np.eye(3), obs, p, 1e-3, z.copy(), np.eye(3), z.copy(), out
+    )
