@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from safetouch.control import attractor, guidance, limits_kernels, redundancy
+from safetouch.control import attractor, attractor_kernels, guidance, limits_kernels, redundancy
 from safetouch.control.config import ControllerConfig
 from safetouch.control.limits import (
     feasible_scale,
@@ -105,6 +105,7 @@ class HapticController:
         self.config = config or ControllerConfig()
         self.dt = self.config.cycle.dt
         self.obstacles: tuple[Sphere | Capsule, ...] = tuple(obstacles)
+        self._packed_obstacles = attractor.pack_obstacles(self.obstacles)  # for the kernels
         self.safety = SafetySupervisor(self.config)
         d = robot.description
         p = d.n_prefix
@@ -141,6 +142,7 @@ class HapticController:
         self._guide_v = np.zeros(3)
         self._last_guide_t = -math.inf
         limits_kernels.warm_up()  # compile or load now, not in the first cycle
+        attractor_kernels.warm_up()
         self._ready = True
 
     def _sync(self, q: FloatArray, qd: FloatArray) -> None:
@@ -184,6 +186,7 @@ class HapticController:
     def set_obstacles(self, obstacles: Sequence[Sphere | Capsule]) -> None:
         """Replace the known obstacles (the feasible α are recomputed next cycle)."""
         self.obstacles = tuple(obstacles)
+        self._packed_obstacles = attractor.pack_obstacles(self.obstacles)
         self._next_intervals = -math.inf
 
     def resume(self) -> None:
@@ -324,7 +327,7 @@ class HapticController:
             v = attractor.barrier(
                 self._hand.position,
                 self._guide_v,
-                self.obstacles,
+                self._packed_obstacles,
                 cfg.attractor.obstacle_margin + cfg.attractor.tracking_allowance,
                 cfg.attractor.barrier_gain,
                 dt,
@@ -347,7 +350,7 @@ class HapticController:
                 self._hand,
                 self._target[:3, 3],
                 self._target[:3, :3],
-                self.obstacles,
+                self._packed_obstacles,
                 cfg.attractor,
                 dt,
             )
