@@ -178,11 +178,12 @@ def barrier(
     pushes the hand out. Two passes over the obstacles settle neighbouring constraints.
     ``obstacles``: shapes or a packed (k, 7) array.
     """
+    packed = _packed(obstacles)
+    if packed.shape[0] == 0:  # nothing to keep out of (the guiding cycle's common case)
+        return np.array(v, dtype=np.float64)
     out = np.empty(3)
     f = _float
-    _k.barrier_into(
-        f(x), f(v), _packed(obstacles), float(margin), float(gain), float(dt), float(accel), out
-    )
+    _k.barrier_into(f(x), f(v), packed, float(margin), float(gain), float(dt), float(accel), out)
     return out
 
 
