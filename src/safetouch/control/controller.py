@@ -23,6 +23,7 @@ standstill (within ``safety.stop_time`` by construction) and holds it.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 
@@ -104,8 +105,8 @@ class HapticController:
         self.robot = robot
         self.config = config or ControllerConfig()
         self.dt = self.config.cycle.dt
-        self.obstacles: tuple[Sphere | Capsule, ...] = tuple(obstacles)
-        self._packed_obstacles = attractor.pack_obstacles(self.obstacles)  # for the kernels
+        self._obstacles: tuple[Sphere | Capsule, ...] = tuple(obstacles)
+        self._packed_obstacles = attractor.pack_obstacles(self._obstacles)  # for the kernels
         self.safety = SafetySupervisor(self.config)
         d = robot.description
         p = d.n_prefix
@@ -141,8 +142,20 @@ class HapticController:
         self._guiding = False
         self._guide_v = np.zeros(3)
         self._last_guide_t = -math.inf
-        limits_kernels.warm_up()  # compile or load now, not in the first cycle
+        # Compile (once per checkout) or load every kernel of the cycle now, not in the
+        # first cycle: limits, attractor, IK and feasible arm angles (pure functions).
+        limits_kernels.warm_up()
         attractor_kernels.warm_up()
+        T = self.robot.fk(q)
+        with contextlib.suppress(SafetouchError, ValueError):  # e.g. a singular start
+            self.robot.ik(T, self._alpha, prefix=self._prefix, near=q)
+            self.robot.feasible_arm_angles(
+                T,
+                prefix=self._prefix,
+                branch=self._branch,
+                obstacles=self._obstacles,
+                margin=self.config.elbow.obstacle_margin,
+            )
         self._ready = True
 
     def _sync(self, q: FloatArray, qd: FloatArray) -> None:
@@ -185,8 +198,8 @@ class HapticController:
 
     def set_obstacles(self, obstacles: Sequence[Sphere | Capsule]) -> None:
         """Replace the known obstacles (the feasible α are recomputed next cycle)."""
-        self.obstacles = tuple(obstacles)
-        self._packed_obstacles = attractor.pack_obstacles(self.obstacles)
+        self._obstacles = tuple(obstacles)
+        self._packed_obstacles = attractor.pack_obstacles(self._obstacles)
         self._next_intervals = -math.inf
 
     def resume(self) -> None:
@@ -197,6 +210,11 @@ class HapticController:
     def events(self) -> list[SafetyEvent]:
         """Every stop and resume so far."""
         return self.safety.events
+
+    @property
+    def obstacles(self) -> tuple[Sphere | Capsule, ...]:
+        """The known obstacles (change them with :meth:`set_obstacles`)."""
+        return self._obstacles
 
     @property
     def arm_angle(self) -> float:
