@@ -3,7 +3,9 @@
 Physics at 1 kHz (MuJoCo), the skin board's pad model, frame encoding and decoding, touch
 decoding, and the controller — sim seconds per wall second, target ≥ 5 on one core. For
 comparison in the same run: MuJoCo stepping the same world alone (the floor any loop on
-top of it has), and the loop with the skin chain replaced by nothing (what it costs).
+top of it has). A second table splits the loop's wall time by stage
+(``Recording.wall_split_s``). The process pins itself to one CPU core (Linux), as the
+target says "on one core".
 
     .venv/bin/python benchmarks/bench_sim.py [--quick]
 """
@@ -11,6 +13,7 @@ top of it has), and the loop with the skin chain replaced by nothing (what it co
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import mujoco
@@ -28,6 +31,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
     quick = ap.parse_args().quick
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     robot = safetouch.load_robot("cora")
     table = Table(title="simulation real-time factor (sim s / wall s)", title_justify="left")
     for col in ("scenario", "full loop", "MuJoCo alone", "full loop / MuJoCo alone", "target"):
