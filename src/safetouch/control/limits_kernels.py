@@ -108,9 +108,20 @@ def feasible_scale_of(qd_full: FloatArray, lo: FloatArray, hi: FloatArray, s_max
 
 
 def warm_up() -> None:
-    """Compile (or load) the kernels now, outside any control loop."""
+    """Compile (or load) the kernels now, outside any control loop.
+
+    numba types read-only arrays apart from writable ones, and a robot's limit arrays are
+    read-only: both variants of the limit arguments are compiled.
+    """
     z = np.zeros(1)
     o = np.ones(1)
-    velocity_bounds_into(z, z, 1e-3, -o, o, o, o, z.copy(), z.copy())
-    track_into(z, z, z, -o, o, -o, o, o, 1e-3, z.copy(), z.copy())
+    for lo, hi in ((-o, o), (_read_only(-o), _read_only(o))):
+        velocity_bounds_into(z, z, 1e-3, lo, hi, hi, hi, z.copy(), z.copy())
+        track_into(z, z, z, -o, o, lo, hi, hi, 1e-3, z.copy(), z.copy())
     feasible_scale_of(o, -o, o, 2.0)
+
+
+def _read_only(a: FloatArray) -> FloatArray:
+    out = a.copy()
+    out.flags.writeable = False
+    return out
