@@ -105,8 +105,8 @@ class HapticController:
         self.robot = robot
         self.config = config or ControllerConfig()
         self.dt = self.config.cycle.dt
-        self._obstacles: tuple[Sphere | Capsule, ...] = tuple(obstacles)
-        self._packed_obstacles = attractor.pack_obstacles(self._obstacles)  # for the kernels
+        self._obstacles: tuple[Sphere | Capsule, ...] = ()
+        self.set_obstacles(obstacles)
         self.safety = SafetySupervisor(self.config)
         d = robot.description
         p = d.n_prefix
@@ -197,8 +197,19 @@ class HapticController:
         self._target = None
 
     def set_obstacles(self, obstacles: Sequence[Sphere | Capsule]) -> None:
-        """Replace the known obstacles (the feasible α are recomputed next cycle)."""
-        self._obstacles = tuple(obstacles)
+        """Replace the known obstacles (the feasible α are recomputed next cycle).
+
+        Raises:
+            ConfigError: a point obstacle (radius 0) with ``attractor.delta_theta`` 0: its
+                repellor would have zero range σ.
+        """
+        obstacles = tuple(obstacles)
+        if self.config.attractor.delta_theta <= 0 and any(o.radius <= 0 for o in obstacles):
+            raise ConfigError(
+                "attractor.delta_theta = 0 and an obstacle of radius 0: the repellor's range "
+                "σ = atan(tan(Δθ/2) + R/(R + d)) would be 0; give one of them a size"
+            )
+        self._obstacles = obstacles
         self._packed_obstacles = attractor.pack_obstacles(self._obstacles)
         self._next_intervals = -math.inf
 
