@@ -25,7 +25,7 @@ def run_and_report(
     ensure_gl_backend()
     from safetouch.report.sim_report import print_summary, write_report
     from safetouch.sim.metrics import compute_metrics
-    from safetouch.sim.runner import run_scenario
+    from safetouch.sim.runner import controller_config, run_scenario
     from safetouch.sim.scenario import load_scenario
 
     scenario = load_scenario(name)
@@ -49,7 +49,8 @@ def run_and_report(
     metrics = compute_metrics(rec, scenario, reference)
     if reference is not None:
         metrics["reference_hand"] = reference.hand
-    metrics["stop_force_n"] = 50.0
+    cfg = controller_config(scenario)  # the skin's stop threshold, for the force plot
+    metrics["stop_force_n"] = min(cfg.stop_force_for(c) for c in rec.cuff_names)
     folder = out / scenario.name
     rec.save(folder)
     written = write_report(rec, metrics, folder, render=render, console=console)

@@ -36,7 +36,8 @@ class SimulationWarning(Exception):
     message: str
 
 
-def _controller_config(scenario: Scenario) -> ControllerConfig:
+def controller_config(scenario: Scenario) -> ControllerConfig:
+    """The controller configuration a run of ``scenario`` uses (its overrides applied)."""
     cfg = ControllerConfig()
     changes = {k: dict(v) for k, v in scenario.config.items()}
     changes.setdefault("cycle", {})["rate_hz"] = scenario.control_rate
@@ -93,7 +94,7 @@ def run_scenario(
     arm = MujocoRobot(world, d)
     skin = SkinBridge(robot, world, seed=seed)
     human = HumanScript(scenario.human, robot, world) if scenario.human else None
-    cfg = _controller_config(scenario)
+    cfg = controller_config(scenario)
     ctl = HapticController(robot, cfg, obstacles=_known_obstacles(scenario))
     ctl.reset(arm.read_state())
     steps_per_cycle = max(1, round(cfg.cycle.dt / scenario.physics_dt))
