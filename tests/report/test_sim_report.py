@@ -7,6 +7,7 @@ arm and, at the end, a hard impact triggers a protective stop.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -205,6 +206,7 @@ def test_recording_has_elbow_motion_a_stop_and_a_moving_hand(rec: Recording) -> 
 
 
 def test_recording_save_load_round_trip(rec: Recording, tmp_path: Path) -> None:
+    rec = dataclasses.replace(rec, wall_split_s={"physics": 0.25, "controller": 0.5})
     back = Recording.load(rec.save(tmp_path / "run"))
     for name in Recording._ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(rec, name), err_msg=name)

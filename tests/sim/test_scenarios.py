@@ -139,3 +139,29 @@ def test_randomised_touches_keep_limits_and_raise_nothing() -> None:
         split = rec.wall_split_s  # the stages account for the loop's wall time
         assert min(split.values()) >= 0.0 and split["physics"] > 0 and split["controller"] > 0
         assert sum(split.values()) == pytest.approx(rec.wall_time_s, rel=1e-6)
+
+
+def test_the_person_presses_on_the_cuff_surface_along_the_push() -> None:
+    """The scripted spot (scalar arithmetic) against its vector form, over random poses."""
+    from safetouch.sim.human import HumanScript
+
+    robot = safetouch.load_robot("cora")
+    sc = load_scenario("fig6")
+    world = build_world(robot, sc)
+    d = mujoco.MjData(world.model)
+    human = HumanScript(sc.human, robot, world)
+    c = human.cuff
+    assert c is not None
+    rng = np.random.default_rng(5)
+    for q in robot.random_configuration(rng, 20):
+        d.qpos[world.robot_qpos] = q
+        mujoco.mj_forward(world.model, d)
+        spot, inward = human._spot(d)
+        R = d.xmat[human._body].reshape(3, 3)
+        d_link = R.T @ human.direction
+        n = d_link - (d_link @ c.axis) * c.axis
+        n /= np.linalg.norm(n)
+        p_link = c.origin + sc.human.along * c.length * c.axis - c.radius * n
+        np.testing.assert_allclose(spot, R @ p_link + d.xpos[human._body], atol=1e-12)
+        np.testing.assert_allclose(inward, R @ n, atol=1e-12)
+        assert float(inward @ human.direction) > 0.0  # pushing into the cuff, not away

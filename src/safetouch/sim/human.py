@@ -50,13 +50,15 @@ class HumanScript:
         self.direction = d / np.linalg.norm(d)
         self._start = np.asarray(spec.start, float) if spec.moving else np.zeros(3)
         self._quat = _quat_z_to(self.direction)
-        self._colliding: bool | None = None
+        self._colliding: bool | None = None  # the hand geom's collision flags, once set
+        # _spot's inputs as Python floats: push direction (base), cuff axis and the point
+        # on the axis at ``along`` (link frame)
         c = self.cuff
         self._direction_list = self.direction.tolist()
         self._axis_list = c.axis.tolist() if c is not None else [0.0, 0.0, 1.0]
         self._spot_axis_list = (
             (c.origin + spec.along * c.length * c.axis).tolist() if c is not None else [0.0] * 3
-        )  # the hand geom's collision flags, once set
+        )
 
     def force_at(self, t: float) -> float:
         """The press force the script asks for at time t (N)."""
@@ -85,11 +87,10 @@ class HumanScript:
         lx, ly, lz = lx - along * ax, ly - along * ay, lz - along * az
         k = 1.0 / math.sqrt(lx * lx + ly * ly + lz * lz)
         ix, iy, iz = lx * k, ly * k, lz * k
-        # the spot in the link frame, then both in the world frame
-        px, py, pz = (
-            a - self.cuff.radius * i
-            for a, i in zip(self._spot_axis_list, (ix, iy, iz), strict=True)
-        )
+        # the spot on the surface, link frame, then both in the world frame
+        cx, cy, cz = self._spot_axis_list
+        r = self.cuff.radius
+        px, py, pz = cx - r * ix, cy - r * iy, cz - r * iz
         ox, oy, oz = data.xpos[self._body].tolist()
         spot = np.array(
             (
