@@ -8,7 +8,7 @@ import argparse
 def _live(args: argparse.Namespace) -> int:
     from safetouch.live.app import serve
 
-    serve(args.scenario, port=args.port, host=args.host, seed=args.seed)
+    serve(args.scenario, port=args.port, host=args.host, seed=args.seed, out=args.out)
     return 0
 
 
@@ -31,4 +31,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--port", type=int, default=8080, help="port to serve on (default: 8080)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default: 127.0.0.1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the skin board's noise")
+    p.add_argument(
+        "--out",
+        default="out/live",
+        metavar="DIR",
+        help="where the Record button writes (a folder SCENARIO-NNN each; default: out/live)",
+    )
     p.set_defaults(func=_live)

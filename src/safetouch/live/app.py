@@ -9,7 +9,9 @@ The touch: a drag on a cuff presses it where the pointer grabbed it; the vector 
 grab point to the pointer (on the camera-aligned plane through the grab point) is the
 push — its direction picks the side of the cuff the hand pushes on, its length the force
 (:data:`~safetouch.live.hand.FORCE_PER_M`); mouse-up lets go. The target's gizmo moves
-the goal; each obstacle has a gizmo and a known/unseen switch.
+the goal; each obstacle has a gizmo and a known/unseen switch. **Record** keeps every
+cycle until it is pressed again, then writes the run's report and bag into a new folder
+under ``out`` (:mod:`safetouch.live.record`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import socket
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -57,6 +60,7 @@ class LiveApp:
         scenario: scenario name, file or :class:`Scenario`.
         host, port: where to serve.
         seed: the skin board's seed.
+        out: where recordings go (a folder ``SCENARIO-NNN`` each).
 
     Raises:
         LiveError: the port is taken.
@@ -69,10 +73,11 @@ class LiveApp:
         host: str = "127.0.0.1",
         port: int = 8080,
         seed: int = 0,
+        out: str | Path = "out/live",
     ) -> None:
         if not port_free(host, port):
             raise LiveError(f"port {port} on {host} is in use (choose another with --port)")
-        self.loop = LiveLoop(scenario, seed)
+        self.loop = LiveLoop(scenario, seed, out)
         try:
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         except OSError as err:  # lost a race for the port
@@ -136,6 +141,8 @@ class LiveApp:
             self.pause_button = gui.add_button("Pause")
             self.resume_button = gui.add_button("Resume after stop")
             self.reset_button = gui.add_button("Reset")
+            self.record_button = gui.add_button("Record")
+            self.record_text = gui.add_markdown("")
             names = available_scenarios()
             current = self.loop.base.name if self.loop.base.name in names else names[0]
             self.scenario_menu = gui.add_dropdown("Scenario", tuple(names), initial_value=current)
@@ -153,6 +160,10 @@ class LiveApp:
         @self.reset_button.on_click
         def _(_: Any) -> None:
             self.loop.reset()
+
+        @self.record_button.on_click
+        def _(_: Any) -> None:
+            self.loop.record()
 
         @self.scenario_menu.on_update
         def _(_: Any) -> None:
@@ -349,6 +360,14 @@ class LiveApp:
         )
         if self.press_text.content != text:
             self.press_text.content = text
+        if f.recording is not None:
+            label, note = "Stop recording", f"● recording {f.recording:.1f} s"
+        else:
+            label, note = "Record", f.record_note
+        if self.record_button.label != label:
+            self.record_button.label = label
+        if self.record_text.content != note:
+            self.record_text.content = note
         events = "\n".join(f"- {t:.2f} s **{kind}**: {why}" for t, kind, why in f.events[-6:])
         events = events or "none yet"
         if self.events_text.content != events:
@@ -365,9 +384,15 @@ class LiveApp:
         self.plots["clearance"].data = (t, h["clearance"])
 
 
-def serve(scenario: str, port: int = 8080, host: str = "127.0.0.1", seed: int = 0) -> None:
+def serve(
+    scenario: str,
+    port: int = 8080,
+    host: str = "127.0.0.1",
+    seed: int = 0,
+    out: str | Path = "out/live",
+) -> None:
     """Serve the live app until interrupted (Ctrl-C); prints the address."""
-    app = LiveApp(scenario, host, port, seed)
+    app = LiveApp(scenario, host, port, seed, out)
     print(f"safetouch live: {app.loop.base.name} at {app.url}  (Ctrl-C to stop)", flush=True)
     try:
         while True:

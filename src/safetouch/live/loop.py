@@ -9,7 +9,15 @@ never mutated, after every cycle).
 
 Pace: the loop runs cycles while the simulation is behind ``sim time = wall time −
 pauses``; when it falls more than :data:`MAX_LAG_S` behind (the machine is too slow) it
-drops the backlog, keeps going from where it is and says so (``Frame.lagging``).
+drops the backlog, keeps going from where it is and says so (``Frame.lagging``). Its time
+goes to the cycles: a frame is published at most :data:`FRAME_HZ` times a second (and
+whenever the loop has caught up or ran a command), so a faster control cycle is all
+gain for the pace.
+
+Recording: :meth:`LiveLoop.record` keeps every cycle (the rows of ``safetouch run``'s
+recording, :class:`~safetouch.sim.runner.CycleRecorder`) until it is called again, at
+most :data:`RECORD_MAX_S`; then the run's report and bag are written into a folder in a
+thread of their own (:func:`~safetouch.live.record.write_live_run`).
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -28,7 +37,7 @@ from safetouch.errors import SafetouchError
 from safetouch.live.hand import MouseHand, idle_spec
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot, load_robot
-from safetouch.sim.runner import CycleSample, Simulation
+from safetouch.sim.runner import CycleRecorder, CycleSample, Simulation
 from safetouch.sim.scenario import ObstacleSpec, Scenario, load_scenario
 
 #: Falling further behind the wall clock than this (s) drops the backlog.
@@ -42,6 +51,12 @@ TRAIL_S = 4.0
 ARROW_M_PER_N = 0.005
 #: A real-time factor below this is "cannot keep up".
 KEEP_UP = 0.95
+#: While it runs cycles the loop publishes a new frame at most this often (Hz).
+FRAME_HZ = 60.0
+#: How often the frames' plot arrays are rebuilt (s of wall time).
+HISTORY_EVERY_S = 0.25
+#: The longest recording (s of sim time; its rows are allocated when it starts).
+RECORD_MAX_S = 60.0
 
 
 #: Obstacles the panel can add: they wait, unseen and out of reach, under the floor.
@@ -85,6 +100,9 @@ class Frame:
         history: the last :data:`HISTORY_S` seconds: ``t`` (k,) s, ``arm_angle`` (k,)
             rad, ``skin`` (k, cuffs) N, ``clearance`` (k,) m (NaN: no obstacle).
         latency_ms: how long the last command waited for the simulation (ms).
+        elbow: (3,) m, the origin of the elbow cuff's link.
+        recording: s of sim time recorded so far, or None (not recording).
+        record_note: what the last recording became ('' before the first).
     """
 
     t: float = 0.0
@@ -107,6 +125,8 @@ class Frame:
     history: dict[str, FloatArray] = field(default_factory=dict)
     latency_ms: float = 0.0
     elbow: FloatArray = field(default_factory=lambda: np.zeros(3))
+    recording: float | None = None
+    record_note: str = ""
 
 
 class LiveLoop:
@@ -115,10 +135,18 @@ class LiveLoop:
     Args:
         scenario: a scenario name, file or :class:`Scenario`.
         seed: the skin board's seed.
+        out: the folder recordings go into (one sub-folder each).
     """
 
-    def __init__(self, scenario: str | Scenario, seed: int = 0) -> None:
+    def __init__(
+        self, scenario: str | Scenario, seed: int = 0, out: str | Path = "out/live"
+    ) -> None:
         self.seed = seed
+        self.out = Path(out)
+        self.record_note = ""
+        self.written: list[dict[str, Path]] = []  # the files of every finished recording
+        self._writers: list[threading.Thread] = []
+        self.last_command_at = 0.0  # perf_counter() when the last command ran
         self._commands: deque[tuple[float, Callable[[], None]]] = deque()
         self._wake = threading.Condition()
         self._stop = False
@@ -158,6 +186,13 @@ class LiveLoop:
         self._lagging_until = -math.inf
         self._pad_force = np.zeros(sim.skin.pad_count)
         self._elbow_body = sim.model.body(robot.description.cuffs[0].link).id
+        self._recorder: CycleRecorder | None = None
+        self._record_from = (0.0, {}, 0.0)  # wall s, sim.wall, sim time s at its start
+        self._published = self._last_cycle = -math.inf
+        self._history: dict[str, FloatArray] = {}
+        self._history_at = -math.inf
+        target = self.scenario.target
+        self.target = None if target is None else np.asarray(target, float)
         self._sync_clock()
         self._publish(None, time.perf_counter())
 
@@ -176,12 +211,14 @@ class LiveLoop:
         self._thread.start()
 
     def close(self) -> None:
-        """Stop the thread (waits for it)."""
+        """Stop the thread (waits for it and for recordings being written)."""
         with self._wake:
             self._stop = True
             self._wake.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+        for w in self._writers:
+            w.join(timeout=60.0)
 
     def submit(self, command: Callable[[], None]) -> None:
         """Run ``command()`` in the loop's thread before its next cycle."""
@@ -192,7 +229,8 @@ class LiveLoop:
     def _run_commands(self) -> None:
         while self._commands:
             stamp, command = self._commands.popleft()
-            self.latencies.append(time.perf_counter() - stamp)
+            self.last_command_at = now = time.perf_counter()
+            self.latencies.append(now - stamp)
             try:
                 command()
             except SafetouchError as err:
@@ -218,6 +256,8 @@ class LiveLoop:
             due = self._sim0 + (now - self._wall0)
             t = float(self.sim.data.time)
             if t >= due:
+                if self._published < self._last_cycle:
+                    self._publish(None, now)  # caught up: show the newest cycle
                 with self._wake:
                     if not self._commands and not self._stop:
                         self._wake.wait(min(t - due, 0.01))
@@ -229,10 +269,13 @@ class LiveLoop:
                 self._publish(None, clock())
                 continue
             now = clock()
+            self._last_cycle = now
+            self._keep(sample)
             if due - float(self.sim.data.time) > MAX_LAG_S:
                 self._lagging_until = now + 2.0
                 self._sync_clock(keep_rate=True)
-            self._publish(sample, now)
+            if now - self._published >= 1.0 / FRAME_HZ:
+                self._publish(sample, now)
 
     # --- what the app asks for (each runs in the loop's thread) ---------------------
 
@@ -268,6 +311,7 @@ class LiveLoop:
         def run() -> None:
             self.sim.target_set = True
             self.sim.ctl.set_target(np.asarray(position, float))
+            self.target = np.asarray(position, float)
 
         self.submit(run)
 
@@ -284,13 +328,93 @@ class LiveLoop:
         self.submit(lambda: self.sim.ctl.resume())
 
     def reset(self, scenario: str | Scenario | None = None) -> None:
-        """Start again (from ``scenario`` if given, else the current one)."""
-        self.submit(lambda: self._load(self.base if scenario is None else scenario))
+        """Start again (from ``scenario`` if given, else the current one); a recording
+        under way is written first."""
+
+        def run() -> None:
+            self._finish_recording()
+            self._load(self.base if scenario is None else scenario)
+
+        self.submit(run)
+
+    def record(self) -> None:
+        """Start recording, or, while recording, stop and write the recording into a new
+        folder under :attr:`out` (see :func:`~safetouch.live.record.write_live_run`)."""
+
+        def run() -> None:
+            if self._recorder is not None:
+                self._finish_recording()
+                return
+            sim, robot = self.sim, self.robot
+            self._recorder = CycleRecorder(
+                round(RECORD_MAX_S / sim.cfg.cycle.dt),
+                robot.dof,
+                len(robot.description.cuffs),
+                len(sim.world.obstacle_geoms),
+                sim.model.nq,
+                sim.model.nmocap,
+                len(sim.world.partners),
+            )
+            self._record_from = (time.perf_counter(), dict(sim.wall), float(sim.data.time))
+
+        self.submit(run)
+
+    def _finish_recording(self) -> None:
+        """Stop recording and write it (in a thread of its own); in the loop's thread."""
+        from safetouch.live.record import next_folder, write_live_run
+
+        rec, self._recorder = self._recorder, None
+        if rec is None:
+            return
+        if rec.count == 0:
+            self.record_note = "nothing recorded (the simulation did not run)"
+            return
+        wall0, split0, _ = self._record_from
+        split = {k: v - split0.get(k, 0.0) for k, v in self.sim.wall.items()}
+        recording = rec.recording(self.sim, time.perf_counter() - wall0, split)
+        folder = next_folder(self.out, self.base.name)
+        scenario, robot = self.scenario, self.robot
+        target = self.target if self.sim.target_set else None
+        self.record_note = f"writing {folder} …"
+
+        def write() -> None:
+            try:
+                written = write_live_run(recording, scenario, robot, folder, target)
+            except SafetouchError as err:
+                self.record_note = f"⚠ recording not written: {err}"
+                return
+            self.written.append(written)
+            self.record_note = f"wrote {folder}: " + ", ".join(
+                sorted(p.name for p in written.values())
+            )
+
+        writer = threading.Thread(target=write, name="safetouch-live-record", daemon=True)
+        self._writers.append(writer)
+        writer.start()
 
     # --- publishing -----------------------------------------------------------------
 
+    def _keep(self, sample: CycleSample) -> None:
+        """Keep what the plots, the trail and a recording need of one cycle."""
+        t = sample.t
+        if t >= self._next_sample:
+            self._next_sample = t + HISTORY_DT
+            h = self._hist
+            h["t"].append(t)
+            h["arm_angle"].append(sample.arm_angle)
+            h["skin"].append(np.array(sample.skin_force))
+            clear = sample.clearance
+            h["clearance"].append(float(np.min(clear)) if clear is not None else math.nan)
+            self._trail.append(np.array(sample.hand))
+        rec = self._recorder
+        if rec is not None:
+            rec.add_cycle(sample, self.sim.cuff_index)
+            if rec.count >= rec.t.size:  # full: write what it holds
+                self._finish_recording()
+
     def _publish(self, sample: CycleSample | None, now: float) -> None:
         sim, d = self.sim, self.sim.data
+        self._published = now
         t = float(d.time)
         marks = self._rtf_marks
         marks.append((now, t))
@@ -302,16 +426,8 @@ class LiveLoop:
         pad_force[:] = 0.0
         for c in sim.contacts:
             pad_force[c.pad] += c.force
-        if sample is not None and t >= self._next_sample:
-            self._next_sample = t + HISTORY_DT
-            h = self._hist
-            h["t"].append(t)
-            h["arm_angle"].append(sample.arm_angle)
-            h["skin"].append(np.array(sample.skin_force))
-            clear = sample.clearance
-            h["clearance"].append(float(np.min(clear)) if clear is not None else math.nan)
-            self._trail.append(np.array(sample.hand))
         hand = self.hand
+        rec = self._recorder
         self.frame = Frame(
             t=t,
             xpos=d.xpos.copy(),
@@ -330,11 +446,20 @@ class LiveLoop:
             error=self.error,
             events=tuple((e.t, e.kind, e.reason) for e in sim.ctl.events),
             press=(hand.goal, hand.force) if hand.pressing else None,
-            history={k: np.array(v) for k, v in self._hist.items()} if sample else {},
+            history=self._plot_history(now),
             latency_ms=1e3 * self.latencies[-1] if self.latencies else 0.0,
             elbow=d.xpos[self._elbow_body].copy(),
+            recording=None if rec is None else t - self._record_from[2],
+            record_note=self.record_note,
         )
         self.frames += 1
+
+    def _plot_history(self, now: float) -> dict[str, FloatArray]:
+        """The plots' samples as arrays, rebuilt at most every :data:`HISTORY_EVERY_S`."""
+        if now - self._history_at >= HISTORY_EVERY_S and self._hist["t"]:
+            self._history_at = now
+            self._history = {k: np.array(v) for k, v in self._hist.items()}
+        return self._history
 
     def _arrows(self) -> FloatArray:
         sim = self.sim

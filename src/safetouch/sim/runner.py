@@ -126,7 +126,7 @@ def _residuals(ctl: object) -> tuple[FloatArray | None, FloatArray | None]:
     return r, th
 
 
-class _Recorder:
+class CycleRecorder:
     """The per-cycle samples of a run, preallocated: row ``k`` is control cycle ``k``.
 
     Shapes (C cycles): ``t`` (C,) s; ``q``, ``q_cmd`` (C, n) rad; ``hand`` (C, 3) m;
@@ -245,6 +245,62 @@ class _Recorder:
         self.qpos[k] = qpos
         self.mocap[k] = mocap
         self.count = k + 1
+
+    def recording(
+        self, sim: Simulation, wall: float, split: dict[str, float], snapshots: int = 4
+    ) -> Recording:
+        """The cycles recorded so far as the :class:`Recording` of ``sim``'s run.
+
+        Args:
+            sim: the simulation the cycles came from (robot, world, scenario, events).
+            wall: wall time the cycles took (s); ``split`` the part of it per stage
+                (:attr:`Simulation.wall`, s), "other" is added.
+            snapshots: number of evenly spread storyboard frames to mark.
+        """
+        robot, world, scenario = sim.robot, sim.world, sim.scenario
+        split = dict(split)
+        split["other"] = max(wall - sum(split.values()), 0.0)
+        T = self.count
+        picks = tuple(round(x) for x in np.linspace(0, T - 1, snapshots)) if T else ()
+        return Recording(
+            scenario=scenario.name,
+            dt=sim.cfg.cycle.dt,
+            t=self.t[:T],
+            q=self.q[:T],
+            q_cmd=self.q_cmd[:T],
+            hand=self.hand[:T],
+            arm_angle=self.arm_angle[:T],
+            skin_force=self.skin_force[:T],
+            contact_force=self.contact_force[:T],
+            clearance=self.clearance[:T],
+            human=self.human[:T],
+            mode=np.array(self.mode),
+            lower=robot.lower.copy(),
+            upper=robot.upper.copy(),
+            joint_names=tuple(robot.joint_names),
+            cuff_names=tuple(sim.cuff_index),
+            obstacles=scenario.obstacles,
+            target=None if scenario.target is None else np.asarray(scenario.target, float),
+            events=tuple({"t": e.t, "kind": e.kind, "reason": e.reason} for e in sim.ctl.events),
+            wall_time_s=wall,
+            wall_split_s=split,
+            snapshots=picks,
+            mjcf=world.xml,
+            qpos=self.qpos[:T],
+            mocap=self.mocap[:T],
+            contact_bodies=world.partners,
+            body_contact_force=self.body_force[:T],
+            unplanned_contact=self.unplanned[:T],
+            residual=self.residual[:T] if self.has_residual else None,
+            residual_threshold=self.threshold,
+            qd=self.qd[:T],
+            tau=self.tau[:T],
+            qd_cmd=self.qd_cmd[:T],
+            skin_contacts=np.array(self.contacts, float).reshape(-1, 9),
+        )
+
+
+_Recorder = CycleRecorder  # the old name
 
 
 class CycleSample(NamedTuple):
@@ -506,9 +562,9 @@ def run_scenario(
         SimulationWarning: MuJoCo reported a warning (the run is not trustworthy).
     """
     sim = Simulation(scenario, seed, robot)
-    robot, world, m, cfg, ctl = sim.robot, sim.world, sim.model, sim.cfg, sim.ctl
+    robot, world, m = sim.robot, sim.world, sim.model
     n_cycles = round(scenario.duration / (sim.steps_per_cycle * scenario.physics_dt))
-    samples = _Recorder(
+    samples = CycleRecorder(
         n_cycles,
         robot.dof,
         len(robot.description.cuffs),
@@ -525,45 +581,6 @@ def run_scenario(
         if progress is not None and k % 50 == 0:
             progress(k / n_cycles)
     wall = clock() - wall0
-    split = dict(sim.wall)
-    split["other"] = max(wall - sum(split.values()), 0.0)
     if progress is not None:
         progress(1.0)
-    T = samples.count
-    picks = tuple(round(x) for x in np.linspace(0, T - 1, snapshots)) if T else ()
-    return Recording(
-        scenario=scenario.name,
-        dt=cfg.cycle.dt,
-        t=samples.t[:T],
-        q=samples.q[:T],
-        q_cmd=samples.q_cmd[:T],
-        hand=samples.hand[:T],
-        arm_angle=samples.arm_angle[:T],
-        skin_force=samples.skin_force[:T],
-        contact_force=samples.contact_force[:T],
-        clearance=samples.clearance[:T],
-        human=samples.human[:T],
-        mode=np.array(samples.mode),
-        lower=robot.lower.copy(),
-        upper=robot.upper.copy(),
-        joint_names=tuple(robot.joint_names),
-        cuff_names=tuple(cuff_index),
-        obstacles=scenario.obstacles,
-        target=None if scenario.target is None else np.asarray(scenario.target, float),
-        events=tuple({"t": e.t, "kind": e.kind, "reason": e.reason} for e in ctl.events),
-        wall_time_s=wall,
-        wall_split_s=split,
-        snapshots=picks,
-        mjcf=world.xml,
-        qpos=samples.qpos[:T],
-        mocap=samples.mocap[:T],
-        contact_bodies=world.partners,
-        body_contact_force=samples.body_force[:T],
-        unplanned_contact=samples.unplanned[:T],
-        residual=samples.residual[:T] if samples.has_residual else None,
-        residual_threshold=samples.threshold,
-        qd=samples.qd[:T],
-        tau=samples.tau[:T],
-        qd_cmd=samples.qd_cmd[:T],
-        skin_contacts=np.array(samples.contacts, float).reshape(-1, 9),
-    )
+    return samples.recording(sim, wall, dict(sim.wall), snapshots)
