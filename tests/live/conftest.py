@@ -1,4 +1,9 @@
-"""A live app and a headless Chromium on it, once per module (see test_live_app.py)."""
+"""A live app and a headless Chromium on it, once per module (see test_live_app.py).
+
+The browser tests run whenever Chromium (``chromium`` on the PATH) and Playwright for
+Python are there; otherwise they skip and say how to get them, or fail when
+``SAFETOUCH_REQUIRE_BROWSER=1`` (CI sets it: there a missing browser is a broken setup).
+"""
 
 from __future__ import annotations
 
@@ -15,22 +20,38 @@ BROWSER_ARGS = [
     "--enable-unsafe-swiftshader",
     "--disable-background-networking",
 ]
-OPT_IN = (
-    "the live-app browser tests are opt-in until they pass reliably on a 2-core machine "
-    "(issue 13): SAFETOUCH_BROWSER_TESTS=1 runs them"
-)
 HOW_TO = (
-    "the live-app browser tests need Chromium: `apt-get install chromium` (the executable "
-    "`chromium` on the PATH) and Playwright for Python; SAFETOUCH_REQUIRE_BROWSER=1 makes "
-    "a missing browser a failure"
+    "the live-app browser tests need Chromium and Playwright for Python: "
+    "`sudo apt-get install chromium` (the executable `chromium` on the PATH) and "
+    "`pip install playwright`; SAFETOUCH_REQUIRE_BROWSER=1 makes a missing browser a failure"
 )
+#: The page draws at most this many frames a second (s⁻¹). Headless Chromium draws the
+#: WebGL view in software (SwiftShader); at the display's 60/s that takes a core of a
+#: 2-core machine from the simulation, and the browser answers screenshots late.
+BROWSER_FPS = 10
+#: Throttles the page's drawing to :data:`BROWSER_FPS` and keeps the WebGL drawing buffer
+#: after each frame, so the tests read pixels from the canvas (gl.readPixels) instead of
+#: waiting for a screenshot.
+THROTTLE_JS = f"""
+(() => {{
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (kind, attrs) {{
+    if (kind === "webgl2" || kind === "webgl")
+      attrs = Object.assign({{}}, attrs, {{ preserveDrawingBuffer: true }});
+    return getContext.call(this, kind, attrs);
+  }};
+  const raf = window.requestAnimationFrame.bind(window);
+  let last = 0;
+  window.requestAnimationFrame = (cb) => raf(function tick(ts) {{
+    if (ts - last >= 1000 / {BROWSER_FPS} - 1) {{ last = ts; cb(ts); }} else {{ raf(tick); }}
+  }});
+}})();
+"""
 
 
 def chromium_path() -> str | None:
-    """The Chromium executable, or None (skip) — a failure when
-    ``SAFETOUCH_REQUIRE_BROWSER=1``."""
-    if os.environ.get("SAFETOUCH_BROWSER_TESTS") != "1":
-        pytest.skip(OPT_IN)
+    """The Chromium executable; skips without it (fails when
+    ``SAFETOUCH_REQUIRE_BROWSER=1``)."""
     path = shutil.which("chromium") or shutil.which("chromium-browser")
     try:
         import playwright.sync_api  # noqa: F401
@@ -45,12 +66,16 @@ def chromium_path() -> str | None:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
+    """A headless Chromium's browser context whose pages draw :data:`BROWSER_FPS`
+    frames a second (``.new_page()`` as on a browser)."""
     path = chromium_path()
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
         b = pw.chromium.launch(executable_path=path, args=BROWSER_ARGS, headless=True)
         try:
-            yield b
+            context = b.new_context()
+            context.add_init_script(THROTTLE_JS)
+            yield context
         finally:
             b.close()

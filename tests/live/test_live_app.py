@@ -1,9 +1,12 @@
-"""``safetouch live`` in a real (headless) browser: one app and one page per module.
+"""``safetouch live`` in a real (headless) browser: one app, one page, one test.
 
 The pointer drags in Chromium; what the simulation did is read from the app in this
 process (the hand, the elbow, the controller's mode) and from the page (the panel's
-text). Without Chromium the module skips (see conftest.HOW_TO); with
-``SAFETOUCH_SCREENSHOT=1`` it also writes docs/img/live.png.
+text). The checks are the steps of one test, in order, on one app and one page: a
+module of separate tests could be split over two pytest-xdist workers, and two apps and
+two software-drawn browsers do not fit a 2-core machine. Without Chromium the module
+skips (see conftest.HOW_TO); with ``SAFETOUCH_SCREENSHOT=1`` it also writes
+docs/img/live.png (the app while the forearm cuff is pressed).
 """
 
 from __future__ import annotations
@@ -23,12 +26,26 @@ import numpy as np
 import pytest
 
 SCENARIO = "fig7"  # no target: the hand holds still unless pushed
-VIEW = {"width": 1280, "height": 800}
+VIEW = {"width": 1100, "height": 680}
 #: How far the camera stands from the pad it aims at (m): the whole arm in view.
 CAMERA_M = 1.2
 #: The pushes of the tests (world directions).
 FOREARM_PUSH = np.array([-0.45, 0.89, 0.0])
 UPPER_ARM_PUSH = np.array([-0.8, 0.2, 0.56])
+#: The mean RGB of the 5×5 canvas pixels around the page point [x, y] (CSS pixels).
+READ_PIXELS_JS = """([x, y]) => {
+  const c = Array.from(document.querySelectorAll('canvas')).reduce((a, b) =>
+    a.clientWidth * a.clientHeight >= b.clientWidth * b.clientHeight ? a : b);
+  const gl = c.getContext('webgl2');
+  if (!gl) return null;
+  const r = c.getBoundingClientRect(), s = c.width / r.width;
+  const px = Math.round((x - r.x) * s) - 2, py = Math.round(c.height - (y - r.y) * s) - 2;
+  const buf = new Uint8Array(4 * 25);
+  gl.readPixels(px, py, 5, 5, gl.RGBA, gl.UNSIGNED_BYTE, buf);
+  const m = [0, 0, 0];
+  for (let i = 0; i < 25; i++) for (let k = 0; k < 3; k++) m[k] += buf[4 * i + k] / 25;
+  return m;
+}"""
 SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "img" / "live.png"
 
 
@@ -43,6 +60,7 @@ class Live:
     app: Any
     page: Any
     client: Any
+    released_at: float = 0.0
 
     @property
     def frame(self) -> Any:
@@ -142,14 +160,13 @@ class Live:
         pytest.fail(f"no view shows a pad of {cuff}")
 
     def pixel(self, p: np.ndarray) -> np.ndarray:
-        """Mean RGB of the 5×5 page pixels around the world point p."""
-        from io import BytesIO
-
-        from PIL import Image
-
+        """Mean RGB of the 5×5 pixels of the 3-D view around the world point p: read from
+        the WebGL canvas in the page (conftest keeps its drawing buffer), not by a
+        screenshot, which waits for the compositor (minutes on a loaded machine)."""
         x, y = self.screen(p)
-        shot = self.page.screenshot(clip={"x": x - 2, "y": y - 2, "width": 5, "height": 5})
-        return np.asarray(Image.open(BytesIO(shot)).convert("RGB"), float).mean(axis=(0, 1))
+        rgb = self.page.evaluate(READ_PIXELS_JS, [x, y])
+        assert rgb is not None, "the 3-D view has no WebGL2 canvas"
+        return np.asarray(rgb, float)
 
     def pad_under(self, p: np.ndarray) -> bool:
         """Whether the browser draws an unpressed pad (orange) at p."""
@@ -174,9 +191,11 @@ class Live:
         length: float,
         until: Callable[[], bool],
         hold_sim: float = 6.0,
+        before_release: Callable[[], None] | None = None,
     ) -> None:
         """Press the mouse on ``cuff``, drag ``length`` m along ``push`` (its part across
-        the view), hold until ``until()`` or ``hold_sim`` s of sim time, let go."""
+        the view), hold until ``until()`` or ``hold_sim`` s of sim time, let go
+        (:attr:`released_at`: ``perf_counter()`` just before the mouse-up)."""
         a = self.aim(cuff, push)
         look = self.look()
         d = push - np.dot(push, look) * look
@@ -193,17 +212,41 @@ class Live:
             self.wait(
                 lambda: until() or self.frame.t > t0 + hold_sim, 300.0, f"the press on {cuff}"
             )
+            if before_release is not None:
+                before_release()
         finally:
+            self.released_at = time.perf_counter()
             mouse.up()
 
-    def reset(self) -> None:
-        gen = self.app.loop.generation
-        self.app.loop.reset()
-        self.wait(lambda: self.app.loop.generation > gen, 60.0, "the reset")
-        self.wait_sim(0.3)
+    def settle(self, timeout: float = 120.0) -> None:
+        """Wait until the hand and the elbow are at rest (< 0.3 mm in 0.2 s of sim time)."""
+        end = time.monotonic() + timeout
+        while True:
+            f0 = self.frame
+            self.wait_sim(0.2)
+            f1 = self.frame
+            still = max(
+                float(np.linalg.norm(f1.hand - f0.hand)), float(np.linalg.norm(f1.elbow - f0.elbow))
+            )
+            if still < 3e-4 and f1.press is None:
+                return
+            if time.monotonic() > end:
+                pytest.fail(f"the arm never came to rest ({still * 1e3:.2f} mm in 0.2 s)")
 
     def text(self) -> str:
         return str(self.page.inner_text("body"))
+
+    def press_report(self) -> str:
+        """What the last drag asked for and what the hand and the skin did (for failures)."""
+        loop = self.app.loop
+        hand = loop.hand
+        h = self.frame.history
+        skin = h["skin"].reshape(len(h["t"]), -1).max(axis=0) if h else None
+        return (
+            f"last drag {self.app.last_drag}, hand cuff {hand.spec.cuff} direction "
+            f"{hand.direction} force {hand.force:.1f}/{hand.goal:.1f} N, peak skin force "
+            f"per cuff (10 s) {skin}, mode {self.frame.mode}, events {self.frame.events}"
+        )
 
 
 @pytest.fixture(scope="module")
@@ -211,8 +254,9 @@ def live(browser: Any) -> Iterator[Live]:
     from safetouch.live.app import LiveApp
 
     app = LiveApp(SCENARIO, port=free_port())
-    page = browser.new_page(viewport=VIEW)
-    page.set_default_timeout(180_000)  # a loaded machine's software WebGL is slow
+    page = browser.new_page()
+    page.set_viewport_size(VIEW)
+    page.set_default_timeout(120_000)  # a loaded machine's software WebGL is slow
     try:
         page.goto(app.url)
         end = time.monotonic() + 60
@@ -221,8 +265,8 @@ def live(browser: Any) -> Iterator[Live]:
             time.sleep(0.1)
         client = next(iter(app.server.get_clients().values()))
         live = Live(app, page, client)
-        live.wait(lambda: client.camera._state.update_timestamp != 0.0, 60, "the camera")
-        live.wait(lambda: "sim time" in live.text(), 120, "the panel")
+        live.wait(lambda: client.camera._state.update_timestamp != 0.0, 120, "the camera")
+        page.wait_for_function("document.body.innerText.includes('sim time')")
         live.wait(lambda: live.canvas()["width"] > 600, 120, "the 3-D view")
         # Chromium's "software WebGL" notice would cover part of the view (and the README
         # screenshot): hide the page's notifications
@@ -233,7 +277,7 @@ def live(browser: Any) -> Iterator[Live]:
         app.close()
 
 
-def test_page_draws_robot_and_keeps_updating(live: Live) -> None:
+def draws_robot_and_keeps_updating(live: Live) -> None:
     # the scene holds the robot's geoms and the cuffs' pads
     names = set(live.app.server.scene._handle_from_node_name)
     assert sum("/pad" in n for n in names) == live.app.loop.sim.skin.pad_count
@@ -246,31 +290,36 @@ def test_page_draws_robot_and_keeps_updating(live: Live) -> None:
     time.sleep(2.0)
     rate = (live.app.scene_updates - n0) / (time.monotonic() - t0)
     assert rate >= 30.0, f"{rate:.1f} scene updates/s"
-    if os.environ.get("SAFETOUCH_SCREENSHOT") == "1":
-        SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-        live.page.screenshot(path=str(SCREENSHOT))
+    FIGURES["scene updates /s"] = rate
 
 
-def test_forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
-    live.reset()
+def forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
+    live.settle()
     h0 = live.frame.hand.copy()
+
+    def shot() -> None:
+        if os.environ.get("SAFETOUCH_SCREENSHOT") == "1":
+            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+            live.page.screenshot(path=str(SCREENSHOT))
+
     live.drag(
         "forearm_cuff",
         FOREARM_PUSH,
         0.06,
         until=lambda: float(np.linalg.norm(live.frame.hand - h0)) > 0.035,
+        before_release=shot,
     )
     assert live.app.last_drag is not None and live.app.last_drag[0] == "forearm_cuff"
     _, start, end = live.app.last_drag
     moved = live.frame.hand - h0
-    assert np.linalg.norm(moved) >= 0.03, f"hand moved {moved}"
+    assert np.linalg.norm(moved) >= 0.03, f"hand moved {moved}; {live.press_report()}"
     drag = end - start
     cos = float(moved @ drag / (np.linalg.norm(moved) * np.linalg.norm(drag)))
     assert cos > 0.7, f"hand moved {moved}, drag {drag}"
 
 
-def test_upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
-    live.reset()
+def upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
+    live.settle()
     h0, e0 = live.frame.hand.copy(), live.frame.elbow.copy()
     worst = [0.0]
 
@@ -280,28 +329,32 @@ def test_upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
 
     live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.06, until=moved)
     elbow = float(np.linalg.norm(live.frame.elbow - e0))
-    assert elbow > 0.02, f"elbow moved {elbow:.4f} m"
-    assert worst[0] <= 0.002, f"hand moved {worst[0]:.4f} m"
+    assert live.app.last_drag is not None and live.app.last_drag[0] == "upper_arm_cuff"
+    assert elbow > 0.02, f"elbow moved {elbow:.4f} m; {live.press_report()}"
+    assert worst[0] <= 0.002, f"hand moved {worst[0]:.4f} m; {live.press_report()}"
 
 
-def test_hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
-    live.reset()
-    live.drag(
-        "forearm_cuff",
-        FOREARM_PUSH,
-        0.32,
-        until=lambda: any(k == "stop" for _, k, _ in live.frame.events),
-        hold_sim=8.0,
-    )
-    assert any(k == "stop" for _, k, _ in live.frame.events), live.frame.events
-    live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 30, "the event")
-    live.wait_sim(0.6)  # released and at standstill
+def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
+    live.settle()
+
+    def stopped() -> bool:
+        return any(k == "stop" for _, k, _ in live.frame.events)
+
+    live.drag("forearm_cuff", FOREARM_PUSH, 0.32, until=stopped, hold_sim=8.0)
+    assert stopped(), live.press_report()
+    # the click (mouse-up) reaches the simulation: the release runs in the loop
+    loop = live.app.loop
+    live.wait(lambda: loop.last_command_at > live.released_at, 30, "the release in the loop")
+    FIGURES["click → simulation (ms)"] = 1e3 * (loop.last_command_at - live.released_at)
+    live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 60, "the event")
+    live.wait(lambda: live.frame.press is None, 60, "the release")
+    live.wait_sim(0.3)  # at standstill
     live.page.get_by_text("Resume after stop").click()
     live.wait(lambda: live.frame.mode not in ("stopped", "stopping"), 120, "the resume")
     assert any(k == "resume" for _, k, _ in live.frame.events), live.frame.events
 
 
-def test_sim_time_keeps_wall_clock_pace(live: Live) -> None:
+def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     def shown() -> tuple[float, float, bool]:
         text = live.text()
         m = re.search(r"sim time\s*([\d.]+) s.*?real time\s*([\d.]+)", text, re.S)
@@ -313,8 +366,32 @@ def test_sim_time_keeps_wall_clock_pace(live: Live) -> None:
     time.sleep(3.0)
     s1, rtf, warned = shown()
     pace = (s1 - s0) / (time.monotonic() - w0)
+    FIGURES["real-time factor (panel)"] = rtf
+    FIGURES["real-time factor (measured)"] = pace
     assert s1 > s0, "sim time does not advance"
     assert pace <= 1.05, f"faster than real time: {pace:.2f}×"
     # either it keeps up, or the panel says it cannot (a loaded machine)
     assert pace >= 0.95 or warned, f"{pace:.2f}× and no warning on the panel"
     assert rtf == pytest.approx(pace, abs=0.15 + 0.3 * pace)
+
+
+#: What the test measured (printed at its end: ``pytest -s`` shows them).
+FIGURES: dict[str, float] = {}
+
+
+def test_live_app_in_a_browser(live: Live) -> None:
+    """The page draws the robot; a forearm drag guides the hand, an upper-arm drag turns
+    the elbow with the hand still, a hard drag stops the arm, resume works, and sim time
+    keeps the wall clock's pace (or the panel says it cannot)."""
+    for step in (
+        draws_robot_and_keeps_updating,
+        forearm_drag_moves_hand_along_the_drag,
+        upper_arm_drag_moves_elbow_hand_stays,
+        hard_drag_stops_the_arm_and_resume_works,
+        sim_time_keeps_wall_clock_pace,
+    ):
+        t0 = time.monotonic()
+        step(live)
+        FIGURES[f"{step.__name__} (s)"] = time.monotonic() - t0
+    FIGURES["load average"] = os.getloadavg()[0]
+    print("\n".join(f"live app: {k}: {v:.3g}" for k, v in FIGURES.items()))

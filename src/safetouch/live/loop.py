@@ -11,8 +11,7 @@ Pace: the loop runs cycles while the simulation is behind ``sim time = wall time
 pauses``; when it falls more than :data:`MAX_LAG_S` behind (the machine is too slow) it
 drops the backlog, keeps going from where it is and says so (``Frame.lagging``). Its time
 goes to the cycles: a frame is published at most :data:`FRAME_HZ` times a second (and
-whenever the loop has caught up or ran a command), so a faster control cycle is all
-gain for the pace.
+after every command), so a faster control cycle is all gain for the pace.
 
 Recording: :meth:`LiveLoop.record` keeps every cycle (the rows of ``safetouch run``'s
 recording, :class:`~safetouch.sim.runner.CycleRecorder`) until it is called again, at
@@ -187,8 +186,9 @@ class LiveLoop:
         self._pad_force = np.zeros(sim.skin.pad_count)
         self._elbow_body = sim.model.body(robot.description.cuffs[0].link).id
         self._recorder: CycleRecorder | None = None
-        self._record_from = (0.0, {}, 0.0)  # wall s, sim.wall, sim time s at its start
-        self._published = self._last_cycle = -math.inf
+        # wall s, sim.wall and sim time s at the start of the recording
+        self._record_from: tuple[float, dict[str, float], float] = (0.0, {}, 0.0)
+        self._published = -math.inf
         self._history: dict[str, FloatArray] = {}
         self._history_at = -math.inf
         target = self.scenario.target
@@ -256,8 +256,6 @@ class LiveLoop:
             due = self._sim0 + (now - self._wall0)
             t = float(self.sim.data.time)
             if t >= due:
-                if self._published < self._last_cycle:
-                    self._publish(None, now)  # caught up: show the newest cycle
                 with self._wake:
                     if not self._commands and not self._stop:
                         self._wake.wait(min(t - due, 0.01))
@@ -269,7 +267,6 @@ class LiveLoop:
                 self._publish(None, clock())
                 continue
             now = clock()
-            self._last_cycle = now
             self._keep(sample)
             if due - float(self.sim.data.time) > MAX_LAG_S:
                 self._lagging_until = now + 2.0
