@@ -256,7 +256,7 @@ def live(browser: Any) -> Iterator[Live]:
     app = LiveApp(SCENARIO, port=free_port())
     page = browser.new_page()
     page.set_viewport_size(VIEW)
-    page.set_default_timeout(120_000)  # a loaded machine's software WebGL is slow
+    page.set_default_timeout(300_000)  # a loaded machine's software WebGL is slow
     try:
         page.goto(app.url)
         end = time.monotonic() + 60
@@ -265,7 +265,7 @@ def live(browser: Any) -> Iterator[Live]:
             time.sleep(0.1)
         client = next(iter(app.server.get_clients().values()))
         live = Live(app, page, client)
-        live.wait(lambda: client.camera._state.update_timestamp != 0.0, 120, "the camera")
+        live.wait(lambda: client.camera._state.update_timestamp != 0.0, 300, "the camera")
         page.wait_for_function("document.body.innerText.includes('sim time')")
         live.wait(lambda: live.canvas()["width"] > 600, 120, "the 3-D view")
         # Chromium's "software WebGL" notice would cover part of the view (and the README
