@@ -35,7 +35,7 @@ UPPER_ARM_PUSH = np.array([-0.8, 0.2, 0.56])
 #: The mean RGB of the 5×5 canvas pixels around the page point [x, y] (CSS pixels).
 READ_PIXELS_JS = """([x, y]) => {
   const c = Array.from(document.querySelectorAll('canvas')).reduce((a, b) =>
-    a.clientWidth * a.clientHeight >= b.clientWidth * b.clientHeight ? a : b);
+    a.width * a.height >= b.width * b.height ? a : b);
   const gl = c.getContext('webgl2');
   if (!gl) return null;
   const r = c.getBoundingClientRect(), s = c.width / r.width;
@@ -46,6 +46,8 @@ READ_PIXELS_JS = """([x, y]) => {
   for (let i = 0; i < 25; i++) for (let k = 0; k < 3; k++) m[k] += buf[4 * i + k] / 25;
   return m;
 }"""
+#: The colour :meth:`Live.aim` paints a pad with to find it on the screen (cyan).
+MARK = (0, 230, 230)
 SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "img" / "live.png"
 
 
@@ -109,8 +111,8 @@ class Live:
         out = -inward @ R.T
         return self.frame.xpos[b] + pts @ R.T + PAD_LIFT * out, out
 
-    def views(self, cuff: str, push: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Camera (position, pad centre) pairs, best first, from which a pad of ``cuff``
+    def views(self, cuff: str, push: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, int]]:
+        """Camera (position, pad centre, pad) triples, best first, from which a pad of ``cuff``
         faces the camera, nothing of the world (a MuJoCo ray from the pad to the camera)
         nor the target's gizmo is in the way, and ``push`` lies across the view."""
         sim = self.app.loop.sim
@@ -144,20 +146,42 @@ class Live:
             s = np.clip((target - c) @ v, 0.0, CAMERA_M)
             if np.linalg.norm(c + s * v - target) < 0.2:
                 continue  # the target's gizmo is in the way
-            yield c + CAMERA_M * v, c
+            yield c + CAMERA_M * v, c, int(best[j])
 
     def aim(self, cuff: str, push: np.ndarray) -> np.ndarray:
         """Point the camera at a pad of ``cuff`` that is in sight (see :meth:`views`) and
-        the browser draws there; return that pad's centre (m)."""
-        for position, centre in self.views(cuff, push):
+        that the browser draws there; return that pad's centre (m).
+
+        The check: the pad is painted :data:`MARK` for a moment and the pixel at its
+        centre must turn that colour — a colour test alone would take the table's brown
+        for a pad's orange, and the mouse would then grab the table (and orbit)."""
+        from safetouch.live.scene import PAD_IDLE
+
+        layout = self.app.loop.sim.skin.layout
+        scene = self.app.scene
+        for tried, (position, centre, k) in enumerate(self.views(cuff, push)):
+            if tried >= 8:
+                break
             self.client.camera.position = position
             self.client.camera.look_at = centre
-            end = time.monotonic() + 3.0  # the browser draws the new view
-            while time.monotonic() < end:
-                time.sleep(0.2)
-                if self.pad_under(centre):
-                    return centre
+            board = layout.board_pad(cuff, k)
+            node = scene._pads[board]
+            node.color = MARK
+            try:
+                end = time.monotonic() + 60.0  # the browser draws the new view
+                while time.monotonic() < end:
+                    time.sleep(0.3)
+                    if self.is_mark(self.pixel(centre)):
+                        return centre
+            finally:
+                node.color = PAD_IDLE
+                scene._pad_colour[board] = PAD_IDLE
         pytest.fail(f"no view shows a pad of {cuff}")
+
+    @staticmethod
+    def is_mark(rgb: np.ndarray) -> bool:
+        r, g, b = rgb
+        return bool(g > r + 80 and b > r + 80)
 
     def pixel(self, p: np.ndarray) -> np.ndarray:
         """Mean RGB of the 5×5 pixels of the 3-D view around the world point p: read from
@@ -192,10 +216,11 @@ class Live:
         until: Callable[[], bool],
         hold_sim: float = 6.0,
         before_release: Callable[[], None] | None = None,
-    ) -> None:
+    ) -> np.ndarray:
         """Press the mouse on ``cuff``, drag ``length`` m along ``push`` (its part across
         the view), hold until ``until()`` or ``hold_sim`` s of sim time, let go
-        (:attr:`released_at`: ``perf_counter()`` just before the mouse-up)."""
+        (:attr:`released_at`: ``perf_counter()`` just before the mouse-up). Returns the
+        drag's direction (world, unit)."""
         a = self.aim(cuff, push)
         look = self.look()
         d = push - np.dot(push, look) * look
@@ -217,6 +242,7 @@ class Live:
         finally:
             self.released_at = time.perf_counter()
             mouse.up()
+        return d
 
     def settle(self, timeout: float = 120.0) -> None:
         """Wait until the hand and the elbow are at rest (< 0.3 mm in 0.2 s of sim time)."""
@@ -285,7 +311,8 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
     # and the browser draws it: aimed at a forearm pad in sight, the pixel there is the
     # pads' colour (aim fails if no view shows it)
     pad = live.aim("forearm_cuff", FOREARM_PUSH)
-    assert live.pad_under(pad), f"no orange pad under the pointer: {live.pixel(pad)}"
+    # and back in its own colour (orange: red above green above blue)
+    live.wait(lambda: live.pad_under(pad), 60, f"the pad's orange, not {live.pixel(pad)}")
     n0, t0 = live.app.scene_updates, time.monotonic()
     time.sleep(2.0)
     rate = (live.app.scene_updates - n0) / (time.monotonic() - t0)
@@ -302,20 +329,18 @@ def forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
             SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
             live.page.screenshot(path=str(SCREENSHOT))
 
-    live.drag(
+    drag = live.drag(
         "forearm_cuff",
         FOREARM_PUSH,
-        0.06,
+        0.08,
         until=lambda: float(np.linalg.norm(live.frame.hand - h0)) > 0.035,
         before_release=shot,
     )
     assert live.app.last_drag is not None and live.app.last_drag[0] == "forearm_cuff"
-    _, start, end = live.app.last_drag
     moved = live.frame.hand - h0
     assert np.linalg.norm(moved) >= 0.03, f"hand moved {moved}; {live.press_report()}"
-    drag = end - start
-    cos = float(moved @ drag / (np.linalg.norm(moved) * np.linalg.norm(drag)))
-    assert cos > 0.7, f"hand moved {moved}, drag {drag}"
+    cos = float(moved @ drag / np.linalg.norm(moved))
+    assert cos > 0.7, f"hand moved {moved}, drag {drag}; {live.press_report()}"
 
 
 def upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
@@ -327,7 +352,7 @@ def upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
         worst[0] = max(worst[0], float(np.linalg.norm(live.frame.hand - h0)))
         return float(np.linalg.norm(live.frame.elbow - e0)) > 0.04
 
-    live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.06, until=moved)
+    live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.08, until=moved)
     elbow = float(np.linalg.norm(live.frame.elbow - e0))
     assert live.app.last_drag is not None and live.app.last_drag[0] == "upper_arm_cuff"
     assert elbow > 0.02, f"elbow moved {elbow:.4f} m; {live.press_report()}"
@@ -391,6 +416,7 @@ def test_live_app_in_a_browser(live: Live) -> None:
         sim_time_keeps_wall_clock_pace,
     ):
         t0 = time.monotonic()
+        print(f"live app: {step.__name__} at sim time {live.frame.t:.2f} s", flush=True)
         step(live)
         FIGURES[f"{step.__name__} (s)"] = time.monotonic() - t0
     FIGURES["load average"] = os.getloadavg()[0]

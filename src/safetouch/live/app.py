@@ -7,8 +7,10 @@ the panel's text :data:`STATUS_HZ` times and the plots :data:`PLOT_HZ` times.
 
 The touch: a drag on a cuff presses it where the pointer grabbed it; the vector from the
 grab point to the pointer (on the camera-aligned plane through the grab point) is the
-push — its direction picks the side of the cuff the hand pushes on, its length the force
-(:data:`~safetouch.live.hand.FORCE_PER_M`); mouse-up lets go. The target's gizmo moves
+push — the direction it first takes picks the side of the cuff the hand pushes on and
+stays for the drag, the pointer's lead over the grabbed point along it sets the force
+(:data:`~safetouch.live.hand.FORCE_PER_M`): the arm follows the pointer and stops under
+it; mouse-up lets go. The target's gizmo moves
 the goal; each obstacle has a gizmo and a known/unseen switch. **Record** keeps every
 cycle until it is pressed again, then writes the run's report and bag into a new folder
 under ``out`` (:mod:`safetouch.live.record`).
@@ -90,7 +92,7 @@ class LiveApp:
         self.url = f"http://{host}:{port}"
         self.scene_updates = 0  # frames sent to the browser
         self.last_drag: tuple[str, FloatArray, FloatArray] | None = None  # cuff, start, end
-        self._drag_dir: FloatArray | None = None
+        self.drag_direction: FloatArray | None = None  # the push of the drag under way
         self._stop = threading.Event()
         self._generation = self.loop.generation
         self._obstacle_updates: dict[int, Any] = {}
@@ -118,17 +120,25 @@ class LiveApp:
     def _on_cuff_drag(
         self, cuff: str, phase: str, p_link: FloatArray, start: FloatArray, end: FloatArray
     ) -> None:
+        """A drag on ``cuff``: ``start`` is where the grabbed point is now (it moves with
+        the arm), ``end`` the pointer. The push keeps the direction the drag first took
+        (:attr:`drag_direction`); its force is the pointer's lead over the grabbed point
+        along it, so the arm follows the pointer and comes to rest under it. Turning the
+        push with the arm instead would move the person's hand round (or through) the
+        cuff whenever the arm caught up with the pointer."""
         if phase == "end":
             self.loop.release()
-            self._drag_dir = None
+            self.drag_direction = None
             return
         push = end - start
-        length = float(np.linalg.norm(push))
         self.last_drag = (cuff, start, end)
-        if length < MIN_DRAG_M:
-            return
-        self._drag_dir = push / length
-        self.loop.press(cuff, p_link, push, min(FORCE_PER_M * length, FORCE_MAX))
+        if self.drag_direction is None:
+            length = float(np.linalg.norm(push))
+            if length < MIN_DRAG_M:
+                return
+            self.drag_direction = push / length
+        lead = max(float(push @ self.drag_direction), 0.0)
+        self.loop.press(cuff, p_link, self.drag_direction, min(FORCE_PER_M * lead, FORCE_MAX))
 
     # --- the panel ------------------------------------------------------------------
 
