@@ -168,11 +168,14 @@ class Live:
             node = scene._pads[board]
             node.color = MARK
             try:
-                end = time.monotonic() + 60.0  # the browser draws the new view
+                end = time.monotonic() + 30.0  # the browser draws the new view
+                rgb = np.zeros(3)
                 while time.monotonic() < end:
                     time.sleep(0.3)
-                    if self.is_mark(self.pixel(centre)):
+                    rgb = self.pixel(centre)
+                    if self.is_mark(rgb):
                         return centre
+                print(f"live app: {cuff} pad {k} not seen from {position} ({rgb})", flush=True)
             finally:
                 node.color = PAD_IDLE
                 scene._pad_colour[board] = PAD_IDLE
@@ -256,6 +259,7 @@ class Live:
             )
             if still < 3e-4 and f1.press is None:
                 return
+            print(f"live app: settling ({still * 1e3:.2f} mm in 0.2 s)", flush=True)
             if time.monotonic() > end:
                 pytest.fail(f"the arm never came to rest ({still * 1e3:.2f} mm in 0.2 s)")
 
