@@ -42,17 +42,66 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     items.sort(key=rank)  # stable: the rest keep their order
 
 
+_WARM_DONE = "SAFETOUCH_TEST_WARM_UP_DONE"
+_WARM_UP = """
+import sys, traceback
+done = sys.argv[1]
+try:
+    import safetouch.jit as j
+    j.warm_up_all()
+    text = "ok"
+except BaseException:
+    text = traceback.format_exc()
+with open(done + ".tmp", "w") as f:
+    f.write(text)
+import os
+os.replace(done + ".tmp", done)
+"""
+
+
 def pytest_configure(config: pytest.Config) -> None:
-    """Under pytest-xdist, fill numba's kernel cache once, in the controller, before the
-    workers start: otherwise each worker (and each process a test starts) compiles the
-    same kernels at the same moment and they write the same cache files together."""
+    """Under pytest-xdist, fill numba's kernel cache once, in one process the controller
+    starts, while the workers begin: otherwise each worker (and each process a test
+    starts) compiles the same kernels at the same moment and they write the same cache
+    files together. The warm-up runs beside the tests that need no kernels of this
+    checkout (the clean-venv wheel test, which compiles its own); every other test waits
+    for it (:func:`pytest_runtest_setup`)."""
     if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
         return
     import subprocess
     import sys
+    import tempfile
 
-    subprocess.run(
-        [sys.executable, "-c", "import safetouch.jit as j; j.warm_up_all()"],
-        check=True,
-        timeout=1200,
+    done = os.path.join(tempfile.mkdtemp(prefix="safetouch-warm-up-"), "done")
+    os.environ[_WARM_DONE] = done  # the workers inherit it
+    config._safetouch_warm_up = subprocess.Popen(  # type: ignore[attr-defined]
+        [sys.executable, "-c", _WARM_UP, done]
     )
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    proc = getattr(config, "_safetouch_warm_up", None)
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """Wait for the controller's kernel warm-up (see :func:`pytest_configure`) unless the
+    test is marked ``packaging``; a failed warm-up is reported once and then ignored (the
+    tests compile what they need themselves)."""
+    done = os.environ.get(_WARM_DONE)
+    if not done or item.get_closest_marker("packaging") is not None:
+        return
+    import time
+
+    deadline = time.monotonic() + 1200.0
+    while not os.path.exists(done):
+        if time.monotonic() > deadline:
+            pytest.fail("the kernel warm-up (tests/conftest.py) did not finish in 20 min")
+        time.sleep(0.2)
+    text = open(done, encoding="utf-8").read()
+    os.environ.pop(_WARM_DONE, None)  # checked once per worker
+    if text != "ok":
+        import warnings
+
+        warnings.warn(f"the kernel warm-up failed; tests compile themselves:\n{text}", stacklevel=1)

@@ -482,6 +482,7 @@ def test_write_report_skips_rendering_with_a_message(
         raise RenderError("no GL here")
 
     monkeypatch.setattr(storyboard, "write_storyboard", no_gl)
+    monkeypatch.setattr(files, "write_plots", lambda *a, **kw: [])  # the plots' own tests
     console = Console(record=True, width=120)
     written = files.write_report(rec, metrics, tmp_path, console=console)
     assert "storyboard" not in written and "animation" not in written
