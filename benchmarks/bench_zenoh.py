@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from safetouch.control import HapticController
-from safetouch.control.types import JointState, SkinInput
+from safetouch.control.types import JointCommand, JointState, SkinInput
 from safetouch.model.robot import load_robot
 from safetouch.ros import rmw_zenoh
 from safetouch.ros.live_session import start_node, stop_nodes
@@ -97,8 +97,9 @@ def _baseline(periods: int, rate: float) -> np.ndarray:
     return out
 
 
-def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, int, list[str]]:
-    """Latencies (s) of the received periods, the periods sent, lost, and the nodes' lines."""
+def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, list[float], list[str]]:
+    """Latencies (s) of the received periods, the periods sent, the stamps (s) of those
+    lost, and the nodes' lines."""
     sc = load_scenario(SCENARIO)
     robot = load_robot(sc.robot)
     endpoint = _free_endpoint()
@@ -114,7 +115,7 @@ def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, int, list[str]]
     session = rmw_zenoh.open_session([endpoint])
     node = rmw_zenoh.Node(session, "bench_robot")
     arrived: dict[float, float] = {}
-    latest: list[object] = [None]
+    latest: list[JointCommand | None] = [None]
 
     def on_cmd(cdr: bytes, _att: object) -> None:
         now = time.perf_counter()
@@ -128,13 +129,18 @@ def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, int, list[str]]
     board_pub = node.publisher(wire.BOARD_TOPIC, wire.UINT8_ARRAY, h8)
     state_pub = node.publisher(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, hj)
     deadline = time.monotonic() + 180.0
-    while time.monotonic() < deadline:  # wait for both nodes (their kernels load first)
+    while time.monotonic() < deadline:  # both nodes warm, declared and matched
         tokens = rmw_zenoh.graph(session)
-        if rmw_zenoh.entities_on(tokens, "MS", wire.JOINT_STATES_TOPIC) and (
-            rmw_zenoh.entities_on(tokens, "MS", wire.BOARD_TOPIC)
+        if (
+            rmw_zenoh.entities_on(tokens, "MS", wire.JOINT_STATES_TOPIC)
+            and rmw_zenoh.entities_on(tokens, "MS", wire.BOARD_TOPIC)
+            and rmw_zenoh.entities_on(tokens, "MP", wire.COMMAND_TOPIC)
+            and board_pub.matched
+            and state_pub.matched
         ):
             break
         time.sleep(0.2)
+    time.sleep(0.2)  # the command publisher's route to us (declared with its token)
     steps = max(1, round(1.0 / rate / sc.physics_dt))
     board = _Board(SkinLayout.from_cuffs(robot.description.cuffs).pad_count, steps, sc.physics_dt)
     names = list(robot.joint_names)
@@ -142,24 +148,26 @@ def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, int, list[str]]
     qd = np.zeros(robot.dof)
     dt = steps * sc.physics_dt
     periods = round(seconds / dt)
+    # the board's bytes do not depend on the arm: made before the clock starts, so that
+    # this process's own work in a period is only the joint state and two puts
+    boards = [wire.board_cdr(board.period(k * dt)) for k in range(periods)]
     sent: dict[float, float] = {}
     wall0 = time.perf_counter()
     for k in range(periods):
         t = k * dt
-        raw = wire.board_cdr(board.period(t))
         js = wire.joint_state_cdr(t, names, q, qd)
         sent[round(t, 6)] = time.perf_counter()
-        board_pub.put(raw)
+        board_pub.put(boards[k])
         state_pub.put(js)
         cmd = latest[0]
         if cmd is not None:
-            q, qd = cmd.q, cmd.qd  # type: ignore[attr-defined]
+            q, qd = cmd.q, cmd.qd
         lag = wall0 + (k + 1) * dt - time.perf_counter()
         if lag > 0:
             time.sleep(lag)
     time.sleep(0.2)
     lat = np.array([arrived[t] - s for t, s in sent.items() if t in arrived])
-    lost = sum(1 for t in sent if t not in arrived)
+    lost = [t for t in sent if t not in arrived]
     node.close()
     session.close()
     stop_nodes(procs)
@@ -176,7 +184,8 @@ def main() -> int:
     seconds = a.seconds or (5.0 if a.quick else 60.0)
     load = os.getloadavg()[0]
     base = _baseline(min(2000, round(seconds * a.rate)), a.rate) * 1e3
-    lat, periods, lost, lines = _live(seconds, a.rate)
+    lat, periods, lost_at, lines = _live(seconds, a.rate)
+    lost = len(lost_at)
     lat_ms = lat * 1e3
     print(f"skin frame in → joint command out, {a.rate:g} Hz, {seconds:g} s, load {load:.1f}")
     print(f"{'path':34s} {'median ms':>10s} {'p99 ms':>8s} {'max ms':>8s} {'lost':>8s}")
@@ -197,6 +206,9 @@ def main() -> int:
     stops = [ln.strip() for ln in lines if " stop at " in ln]
     if stops:
         print(f"controller stops during the run: {len(stops)} (first: {stops[0]})")
+        t_stop = float(stops[0].split("t=")[1].split(":")[0])
+        after = sum(1 for t in lost_at if t >= t_stop)
+        print(f"lost before the first stop: {lost - after}, after it: {after}")
     ok = med <= MEDIAN_MS and p99 <= P99_MS and lost == 0
     print(
         f"targets median ≤ {MEDIAN_MS} ms, p99 ≤ {P99_MS} ms, 0 lost: {'met' if ok else 'NOT met'}"

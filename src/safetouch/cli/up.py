@@ -9,14 +9,8 @@ def _up(args: argparse.Namespace) -> int:
     from safetouch.ros.live_session import run_live
     from safetouch.ros.nodes.base import NodeOptions
 
-    options = NodeOptions(
-        scenario=args.scenario,
-        domain=args.domain,
-        seed=args.seed,
-        rate=args.rate,
-        duration=args.duration,
-        robot=args.robot,
-        velocity_topic=args.velocity_topic,
+    options = NodeOptions.from_args(
+        args,
         state_timeout_periods=args.timeout_periods,
         out=None if args.no_bag else args.out,
     )
@@ -25,7 +19,7 @@ def _up(args: argparse.Namespace) -> int:
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``up``."""
-    from safetouch.ros.nodes.wire import VELOCITY_TOPIC
+    from safetouch.ros.nodes.base import add_session_arguments
 
     p = sub.add_parser(
         "up",
@@ -44,21 +38,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument("--out", default="out", help="output folder: OUT/SCENARIO/bag (default out)")
     p.add_argument("--no-bag", action="store_true", help="no recorder node, no bag")
-    p.add_argument("--domain", type=int, default=0, help="ROS domain id (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the skin board's noise")
-    p.add_argument("--rate", type=float, help="control rate in Hz (default: the scenario's)")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    p.add_argument(
-        "--robot",
-        choices=("sim", "ros2_control"),
-        default="sim",
-        help="sim: /joint_command JointState; ros2_control: Float64MultiArray velocities",
-    )
-    p.add_argument(
-        "--velocity-topic",
-        default=VELOCITY_TOPIC,
-        help=f"the ros2_control command topic (default {VELOCITY_TOPIC})",
-    )
+    add_session_arguments(p)
     p.add_argument(
         "--timeout-periods",
         type=float,

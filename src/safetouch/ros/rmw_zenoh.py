@@ -57,6 +57,11 @@ GID_SIZE = 16
 #: The attachment: int64 sequence, int64 timestamp, length byte, 16-byte GID.
 _ATTACHMENT = struct.Struct("<qqB16s")
 ATTACHMENT_SIZE = _ATTACHMENT.size  # 33
+#: Batches in a link's queue of data samples (Zenoh's default: 2). The publishers are
+#: express (one sample a batch) and drop a sample for which the queue has no room after
+#: 1 ms (rmw_zenoh's congestion control for keep-last QoS): with 2, a sending thread
+#: that the OS schedules 1 ms late loses samples on a busy machine; 16 is Zenoh's maximum.
+TX_QUEUE_BATCHES = 16
 #: Entity kinds of a liveliness token.
 NODE, PUBLISHER, SUBSCRIPTION = "NN", "MP", "MS"
 
@@ -226,6 +231,7 @@ def _config(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = ()) 
     }
     if mode == "client":
         conf["listen"] = {"endpoints": []}
+    conf["transport"] = {"link": {"tx": {"queue": {"size": {"data": TX_QUEUE_BATCHES}}}}}
     return zenoh.Config.from_json5(json.dumps(conf))
 
 
@@ -278,6 +284,13 @@ class Publisher:
             express=True,
         )
         self._live = node.session.liveliness().declare_token(self.token)
+
+    @property
+    def matched(self) -> bool:
+        """Whether a subscriber of this key is known to the network (Zenoh's matching
+        status): samples put now reach someone."""
+        status: object = self._pub.matching_status  # a MatchingStatus (the stubs say bool)
+        return bool(getattr(status, "matching", status))
 
     def put(self, cdr: bytes) -> Attachment:
         """Publish one serialised message; returns the attachment it carried."""

@@ -9,8 +9,7 @@ from collections.abc import Sequence
 
 from safetouch.errors import SafetouchError
 from safetouch.ros.nodes import NODE_MODULES
-from safetouch.ros.nodes.base import NodeOptions
-from safetouch.ros.nodes.wire import VELOCITY_TOPIC
+from safetouch.ros.nodes.base import NodeOptions, add_session_arguments
 
 
 def parse(argv: Sequence[str] | None = None) -> tuple[str, NodeOptions]:
@@ -19,24 +18,13 @@ def parse(argv: Sequence[str] | None = None) -> tuple[str, NodeOptions]:
     p.add_argument("kind", choices=sorted(NODE_MODULES))
     p.add_argument("--scenario", required=True)
     p.add_argument("--connect", action="append", default=[])
-    p.add_argument("--domain", type=int, default=0)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rate", type=float, default=None)
-    p.add_argument("--duration", type=float, default=None)
-    p.add_argument("--robot", choices=("sim", "ros2_control"), default="sim")
-    p.add_argument("--velocity-topic", default=VELOCITY_TOPIC)
+    add_session_arguments(p)
     p.add_argument("--state-timeout-periods", type=float, default=3.0)
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
-    opts = NodeOptions(
-        scenario=a.scenario,
+    opts = NodeOptions.from_args(
+        a,
         connect=tuple(a.connect) or NodeOptions("").connect,
-        domain=a.domain,
-        seed=a.seed,
-        rate=a.rate,
-        duration=a.duration,
-        robot=a.robot,
-        velocity_topic=a.velocity_topic,
         state_timeout_periods=a.state_timeout_periods,
         out=a.out,
     )

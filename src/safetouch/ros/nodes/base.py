@@ -9,11 +9,14 @@ to stdout, ``[node] text`` — what ``safetouch up`` shows and the fault tests r
 
 from __future__ import annotations
 
+import argparse
 import signal
 import sys
 import threading
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from types import FrameType
+from typing import Any
 
 from safetouch.ros import rmw_zenoh
 from safetouch.ros.nodes import wire
@@ -49,6 +52,14 @@ class NodeOptions:
     state_timeout_periods: float = 3.0
     out: str | None = None
 
+    @classmethod
+    def from_args(cls, args: argparse.Namespace, **fields: Any) -> NodeOptions:
+        """The options of a command line with :func:`add_session_arguments` (and
+        ``scenario``); ``fields`` set the others."""
+        a = args
+        opts = cls(a.scenario, domain=a.domain, seed=a.seed, rate=a.rate, duration=a.duration)
+        return replace(opts, robot=a.robot, velocity_topic=a.velocity_topic, **fields)
+
     def argv(self) -> list[str]:
         """These options as command-line arguments of ``python -m safetouch.ros.nodes``."""
         out = ["--scenario", self.scenario, "--domain", str(self.domain), "--seed", str(self.seed)]
@@ -63,6 +74,50 @@ class NodeOptions:
         if self.out is not None:
             out += ["--out", self.out]
         return out
+
+
+def add_session_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options every node of a session shares (``safetouch up`` and
+    ``python -m safetouch.ros.nodes``): ``--domain --seed --rate --duration --robot
+    --velocity-topic``."""
+    p.add_argument("--domain", type=int, default=0, help="ROS domain id (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the skin board's noise")
+    p.add_argument("--rate", type=float, help="control rate in Hz (default: the scenario's)")
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p.add_argument(
+        "--robot",
+        choices=("sim", "ros2_control"),
+        default="sim",
+        help="sim: /joint_command JointState; ros2_control: Float64MultiArray velocities",
+    )
+    p.add_argument(
+        "--velocity-topic",
+        default=wire.VELOCITY_TOPIC,
+        help=f"the ros2_control command topic (default {wire.VELOCITY_TOPIC})",
+    )
+
+
+class Mailbox:
+    """The newest inputs of a node: written by Zenoh's threads, waited for by its loop.
+
+    Subclasses hold the values as attributes; :meth:`put` sets them and wakes the loop,
+    :meth:`wait` waits (under the lock) until a condition on them holds.
+    """
+
+    def __init__(self) -> None:
+        self.cond = threading.Condition()
+
+    def put(self, **values: object) -> None:
+        """Set the attributes ``values`` and wake the waiting loop."""
+        with self.cond:
+            for k, v in values.items():
+                setattr(self, k, v)
+            self.cond.notify_all()
+
+    def wait(self, ready: Callable[[], bool], timeout: float) -> bool:
+        """Wait up to ``timeout`` (s) until ``ready()``; whether it holds."""
+        with self.cond:
+            return self.cond.wait_for(ready, timeout)
 
 
 class LiveNode:

@@ -1,12 +1,27 @@
 """The controller node: contacts + joint states in, joint commands out.
 
 The existing :class:`~safetouch.control.HapticController`, one cycle per joint state:
-each ``/joint_states`` sample is a cycle at its stamp ``t``; the cycle waits up to
+each ``/joint_states`` sample is a cycle at its stamp ``t``, answered in the order they
+came (a state that arrives while a cycle runs waits in a keep-last queue of
+:data:`STATE_QUEUE`, the depth of the QoS the node announces; one older than the newest
+by more than the timeout is dropped, never run on). The cycle waits up to
 ``state_timeout_periods`` periods (wall clock) for the skin of the same period
 (``/safetouch/skin_contacts``) and then steps with the newest skin it has. The command
 goes out on ``/joint_command`` (sensor_msgs/JointState: position and velocity) or, with
 ``robot = "ros2_control"``, as velocities (std_msgs/Float64MultiArray) on the forward
 command controller's topic.
+
+**Start-up.** Before the node declares anything it runs :data:`WARM_UP_STEPS` cycles
+of a throwaway controller (kernels loaded, first-call caches filled), so that its
+subscriptions appear — what the sim node and the benchmark wait for — only once a
+cycle costs what every later one does. The watchdogs arm on the first message: the
+joint-state gap is measured from the first state (in its first :data:`WARM_CYCLES`
+cycles with the start-up timeout :data:`FIRST_INPUT_TIMEOUT` of wall clock), the
+skin's lateness from the first skin message; until that one comes the node answers
+each state with a hold (its measured position, zero velocity: the task does not run
+blind), for at most
+:data:`FIRST_INPUT_TIMEOUT` after the first state — then it cycles without skin and the
+skin watchdog stops the arm: a stream that never starts is a fault like one that stops.
 
 **Watchdogs across processes.** The skin's: the controller's own (``safety.skin_period``
 is the skin stream's period here, one control period, so more than three periods
@@ -20,54 +35,80 @@ node sends a zero-velocity command before it leaves.
 
 from __future__ import annotations
 
-import threading
 import time
+from collections import deque
 
 import numpy as np
 
-from safetouch.control import HapticController
+from safetouch.control import ControllerConfig, HapticController
 from safetouch.control.types import JointCommand, JointState, SkinInput
-from safetouch.model.robot import load_robot
+from safetouch.model.robot import Robot, load_robot
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, NodeOptions
+from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
 from safetouch.sim.runner import controller_config, known_obstacles
 from safetouch.sim.scenario import load_scenario
+from safetouch.skin import SkinContact
 
 #: The first cycles are slow (first calls of kernels and physics): the wall-clock gap
 #: between joint states is watched from this cycle on (the gap in stamps from the first).
 WARM_CYCLES = 25
 #: Cycles between two ``/safetouch/status`` messages (also sent on every mode change).
 STATUS_EVERY = 50
+#: Joint states kept while a cycle runs (the keep-last depth of the announced QoS).
+STATE_QUEUE = 10
+#: The wall-clock timeout (s) of the start-up: for the first skin message after the
+#: first joint state, and between joint states in the first :data:`WARM_CYCLES`.
+FIRST_INPUT_TIMEOUT = 2.0
+#: Cycles of the throwaway controller run before the node declares itself.
+WARM_UP_STEPS = 30
 
 
-class _Inputs:
-    """The newest joint state and skin, written by Zenoh's threads."""
+class _Inputs(Mailbox):
+    """The joint states to answer (oldest first), the newest skin, a resume request."""
 
     def __init__(self) -> None:
-        self.cond = threading.Condition()
-        self.state: JointState | None = None
+        super().__init__()
+        self.states: deque[JointState] = deque(maxlen=STATE_QUEUE)
         self.skin: SkinInput | None = None
         self.resume = False
 
-    def put(self, **kw: object) -> None:
+    def add_state(self, state: JointState) -> None:
         with self.cond:
-            for k, v in kw.items():
-                setattr(self, k, v)
+            self.states.append(state)
             self.cond.notify_all()
 
-    def wait_state(self, after: float, timeout: float) -> bool:
-        """Wait up to ``timeout`` (s) for a joint state stamped after ``after``."""
+    def next_state(self, timeout: float, stale: float) -> JointState | None:
+        """The oldest queued joint state not older than the newest by more than
+        ``stale`` (s), after waiting up to ``timeout`` (s) for one; None if none came."""
+        if not self.wait(lambda: bool(self.states), timeout):
+            return None
         with self.cond:
-            return self.cond.wait_for(
-                lambda: self.state is not None and self.state.t > after, timeout
-            )
+            newest = self.states[-1].t
+            while self.states[0].t < newest - stale:
+                self.states.popleft()
+            return self.states.popleft()
 
     def wait_skin(self, since: float, timeout: float) -> bool:
         """Wait up to ``timeout`` (s) for skin stamped after ``since``."""
-        with self.cond:
-            return self.cond.wait_for(
-                lambda: self.skin is not None and self.skin.stamp > since, timeout
-            )
+        return self.wait(lambda: self.skin is not None and self.skin.stamp > since, timeout)
+
+
+def warm_up(robot: Robot, config: ControllerConfig, start: JointState) -> None:
+    """Run a throwaway controller from ``start`` for :data:`WARM_UP_STEPS` cycles of
+    ``config.cycle.rate_hz`` — untouched, then a light touch on the last cuff — and
+    serialise a status once, so that the node's first real cycle costs what every later
+    one does."""
+    ctl = HapticController(robot, config)
+    ctl.reset(start)
+    dt = 1.0 / config.cycle.rate_hz
+    cuff = robot.description.cuffs[-1]
+    for k in range(1, WARM_UP_STEPS + 1):
+        t = k * dt
+        touch = SkinContact(cuff.name, cuff.link, np.zeros(3), np.array([0, 0, 1.0]), 1.0, 0, t)
+        skin = SkinInput(t, (touch,) if k > WARM_UP_STEPS // 2 else ())
+        ctl.step(JointState(t, start.q, start.qd), skin, t)
+    # rosbags generates a type's (de)serialiser on its first use (tens of ms): the status
+    wire.status_of(wire.status_cdr(0.0, ctl.mode, ctl.arm_angle, "", 0))
 
 
 def run(options: NodeOptions) -> int:
@@ -79,9 +120,10 @@ def run(options: NodeOptions) -> int:
     dt = steps * scenario.physics_dt
     cfg = controller_config(scenario)
     cfg = cfg.with_changes(cycle={"rate_hz": 1.0 / dt}, safety={"skin_period": dt})
-    ctl = HapticController(robot, cfg, obstacles=known_obstacles(scenario))
     start = JointState(0.0, np.asarray(scenario.start, float), np.zeros(robot.dof))
-    ctl.reset(start)  # compiles / loads the cycle's kernels before the node appears
+    warm_up(robot, cfg, start)  # before the node appears: its first cycles are not slow
+    ctl = HapticController(robot, cfg, obstacles=known_obstacles(scenario))
+    ctl.reset(start)
     cuffs = robot.description.cuffs
     target = None if scenario.target is None else np.asarray(scenario.target, float)
     if target is None:
@@ -121,7 +163,7 @@ def run(options: NodeOptions) -> int:
     node.subscription(
         wire.JOINT_STATES_TOPIC,
         wire.JOINT_STATE,
-        lambda cdr, _a: inputs.put(state=wire.joint_state_of(cdr)),
+        lambda cdr, _a: inputs.add_state(wire.joint_state_of(cdr)),
     )
     node.subscription(wire.RESUME_TOPIC, wire.EMPTY, lambda cdr, _a: inputs.put(resume=True))
 
@@ -138,19 +180,23 @@ def run(options: NodeOptions) -> int:
     last: JointCommand | None = None
     seen = 0
     mode = ""
+    first_wall: float | None = None  # when the first joint state came (wall clock)
     try:
         while not node.stop.is_set():
-            fresh = inputs.wait_state(last_t, timeout)
-            if not fresh:
+            wait = timeout if seen >= WARM_CYCLES else max(timeout, FIRST_INPUT_TIMEOUT)
+            state = inputs.next_state(wait, stale=timeout)
+            if state is None:
                 if last is not None and not ctl.safety.stopped:
-                    ctl.safety.trigger(last_t, f"joint states missing for > {timeout * 1e3:g} ms")
+                    ctl.safety.trigger(last_t, f"joint states missing for > {wait * 1e3:g} ms")
                     send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
                     status(last_t)
                     logged = log_events(logged)
                 continue
-            state = inputs.state
-            assert state is not None
             t = state.t
+            if t <= last_t:
+                continue  # an old or repeated state (a publisher that restarted)
+            if first_wall is None:
+                first_wall = time.monotonic()
             gap = 0.0
             if last is not None:
                 wall = time.monotonic() - last_wall if seen >= WARM_CYCLES else 0.0
@@ -162,11 +208,15 @@ def run(options: NodeOptions) -> int:
             if inputs.resume:
                 inputs.resume = False
                 ctl.resume()
-            skin = inputs.skin or SkinInput(0.0)  # no skin yet: as if at the start
-            if t >= target_time and target is not None:
-                ctl.set_target(target)
-                target = None
-            last = ctl.step(state, skin, t)
+            if inputs.skin is None and time.monotonic() - first_wall < FIRST_INPUT_TIMEOUT:
+                # the skin stream has not started yet: hold, do not run the task blind
+                last = JointCommand(t, state.q.copy(), np.zeros_like(state.q))
+            else:
+                skin = inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
+                if t >= target_time and target is not None:
+                    ctl.set_target(target)
+                    target = None
+                last = ctl.step(state, skin, t)
             send(last)
             last_t, last_wall = t, time.monotonic()
             seen += 1

@@ -32,7 +32,7 @@ from safetouch.control.types import JointCommand, JointState
 from safetouch.model.robot import load_robot
 from safetouch.ros import rmw_zenoh
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, NodeOptions
+from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
 from safetouch.sim.human import HumanScript
 from safetouch.sim.robot import MujocoRobot
 from safetouch.sim.scenario import load_scenario
@@ -47,34 +47,29 @@ FIRST_COMMAND_TIMEOUT = 10.0
 WARM_CYCLES = 25
 
 
-class _Commands:
+class _Commands(Mailbox):
     """The newest command, written by Zenoh's thread, read by the loop."""
 
     def __init__(self) -> None:
-        self.cond = threading.Condition()
+        super().__init__()
         self.latest: JointCommand | None = None
-
-    def put(self, cmd: JointCommand) -> None:
-        with self.cond:
-            self.latest = cmd
-            self.cond.notify_all()
 
     def wait_for(self, t: float, timeout: float) -> JointCommand | None:
         """The newest command, after waiting up to ``timeout`` (s) for one at ≥ t."""
-        with self.cond:
-            self.cond.wait_for(
-                lambda: self.latest is not None and self.latest.t >= t - 1e-9, timeout
-            )
-            return self.latest
+        self.wait(lambda: self.latest is not None and self.latest.t >= t - 1e-9, timeout)
+        return self.latest
 
 
-def _wait_for_graph(node: LiveNode) -> bool:
-    """Wait for the subscriptions of the controller and the skin node (True once seen)."""
+def _wait_for_graph(node: LiveNode, *pubs: rmw_zenoh.Publisher) -> bool:
+    """Wait for the subscriptions of the controller and the skin node in the graph and
+    for ``pubs`` to match them (True once both hold)."""
     deadline = time.monotonic() + GRAPH_TIMEOUT
     while not node.stop.is_set() and time.monotonic() < deadline:
         tokens = rmw_zenoh.graph(node.session, node.options.domain)
-        if rmw_zenoh.entities_on(tokens, rmw_zenoh.SUBSCRIPTION, wire.JOINT_STATES_TOPIC) and (
-            rmw_zenoh.entities_on(tokens, rmw_zenoh.SUBSCRIPTION, wire.BOARD_TOPIC)
+        if (
+            rmw_zenoh.entities_on(tokens, rmw_zenoh.SUBSCRIPTION, wire.JOINT_STATES_TOPIC)
+            and rmw_zenoh.entities_on(tokens, rmw_zenoh.SUBSCRIPTION, wire.BOARD_TOPIC)
+            and all(p.matched for p in pubs)
         ):
             return True
         node.stop.wait(0.1)
@@ -109,14 +104,14 @@ def run(options: NodeOptions) -> int:
     resume = threading.Event()
 
     def on_command(cdr: bytes, _att: object) -> None:
-        commands.put(wire.command_of(cdr))
+        commands.put(latest=wire.command_of(cdr))
 
     def on_velocity(cdr: bytes, _att: object) -> None:
         # a velocity interface: track the velocity from the position measured now
         s = last_state[0]
         qd = wire.floats_of(cdr)
         if qd.shape == s.q.shape and np.isfinite(qd).all():
-            commands.put(JointCommand(s.t, s.q.copy(), qd))
+            commands.put(latest=JointCommand(s.t, s.q.copy(), qd))
 
     board_pub = node.publisher(wire.BOARD_TOPIC, wire.UINT8_ARRAY)
     state_pub = node.publisher(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE)
@@ -127,7 +122,7 @@ def run(options: NodeOptions) -> int:
     node.subscription(wire.RESUME_TOPIC, wire.EMPTY, lambda cdr, _a: resume.set())
     try:
         node.log("waiting for the controller and the skin node")
-        if not _wait_for_graph(node):
+        if not _wait_for_graph(node, board_pub, state_pub):
             node.log("no controller or skin node appeared: exit")
             return 1 if not node.stop.is_set() else 0
         node.log(f"started: {scenario.name} at {1.0 / dt:g} Hz for {duration:g} s")

@@ -5,7 +5,9 @@ Each ``/skin/board`` message goes through the host chain that runs against a rea
 (the board's factory calibration) → :meth:`~safetouch.skin.SkinLayout.contacts`; the
 newest frame's contacts and pad faults go out on ``/safetouch/skin_contacts``, stamped
 with the frame's board time. A message without a complete frame publishes nothing: the
-controller's watchdog sees the skin go quiet.
+controller's watchdog sees the skin go quiet. Before it declares anything the node
+decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
+subscription appears only once a message costs what every later one does.
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import LiveNode, NodeOptions
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import board_calibration
-from safetouch.skin import FrameDecoder, SkinLayout, TouchDecoder
+from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder, encode_frame
+
+#: Board frames a throwaway host decodes before the node declares itself.
+WARM_UP_FRAMES = 40
 
 
 class SkinHost:
@@ -46,18 +51,38 @@ class SkinHost:
         return wire.SkinFrame(stamp, tuple(contacts), tuple(faults))
 
 
+def warm_up(layout: SkinLayout, seed: int) -> None:
+    """Decode :data:`WARM_UP_FRAMES` simulated frames (untouched, then a touch on pad 0)
+    with a throwaway host, two a message, so that the node's first real message costs
+    what every later one does."""
+    host = SkinHost(layout, seed)
+    board = SimulatedSkin(layout.pad_count, seed=seed)
+    centre, force = np.full(layout.pad_count, 0.5), np.zeros(layout.pad_count)
+    raw = bytearray()
+    for k in range(WARM_UP_FRAMES):
+        force[0] = 5.0 if k >= WARM_UP_FRAMES // 2 else 0.0
+        raw += encode_frame(k, k * 1000, board.step(centre, centre, force))
+        if k % 2:
+            host.feed(bytes(raw))
+            raw.clear()
+
+
 def run(options: NodeOptions) -> int:
     """Run the skin node until stopped."""
     scenario = load_scenario(options.scenario)
     robot = load_robot(scenario.robot)
     cuffs = robot.description.cuffs
-    host = SkinHost(SkinLayout.from_cuffs(cuffs), options.seed)
+    layout = SkinLayout.from_cuffs(cuffs)
+    warm_up(layout, options.seed)
+    host = SkinHost(layout, options.seed)
     index = {c.name: i for i, c in enumerate(cuffs)}
     node = LiveNode("safetouch_skin", options)
     node.install_signals()
     pub = node.publisher(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY)
 
     def on_board(cdr: bytes, _att: object) -> None:
+        if node.stop.is_set():
+            return  # leaving: the session may be closed under this callback
         frame = host.feed(wire.board_bytes_of(cdr))
         if frame is not None:
             pub.put(wire.contacts_cdr(frame, index))

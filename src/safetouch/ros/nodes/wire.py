@@ -21,9 +21,9 @@ of the newest frame as one flat float64 array with a labelled layout: a header o
 ``pad, fault code`` — followed by one row of :data:`CONTACT_FIELDS` per contact (the
 cuff as its index in the robot's cuff list).
 
-The messages are built and serialised by :mod:`safetouch.ros.messages`; the two types
-it does not build (``UInt8MultiArray``, ``Empty``) and the two-dimensional layout come
-from its typestore.
+The per-period messages (joint states and commands, board bytes, contacts, velocities)
+are written and read by :mod:`safetouch.ros.cdr` (the same bytes as rosbags, in a few
+microseconds); the rare ones (status, resume) by :mod:`safetouch.ros.messages`.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import numpy as np
 
 from safetouch.control.types import JointCommand, JointState, SkinInput
 from safetouch.model.lie import FloatArray
-from safetouch.ros import messages
+from safetouch.ros import cdr, messages
 from safetouch.skin import FAULT_REASONS, SkinContact
 from safetouch.skin.cuff import CuffSpec
 
@@ -83,19 +83,13 @@ def joint_state_cdr(
 ) -> bytes:
     """``sensor_msgs/msg/JointState`` at time t (s): positions (rad), velocities (rad/s),
     efforts (N·m; empty if None)."""
-    return messages.serialize(messages.joint_state(t, names, q, qd, effort))
+    return cdr.joint_state(t, names, q, qd, effort)
 
 
 def joint_state_of(data: bytes) -> JointState:
     """The :class:`JointState` in a ``sensor_msgs/msg/JointState`` (tau None if no efforts)."""
-    m = messages.deserialize(data, JOINT_STATE)
-    eff = np.array(m.effort, np.float64)
-    return JointState(
-        _time_of(m.header),
-        np.array(m.position, np.float64),
-        np.array(m.velocity, np.float64),
-        eff if eff.size else None,
-    )
+    t, _names, q, qd, eff = cdr.read_joint_state(data)
+    return JointState(t, q, qd, eff if eff.size else None)
 
 
 def command_of(data: bytes) -> JointCommand:
@@ -104,22 +98,16 @@ def command_of(data: bytes) -> JointCommand:
     return JointCommand(s.t, s.q, s.qd)
 
 
-def _layout(dims: Sequence[tuple[str, int, int]], offset: int = 0) -> Any:
-    dim = _t("std_msgs/msg/MultiArrayDimension")
-    return _t("std_msgs/msg/MultiArrayLayout")(
-        dim=[dim(label=a, size=b, stride=c) for a, b, c in dims], data_offset=offset
-    )
-
-
 def velocity_cdr(qd: FloatArray) -> bytes:
     """``std_msgs/msg/Float64MultiArray`` of joint velocities (rad/s), what a ros2_control
     ``forward_command_controller`` of velocity interfaces takes."""
-    return messages.serialize(messages.float64_multi_array(qd, "velocity"))
+    n = int(np.size(qd))
+    return cdr.float64_multi_array(qd, [("velocity", n, n)])
 
 
 def floats_of(data: bytes) -> FloatArray:
     """The data of a ``std_msgs/msg/Float64MultiArray``."""
-    return np.array(messages.deserialize(data, FLOAT64_ARRAY).data, np.float64)
+    return cdr.read_float64_multi_array(data)[2]
 
 
 # --- the skin -----------------------------------------------------------------------
@@ -127,13 +115,12 @@ def floats_of(data: bytes) -> FloatArray:
 
 def board_cdr(raw: bytes) -> bytes:
     """``std_msgs/msg/UInt8MultiArray`` of the board's raw bytes."""
-    msg = _t(UINT8_ARRAY)(layout=_layout([]), data=np.frombuffer(raw, np.uint8))
-    return messages.serialize(msg)
+    return cdr.uint8_multi_array(raw)
 
 
 def board_bytes_of(data: bytes) -> bytes:
     """The raw bytes in a ``/skin/board`` message."""
-    return bytes(np.asarray(messages.deserialize(data, UINT8_ARRAY).data, np.uint8))
+    return cdr.read_uint8_multi_array(data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,25 +143,25 @@ def contacts_cdr(frame: SkinFrame, cuff_index: dict[str, int]) -> bytes:
     head = [frame.stamp, float(len(frame.faults))]
     for pad, code in frame.faults:
         head += [float(pad), float(code)]
-    rows = [
-        [float(cuff_index[c.cuff]), float(c.pad), *c.point.tolist(), *c.normal.tolist(), c.force]
-        for c in frame.contacts
-    ]
-    n, w = len(rows), len(CONTACT_FIELDS)
-    flat = np.array(head + [x for r in rows for x in r], np.float64)
-    layout = _layout([("contacts", n, n * w), (",".join(CONTACT_FIELDS), w, w)], len(head))
-    return messages.serialize(_t(FLOAT64_ARRAY)(layout=layout, data=flat))
+    n, w = len(frame.contacts), len(CONTACT_FIELDS)
+    flat = np.empty(len(head) + n * w)
+    flat[: len(head)] = head
+    rows = flat[len(head) :].reshape(n, w)
+    for row, c in zip(rows, frame.contacts, strict=True):
+        row[0], row[1], row[8] = cuff_index[c.cuff], c.pad, c.force
+        row[2:5], row[5:8] = c.point, c.normal
+    dims = [("contacts", n, n * w), (",".join(CONTACT_FIELDS), w, w)]
+    return cdr.float64_multi_array(flat, dims, len(head))
 
 
 def skin_input_of(data: bytes, cuffs: Sequence[CuffSpec]) -> SkinInput:
     """The controller's :class:`SkinInput` from a ``/safetouch/skin_contacts`` message."""
-    m = messages.deserialize(data, FLOAT64_ARRAY)
-    x = np.asarray(m.data, np.float64)
+    _dims, offset, x = cdr.read_float64_multi_array(data)
     stamp, nf = float(x[0]), int(x[1])
     faults = tuple(
         f"pad {int(x[2 + 2 * i])}: {FAULT_REASONS[int(x[3 + 2 * i])]}" for i in range(nf)
     )
-    rows = x[int(m.layout.data_offset) :].reshape(-1, len(CONTACT_FIELDS))
+    rows = x[offset:].reshape(-1, len(CONTACT_FIELDS))
     contacts = tuple(
         SkinContact(
             cuff=cuffs[int(r[0])].name,
