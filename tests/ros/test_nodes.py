@@ -30,6 +30,7 @@ from safetouch.ros import messages, rmw_zenoh
 from safetouch.ros.live_session import find_router, start_node, stop_nodes
 from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import NodeOptions
+from safetouch.sim.scenario import load_scenario
 from safetouch.skin import FAULT_REASONS, SkinContact
 
 SCENARIO = "fig6-no-human"
@@ -173,6 +174,34 @@ def test_every_fault_ends_in_a_protective_stop_and_nothing_restarts_by_itself(
         for name, lines in (("skin", skin), ("controller", ctl), ("sim", sim)):
             print(name, "".join(lines.lines[-15:]), sep="\n")
         print("status", watch.status)
+
+
+def test_a_skin_stream_that_never_starts_stops_the_arm(
+    live: tuple[NodeOptions, dict[str, subprocess.Popen[str]], str],
+) -> None:
+    """The controller alone, joint states from this test, no skin node: it holds (the
+    watchdog arms on the first skin message) and then stops — never runs blind."""
+    opts, procs, endpoint = live
+    ctl = _start("controller", opts, procs)
+    watch = _Watcher(endpoint)
+    robot = load_robot(load_scenario(SCENARIO).robot)
+    q = np.asarray(load_scenario(SCENARIO).start, float)
+    pub = watch.node.publisher(
+        wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, wire.type_hash(wire.JOINT_STATE)
+    )
+    try:
+        _until(lambda: ctl.has("ready") and pub.matched, 90.0, "the controller")
+        time.sleep(0.5)  # its command publisher's route to the watcher
+        deadline, k = time.monotonic() + 30.0, 0
+        while not ctl.has("skin frames missing") and time.monotonic() < deadline:
+            pub.put(wire.joint_state_cdr(k * 0.002, robot.joint_names, q, 0 * q))
+            k += 1
+            time.sleep(0.002)
+        assert ctl.has("skin frames missing"), ctl.lines
+        assert watch.qd and not np.any(watch.qd[0]), (len(watch.qd), ctl.lines)  # held first
+        _until(lambda: watch.mode() in ("stopping", "stopped"), 5.0, "the stop's status")
+    finally:
+        watch.close()
 
 
 def test_skin_contacts_survive_the_wire() -> None:
