@@ -31,7 +31,7 @@ import numpy as np
 from safetouch.control import HapticController
 from safetouch.control.types import JointCommand, JointState, SkinInput
 from safetouch.model.robot import load_robot
-from safetouch.ros import rmw_zenoh
+from safetouch.ros import cdr, rmw_zenoh
 from safetouch.ros.live_session import start_node, stop_nodes
 from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import NodeOptions
@@ -123,8 +123,16 @@ def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, list[float], li
         arrived.setdefault(round(cmd.t, 6), now)
         latest[0] = cmd
 
+    skin_at: dict[float, float] = {}  # the skin node's contacts, by board stamp
+
+    def on_skin(data: bytes, _att: object) -> None:
+        now = time.perf_counter()
+        skin_at.setdefault(round(cdr.read_float64_multi_array(data)[2][0], 6), now)
+
     hj = wire.type_hash(wire.JOINT_STATE)
     node.subscription(wire.COMMAND_TOPIC, wire.JOINT_STATE, hj, on_cmd)
+    hf = wire.type_hash(wire.FLOAT64_ARRAY)
+    node.subscription(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY, hf, on_skin)
     h8 = wire.type_hash(wire.UINT8_ARRAY)
     board_pub = node.publisher(wire.BOARD_TOPIC, wire.UINT8_ARRAY, h8)
     state_pub = node.publisher(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, hj)
@@ -167,6 +175,11 @@ def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, list[float], li
             time.sleep(lag)
     time.sleep(0.2)
     lat = np.array([arrived[t] - s for t, s in sent.items() if t in arrived])
+    skin = [skin_at[t] - s for t, s in sent.items() if t in skin_at]
+    if skin:
+        print(
+            f"of which board → the skin node's contacts here: median {np.median(skin) * 1e3:.3f} ms"
+        )
     lost = [t for t in sent if t not in arrived]
     node.close()
     session.close()
