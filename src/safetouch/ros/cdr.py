@@ -151,7 +151,12 @@ def _names_block(frame_id: str, names: tuple[str, ...]) -> bytes:
     return bytes(w.buf[12:])
 
 
-def _floats(x: npt.ArrayLike | None, n: int, what: str) -> npt.NDArray[np.float64]:
+def joint_array(x: npt.ArrayLike | None, n: int, what: str) -> npt.NDArray[np.float64]:
+    """``x`` as a flat float64 array of ``n`` joint values (or none: empty).
+
+    Raises:
+        MessageError: another number of values.
+    """
     if x is None:
         return np.zeros(0)
     a = np.ascontiguousarray(x, np.float64).ravel()
@@ -178,7 +183,7 @@ def joint_state(
     n = len(names)
     w = _Writer(HEADER_LE + _stamp(t) + _names_block(frame_id, tuple(names)))
     for x, what in ((position, "position"), (velocity, "velocity"), (effort, "effort")):
-        w.f64s(_floats(x, n, what))
+        w.f64s(joint_array(x, n, what))
     return bytes(w.buf)
 
 
@@ -296,6 +301,7 @@ __all__ = [
     "Dimension",
     "JointStateFields",
     "float64_multi_array",
+    "joint_array",
     "joint_state",
     "read_float64_multi_array",
     "read_joint_state",

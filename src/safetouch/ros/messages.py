@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from safetouch.errors import MessageError
+from safetouch.ros.cdr import joint_array
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -278,15 +279,6 @@ def float64_multi_array(data: npt.ArrayLike, label: str = "") -> Message:
     return _cls("std_msgs/msg/Float64MultiArray")(layout=layout, data=a)
 
 
-def _array(x: npt.ArrayLike | None, n: int, what: str) -> npt.NDArray[np.float64]:
-    if x is None:
-        return np.zeros(0)
-    a = np.ascontiguousarray(x, np.float64).ravel()
-    if a.size not in (0, n):
-        raise MessageError(f"{what}: {a.size} values for {n} joints")
-    return a
-
-
 def joint_state(
     t: float | Message,
     names: Sequence[str],
@@ -301,9 +293,9 @@ def joint_state(
     return _cls("sensor_msgs/msg/JointState")(
         header=header(t, frame_id),
         name=[str(s) for s in names],
-        position=_array(position, n, "position"),
-        velocity=_array(velocity, n, "velocity"),
-        effort=_array(effort, n, "effort"),
+        position=joint_array(position, n, "position"),
+        velocity=joint_array(velocity, n, "velocity"),
+        effort=joint_array(effort, n, "effort"),
     )
 
 
