@@ -185,16 +185,16 @@ def run(options: NodeOptions) -> int:
         while not node.stop.is_set():
             wait = timeout if seen >= WARM_CYCLES else max(timeout, FIRST_INPUT_TIMEOUT)
             state = inputs.next_state(wait, stale=timeout)
-            if state is None:
-                if last is not None and not ctl.safety.stopped:
+            if state is None or state.t <= last_t:
+                # none, or an old or repeated one (a publisher that restarted): not fresh
+                quiet = time.monotonic() - last_wall >= wait
+                if quiet and last is not None and not ctl.safety.stopped:
                     ctl.safety.trigger(last_t, f"joint states missing for > {wait * 1e3:g} ms")
                     send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
                     status(last_t)
                     logged = log_events(logged)
                 continue
             t = state.t
-            if t <= last_t:
-                continue  # an old or repeated state (a publisher that restarted)
             if first_wall is None:
                 first_wall = time.monotonic()
             gap = 0.0
