@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from safetouch.errors import RobotDescriptionError
+from safetouch.model.arm_geometry import arm_joint_names, general_points, srs_points
 from safetouch.model.lie import FloatArray, is_rotation
 
 _UNIT_TOL = 1e-9
-_INTERSECT_TOL = 1e-9
 CUFF_ROLES = ("elbow", "hand", "none")  #: the ``role`` a cuff may declare
 
 
@@ -151,6 +151,9 @@ class RobotDescription:
         cuffs: skin cuffs.
         lengths: named segment lengths (m) the file documents, e.g. the paper's l_k.
         shoulder_ref, elbow_ref, wrist_ref: (3,) the three centres, base frame, at q = 0 (m).
+        closed_form: the arm is SRS (``arm.srs``: closed-form IK on the redundancy
+            circle); False for a general 7-joint arm (``arm.joints``: damped least
+            squares and null-space motion, :mod:`safetouch.model.arm_geometry`).
     """
 
     name: str
@@ -168,6 +171,7 @@ class RobotDescription:
     shoulder_ref: FloatArray = field(default_factory=lambda: _frozen(np.zeros(3), (3,)))
     elbow_ref: FloatArray = field(default_factory=lambda: _frozen(np.zeros(3), (3,)))
     wrist_ref: FloatArray = field(default_factory=lambda: _frozen(np.zeros(3), (3,)))
+    closed_form: bool = True
 
     @property
     def dof(self) -> int:
@@ -311,56 +315,6 @@ def _translation(p: FloatArray) -> FloatArray:
     return _frozen(T, (4, 4))
 
 
-def _line_intersection(
-    p1: FloatArray, d1: FloatArray, p2: FloatArray, d2: FloatArray
-) -> tuple[FloatArray, float]:
-    """Closest-point midpoint of two lines and their distance (lines not parallel)."""
-    n = np.cross(d1, d2)
-    nn = float(n @ n)
-    w = p2 - p1
-    t1 = float(np.cross(w, d2) @ n) / nn
-    t2 = float(np.cross(w, d1) @ n) / nn
-    c1 = p1 + t1 * d1
-    c2 = p2 + t2 * d2
-    return (c1 + c2) / 2.0, float(np.linalg.norm(c1 - c2))
-
-
-def _spherical_centre(r: _Reader, joints: list[JointSpec], what: str) -> FloatArray:
-    """Common point of three revolute axes (a spherical joint), or a clear error."""
-    pts = []
-    for i in range(2):
-        a, b = joints[i], joints[i + 1]
-        if np.linalg.norm(np.cross(a.axis, b.axis)) < 1e-6:
-            raise r.fail(
-                f"arm.srs ({a.name}, {b.name})",
-                f"consecutive {what} axes are parallel; a spherical {what} needs "
-                "three axes that meet in one point",
-            )
-    for i, j in ((0, 1), (1, 2), (0, 2)):
-        a, b = joints[i], joints[j]
-        if np.linalg.norm(np.cross(a.axis, b.axis)) < 1e-6:
-            # Parallel (e.g. roll-pitch-roll at zero): they meet only if collinear.
-            off = np.cross(b.point - a.point, a.axis)
-            if np.linalg.norm(off) > _INTERSECT_TOL:
-                raise r.fail(
-                    f"arm.srs ({a.name}, {b.name})",
-                    f"the {what} axes do not intersect (parallel, "
-                    f"{np.linalg.norm(off):.3g} m apart)",
-                )
-            continue
-        c, dist = _line_intersection(a.point, a.axis, b.point, b.axis)
-        if dist > _INTERSECT_TOL:
-            raise r.fail(
-                f"arm.srs ({a.name}, {b.name})",
-                f"the {what} axes do not intersect (closest distance {dist:.3g} m)",
-            )
-        pts.append(c)
-    centre = np.mean(pts, axis=0)
-    if max(np.linalg.norm(p - centre) for p in pts) > 1e-7:
-        raise r.fail("arm.srs", f"the three {what} axes do not meet in one point")
-    return centre
-
-
 def _cuff(r: _Reader, d: dict[str, Any], path: str, links: dict[str, LinkSpec]) -> CuffSpec:
     name = r.string(d, "name", f"{path}.name")
     link_name = r.string(d, "link", f"{path}.link")
@@ -488,9 +442,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
 
     arm_d = r.table(data, "arm", "arm")
     prefix = r.names(arm_d, "prefix", "arm.prefix") if "prefix" in arm_d else []
-    srs = r.names(arm_d, "srs", "arm.srs")
-    if len(srs) != 7:
-        raise r.fail("arm.srs", f"an SRS arm has 7 joints, got {len(srs)}")
+    srs, closed_form = arm_joint_names(r, arm_d)
     order = [j.name for j in joints]
     for nm in (*prefix, *srs):
         if nm not in order:
@@ -501,28 +453,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
             f"prefix + srs must list every joint in chain order {order}, got {[*prefix, *srs]}",
         )
     arm_joints = joints[len(prefix) :]
-    shoulder = _spherical_centre(r, arm_joints[0:3], "shoulder")
-    wrist = _spherical_centre(r, arm_joints[4:7], "wrist")
-    elbow_j = arm_joints[3]
-    sw = wrist - shoulder
-    if np.linalg.norm(sw) < 1e-6:
-        raise r.fail("arm.srs", "shoulder and wrist centres coincide")
-    u = sw / np.linalg.norm(sw)
-    if abs(float(elbow_j.axis @ u)) > 1e-9:
-        raise r.fail(
-            f"arm.srs ({elbow_j.name})",
-            "the elbow axis must be perpendicular to the shoulder–wrist line "
-            "in the reference configuration",
-        )
-    elbow, dist = _line_intersection(shoulder, u, elbow_j.point, elbow_j.axis)
-    if dist > _INTERSECT_TOL:
-        raise r.fail(
-            f"arm.srs ({elbow_j.name})",
-            f"the elbow axis misses the shoulder–wrist line by {dist:.3g} m",
-        )
-    t_el = float((elbow - shoulder) @ u) / float(np.linalg.norm(sw))
-    if not 0.0 < t_el < 1.0:
-        raise r.fail(f"arm.srs ({elbow_j.name})", "the elbow must lie between shoulder and wrist")
+    shoulder, elbow, wrist = (srs_points if closed_form else general_points)(r, arm_joints)
 
     tool_d = r.table(data, "tool", "tool")
     tool_name = r.string(tool_d, "name", "tool.name")
@@ -581,6 +512,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
         shoulder_ref=_frozen(shoulder, (3,)),
         elbow_ref=_frozen(elbow, (3,)),
         wrist_ref=_frozen(wrist, (3,)),
+        closed_form=closed_form,
     )
 
 

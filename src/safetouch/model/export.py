@@ -311,9 +311,12 @@ def to_mjcf(desc: RobotDescription, *, kp: float = 400.0, kv: float = 40.0) -> s
 
 
 def _home_pose(desc: RobotDescription) -> FloatArray:
-    """A bent, in-limit pose: elbow and the shoulder and wrist pitches at 40 % of range."""
-    q = np.zeros(desc.dof)
+    """A bent, in-limit pose: elbow and the shoulder and wrist pitches at 40 % of range;
+    a joint whose range excludes 0 (the Panda's elbow and wrist) at mid-range."""
+    lo = np.array([j.lower for j in desc.joints])
+    hi = np.array([j.upper for j in desc.joints])
+    q = np.clip(np.zeros(desc.dof), lo, hi)
     p = desc.n_prefix
     for k in (p + 1, p + 3, p + 5):
-        q[k] = 0.4 * desc.joints[k].upper
+        q[k] = 0.4 * hi[k] if lo[k] < 0.0 < hi[k] else 0.5 * (lo[k] + hi[k])
     return q
