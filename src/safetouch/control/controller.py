@@ -37,7 +37,6 @@ from safetouch.control.behaviours import (
     Behaviour,
     CollisionMonitor,
     CollisionReaction,
-    ElbowMotion,
     GoalMotion,
     HandGuiding,
     Monitor,
@@ -49,13 +48,13 @@ from safetouch.control.behaviours import (
 from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Sensing, invalid_input
 from safetouch.control.joint_tracking import JointTracking
+from safetouch.control.nullspace import elbow_behaviour, resolver_for
 from safetouch.control.power_force_limit import (
     LinkContactPoint,
     LinkSpeedLimiter,
     default_contact_points,
 )
 from safetouch.control.safety import SafetySupervisor
-from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState
 from safetouch.control.types import (
     ControllerStatus,
@@ -156,7 +155,7 @@ class HapticController:
         self.safety = SafetySupervisor(self.config)
         self.state = ControllerState.empty(robot.dof, robot.description.n_prefix)
         self.set_obstacles(obstacles)
-        self.resolver = SRSResolver(robot, self.config)
+        self.resolver = resolver_for(robot, self.config)  # closed form or null space
         self.sensing = Sensing(robot, self.config.safety.release_force)
         self.dynamics = _controller_dynamics(robot, self.config)
         self.collision = CollisionMonitor(robot, self.config, self.safety, self.dynamics)
@@ -175,7 +174,7 @@ class HapticController:
             HandGuiding(self.config),
             self.trunk,
             GoalMotion(self.config),
-            ElbowMotion(robot, self.config, self.resolver),
+            elbow_behaviour(robot, self.config, self.resolver),
         )
         self.joints = JointTracking(robot, self.config, self.resolver, _limiter(self))
         self._ready = False
