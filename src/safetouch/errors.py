@@ -165,3 +165,9 @@ class RosLinkError(SafetouchError, ValueError):
 
 class LiveError(SafetouchError, OSError):
     """The live app cannot start: its port is taken (the message names host and port)."""
+
+
+class RobotConnectionError(SafetouchError, OSError):
+    """A hardware robot that cannot be reached, refuses the connection, lost it mid-run or
+    ended the motion with an error (reflex, protocol violation). The message names the
+    host and what happened; the controller is stopped when this is raised in a run."""

@@ -167,6 +167,9 @@ class RunMetrics:
         "moves (None: no target)",
         default=None,
     )
+    elbow_travel_m: float = _metric(
+        "m", "largest distance of the measured elbow from where it started", default=0.0
+    )
 
     def as_dict(self) -> dict[str, Any]:
         """The flat ``{name: value}`` of ``metrics.json``, in field order."""
@@ -259,6 +262,16 @@ def trunk_range(rec: Recording, robot: Robot) -> float:
     if robot.n_prefix == 0 or q.ndim != 2 or q.shape[1] != robot.dof or len(q) == 0:
         return 0.0
     return float(np.ptp(q[:, 0]))
+
+
+def elbow_travel(rec: Recording, robot: Robot) -> float:
+    """Largest distance (m) of the measured elbow (``Robot.elbow``) from its start; 0 if
+    ``rec.q`` does not fit ``robot``."""
+    q = np.asarray(rec.q, float)
+    if q.ndim != 2 or q.shape[1] != robot.dof or len(q) == 0:
+        return 0.0
+    e = robot.elbow(q)
+    return float(np.linalg.norm(e - e[0], axis=-1).max())
 
 
 def reach_arm_angle_rates(rec: Recording, target_time: float) -> dict[str, float | None]:
@@ -393,6 +406,7 @@ def compute_metrics(
         trunk_range_rad=trunk_range(rec, robot),
         reach_arm_angle_rate_max_rad_s=rates["reach_arm_angle_rate_max_rad_s"],
         reach_arm_angle_rate_mean_rad_s=rates["reach_arm_angle_rate_mean_rad_s"],
+        elbow_travel_m=elbow_travel(rec, robot),
     )
     checks = evaluate_checks(m.as_dict(), scenario.checks, scenario.source)
     return dataclasses.replace(m, checks=checks)
