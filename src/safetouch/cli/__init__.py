@@ -23,6 +23,7 @@ from safetouch.errors import SafetouchError
 # module path → it exposes add_parser(subparsers); each parser sets func(args) -> int.
 _COMMANDS = [
     "safetouch.cli.bag",
+    "safetouch.cli.drive",
     "safetouch.cli.live",
     "safetouch.cli.model",
     "safetouch.cli.run",

@@ -491,6 +491,7 @@ def run_scenario(
     robot: Robot | None = None,
     progress: Callable[[float], None] | None = None,
     snapshots: int = 4,
+    simulation: Simulation | None = None,
 ) -> Recording:
     """Simulate ``scenario`` and record every control cycle.
 
@@ -500,12 +501,14 @@ def run_scenario(
         robot: the robot (loaded from ``scenario.robot`` if None).
         progress: called with the share of the run done, now and then.
         snapshots: number of evenly spread storyboard frames to mark.
+        simulation: a :class:`Simulation` of ``scenario`` built already (e.g. one whose
+            robot is a hardware robot, :mod:`safetouch.sim.drive`); None: a new one.
 
     Raises:
         ScenarioError: the start configuration or the person's cuff does not fit the robot.
         SimulationWarning: MuJoCo reported a warning (the run is not trustworthy).
     """
-    sim = Simulation(scenario, seed, robot)
+    sim = simulation if simulation is not None else Simulation(scenario, seed, robot)
     robot, world, m, cfg, ctl = sim.robot, sim.world, sim.model, sim.cfg, sim.ctl
     n_cycles = round(scenario.duration / (sim.steps_per_cycle * scenario.physics_dt))
     samples = _Recorder(

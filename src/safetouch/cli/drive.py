@@ -1,0 +1,111 @@
+"""``safetouch drive``: run a scenario on a hardware robot and write its report."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from safetouch.errors import ScenarioError
+
+
+def _robot_spec(text: str) -> str:
+    """``franka:HOST`` → HOST (argparse reports anything else as a usage error)."""
+    kind, _, host = text.partition(":")
+    if kind != "franka" or not host:
+        raise argparse.ArgumentTypeError(
+            f"expected franka:HOST (e.g. franka:172.16.0.2), got {text!r}"
+        )
+    return host
+
+
+def _drive(args: argparse.Namespace) -> int:
+    from safetouch.cli.run import _console
+    from safetouch.hardware.franka import FrankaRobot, install_external_torque
+    from safetouch.model.robot import load_robot
+    from safetouch.report.files import write_report
+    from safetouch.report.table import print_summary
+    from safetouch.sim.drive import drive_scenario
+    from safetouch.sim.metrics import compute_metrics
+    from safetouch.sim.runner import run_scenario
+    from safetouch.sim.scenario import load_scenario
+
+    console = _console()
+    host = args.robot
+    scenario = load_scenario(args.scenario)
+    robot = load_robot(scenario.robot)
+    if robot.dof != 7:
+        raise ScenarioError(
+            scenario.source, "robot", f"{robot.name!r} has {robot.dof} joints; a Franka has 7"
+        )
+    reference = None
+    if scenario.target is not None:  # the undisturbed path, simulated (as `safetouch run`)
+        reference = run_scenario(scenario.reference(), seed=args.seed, robot=robot)
+    franka = FrankaRobot(robot, host, realtime=not args.no_realtime)
+    console.print(f"connecting to the Franka at [bold]{host}[/bold] …")
+    franka.connect()
+    try:
+        rec = drive_scenario(
+            scenario,
+            franka,
+            seed=args.seed,
+            robot=robot,
+            skin_port=args.skin,
+            on_ready=lambda ctl: install_external_torque(ctl, franka),
+        )
+    except KeyboardInterrupt:
+        console.print(
+            "[yellow]stopped by Ctrl-C: the controller stopped, the robot braked[/yellow]"
+        )
+        return 130
+    if reference is not None:
+        rec = dataclasses.replace(rec, reference_hand=reference.hand)
+    metrics = compute_metrics(rec, scenario, reference)
+    folder = Path(args.out) / scenario.name
+    rec.save(folder)
+    write_report(
+        rec, metrics, folder, render=False, console=console, robot=robot, bag=not args.no_bag
+    )
+    timing = franka.timing()
+    (folder / "loop.json").write_text(json.dumps(timing.as_dict(), indent=2) + "\n")
+    print_summary(metrics, console)
+    p = timing.period_ms
+    console.print(
+        f"loop: {timing.cycles} cycles, period p50 {p['p50']:.2f} / p99 {p['p99']:.2f} / "
+        f"max {p['max']:.2f} ms, {timing.missed_cycles} missed; wrote [bold]{folder}[/bold]"
+    )
+    failed = [k for k, ok in metrics.checks.items() if not ok]
+    if failed:
+        console.print("[red]checks failed:[/red] " + ", ".join(failed))
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``drive``."""
+    p = sub.add_parser(
+        "drive",
+        help="run a scenario on a robot (Franka through libfranka) and write its report",
+        description="The controller drives the robot at HOST; the scenario's person presses "
+        "a shadow of it through the simulated skin chain (or --skin reads a real board). "
+        "Writes the same report and bag as `safetouch run` into OUT/SCENARIO, plus loop.json "
+        "(the 1 kHz loop's period percentiles and missed cycles).",
+    )
+    p.add_argument(
+        "--robot",
+        required=True,
+        type=_robot_spec,
+        metavar="franka:HOST",
+        help="the robot, e.g. franka:172.16.0.2",
+    )
+    p.add_argument("--scenario", required=True, metavar="NAME", help="scenario name or TOML file")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--skin", metavar="PORT", help="a real skin board's serial port")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated skin board")
+    p.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help="do not require a real-time kernel (a simulator such as franky-sim)",
+    )
+    p.add_argument("--no-bag", action="store_true", help="skip the rosbag2 bag")
+    p.set_defaults(func=_drive)

@@ -1,0 +1,222 @@
+"""A scenario on a hardware robot: the controller drives the real arm, the scenario's
+person presses a shadow of it (``safetouch drive``).
+
+The shadow is the scenario's own MuJoCo world with the robot's joints set to the
+measured ones before every physics step (:class:`HardwareArm`): the scripted person's
+hand presses the shadow's cuffs, and those contact forces go through the whole skin
+chain — pad model → board frames → decoder → ``SkinContact`` — into the controller, as
+in ``safetouch run``. With a real skin board (``--skin PORT``) the contacts come from its
+serial port instead (:class:`SerialSkin`). The run is recorded exactly like a
+simulation (:func:`~safetouch.sim.runner.run_scenario`), so the report and bag are the
+same.
+
+Order, so that nothing slow happens while the robot waits for commands: the world and
+the controller are built first, then control starts, :func:`move_to` brings the arm to
+the scenario's start on a smooth joint path, and the scenario runs; at its end, on an
+error or on Ctrl-C the controller is stopped and the robot brakes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from safetouch.control.controller import HapticController
+from safetouch.control.robot_interface import RobotInterface
+from safetouch.control.types import JointCommand, JointState
+from safetouch.errors import RobotConnectionError, SafetouchError
+from safetouch.model.lie import FloatArray
+from safetouch.model.robot import Robot
+from safetouch.sim.recording import Recording
+from safetouch.sim.robot import _as_index
+from safetouch.sim.runner import Simulation, run_scenario
+from safetouch.sim.scenario import Scenario
+from safetouch.sim.world import World
+from safetouch.skin.cuff import SkinContact
+
+MOVE_SPEED = 0.8
+"""Peak joint speed of :func:`move_to` as a share of the speed limits."""
+MOVE_ACCEL = 0.3
+"""Peak joint acceleration of :func:`move_to` as a share of the acceleration limits."""
+START_TOLERANCE = 1e-3
+"""How close (rad) the arm must be to the scenario's start to skip the move."""
+
+
+class Hardware(RobotInterface, Protocol):
+    """A hardware robot: a :class:`RobotInterface` that can be started and stopped."""
+
+    def start(self) -> JointState:
+        """Start motion control; the first measured state."""
+        ...
+
+    def stop(self) -> None:
+        """Brake to standstill and end motion control."""
+        ...
+
+
+class HardwareArm:
+    """The shadow world's robot follows a hardware robot (the ``MujocoRobot`` protocol of
+    :class:`~safetouch.sim.runner.Simulation`: ``read_state``, ``send``, ``apply``).
+
+    Args:
+        world: the shadow world.
+        data: its ``MjData``.
+        hardware: the robot.
+        state: its last measured state.
+    """
+
+    def __init__(
+        self, world: World, data: mujoco.MjData, hardware: RobotInterface, state: JointState
+    ) -> None:
+        self.world = world
+        self.data = data
+        self.hardware = hardware
+        self.state = state
+        self._qpos = _as_index(world.robot_qpos)
+        self._dof = _as_index(world.robot_dof)
+        self._act = _as_index(world.robot_act)
+
+    def read_state(self) -> JointState:
+        """The robot's next measured state (blocks until its next cycle)."""
+        self.state = self.hardware.read_state()
+        return self.state
+
+    def send(self, command: JointCommand) -> None:
+        """Send the controller's command to the robot."""
+        self.hardware.send(command)
+
+    def apply(self) -> None:
+        """Put the shadow's joints where the robot's are (call before ``mj_step``)."""
+        d = self.data
+        d.qpos[self._qpos] = self.state.q
+        d.qvel[self._dof] = self.state.qd
+        d.ctrl[self._act] = 0.0
+
+
+class SerialSkin:
+    """A real skin board on a serial port in place of the shadow's simulated one (the
+    ``SkinBridge`` protocol of :class:`~safetouch.sim.runner.Simulation`).
+
+    Args:
+        robot: the robot (its cuffs give the board's pad layout).
+        port: the serial port (``/dev/ttyUSB0``, a pty, ``loop://``).
+        baud: its baud rate.
+    """
+
+    def __init__(self, robot: Robot, port: str, baud: int = 2_000_000) -> None:
+        from safetouch.skin import SerialReader, SkinLayout, TouchDecoder
+        from safetouch.skin.calibration import SkinCalibration
+
+        self.layout = SkinLayout.from_cuffs(robot.description.cuffs)
+        self.decoder = TouchDecoder(SkinCalibration.nominal(self.layout.pad_count))
+        self.reader = SerialReader(port, pad_count=self.layout.pad_count, baudrate=baud)
+        self.reader.__enter__()
+
+    def sense(self, data: mujoco.MjData) -> None:
+        """Nothing to simulate: the board measures the real cuffs."""
+
+    def read(self) -> tuple[list[SkinContact], tuple[str, ...]]:
+        """The newest contacts of the frames the board sent since the last call."""
+        items = self.reader.get_all()
+        if not items:
+            return [], ()
+        batch = self.decoder.update_frames([i.frame for i in items])
+        row = batch.row(-1)
+        contacts = self.layout.contacts(row, items[-1].frame.stamp_us * 1e-6)
+        return (contacts if row.ready else []), ()
+
+    def close(self) -> None:
+        """Close the port."""
+        self.reader.__exit__(None, None, None)
+
+
+def move_to(hardware: RobotInterface, robot: Robot, goal: Sequence[float] | FloatArray) -> None:
+    """Bring the arm from where it is to ``goal`` (rad) on a straight joint path with a
+    cosine speed profile: peak speed ≤ ``MOVE_SPEED`` and peak acceleration ≤
+    ``MOVE_ACCEL`` of every joint's limits, one command per robot cycle.
+
+    Raises:
+        RobotConnectionError: the robot stopped answering.
+    """
+    q_goal = np.asarray(goal, dtype=float)
+    state = hardware.read_state()
+    q0 = np.array(state.q, dtype=float)
+    dq = q_goal - q0
+    if np.abs(dq).max() < START_TOLERANCE:
+        return
+    # s(τ) = (1 − cos πτ)/2: peak speed π/2·|Δq|/T, peak acceleration π²/2·|Δq|/T².
+    T = max(
+        float(np.max(math.pi / 2 * np.abs(dq) / (MOVE_SPEED * robot.velocity_limit))),
+        float(
+            np.max(np.sqrt(math.pi**2 / 2 * np.abs(dq) / (MOVE_ACCEL * robot.acceleration_limit)))
+        ),
+        0.1,
+    )
+    dt = 1e-3
+    steps = math.ceil(T / dt)
+    for k in range(1, steps + 1):
+        tau = min(k * dt / T, 1.0)
+        s = 0.5 * (1.0 - math.cos(math.pi * tau))
+        sd = 0.5 * math.pi / T * math.sin(math.pi * tau)
+        hardware.send(JointCommand(state.t + dt, q0 + s * dq, sd * dq))
+        state = hardware.read_state()
+
+
+def drive_scenario(
+    scenario: Scenario,
+    hardware: Hardware,
+    *,
+    seed: int = 0,
+    robot: Robot | None = None,
+    skin_port: str | None = None,
+    on_ready: Callable[[HapticController], None] | None = None,
+) -> Recording:
+    """Run ``scenario`` with ``hardware`` as the robot and record it.
+
+    Args:
+        scenario: the experiment (its ``robot`` must be the hardware's model).
+        hardware: the robot, connected but not started.
+        seed: seed of the simulated skin board.
+        robot: the robot model (loaded from ``scenario.robot`` if None).
+        skin_port: a real skin board's serial port instead of the simulated board.
+        on_ready: called with the controller once it is built, before the robot moves
+            (e.g. :func:`~safetouch.hardware.franka.install_external_torque`).
+
+    Raises:
+        RobotConnectionError: the robot cannot be reached, lost the connection or
+            aborted the motion; the controller is stopped and the robot braked.
+        KeyboardInterrupt: Ctrl-C; the controller is stopped and the robot braked first.
+    """
+    sim = Simulation(scenario, seed, robot)
+    skin = SerialSkin(sim.robot, skin_port) if skin_port is not None else None
+    if skin is not None:
+        sim.skin = skin  # type: ignore[assignment]
+    if on_ready is not None:
+        on_ready(sim.ctl)
+    try:
+        hardware.start()
+        move_to(hardware, sim.robot, scenario.start)
+        state = hardware.read_state()
+        d = sim.data
+        arm = HardwareArm(sim.world, d, hardware, state)
+        arm.apply()
+        mujoco.mj_forward(sim.model, d)
+        sim.arm = arm  # type: ignore[assignment]
+        sim.ctl.reset(state)
+        sim._state = state
+        return run_scenario(scenario, simulation=sim)
+    except (SafetouchError, KeyboardInterrupt) as e:
+        why = "operator: Ctrl-C" if isinstance(e, KeyboardInterrupt) else f"robot: {e}"
+        sim.ctl.safety.trigger(float(sim.data.time), why)
+        raise
+    finally:
+        try:
+            hardware.stop()
+        except RobotConnectionError:
+            pass  # the connection is gone: the robot's own reflexes hold it
+        if skin is not None:
+            skin.close()
