@@ -20,6 +20,17 @@ def _robot_spec(text: str) -> str:
     return host
 
 
+def _thresholds(text: str) -> list[float]:
+    """``T1,…,T7`` → seven positive floats (N·m)."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 7 or not all(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected 7 positive numbers T1,…,T7 (N·m), got {text!r}")
+    return values
+
+
 def _drive(args: argparse.Namespace) -> int:
     from safetouch.cli.run import _console
     from safetouch.hardware.franka import FrankaRobot, install_external_torque
@@ -53,6 +64,7 @@ def _drive(args: argparse.Namespace) -> int:
             robot=robot,
             skin_port=args.skin,
             on_ready=lambda ctl: install_external_torque(ctl, franka),
+            collision_thresholds=args.collision_thresholds,
         )
     except KeyboardInterrupt:
         console.print(
@@ -106,6 +118,14 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "--no-realtime",
         action="store_true",
         help="do not require a real-time kernel (a simulator such as franky-sim)",
+    )
+    p.add_argument(
+        "--collision-thresholds",
+        type=_thresholds,
+        metavar="T1,…,T7",
+        help="per-joint thresholds (N·m) on the robot's external-torque estimate "
+        "(tau_ext_hat_filtered) for the whole-arm collision stop; default: none (calibrate "
+        "them on your arm, docs/hardware.md)",
     )
     p.add_argument("--no-bag", action="store_true", help="skip the rosbag2 bag")
     p.set_defaults(func=_drive)

@@ -18,6 +18,7 @@ error or on Ctrl-C the controller is stopped and the robot brakes.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
@@ -40,7 +41,7 @@ from safetouch.skin.cuff import SkinContact
 
 MOVE_SPEED = 0.8
 """Peak joint speed of :func:`move_to` as a share of the speed limits."""
-MOVE_ACCEL = 0.3
+MOVE_ACCEL = 0.5
 """Peak joint acceleration of :func:`move_to` as a share of the acceleration limits."""
 START_TOLERANCE = 1e-3
 """How close (rad) the arm must be to the scenario's start to skip the move."""
@@ -174,6 +175,7 @@ def drive_scenario(
     robot: Robot | None = None,
     skin_port: str | None = None,
     on_ready: Callable[[HapticController], None] | None = None,
+    collision_thresholds: Sequence[float] | None = None,
 ) -> Recording:
     """Run ``scenario`` with ``hardware`` as the robot and record it.
 
@@ -185,12 +187,20 @@ def drive_scenario(
         skin_port: a real skin board's serial port instead of the simulated board.
         on_ready: called with the controller once it is built, before the robot moves
             (e.g. :func:`~safetouch.hardware.franka.install_external_torque`).
+        collision_thresholds: per-joint thresholds (N·m) of the whole-arm collision
+            monitor for this robot; None: the configuration's (none for the Panda, whose
+            thresholds must be calibrated on the arm, ``docs/hardware.md``).
 
     Raises:
         RobotConnectionError: the robot cannot be reached, lost the connection or
             aborted the motion; the controller is stopped and the robot braked.
         KeyboardInterrupt: Ctrl-C; the controller is stopped and the robot braked first.
     """
+    if collision_thresholds is not None:
+        name = robot.name if robot is not None else scenario.robot
+        section = {**scenario.config.get("collision", {})}
+        section["thresholds"] = {name: [float(x) for x in collision_thresholds]}
+        scenario = dataclasses.replace(scenario, config={**scenario.config, "collision": section})
     sim = Simulation(scenario, seed, robot)
     skin = SerialSkin(sim.robot, skin_port) if skin_port is not None else None
     if skin is not None:
