@@ -4,11 +4,14 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 BENCH_STAMP := $(VENV)/.installed-bench
+# franky-sim (the Franka simulator of tests/hardware) brings its own MuJoCo: its own venv.
+FRANKY_VENV := .venv-franky
+FRANKY_STAMP := $(FRANKY_VENV)/.installed
 export MUJOCO_GL ?= egl
 # Python trees that lint and format cover (only those that exist).
 PY_TREES := $(wildcard src tests benchmarks examples firmware)
 
-.PHONY: demo test lint bench format clean
+.PHONY: demo test lint bench format clean franky
 
 $(STAMP): requirements/dev.txt requirements/runtime.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,6 +22,14 @@ $(STAMP): requirements/dev.txt requirements/runtime.txt pyproject.toml
 $(BENCH_STAMP): $(STAMP) requirements/bench.txt
 	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements/bench.txt
 	@touch $(BENCH_STAMP)
+
+$(FRANKY_STAMP): requirements/franky-sim.txt
+	@test -x $(FRANKY_VENV)/bin/python || $(PYTHON) -m venv $(FRANKY_VENV)
+	$(FRANKY_VENV)/bin/pip install --quiet --disable-pip-version-check -r requirements/franky-sim.txt
+	@touch $(FRANKY_STAMP)
+
+## franky: the franky-sim venv the Franka tests start their simulator from (tests/hardware)
+franky: $(FRANKY_STAMP)
 
 ## demo: the main job — CORA's model and exports, then the paper's fig. 8 experiment
 ## (and its no-human baseline) in MuJoCo, with metrics, plots, storyboard and animation
@@ -46,4 +57,4 @@ bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/run.py $(ARGS)
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(FRANKY_VENV) out .pytest_cache .mypy_cache .ruff_cache .hypothesis
