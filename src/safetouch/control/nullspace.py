@@ -123,12 +123,20 @@ class NullspaceResolver(SRSResolver):
             + float(np.linalg.norm(tool - np.asarray(d.wrist_ref)))
         )
         self.null_qd = np.zeros(robot.dof)
+        self._last: tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray]] | None = None
 
     def nullspace(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Link frames (n, 4, 4), the tool Jacobian (6, n) and N(q) = I − J⁺_λ J (n, n)."""
+        """Link frames (n, 4, 4), the tool Jacobian (6, n) and N(q) = I − J⁺_λ J (n, n).
+
+        The elbow behaviour and the next solve ask at the same q (the last target): the
+        last answer is kept for that q."""
+        if self._last is not None and np.array_equal(self._last[0], q):
+            return self._last[1]
         T, F = kin.fk_and_frames(self.robot.chain, q)
         J = tool_jacobian(self.robot.chain, F, T)
-        return F, J, np.eye(self.robot.dof) - damped_pinv(J) @ J
+        out = (F, J, np.eye(self.robot.dof) - damped_pinv(J) @ J)
+        self._last = (np.array(q, dtype=float), out)
+        return out
 
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
         """The joints that put the hand at T_des, from the last target plus this cycle's
