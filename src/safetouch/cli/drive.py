@@ -83,26 +83,27 @@ def _drive(args: argparse.Namespace) -> int:
     (folder / "loop.json").write_text(json.dumps(timing.as_dict(), indent=2) + "\n")
     print_summary(metrics, console)
     p = timing.period_ms
+    failed = ", ".join(k for k, ok in metrics.checks.items() if not ok)
     console.print(
         f"loop: {timing.cycles} cycles, period p50 {p['p50']:.2f} / p99 {p['p99']:.2f} / "
         f"max {p['max']:.2f} ms, {timing.missed_cycles} missed; wrote [bold]{folder}[/bold]"
+        + (f"; [red]checks failed:[/red] {failed}" if failed else "")
     )
-    failed = [k for k, ok in metrics.checks.items() if not ok]
-    if failed:
-        console.print("[red]checks failed:[/red] " + ", ".join(failed))
     return 0
+
+
+_HELP = "run a scenario on a robot (Franka through libfranka) and write its report"
+_DESCRIPTION = (
+    "The controller drives the robot at HOST; the scenario's person presses a shadow of it "
+    "through the simulated skin chain (or --skin reads a real board). Writes the same report "
+    "and bag as `safetouch run` into OUT/SCENARIO, plus loop.json (the 1 kHz loop's period "
+    "percentiles and missed cycles)."
+)
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``drive``."""
-    p = sub.add_parser(
-        "drive",
-        help="run a scenario on a robot (Franka through libfranka) and write its report",
-        description="The controller drives the robot at HOST; the scenario's person presses "
-        "a shadow of it through the simulated skin chain (or --skin reads a real board). "
-        "Writes the same report and bag as `safetouch run` into OUT/SCENARIO, plus loop.json "
-        "(the 1 kHz loop's period percentiles and missed cycles).",
-    )
+    p = sub.add_parser("drive", help=_HELP, description=_DESCRIPTION)
     p.add_argument(
         "--robot",
         required=True,
