@@ -210,3 +210,34 @@ def test_external_torque_observer_is_the_bias_free_robot_estimate(panda: safetou
         obs.update(np.zeros(7), np.zeros(7), np.zeros(7)), [0, 5, 0, 0, 0, 0, 0]
     )
     np.testing.assert_allclose(obs.residual, [0, 5, 0, 0, 0, 0, 0])
+
+
+def test_ctrl_c_stops_the_controller_and_brakes_the_robot(
+    franky: str, panda: safetouch.Robot
+) -> None:
+    import _thread
+
+    from safetouch.sim.drive import drive_scenario
+    from safetouch.sim.scenario import load_scenario
+
+    seen = {}
+    franka = FrankaRobot(panda, franky, realtime=False)
+    franka.connect()
+
+    def ready(ctl: object) -> None:
+        seen["ctl"] = ctl
+        threading.Timer(0.5, _thread.interrupt_main).start()  # what Ctrl-C does
+
+    with pytest.raises(KeyboardInterrupt):
+        drive_scenario(load_scenario("panda-guide"), franka, robot=panda, on_ready=ready)
+    ctl = seen["ctl"]
+    assert ctl.safety.stopped and ctl.events[-1].reason == "operator: Ctrl-C"
+    # The robot braked to a zero command and ended the motion (motion_finished): a new
+    # connection finds it out of motion control. (franky-sim's idle arm is not held still,
+    # so its measured speed after the stop says nothing about the brake.)
+    assert not np.any(franka._qd_sent) and franka._ctrl is None
+    franka.close()  # franky-sim serves one connection at a time
+    import pylibfranka
+
+    state = pylibfranka.Robot(franky, pylibfranka.RealtimeConfig.kIgnore).read_once()
+    assert state.robot_mode != pylibfranka.RobotMode.Move

@@ -71,6 +71,8 @@ def _drive(args: argparse.Namespace) -> int:
             "[yellow]stopped by Ctrl-C: the controller stopped, the robot braked[/yellow]"
         )
         return 130
+    finally:
+        franka.close()
     if reference is not None:
         rec = dataclasses.replace(rec, reference_hand=reference.hand)
     metrics = compute_metrics(rec, scenario, reference)
