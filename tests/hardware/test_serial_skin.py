@@ -1,0 +1,33 @@
+"""``safetouch drive --skin PORT``: a real board's frames in place of the shadow's board —
+here the simulated board's firmware on a pseudo-terminal stands in for the cable."""
+
+from __future__ import annotations
+
+import time
+
+import safetouch
+from safetouch.sim.drive import SerialSkin
+from safetouch.skin.board import SimulatedBoard, demo_script
+from safetouch.skin.pad_model import SimulatedSkin
+
+
+def test_serial_skin_turns_board_frames_into_cuff_contacts() -> None:
+    panda = safetouch.load_robot("panda")
+    pads = sum(c.pad_count for c in panda.description.cuffs)
+    board = SimulatedBoard(SimulatedSkin(pads), demo_script(pads, idle=0.7, peak=12.0)).start()
+    try:
+        skin = SerialSkin(panda, board.port_name)
+        try:
+            contacts = []
+            deadline = time.monotonic() + 20.0
+            while not contacts and time.monotonic() < deadline:
+                time.sleep(0.02)
+                contacts, faults = skin.read()
+            skin.sense(None)  # type: ignore[arg-type]  # nothing to simulate
+        finally:
+            skin.close()
+    finally:
+        board.stop()
+    assert contacts, "no contact from the board within 20 s"
+    assert {c.cuff for c in contacts} <= {c.name for c in panda.description.cuffs}
+    assert all(c.force > 0.0 for c in contacts) and faults == ()
