@@ -171,3 +171,8 @@ class RobotConnectionError(SafetouchError, OSError):
     """A hardware robot that cannot be reached, refuses the connection, lost it mid-run or
     ended the motion with an error (reflex, protocol violation). The message names the
     host and what happened; the controller is stopped when this is raised in a run."""
+
+
+class NotClosedFormError(SafetouchError, ValueError):
+    """The robot's arm is not SRS (its robot file has ``arm.joints``, not ``arm.srs``), so
+    the closed-form IK, the redundancy circle and the feasible arm angles do not apply."""

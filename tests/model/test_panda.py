@@ -134,3 +134,20 @@ def test_load_description_reads_the_file() -> None:
 
     with resources.as_file(resources.files("safetouch") / "robots" / "panda.toml") as p:
         assert load_description(p).tool_name == "panda_link8"
+
+
+def test_the_closed_form_refuses_a_non_srs_arm_by_name() -> None:
+    """The Panda has no spherical wrist: IK and the redundancy circle say so, instead of
+    returning numbers of a model that does not apply."""
+    from safetouch.errors import NotClosedFormError
+
+    robot = safetouch.load_robot("panda")
+    pose = robot.fk(np.zeros(robot.dof) + 0.1)
+    for call in (
+        lambda: robot.ik(pose, 0.0),
+        lambda: robot.redundancy_circle(pose),
+        lambda: robot.feasible_arm_angles(pose),
+    ):
+        with pytest.raises(NotClosedFormError, match="panda: its arm is not SRS"):
+            call()
+    assert np.isfinite(robot.arm_angle(np.zeros(robot.dof) + 0.1))  # still defined

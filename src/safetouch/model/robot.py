@@ -19,6 +19,7 @@ from safetouch.errors import (
     ModelInputError,
     NoFeasibleArmAngleError,
     NoSolutionError,
+    NotClosedFormError,
     PoseInputError,
     UnknownRobotError,
 )
@@ -247,7 +248,18 @@ class Robot:
 
     @cached_property
     def srs(self) -> _srs.SRSArm:
-        """Constants of the closed-form SRS inverse kinematics (:mod:`safetouch.model.srs`)."""
+        """Constants of the closed-form SRS inverse kinematics (:mod:`safetouch.model.srs`).
+
+        Raises:
+            NotClosedFormError: the arm is not SRS (``arm.joints`` in its robot file): the
+                closed form (IK, redundancy circle, feasible arcs, branches) does not apply;
+                the controller drives such an arm by :mod:`safetouch.control.nullspace`.
+        """
+        if not self.description.closed_form:
+            raise NotClosedFormError(
+                f"robot {self.name}: its arm is not SRS (no spherical shoulder and wrist), so "
+                "the closed-form IK, redundancy circle and feasible arm angles do not apply"
+            )
         return _srs.SRSArm.from_description(self.description, self.chain.X[: self.n_prefix])
 
     @cached_property
