@@ -19,7 +19,7 @@ settings.register_profile(
 settings.register_profile("dev", max_examples=60, deadline=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
-ROBOTS = ["cora", "iiwa14"]
+ROBOTS = ["cora", "cora9", "iiwa14"]
 
 
 @pytest.fixture(params=ROBOTS)

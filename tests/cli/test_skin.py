@@ -53,6 +53,27 @@ def test_calibrate_simulated_and_from_samples(
         np.testing.assert_allclose(a.force_map.y, b.force_map.y, rtol=1e-9)
 
 
+def test_readout_picks_the_board_model_and_the_calibration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--readout paper``: the paper's sweep board is simulated and the fitted
+    calibration declares its unloaded ADC (r_in = ∞); the default stays four_wire."""
+    from safetouch.cli import build_parser
+    from safetouch.skin.paper_readout import UNLOADED_R_IN
+
+    parser = build_parser()
+    for cmd in ("simulate --port x", "monitor --port x", "calibrate --simulate --out x"):
+        assert parser.parse_args(["skin", *cmd.split()]).readout == "four_wire"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["skin", "monitor", "--port", "x", "--readout", "tsc"])
+    out = tmp_path / "paper.json"
+    argv = ["calibrate", "--simulate", "--readout", "paper", "--robot", "iiwa14", "--out"]
+    assert main([*argv, str(out)]) == 0
+    assert "paper calibration of 32 pads" in capsys.readouterr().out
+    paper = SkinCalibration.load(out)
+    assert paper.electrical.r_in == UNLOADED_R_IN != SkinCalibration.nominal(32).electrical.r_in
+
+
 def test_calibrate_needs_a_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["calibrate", "--out", str(tmp_path / "x.json")]) == 1
     assert "exactly one of --samples CSV or --simulate" in capsys.readouterr().err

@@ -54,11 +54,11 @@ def _obstacles(rng: np.random.Generator, robot: safetouch.Robot, q: np.ndarray) 
     ]
 
 
-@pytest.mark.parametrize("name", ["cora", "iiwa14", "rotated"])
+@pytest.mark.parametrize("name", ["cora", "cora9", "iiwa14", "rotated"])
 def test_intervals_agree_with_dense_sampling(name: str) -> None:
     robot = safetouch.load_robot(FIXTURE if name == "rotated" else name)
-    rng = np.random.default_rng({"cora": 1, "iiwa14": 2, "rotated": 3}[name])
-    n_poses = N_POSES if name != "rotated" else 100
+    rng = np.random.default_rng({"cora": 1, "cora9": 4, "iiwa14": 2, "rotated": 3}[name])
+    n_poses = N_POSES if name not in ("rotated", "cora9") else 100  # cora9: cora's arm
     alpha = np.linspace(-math.pi, math.pi, N_ALPHA, endpoint=False) + 1e-4
     alpha = (alpha + math.pi) % (2 * math.pi) - math.pi
     margin = 0.02
@@ -139,7 +139,7 @@ def test_segment_distance_matches_dense_sampling(P: np.ndarray, point: str) -> N
     assert _seg_dist(*P.ravel()) == pytest.approx(d, abs=1e-12)
 
 
-@pytest.mark.parametrize("name", ["cora", "iiwa14"])
+@pytest.mark.parametrize("name", ["cora", "cora9", "iiwa14"])
 def test_wrist_rule_sector_is_the_wrist_joint_interval(name: str) -> None:
     """Eqs. (6)–(13): the forbidden sector κ ± δ equals the arm angles where the wrist
     pitch joint leaves its limits. The paper's planar form is exact at the paper's
@@ -167,7 +167,7 @@ def test_wrist_rule_sector_is_the_wrist_joint_interval(name: str) -> None:
         kp, dp = ra.wrist_rule_sector_paper(arm, circ, 0)
         if dl > 0 or dp > 0:
             paper_err = max(paper_err, abs(dp - dl) + (abs(kp - kap) if dl > 0 else 0.0))
-    if name == "cora":
+    if name in ("cora", "cora9"):
         assert paper_err < 1e-9
     else:
         assert paper_err > 1e-3  # the planar construction is not exact off π/2
@@ -291,7 +291,7 @@ def test_no_feasible_arm_angle_raises_when_required() -> None:
     assert aa.measure(free) == pytest.approx(2 * math.pi)
 
 
-@pytest.mark.parametrize("name", ["cora", "iiwa14", "rotated"])
+@pytest.mark.parametrize("name", ["cora", "cora9", "iiwa14", "rotated"])
 def test_compiled_intervals_equal_the_numpy_reference(name: str) -> None:
     """Robot.feasible_arm_angles (numba kernel) against arm_angles.feasible (numpy), on
     random poses, branches, spheres and capsules: the same intervals to 1e-9 rad."""

@@ -44,6 +44,27 @@ def test_cora_chain_is_the_papers() -> None:
     assert d.joints[6].upper == pytest.approx(np.pi / 2)
 
 
+def test_cora9_is_cora_with_the_shoulder_elevation_as_second_prefix_joint() -> None:
+    """§2.3.1: trunk, shoulder elevation γ, then cora's 7-DoF arm unchanged; γ > 0
+    lifts the shoulder centre."""
+    cora, cora9 = safetouch.load_robot("cora"), safetouch.load_robot("cora9")
+    d8, d9 = cora.description, cora9.description
+    assert d9.prefix == ("trunk", "shoulder_elevation")
+    assert cora9.dof == 9 and [j.name for j in d9.joints[2:]] == list(d8.arm)
+    for j8, j9 in zip(d8.joints[1:], d9.joints[2:], strict=True):
+        np.testing.assert_array_equal(j8.axis, j9.axis)
+        np.testing.assert_array_equal(j8.point, j9.point)
+    np.testing.assert_array_equal(d9.joints[1].axis, [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(d9.T_base_tool_ref, d8.T_base_tool_ref)
+    q = np.zeros(9)
+    np.testing.assert_allclose(cora9.fk(q), cora.fk(np.zeros(8)), atol=1e-12)
+    q[1] = 0.3
+    s0 = cora9.shoulder_centre(np.zeros(9))
+    s1 = cora9.shoulder_centre(q)
+    lever = s0[1] - d9.joints[1].point[1]
+    assert s1[2] - s0[2] == pytest.approx(lever * np.sin(0.3), abs=1e-12)
+
+
 def test_iiwa14_matches_the_data_sheet() -> None:
     d = safetouch.load_robot("iiwa14").description
     assert d.prefix == ()
@@ -194,7 +215,7 @@ def test_arbitrary_garbage_raises_only_description_errors(data: dict[str, Any]) 
 
 
 def test_shipped_cuffs_declare_their_roles() -> None:
-    for name in ("cora", "iiwa14"):
+    for name in ("cora", "cora9", "iiwa14"):
         roles = {c.name: c.role for c in safetouch.load_robot(name).description.cuffs}
         assert roles == {"upper_arm_cuff": "elbow", "forearm_cuff": "hand"}
 

@@ -21,7 +21,7 @@ from safetouch.model.dynamics import (
     perturbed_parameters,
 )
 
-ROBOTS = ["cora", "iiwa14"]
+ROBOTS = ["cora", "cora9", "iiwa14"]
 
 
 @functools.cache

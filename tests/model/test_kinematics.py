@@ -19,13 +19,13 @@ N_CONFIGS = 1000
 @pytest.fixture(scope="module")
 def oracles() -> dict[str, tuple[safetouch.Robot, pin.Model]]:
     out = {}
-    for name in ("cora", "iiwa14"):
+    for name in ("cora", "cora9", "iiwa14"):
         robot = safetouch.load_robot(name)
         out[name] = (robot, pin.buildModelFromXML(robot.urdf()))
     return out
 
 
-@pytest.mark.parametrize("name", ["cora", "iiwa14"])
+@pytest.mark.parametrize("name", ["cora", "cora9", "iiwa14"])
 def test_fk_and_joint_frames_match_pinocchio(
     oracles: dict[str, tuple[safetouch.Robot, pin.Model]], name: str
 ) -> None:
@@ -56,7 +56,7 @@ def test_fk_and_joint_frames_match_pinocchio(
             np.testing.assert_allclose(F[i], data.oMi[i + 1].homogeneous, atol=1e-10)
 
 
-@pytest.mark.parametrize("name", ["cora", "iiwa14"])
+@pytest.mark.parametrize("name", ["cora", "cora9", "iiwa14"])
 def test_jacobians_match_pinocchio(
     oracles: dict[str, tuple[safetouch.Robot, pin.Model]], name: str
 ) -> None:

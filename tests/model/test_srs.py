@@ -23,7 +23,7 @@ from safetouch.errors import (
 from safetouch.model import srs
 
 FIXTURE = Path(__file__).parent.parent / "fixtures" / "cora_rotated.toml"
-ROBOTS = {name: safetouch.load_robot(name) for name in ("cora", "iiwa14")}
+ROBOTS = {name: safetouch.load_robot(name) for name in ("cora", "cora9", "iiwa14")}
 ROBOTS["rotated"] = safetouch.load_robot(FIXTURE)
 
 

@@ -6,6 +6,12 @@
     safetouch skin monitor  --port /tmp/skin0            # live table of pads and counters
     safetouch skin calibrate --simulate --out cal.json   # reference procedure on the sim
     safetouch skin calibrate --samples ref.csv --out cal.json
+    safetouch skin simulate --readout paper --port /tmp/skin0   # the paper's read-out (§2.1)
+
+``--readout four_wire|paper`` picks the board model (``safetouch.skin.paper_readout``,
+docs/skin.md "The two read-outs"); the default is the 4-wire scheme. ``monitor`` and
+``calibrate`` take it too: the nominal calibration, and the electrical values a fitted
+calibration declares, are those of that read-out.
 
 Also runnable as ``python -m safetouch.cli skin ...``.
 """
@@ -27,7 +33,14 @@ from safetouch.skin.calibration import (
     write_samples_csv,
 )
 from safetouch.skin.cuff import SkinLayout
-from safetouch.skin.pad_model import PadFault, SimulatedSkin
+from safetouch.skin.pad_model import PadFault
+from safetouch.skin.paper_readout import (
+    DEFAULT_READOUT,
+    READOUTS,
+    calibration_electrical,
+    make_skin,
+    nominal_calibration,
+)
 from safetouch.skin.serial_link import SimulatedBoard, demo_script
 
 
@@ -54,7 +67,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run a simulated board with a scripted touch pattern on a pty linked at --port."""
     layout = _layout(args.robot)
     p = layout.pad_count
-    skin = SimulatedSkin(p, rate_hz=args.rate, seed=args.seed)
+    skin = make_skin(args.readout, p, rate_hz=args.rate, seed=args.seed)
     script = None if args.idle_only else demo_script(p, args.period, args.idle, args.peak)
     board = SimulatedBoard(skin, script, link=args.port)
     for text in args.fault or []:
@@ -63,7 +76,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     path = board.open()
     print(
         f"simulated board: {p} pads ({', '.join(c.name for c in layout.cuffs)}) at "
-        f"{args.rate:g} Hz on {board.port_name}, linked at {path}",
+        f"{args.rate:g} Hz, {args.readout} read-out, on {board.port_name}, linked at {path}",
         flush=True,
     )
     board.start()
@@ -86,7 +99,10 @@ def cmd_monitor(args: argparse.Namespace) -> int:
 
     layout = _layout(args.robot)
     p = layout.pad_count
-    cal = SkinCalibration.load(args.calibration) if args.calibration else SkinCalibration.nominal(p)
+    if args.calibration:
+        cal = SkinCalibration.load(args.calibration)
+    else:
+        cal = nominal_calibration(p, args.readout, args.rate)
     if cal.pad_count != p:
         raise SkinError(f"calibration has {cal.pad_count} pads, robot {args.robot!r} has {p}")
     monitor(layout, cal, args.port, args.baud, args.rate, args.seconds, args.refresh)
@@ -100,18 +116,18 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise SkinError("calibrate: give exactly one of --samples CSV or --simulate")
     if args.simulate:
         p = _layout(args.robot).pad_count
-        skin = SimulatedSkin(p, rate_hz=args.rate, seed=args.seed)
+        skin = make_skin(args.readout, p, rate_hz=args.rate, seed=args.seed)
         samples = simulate_reference_samples(skin)
         if args.write_samples:
             write_samples_csv(samples, args.write_samples)
     else:
         samples = read_samples_csv(args.samples)
-    cal = fit_calibration(samples)
+    cal = fit_calibration(samples, calibration_electrical(args.readout))
     cal.save(args.out)
     top = [float(pc.force_map.y[-1]) for pc in cal.pads]
     print(
-        f"calibration of {cal.pad_count} pads from {len(samples)} reference samples → "
-        f"{args.out}; foam hysteresis h = {cal.hysteresis:.3f}; force maps up to "
+        f"{args.readout} calibration of {cal.pad_count} pads from {len(samples)} reference "
+        f"samples → {args.out}; foam hysteresis h = {cal.hysteresis:.3f}; force maps up to "
         f"{np.min(top):.1f}…{np.max(top):.1f} N"
     )
     return 0
@@ -127,6 +143,12 @@ def add_parser(subparsers: Any) -> None:
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("--robot", default="cora", help="robot whose cuffs the board covers")
         p.add_argument("--rate", type=float, default=1000.0, help="frame rate (Hz)")
+        p.add_argument(
+            "--readout",
+            choices=READOUTS,
+            default=DEFAULT_READOUT,
+            help=f"the board's read-out scheme (default {DEFAULT_READOUT}; docs/skin.md)",
+        )
 
     s = sub.add_parser("simulate", help="a simulated board with a scripted touch pattern")
     s.add_argument("--port", required=True, help="path of the symlink to the board's pty")
