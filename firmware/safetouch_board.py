@@ -1,6 +1,18 @@
 """safetouch skin board — reference firmware (MicroPython, ESP32).
 
-The paper's read-out (Iossifidis, §2.1): each pad's upper foam layer sits across
+Two read-outs, as the host models them (``safetouch.skin.paper_readout.READOUTS``; the
+choice and its reasons: ``docs/skin.md``, "The two read-outs"); ``SCHEME`` (or
+``Board(scheme=...)``) picks the one the board is wired for:
+
+``"four_wire"`` (the default, as the host's default board model ``SimulatedSkin``): the
+TSC2046 scheme of ``safetouch.skin.pad_model``. Each electrode (X+, X−, Y+, Y−) of a pad
+is driven by a GPIO (high, low, or an input = high impedance), each X−/Y− through the
+drive shunt, and sensed by an ADC input. Three drive phases per pad: the X layer across
+V_ref/GND (x at Y+, ix over the X− shunt), the Y layer (y at X+, iy over the Y− shunt),
+Y+ to X− (z1 at X+, z2 at Y−). The six raw counts go out as the channels; the host's
+calibration turns them into position and force.
+
+``"paper"``: the paper's read-out (Iossifidis, §2.1): each pad's upper foam layer sits across
 0 V / V_ref (X− to GND, X+ to V_ref through a shunt); both electrodes of its lower layer
 are driven by the microcontroller, each through a sense resistor, from the ESP32's two
 DACs, which step the lower layer through a voltage sweep. Where the sweep matches the
@@ -39,7 +51,29 @@ except ImportError:  # CPython (host tests): the same clock from the standard li
             _time.sleep(us / 1e6)
 
 
-# -- wiring (ESP32-DevKitC; ADC1 pins only: ADC2 is unusable while Wi-Fi runs) ----------------
+SCHEME = "four_wire"
+"""The read-out the board is wired for: "four_wire" or "paper"."""
+SCHEMES = ("four_wire", "paper")
+
+# -- wiring, four_wire (ESP32-DevKitC, two pads; pad 1 senses on ADC2: no Wi-Fi) ------------
+X_PLUS, X_MINUS, Y_PLUS, Y_MINUS = 0, 1, 2, 3
+"""Electrode indices in the rows of ``FOUR_WIRE_PADS``."""
+FOUR_WIRE_PADS = (
+    ((18, 19, 21, 22), (32, 33, 34, 35)),
+    ((23, 27, 14, 13), (36, 39, 4, 2)),
+)
+"""Per pad: the drive GPIOs and the ADC inputs of its X+, X−, Y+, Y− electrodes."""
+FOUR_WIRE_PHASES = (
+    ((1, 0, None, None), ((Y_PLUS, 0), (X_MINUS, 4))),
+    ((None, None, 1, 0), ((X_PLUS, 1), (Y_MINUS, 5))),
+    ((None, 0, 1, None), ((X_PLUS, 2), (Y_MINUS, 3))),
+)
+"""The TSC2046 sequence: per phase the drive of X+, X−, Y+, Y− (1 high, 0 low, None high
+impedance) and the (electrode, channel) conversions, channels x, y, z1, z2, ix, iy."""
+FOUR_WIRE_OVERCURRENT = 1000
+"""ix or iy above this (a shorted layer) sets PAD_OVERCURRENT, as the host's board model."""
+
+# -- wiring, paper (ESP32-DevKitC; ADC1 pins only: ADC2 is unusable while Wi-Fi runs) -------
 DAC_Y_MINUS = 25
 """GPIO25 = DAC1 → op-amp buffer → one R_SENSE per pad → that pad's Y− electrode."""
 DAC_Y_PLUS = 26
@@ -66,6 +100,8 @@ SETTLE_US = 20
 """Wait after each DAC step before converting (foam + cable RC)."""
 RATE_HZ = 250
 """Frames per second: 2·16 + 3 conversions per pad at ~30 µs each in MicroPython."""
+FOUR_WIRE_RATE_HZ = 1000
+"""Frames per second, four_wire: 3 drive phases and 6 conversions per pad (~0.5 ms)."""
 
 # -- protocol (docs/skin-protocol.md) ---------------------------------------------------------
 SYNC = b"\xa5\x5a"
@@ -204,20 +240,33 @@ def counts(channels):
     return [_clip(round(c), 0, ADC_MAX) for c in channels]
 
 
-class Board:
-    """The pads, the two sweep DACs and the UART; :meth:`run` sends frames."""
+def _adc(pin):
+    adc = ADC(Pin(pin))
+    adc.atten(ADC.ATTN_11DB)  # full range 0 … ~3.3 V
+    return adc
 
-    def __init__(self, pads=PADS, uart=None, rate_hz=RATE_HZ, settle_us=SETTLE_US):
-        self.dac_minus = DAC(Pin(DAC_Y_MINUS))
-        self.dac_plus = DAC(Pin(DAC_Y_PLUS))
-        self.adcs = []
-        for pins in pads:
-            row = []
-            for p in pins:
-                adc = ADC(Pin(p))
-                adc.atten(ADC.ATTN_11DB)  # full range 0 … ~3.3 V
-                row.append(adc)
-            self.adcs.append(row)
+
+class Board:
+    """The pads, their drive (GPIOs or the two sweep DACs) and the UART; :meth:`run`
+    sends frames. ``pads`` defaults to the scheme's wiring table, ``rate_hz`` to
+    ``RATE_HZ`` (paper) or ``FOUR_WIRE_RATE_HZ``."""
+
+    def __init__(self, pads=None, uart=None, rate_hz=None, settle_us=SETTLE_US, scheme=SCHEME):
+        if scheme not in SCHEMES:
+            raise ValueError("scheme = %r: expected one of %r" % (scheme, SCHEMES))
+        self.scheme = scheme
+        paper = scheme == "paper"
+        if pads is None:
+            pads = PADS if paper else FOUR_WIRE_PADS
+        if rate_hz is None:
+            rate_hz = RATE_HZ if paper else FOUR_WIRE_RATE_HZ
+        if paper:
+            self.dac_minus = DAC(Pin(DAC_Y_MINUS))
+            self.dac_plus = DAC(Pin(DAC_Y_PLUS))
+            self.adcs = [[_adc(p) for p in pins] for pins in pads]
+        else:
+            self.drives = [[Pin(p, Pin.IN) for p in drive] for drive, _ in pads]
+            self.adcs = [[_adc(p) for p in sense] for _, sense in pads]
         self.uart = (
             uart if uart is not None else UART(UART_ID, baudrate=BAUD, tx=UART_TX, rx=UART_RX)
         )
@@ -229,7 +278,7 @@ class Board:
         self.elapsed_us = 0  # board time: ticks_us wraps (2³⁰ µs on ESP32), this does not
         self._tick = ticks_us()
         self._due = self._tick
-        self.reads = [[0] * (2 * LEVELS + 3) for _ in pads]
+        self.reads = [[0] * (2 * LEVELS + 3 if paper else 6) for _ in pads]
         self.zero = [[0.0, 0.0] for _ in pads]
 
     def _set(self, code_minus, code_plus):
@@ -238,9 +287,39 @@ class Board:
         if self.settle_us:
             sleep_us(self.settle_us)
 
+    def _drive(self, levels):
+        """Set every pad's electrodes to ``levels`` (X+, X−, Y+, Y−: 1, 0 or None)."""
+        for pins in self.drives:
+            for pin, level in zip(pins, levels):
+                if level is None:
+                    pin.init(Pin.IN)
+                else:
+                    pin.init(Pin.OUT, value=level)
+        if self.settle_us:
+            sleep_us(self.settle_us)
+
     def sample(self):
-        """One sweep of every pad; the conversions land in :attr:`reads`, the channels
-        (six 12-bit counts per pad) are returned."""
+        """One read-out of every pad; the channels (six 12-bit counts per pad) are
+        returned, the raw conversions are kept in :attr:`reads`."""
+        if self.scheme == "paper":
+            return self._sample_paper()
+        reads = self.reads
+        for levels, conversions in FOUR_WIRE_PHASES:
+            self._drive(levels)
+            for p, adcs in enumerate(self.adcs):
+                for electrode, channel in conversions:
+                    reads[p][channel] = adcs[electrode].read_u16() >> 4
+        self._drive((None, None, None, None))  # idle: no current through the foam
+        return [list(r) for r in reads]
+
+    def _overcurrent(self, ch):
+        if self.scheme == "paper":
+            return ch[4] > 1000 or ch[5] > IY_OVERCURRENT
+        return ch[4] > FOUR_WIRE_OVERCURRENT or ch[5] > FOUR_WIRE_OVERCURRENT
+
+    def _sample_paper(self):
+        """One sweep of every pad (the paper's read-out); the conversions land in
+        :attr:`reads`, the channels are the report of :func:`report`."""
         reads = self.reads
         for k, code in enumerate(self.codes):
             self._set(code, code)  # both Y electrodes at the same level
@@ -271,7 +350,7 @@ class Board:
             self._tick = now
             stamp = self.elapsed_us
             channels = self.sample()
-            over = (ch[4] > 1000 or ch[5] > IY_OVERCURRENT for ch in channels)
+            over = (self._overcurrent(ch) for ch in channels)
             pad_status = bytes(1 if o else 0 for o in over)
             self.uart.write(encode_frame(self.seq, stamp, channels, 1 if late else 0, pad_status))
             self.seq = (self.seq + 1) & 0xFFFF

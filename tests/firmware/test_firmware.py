@@ -1,7 +1,9 @@
 """The reference firmware (``firmware/safetouch_board.py``) on the host: CPython with
 ``fake_machine`` in place of MicroPython's ``machine``, its ADC backed by the paper
 read-out's pad model. Its bytes go through the real ``FrameDecoder`` and ``TouchDecoder``:
-once as straight bytes (with malformed data mixed in), once over a pty with pyserial."""
+once as straight bytes (with malformed data mixed in), once over a pty with pyserial; and
+the same for the firmware's default scheme, the 4-wire read-out, its GPIO drive checked
+by the bench (each conversion must be a TSC2046 measurement)."""
 
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ sys.path.insert(0, str(HERE))
 import fake_machine  # noqa: E402
 
 from safetouch.skin.calibration import SkinCalibration  # noqa: E402
-from safetouch.skin.pad_model import ElectricalParameters  # noqa: E402
+from safetouch.skin.pad_model import ElectricalParameters, SimulatedSkin  # noqa: E402
 from safetouch.skin.paper_readout import (  # noqa: E402
     PaperSkin,
     SweepParameters,
@@ -87,7 +89,7 @@ def test_firmware_bytes_decode_to_the_touch_and_malformed_bytes_are_skipped(
     calibration: SkinCalibration,
 ) -> None:
     fw, bench = firmware
-    board = fw.Board(uart=fw.UART(2), rate_hz=100_000, settle_us=0)
+    board = fw.Board(uart=fw.UART(2), rate_hz=100_000, settle_us=0, scheme="paper")
     board.run(BASELINE + 20)
     bench.touches[0] = (0.3, 0.7, 6.0)
     board.run(40)
@@ -139,7 +141,7 @@ def test_firmware_over_a_pty_through_pyserial(
     total = BASELINE + 60
     try:
         with SerialReader(os.ttyname(slave), pad_count=PADS) as reader:
-            board = fw.Board(uart=fw.UART(2), rate_hz=2000, settle_us=0)
+            board = fw.Board(uart=fw.UART(2), rate_hz=2000, settle_us=0, scheme="paper")
 
             def run() -> None:
                 board.run(BASELINE + 10)
@@ -164,3 +166,40 @@ def test_firmware_over_a_pty_through_pyserial(
     assert r.u[-1, 1] == pytest.approx(0.65, abs=0.03)
     assert r.v[-1, 1] == pytest.approx(0.35, abs=0.03)
     assert r.force[-1, 1] == pytest.approx(15.0, rel=0.1)
+
+
+def test_four_wire_firmware_drives_the_tsc2046_phases_and_decodes() -> None:
+    """``SCHEME = "four_wire"`` (the default, as the host's board model): the GPIOs drive
+    the X layer, the Y layer and Y+ → X− in turn (the bench rejects any other drive); the
+    six raw counts decode with the nominal 4-wire calibration to the touch."""
+    import ast
+
+    tree = ast.parse(FIRMWARE.read_text())
+    pads = next(
+        ast.literal_eval(n.value)
+        for n in tree.body
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "FOUR_WIRE_PADS"
+    )
+    wiring = {pin: (pad, e) for pad, (_, sense) in enumerate(pads) for e, pin in enumerate(sense)}
+    bench = fake_machine.FourWireBench(
+        SimulatedSkin(PADS, noise=False), wiring, (), drive=tuple(d for d, _ in pads), seed=4
+    )
+    try:
+        fw = _load_firmware(bench)
+        assert fw.SCHEME == "four_wire"
+        board = fw.Board(uart=fw.UART(2), rate_hz=100_000, settle_us=0)
+        board.run(BASELINE + 20)
+        bench.touches[1] = (0.25, 0.6, 8.0)
+        board.run(40)
+    finally:
+        fake_machine.uninstall()
+    assert bench.conversions == 160 * PADS * 6
+    assert set(bench.levels.values()) == {None}  # idle between frames: no foam current
+    frames = FrameDecoder(pad_count=PADS).feed(bytes(bench.sink))
+    assert len(frames) == 160 and not any(f.pad_status.any() for f in frames)
+    r = _decode(SkinCalibration.nominal(PADS), frames)
+    assert r.ready[-1] and not r.fault[-1].any()
+    assert list(r.touched[-1]) == [False, True]
+    assert r.u[-1, 1] == pytest.approx(0.25, abs=0.03)
+    assert r.v[-1, 1] == pytest.approx(0.6, abs=0.03)
+    assert r.force[-1, 1] == pytest.approx(8.0, rel=0.1)
