@@ -530,3 +530,27 @@ def test_rendering_survives_mujoco_imported_before_the_backend(tmp_path: Path) -
     if "RENDER-ERROR" in proc.stdout:
         pytest.skip(f"no offscreen OpenGL on this machine: {proc.stdout.strip()}")
     assert "RENDERED" in proc.stdout and out.exists()
+
+
+def test_storyboard_frames_are_keyed_to_the_fig8_events(rec: Recording) -> None:
+    """[A] reach under way, [B] touch begins, [C] elbow lifted most, [D] reached and
+    grasped — and no keying when the touch comes before the reach (the old order)."""
+    import dataclasses
+
+    t = np.arange(1000) * 0.005  # 5 s
+    target = np.array([0.5, 0.0, 0.2])
+    s = np.clip((t - 0.5) / 3.0, 0.0, 1.0)  # the reach: 0.5 s … 3.5 s
+    hand = s[:, None] * target
+    force = np.where((t >= 1.2) & (t < 2.6), 10.0, 0.0)
+    alpha = 1.0 + 0.5 * np.clip((t - 1.2) / 1.0, 0.0, 1.0)  # up by 2.2 s, then held
+    alpha[t > 2.6] = 1.45
+    cuffs = np.stack([force, np.zeros_like(t)], axis=1)
+    story = dataclasses.replace(
+        rec, t=t, hand=hand, skin_force=cuffs, arm_angle=alpha, target=target
+    )
+    a, b, c, d = storyboard.story_events(story)
+    assert 0.5 < t[a] < 1.2 and t[b] == pytest.approx(1.2)
+    assert t[c] == pytest.approx(2.2, abs=0.01) and d == len(t) - 1
+    early = dataclasses.replace(story, skin_force=np.roll(cuffs, -180, axis=0))  # 0.3 s
+    assert storyboard.story_events(early) is None
+    assert storyboard.story_events(dataclasses.replace(story, target=None)) is None

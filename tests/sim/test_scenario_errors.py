@@ -297,7 +297,8 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
         "config-section",
         put("config.atractor", {"accel_max": 0.5}),
         r"config\.atractor: unknown section, did you mean 'attractor'\? "
-        r"\(allowed: cycle, attractor, elbow, guiding, safety, collision, pfl, trunk, regions\)",
+        r"\(allowed: cycle, attractor, elbow, guiding, safety, collision, pfl, trunk, shoulder, "
+        r"regions\)",
     ),
     (
         "config-key",

@@ -22,7 +22,7 @@ from safetouch.sim.world import build_world
 
 
 def test_shipped_scenarios() -> None:
-    assert {"fig6", "fig7", "fig8", "impact"} <= set(available_scenarios())
+    assert {"fig6", "fig7", "fig8", "impact", "shoulder"} <= set(available_scenarios())
     s = load_scenario("fig8-no-human")
     assert s.human is None and s.checks == {"collision_or_stop": True}
     ref = load_scenario("fig8").reference()
@@ -102,11 +102,29 @@ def test_fig7_hand_follows_the_forearm_push() -> None:
 
 
 def test_fig8_touch_avoids_the_unseen_obstacle() -> None:
-    m = _run("fig8")
+    """In the paper's order (issue 16, item 2): [A] the reach is under way, [B]-[C] the
+    person lifts the elbow while the hand keeps reaching, [D] the hand reaches the object
+    and the gripper closes on it."""
+    from safetouch.report.storyboard import story_events
+    from safetouch.sim.world import FINGER_TRAVEL, build_world
+
+    sc = load_scenario("fig8")
+    rec = run_scenario(sc)
+    m = compute_metrics(rec, sc, run_scenario(sc.reference()))
     assert m.target_reached
     assert m.min_unknown_obstacle_clearance_m > 0.0
     assert m.ee_deviation_max_m <= 0.005
     assert all(m.checks.values()) and "ee_rotation_deviation_max_rad" in m.checks
+    # the elbow's self-motion proceeds while the hand moves
+    assert m.reach_arm_angle_rate_mean_rad_s >= 0.1 and m.arm_angle_range_rad >= 0.5
+    events = story_events(rec)
+    assert events is not None, "fig8 does not show the paper's order"
+    b, c = events[1], events[2]  # the touch begins; the elbow is lifted most
+    speed = np.linalg.norm(np.diff(rec.hand, axis=0), axis=1) / rec.dt
+    assert speed[b:c].min() > 0.02  # the hand moves all through the push
+    fingers = list(build_world(safetouch.load_robot("cora"), sc).gripper_qpos)
+    assert np.all(rec.qpos[: c + 1, fingers] < 1e-3)  # open until the hand arrives …
+    assert np.all(rec.qpos[-1, fingers] > 0.9 * FINGER_TRAVEL)  # … then closed on the object
     baseline = _run("fig8-no-human", reference=False)
     assert baseline.collision_or_stop
     assert baseline.min_unknown_obstacle_clearance_m < m.min_unknown_obstacle_clearance_m
@@ -118,6 +136,25 @@ def test_trunk_turns_the_shoulder_toward_a_far_object() -> None:
     m = _run("trunk", reference=False)
     assert all(m.checks.values()) and m.checks.keys() >= {"trunk_range_rad", "target_reached"}
     assert m.trunk_range_rad > 1.0 and not m.safety_events
+
+
+def test_shoulder_elevation_keeps_the_arm_off_full_stretch() -> None:
+    """cora9 reaches a high object (issue 16, item 3): the shoulder lifts (γ) while the
+    hand reaches, so the arm arrives with its elbow bent; with the shoulder held level the
+    same hand pose has the arm at full stretch (the closed form's elbow angle)."""
+    sc = load_scenario("shoulder")
+    robot = safetouch.load_robot("cora9")
+    rec = run_scenario(sc, robot=robot)
+    m = compute_metrics(rec, sc, None)
+    assert all(m.checks.values()) and m.target_reached and not m.safety_events
+    gamma = rec.q[:, 1]
+    assert gamma[0] == 0.0 and 0.3 < gamma[-1] <= robot.upper[1]
+    T = robot.fk(rec.q[-1])
+    bent = float(robot.redundancy_circle(T, prefix=rec.q[-1, :2]).cos_elbow[0])
+    level = float(robot.redundancy_circle(T, prefix=[rec.q[-1, 0], 0.0]).cos_elbow[0])
+    # the elbow's bend: ≥ 45° with the rule; ≤ 25° (nearly straight) had γ stayed at 0
+    assert bent < np.cos(np.radians(45.0)) and level > np.cos(np.radians(25.0))
+    assert abs(rec.q[-1, list(rec.joint_names).index("elbow")]) > np.radians(45.0)
 
 
 def test_impact_stops_the_arm_below_the_iso_limit() -> None:

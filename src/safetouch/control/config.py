@@ -124,6 +124,26 @@ class TrunkConfig:
 
 
 @dataclass(frozen=True)
+class ShoulderConfig:
+    """The shoulder elevation γ (second prefix joint, ``cora9``; paper §2.3.3: "utilized
+    to satisfy additional constraints, like the avoidance of undesired configurations")."""
+
+    enabled: bool = field(
+        default=False, metadata={"doc": "move the shoulder elevation by the rule (false: hold)"}
+    )
+    high_share: float = _f(
+        0.6, 0.0, 1.0, "1", "a target above the shoulder lifts it by this share of its elevation"
+    )
+    elbow_min_z: float = _f(
+        0.25, -5.0, 5.0, "m", "the shoulder lifts the elbow point above this height (base z)"
+    )
+    gain: float = _f(2.0, 0.1, 50.0, "1/s", "elevation rate per radian of error")
+    rate_max: float = _f(0.15, 0.01, 5.0, "rad/s", "|elevation rate| limit")
+    accel_max: float = _f(0.3, 0.01, 50.0, "rad/s²", "|elevation acceleration| limit")
+    limit_margin: float = _f(0.02, 0.0, 0.5, "rad", "the aim stays this far inside the limits")
+
+
+@dataclass(frozen=True)
 class GuidingConfig:
     """Hand guiding by admittance from forearm contacts."""
 
@@ -248,6 +268,7 @@ class ControllerConfig:
     collision: CollisionConfig = field(default_factory=CollisionConfig)
     pfl: PflConfig = field(default_factory=PflConfig)
     trunk: TrunkConfig = field(default_factory=TrunkConfig)
+    shoulder: ShoulderConfig = field(default_factory=ShoulderConfig)
     #: per-cuff overrides of safety.stop_force / safety.body_region
     regions: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -272,6 +293,7 @@ _SECTIONS: dict[str, type] = {
     "collision": CollisionConfig,
     "pfl": PflConfig,
     "trunk": TrunkConfig,
+    "shoulder": ShoulderConfig,
 }
 
 

@@ -42,6 +42,7 @@ from safetouch.control.behaviours import (
     HandGuiding,
     Monitor,
     ProtectiveStop,
+    ShoulderElevation,
     SkinMonitor,
     TrackingMonitor,
     TrunkMotion,
@@ -174,6 +175,7 @@ class HapticController:
         self.behaviours: tuple[Behaviour, ...] = (
             HandGuiding(self.config),
             self.trunk,
+            ShoulderElevation(robot, self.config, self.resolver),
             GoalMotion(self.config),
             ElbowMotion(robot, self.config, self.resolver),
         )

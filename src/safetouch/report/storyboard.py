@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -11,6 +12,7 @@ from PIL import Image, ImageDraw, ImageFont
 from safetouch.report.render import FrameRenderer
 from safetouch.report.style import modes
 from safetouch.sim.recording import Recording
+from safetouch.sim.world import GRASP_DISTANCE
 
 
 def font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
@@ -18,6 +20,39 @@ def font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
         return ImageFont.load_default(size=size)
     except (TypeError, OSError):  # pragma: no cover - Pillow without FreeType
         return ImageFont.load_default()
+
+
+TOUCH_FORCE_N = 1.0
+"""A cuff force this large (N) counts as the person's touch in :func:`story_events`."""
+REACH_START_M = 0.01
+"""The reach is under way once the hand is this far (m) from where it started."""
+STORY = ("reaching", "touch", "elbow lifted", "grasped")
+"""What the panels of an event-keyed storyboard show (paper fig. 8, [A]–[D])."""
+
+
+def story_events(rec: Recording) -> list[int] | None:
+    """The cycles of the paper's fig. 8 events, or None if the run does not show them in
+    that order: [A] the reach under way (halfway between the hand starting to move,
+    ``REACH_START_M``, and the touch), [B] the touch begins (a cuff force ≥
+    ``TOUCH_FORCE_N``), [C] the elbow lifted (the largest excursion of α from its value
+    at the touch, up to the touch's end), [D] the hand at the object and the gripper
+    closed (the last cycle, if the hand came within ``GRASP_DISTANCE`` of the target).
+    """
+    n = len(rec.t)
+    if rec.target is None or n < 4:
+        return None
+    force = np.nan_to_num(np.asarray(rec.skin_force, float).reshape(n, -1))
+    touched = np.flatnonzero(force.max(axis=1, initial=0.0) >= TOUCH_FORCE_N)
+    moved = np.flatnonzero(np.linalg.norm(rec.hand - rec.hand[0], axis=1) > REACH_START_M)
+    near = np.linalg.norm(rec.hand - np.asarray(rec.target, float), axis=1) <= GRASP_DISTANCE
+    if not (touched.size and moved.size and near.any()):
+        return None
+    i_r, i_b, i_e = int(moved[0]), int(touched[0]), int(touched[-1])
+    alpha = np.asarray(rec.arm_angle, float)
+    i_c = i_b + int(np.argmax(np.abs(alpha[i_b : i_e + 1] - alpha[i_b])))
+    picks = [(i_r + i_b) // 2, i_b, i_c, n - 1]
+    ordered = i_r < i_b and all(a < b for a, b in itertools.pairwise(picks))
+    return picks if ordered and not near[: i_c + 1].any() else None
 
 
 def _snapshot_indices(rec: Recording, frames: int) -> list[int]:
@@ -28,8 +63,8 @@ def _snapshot_indices(rec: Recording, frames: int) -> list[int]:
     return [int(i) for i in np.unique(np.linspace(0, n - 1, max(frames, 1)).round())]
 
 
-def _caption(rec: Recording, i: int) -> str:
-    parts = [f"t = {rec.t[i]:.2f} s", str(modes(rec)[i])]
+def _caption(rec: Recording, i: int, event: str | None = None) -> str:
+    parts = [f"t = {rec.t[i]:.2f} s", event or str(modes(rec)[i])]
     force = np.asarray(rec.skin_force, float).reshape(len(rec.t), -1)
     if force.shape[1] and np.isfinite(force[i]).any() and float(np.nanmax(force[i])) >= 0.5:
         c = int(np.nanargmax(force[i]))
@@ -70,11 +105,14 @@ def write_storyboard(
 ) -> Path:
     """Rendered frames of the run side by side, labelled [A], [B], … (paper fig. 8).
 
-    The frames are the recording's ``snapshots`` if it has any, else ``frames`` evenly
-    spaced cycles. Each panel shows the world at that cycle (obstacles blue = known, red =
-    unseen; green dot = target; dark line = the hand's path so far) with its letter, and a
-    caption with the time, the controller mode and the largest skin force. Up to four
-    panels per row (see :func:`storyboard_layout`).
+    The frames are keyed to the events of the paper's fig. 8 when the run shows them in
+    its order (:func:`story_events`: [A] reach under way, [B] touch, [C] elbow lifted,
+    [D] reached and grasped; the caption names the event); otherwise the recording's
+    ``snapshots`` if it has any, else ``frames`` evenly spaced cycles. Each panel shows
+    the world at that cycle (obstacles blue = known, red = unseen; green dot = target;
+    dark line = the hand's path so far) with its letter, and a caption with the time, the
+    event or the controller mode, and the largest skin force. Up to four panels per row
+    (see :func:`storyboard_layout`).
 
     Args:
         rec: the run (needs ``mjcf``; ``qpos``/``mocap`` when the world has free or mocap
@@ -90,7 +128,9 @@ def write_storyboard(
         RenderError: no offscreen OpenGL, or the world does not load.
     """
     w, h = size
-    idx = _snapshot_indices(rec, frames)
+    events = story_events(rec)
+    idx = events or _snapshot_indices(rec, frames)
+    names = STORY if events else (None,) * len(idx)
     with FrameRenderer(rec, w, h) as fr:
         images = [fr.render(i) for i in idx]
     (W, H), boxes = storyboard_layout(len(idx), size)
@@ -98,12 +138,12 @@ def write_storyboard(
     draw = ImageDraw.Draw(sheet)
     draw.text((_PAD, 10), f"{rec.scenario}: storyboard", fill="black", font=font(20))
     big, small = font(26), font(14)
-    for k, (i, img, (x, y, _, _)) in enumerate(zip(idx, images, boxes, strict=True)):
+    for k, (i, img, (x, y, _, _), name) in enumerate(zip(idx, images, boxes, names, strict=True)):
         sheet.paste(Image.fromarray(img), (x, y))
         letter = f"[{chr(ord('A') + k)}]" if k < 26 else f"[{k + 1}]"
         draw.rectangle((x, y, x + 54, y + 36), fill=(255, 255, 255))
         draw.text((x + 6, y + 3), letter, fill="black", font=big)
-        draw.text((x + 2, y + h + 5), _caption(rec, i), fill=(40, 40, 40), font=small)
+        draw.text((x + 2, y + h + 5), _caption(rec, i, name), fill=(40, 40, 40), font=small)
     legend = (
         "blue: obstacle known to the controller   red: unseen obstacle   "
         "green: target   dark line: hand path so far"
@@ -182,6 +222,7 @@ def write_animation(
 
 __all__ = [
     "animation_indices",
+    "story_events",
     "storyboard_layout",
     "write_animation",
     "write_storyboard",

@@ -28,7 +28,7 @@ from safetouch.sim.robot import MujocoRobot
 from safetouch.sim.scenario import Scenario
 from safetouch.sim.scenario_checks import check_scenario
 from safetouch.sim.skin_bridge import SkinBridge
-from safetouch.sim.world import World, build_world
+from safetouch.sim.world import World, build_world, drive_gripper
 from safetouch.skin.cuff import SkinContact
 
 
@@ -403,6 +403,7 @@ class Simulation:
         c1 = clock()
         cmd = ctl.step(self._state, SkinInput(t, tuple(contacts), faults), t)
         arm.send(cmd)
+        drive_gripper(world, d, np.asarray(scenario.target, float) if self.target_set else None)
         c2 = clock()
         w_host += c1 - c0
         w_ctl += c2 - c1

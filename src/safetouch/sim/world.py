@@ -8,6 +8,10 @@ kinematics are exactly those of the robot description:
 * a table whose edge holds the trunk, as in the paper (the base sits on it);
 * obstacles (spheres, capsules) and the object to reach (a small sphere that does not
   collide), all fixed;
+* a two-finger gripper on the robot's tool (:func:`drive_gripper` closes it on the object
+  once the hand has reached it; the fingers only show the grasp: they collide with
+  nothing and weigh 5 g each, so the arm's dynamics and the collision checks are those of
+  the robot description);
 * a person's hand: a mocap "wrist" the script moves, and a hand body hanging on three
   spring-damper slides (the scenario's ``stiffness``, ``damping``, ``mass``), so no
   rigid mocap ever pushes the robot: a pressing hand is pushed along its slide by a force
@@ -37,6 +41,11 @@ from safetouch.sim.scenario import HumanSpec, ObstacleSpec, Scenario
 HUMAN_RADIUS = 0.03  # m, a fingertip-sized sphere at the end of the hand
 HUMAN_TRAVEL = 0.12  # m, slide range of the hand on its springs, each way
 EFFORT = 150.0  # N·m, torque limit of the arm's motors
+OBJECT_RADIUS = 0.02  # m, the object to reach (a sphere at the scenario's target)
+GRASP_DISTANCE = 0.01  # m, the gripper closes once the tool is this near the object
+FINGER_RADIUS = 0.007  # m, a finger: a capsule along the hand's approach direction
+FINGER_OPEN = 0.05  # m, finger axis to tool point, open
+FINGER_TRAVEL = FINGER_OPEN - OBJECT_RADIUS - FINGER_RADIUS  # m, open → on the object
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +67,10 @@ class World:
         human_push_qpos: qpos address of the hand's push slide, or -1.
         human_push_dof: dof address of the hand's push slide, or -1.
         target_site: site id of the object to reach, or -1.
+        tool_site: site id of the robot's tool frame.
+        gripper_act: actuator ids of the gripper's two fingers (ctrl: closing travel, m).
+        gripper_qpos: qpos addresses of the fingers' slides (0 open, ``FINGER_TRAVEL``
+            closed on the object).
         partners: names of what the robot may touch: ``human`` (the hand), each
             obstacle, ``table``, ``floor``.
         geom_partner: (ngeom,) index into ``partners`` of each geom (-1: a robot geom
@@ -80,6 +93,9 @@ class World:
     human_push_qpos: int
     human_push_dof: int
     target_site: int
+    tool_site: int = -1
+    gripper_act: tuple[int, ...] = ()
+    gripper_qpos: tuple[int, ...] = ()
     partners: tuple[str, ...] = ()
     geom_partner: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     base_geoms: frozenset[int] = frozenset()
@@ -178,6 +194,55 @@ def add_scenery(spec: mujoco.MjSpec, floor_z: float | None = None) -> None:
             conaffinity=0,
             group=0,
         )
+
+
+def _add_gripper(spec: mujoco.MjSpec, tool: str) -> None:
+    """Two fingers on slides either side of the tool point, on a palm bar behind it,
+    closing across the hand's approach direction (the tool site's offset from its body,
+    i.e. from the last joint). Each finger has a position servo (critically damped, ~0.2 s)
+    whose ctrl is its travel toward the tool point (m); nothing of it collides."""
+    site = spec.site(tool)
+    hand = site.parent
+    p = np.asarray(site.pos, float)
+    ahead = p / np.linalg.norm(p) if np.linalg.norm(p) > 1e-9 else np.array([0.0, 0.0, 1.0])
+    side = np.cross(ahead, [0.0, 0.0, 1.0])
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([1, 0, 0])
+    grey = [0.25, 0.25, 0.28, 1.0]
+    palm = hand.add_body(name="gripper_palm", pos=p - 0.03 * ahead)
+    palm.gravcomp = 1.0
+    reach = FINGER_OPEN + FINGER_RADIUS
+    palm.add_geom(
+        name="gripper_palm", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.009, 0, 0],
+        fromto=np.concatenate([-reach * side, reach * side]), mass=0.005, rgba=grey,
+        contype=0, conaffinity=0,
+    )  # fmt: skip
+    for name, sign in (("left", 1.0), ("right", -1.0)):
+        finger = hand.add_body(name=f"gripper_{name}", pos=p + sign * FINGER_OPEN * side)
+        finger.gravcomp = 1.0
+        finger.add_joint(
+            name=f"gripper_{name}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=-sign * side,
+            range=[0.0, FINGER_TRAVEL], limited=1,
+        )  # fmt: skip
+        finger.add_geom(
+            name=f"gripper_{name}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[FINGER_RADIUS, 0, 0], fromto=np.concatenate([-0.03 * ahead, 0.03 * ahead]),
+            mass=0.005, rgba=grey, contype=0, conaffinity=0,
+        )  # fmt: skip
+        servo = spec.add_actuator(name=f"gripper_{name}", target=f"gripper_{name}")
+        servo.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        servo.set_to_position(kp=20.0, kv=0.6)
+        servo.ctrlrange, servo.ctrllimited = [0.0, FINGER_TRAVEL], 1
+
+
+def drive_gripper(world: World, data: mujoco.MjData, target: np.ndarray | None) -> None:
+    """Close the gripper on the object once the tool is within ``GRASP_DISTANCE`` of
+    ``target`` (m, base frame; None: no object given yet); once closed it stays closed."""
+    act = list(world.gripper_act)
+    if not act or target is None:
+        return
+    near = np.linalg.norm(data.site_xpos[world.tool_site] - target) <= GRASP_DISTANCE
+    if near or data.ctrl[act[0]] > 0.0:
+        data.ctrl[act] = FINGER_TRAVEL
 
 
 def _slide(
@@ -288,9 +353,10 @@ def build_world(robot: Robot, scenario: Scenario) -> World:
         s = world.add_site()
         s.name = "object"
         s.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        s.size = [0.02, 0, 0]
+        s.size = [OBJECT_RADIUS, 0, 0]
         s.pos = list(scenario.target)
         s.rgba = [0.1, 0.7, 0.2, 1]
+    _add_gripper(spec, robot.description.tool_name)
     if scenario.human is not None:
         _add_person(spec, world, scenario.human)
     for k in list(spec.keys):
@@ -334,6 +400,9 @@ def build_world(robot: Robot, scenario: Scenario) -> World:
         human_push_qpos=int(push.qposadr[0]) if push is not None else -1,
         human_push_dof=int(push.dofadr[0]) if push is not None else -1,
         target_site=model.site("object").id if scenario.target is not None else -1,
+        tool_site=model.site(robot.description.tool_name).id,
+        gripper_act=tuple(model.actuator(f"gripper_{n}").id for n in ("left", "right")),
+        gripper_qpos=tuple(int(model.joint(f"gripper_{n}").qposadr[0]) for n in ("left", "right")),
         partners=partners,
         geom_partner=geom_partner,
         base_geoms=frozenset(int(g) for g in robot_geoms if model.geom_bodyid[g] == base),

@@ -7,8 +7,9 @@ A :class:`Behaviour` updates the task-space intent in the
 
     monitors (tracking error, skin, joint-torque collisions) → stop reasons →
         ProtectiveStop while stopped (CollisionReaction after a whole-arm collision)
-    hand behaviours (HandGuiding, TrunkMotion, GoalMotion; the first that drives the
-        hand wins — the trunk rule holds the hand while a far target is out of reach)
+    hand behaviours (HandGuiding, TrunkMotion, ShoulderElevation, GoalMotion; the first
+        that drives the hand wins — the trunk rule holds the hand while a far target is
+        out of reach; the shoulder elevation moves the prefix only)
     redundancy behaviour (ElbowMotion: α on its feasible arc)
     JointTracking (IK through the resolver, time scaling, limits) → JointCommand
 
@@ -27,6 +28,7 @@ from safetouch.control.behaviours.goal_motion import GoalMotion
 from safetouch.control.behaviours.guiding import HandGuiding
 from safetouch.control.behaviours.monitors import SkinMonitor, TrackingMonitor
 from safetouch.control.behaviours.protective_stop import ProtectiveStop
+from safetouch.control.behaviours.shoulder_elevation import ShoulderElevation
 from safetouch.control.behaviours.trunk_motion import TrunkMotion
 from safetouch.control.cycle import Cycle
 from safetouch.control.state import ControllerState
@@ -57,6 +59,7 @@ __all__ = [
     "HandGuiding",
     "Monitor",
     "ProtectiveStop",
+    "ShoulderElevation",
     "SkinMonitor",
     "TrackingMonitor",
     "TrunkMotion",
