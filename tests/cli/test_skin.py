@@ -56,22 +56,30 @@ def test_calibrate_simulated_and_from_samples(
 def test_readout_picks_the_board_model_and_the_calibration(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """``--readout paper``: the paper's sweep board is simulated and the fitted
-    calibration declares its unloaded ADC (r_in = ∞); the default stays four_wire."""
+    """``--readout``: four_wire by default; ``paper`` fits a calibration that declares the
+    paper board's unloaded ADC (r_in = ∞), here from a small paper board's samples."""
     from safetouch.cli import build_parser
-    from safetouch.skin.paper_readout import UNLOADED_R_IN
+    from safetouch.skin.calibration import write_samples_csv
+    from safetouch.skin.fitting import simulate_reference_samples
+    from safetouch.skin.paper_readout import UNLOADED_R_IN, make_skin
 
     parser = build_parser()
     for cmd in ("simulate --port x", "monitor --port x", "calibrate --simulate --out x"):
         assert parser.parse_args(["skin", *cmd.split()]).readout == "four_wire"
+        assert parser.parse_args(["skin", *cmd.split(), "--readout", "paper"]).readout == "paper"
     with pytest.raises(SystemExit):
         parser.parse_args(["skin", "monitor", "--port", "x", "--readout", "tsc"])
-    out = tmp_path / "paper.json"
-    argv = ["calibrate", "--simulate", "--readout", "paper", "--robot", "iiwa14", "--out"]
-    assert main([*argv, str(out)]) == 0
-    assert "paper calibration of 32 pads" in capsys.readouterr().out
-    paper = SkinCalibration.load(out)
-    assert paper.electrical.r_in == UNLOADED_R_IN != SkinCalibration.nominal(32).electrical.r_in
+    board = make_skin("paper", 2, noise=False)
+    csv = tmp_path / "paper.csv"
+    write_samples_csv(simulate_reference_samples(board, positions=3, repeats=1), csv)
+    for readout in ("paper", "four_wire"):
+        out = tmp_path / f"{readout}.json"
+        assert (
+            main(["calibrate", "--samples", str(csv), "--readout", readout, "--out", str(out)]) == 0
+        )
+        assert f"{readout} calibration of 2 pads" in capsys.readouterr().out
+    paper, four = (SkinCalibration.load(tmp_path / f"{r}.json") for r in ("paper", "four_wire"))
+    assert paper.electrical.r_in == UNLOADED_R_IN != four.electrical.r_in
 
 
 def test_calibrate_needs_a_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
