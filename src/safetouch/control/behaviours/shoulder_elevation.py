@@ -81,12 +81,10 @@ class ShoulderElevation:
     """γ lifts the shoulder for a high target or an elbow near the table (see module)."""
 
     def __init__(self, robot: Robot, config: ControllerConfig, resolver: SRSResolver) -> None:
-        self.robot = robot
-        self.config = config
-        self.resolver = resolver
-        self.dt = config.cycle.dt
         i = ELEVATION_JOINT
-        self.active = config.shoulder.enabled and robot.description.n_prefix > i
+        self.robot, self.resolver, self.rule = robot, resolver, config.shoulder
+        self.dt = config.cycle.dt
+        self.active = self.rule.enabled and robot.description.n_prefix > i
         self.axis = np.zeros(3)
         self.lo = self.hi = 0.0
         if self.active:
@@ -95,7 +93,7 @@ class ShoulderElevation:
             # the aim's range: the joint's limits, narrowed by the margin (to their middle)
             mid = 0.5 * float(robot.lower[i] + robot.upper[i])
             span = float(robot.upper[i] - robot.lower[i])
-            half = max(0.5 * span - config.shoulder.limit_margin, 0.0)
+            half = max(0.5 * span - self.rule.limit_margin, 0.0)
             self.lo, self.hi = mid - half, mid + half
         self._target: FloatArray | None = None
         self._elbow_aim = -math.inf
@@ -107,7 +105,7 @@ class ShoulderElevation:
 
     def aim(self, s: ControllerState) -> float:
         """The aimed elevation γ* (rad, within the limits) for the state's target."""
-        c = self.config.shoulder
+        c = self.rule
         i = ELEVATION_JOINT
         gamma = float(s.prefix[i])
         q = self._q(s)
@@ -140,7 +138,7 @@ class ShoulderElevation:
         if s.target is not self._target:
             self._target = s.target
             self._elbow_aim = -math.inf
-        c = self.config.shoulder
+        c = self.rule
         i = ELEVATION_JOINT
         gamma = float(s.prefix[i])
         rate = follow_rate(
