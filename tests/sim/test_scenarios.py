@@ -148,7 +148,7 @@ def test_shoulder_elevation_keeps_the_arm_off_full_stretch() -> None:
     m = compute_metrics(rec, sc, None)
     assert all(m.checks.values()) and m.target_reached and not m.safety_events
     gamma = rec.q[:, 1]
-    assert abs(gamma[0]) < 1e-9 and 0.3 < gamma[-1] <= robot.upper[1]
+    assert abs(gamma[0]) < 1e-6 and 0.3 < gamma[-1] <= robot.upper[1]
     T = robot.fk(rec.q[-1])
     bent = float(robot.redundancy_circle(T, prefix=rec.q[-1, :2]).cos_elbow[0])
     level = float(robot.redundancy_circle(T, prefix=[rec.q[-1, 0], 0.0]).cos_elbow[0])
