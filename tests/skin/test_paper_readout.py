@@ -245,6 +245,3 @@ def test_flattened_entry_lists_the_namedtuple_fields_in_order() -> None:
         *("w_" + f for f in SweepConstants._fields),
     ]
     assert names[-len(fields) - 1 :] == [*fields, "zero"]
-    assert list(inspect.signature(k.report.py_func).parameters)[1:-3] == [
-        "w_" + f for f in SweepConstants._fields
-    ]

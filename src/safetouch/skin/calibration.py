@@ -31,7 +31,12 @@ import numpy.typing as npt
 
 from safetouch import jit
 from safetouch.errors import CalibrationError
-from safetouch.skin.pad_model import N_CHANNELS, ElectricalParameters, SimulatedSkin
+from safetouch.skin.pad_model import (
+    N_CHANNELS,
+    ElectricalParameters,
+    SimulatedSkin,
+    float_fields,
+)
 
 FloatArray = npt.NDArray[np.float64]
 FILE_FORMAT = "safetouch-skin-calibration"
@@ -200,8 +205,7 @@ class FeatureParams(NamedTuple):
 
 def feature_params(electrical: ElectricalParameters) -> FeatureParams:
     """The :class:`FeatureParams` of nominal electrical values."""
-    el = electrical
-    return FeatureParams(float(el.r_lead), float(el.r_x), float(el.r_y), float(el.r_in))
+    return float_fields(FeatureParams, electrical)
 
 
 def raw_features(channels: npt.ArrayLike, electrical: ElectricalParameters) -> Features:

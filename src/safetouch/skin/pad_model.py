@@ -51,7 +51,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -332,21 +332,24 @@ class BoardConstants(NamedTuple):
     r_in: float
 
 
+_T = TypeVar("_T")
+
+
+def float_fields(cls: type[_T], *sources: object, **given: object) -> _T:
+    """A kernel-parameter NamedTuple ``cls`` whose every field not ``given`` is read, as a
+    float, from the first of ``sources`` that has an attribute of that name (the config
+    dataclasses the fields are named after)."""
+    values = dict(given)
+    for name in cls.__dict__["_fields"]:
+        if name not in values:
+            src = next(s for s in sources if hasattr(s, name))
+            values[name] = float(getattr(src, name))
+    return cls(**values)
+
+
 def board_constants(foam: FoamParameters, electrical: ElectricalParameters) -> BoardConstants:
-    """The :class:`BoardConstants` of a foam and a board."""
-    fo = foam
-    return BoardConstants(
-        float(fo.hysteresis),
-        float(fo.creep),
-        float(fo.creep_tau),
-        float(fo.r_series),
-        float(fo.beta),
-        float(fo.g_leak),
-        float(fo.leak_drift),
-        float(fo.drift_period),
-        float(fo.offset_drift_lsb),
-        float(electrical.r_in),
-    )
+    """The :class:`BoardConstants` of a foam and a board (``r_in`` from the board)."""
+    return float_fields(BoardConstants, foam, electrical)
 
 
 class SkinState(NamedTuple):
@@ -515,6 +518,17 @@ class SimulatedSkin:
         )
         return out
 
+    def _frame_inputs(
+        self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """One frame's u, v, force as (P,) float64 arrays (writable: what the kernels take)."""
+        p = self.pad_count
+        return _per_pad(u, p), _per_pad(v, p), _per_pad(force, p)
+
+    def _noise_draws(self, rows: int, width: int) -> FloatArray:
+        """(rows, P, width) Gaussian noise (LSB, σ = ``foam.noise_lsb``): a block of frames."""
+        return self.rng.normal(0.0, self.foam.noise_lsb, (rows, self.pad_count, width))
+
     def step(self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike) -> np.ndarray:
         """Sample every pad once.
 
@@ -531,17 +545,12 @@ class SimulatedSkin:
         Returns:
             (P, 6) uint16 ADC counts, channel order :data:`CHANNELS`.
         """
-        p = self.pad_count
-        uu = _per_pad(u, p)
-        vv = _per_pad(v, p)
-        ff = _per_pad(force, p)
+        uu, vv, ff = self._frame_inputs(u, v, force)
         noise = bool(self.noise)
         if noise and self._noise_next >= self._noise_rows:
-            self._noise_block = self.rng.normal(
-                0.0, self.foam.noise_lsb, (self._noise_rows, p, N_CHANNELS)
-            )
+            self._noise_block = self._noise_draws(self._noise_rows, N_CHANNELS)
             self._noise_next = 0
-        out = np.empty((p, N_CHANNELS), dtype=np.uint16)
+        out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
         status = jit.kernels(_KERNELS).step(
             uu,
             vv,

@@ -275,17 +275,7 @@ def step(
                     two_pi_t / pad.offset_period[p, c] + pad.offset_phase[p, c]
                 )
                 r = r + noise_block[noise_row, p, c]
-            count = np.rint(r)
-            if count < 0.0:
-                count = 0.0
-            elif count > ADC_MAX:
-                count = float(ADC_MAX)
-            sv = state.stuck_value[p, c]
-            if sv == sv:  # not NaN: the channel is stuck
-                count = sv
-            if state.saturated[p, c]:
-                count = float(ADC_MAX)
-            state.last[p, c] = count
+            count = final_count(r, p, c, state.stuck_value, state.saturated, state.last)
             if count == count:
                 out[p, c] = np.uint16(count)
             else:
@@ -294,10 +284,36 @@ def step(
     return status
 
 
-@warm_up_hook
-def _warm_up() -> None:
-    """Compile (or load from the cache) the kernels for the argument types
-    :mod:`safetouch.skin.pad_model` passes."""
+@kernel(inline="always")
+def final_count(
+    raw: float,
+    p: int,
+    c: int,
+    stuck_value: np.ndarray,
+    saturated: np.ndarray,
+    last: np.ndarray,
+) -> float:
+    """Channel c of pad p as the ADC reports it: ``raw`` rounded and clipped to
+    [0, ADC_MAX], or the value of a stuck channel, or full scale if saturated; kept in
+    ``last`` (the ``SkinState`` arrays) for a channel that gets stuck. NaN stays NaN."""
+    count = np.rint(raw)
+    if count < 0.0:
+        count = 0.0
+    elif count > ADC_MAX:
+        count = float(ADC_MAX)
+    sv = stuck_value[p, c]
+    if sv == sv:  # not NaN: the channel is stuck
+        count = sv
+    if saturated[p, c]:
+        count = float(ADC_MAX)
+    last[p, c] = count
+    return float(count)
+
+
+def warm_up_arguments() -> tuple[PadConstants, BoardConstants, SkinState]:
+    """One pad's placeholder constants, the nominal board's and a fresh state: the
+    argument types the pad-model kernels (this module's and
+    :mod:`~safetouch.skin.paper_readout_kernels`) are warmed up with."""
     from safetouch.skin.pad_model import (
         ElectricalParameters,
         FoamParameters,
@@ -309,8 +325,16 @@ def _warm_up() -> None:
     o = np.ones(1)
     o6 = np.ones((1, N_CHANNELS))
     pad = PadConstants(o, o, o, o, z, z, z, o, o, o, z[:, None] * o6, o6)
-    board = board_constants(FoamParameters(), ElectricalParameters())
-    state = new_skin_state(1)
+    return pad, board_constants(FoamParameters(), ElectricalParameters()), new_skin_state(1)
+
+
+@warm_up_hook
+def _warm_up() -> None:
+    """Compile (or load from the cache) the kernels for the argument types
+    :mod:`safetouch.skin.pad_model` passes."""
+    pad, board, state = warm_up_arguments()
+    z = np.zeros(1)
+    o = np.ones(1)
     noise = np.zeros((1, 1, N_CHANNELS))
     out = np.empty((1, 6), np.uint16)
     step(z, z, o, noise, 0, True, 0.0, 0.001, out, tuple(pad), tuple(board), tuple(state))

@@ -56,7 +56,7 @@ model of one, :func:`nominal_calibration` its nominal calibration; ``BoardSpec.r
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -71,7 +71,7 @@ from safetouch.skin.pad_model import (
     ElectricalParameters,
     FoamParameters,
     SimulatedSkin,
-    _per_pad,
+    float_fields,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -160,15 +160,7 @@ class SweepConstants(NamedTuple):
 
 def sweep_constants(sweep: SweepParameters, electrical: ElectricalParameters) -> SweepConstants:
     """The :class:`SweepConstants` of a sweep on a board with nominal ``electrical``."""
-    el = electrical
-    return SweepConstants(
-        sweep.level_counts(),
-        float(sweep.r_sense),
-        float(el.r_shunt),
-        float(el.r_x),
-        float(el.r_y),
-        float(el.r_lead),
-    )
+    return float_fields(SweepConstants, sweep, electrical, levels=sweep.level_counts())
 
 
 def report_channels(
@@ -226,7 +218,7 @@ def report_channels(
             raise SkinError(f"zero: expected shape ({a.shape[0]}, 2), got {z.shape}")
     out = np.empty((a.shape[0], N_CHANNELS))
     jit.kernels(_KERNELS).report(
-        np.ascontiguousarray(a), *sweep_constants(sweep, electrical), z, False, out
+        np.ascontiguousarray(a), tuple(sweep_constants(sweep, electrical)), z, False, out
     )
     return out
 
@@ -243,7 +235,8 @@ class PaperSkin(SimulatedSkin):
     channel.
 
     Args:
-        pad_count, rate_hz, seed, electrical, foam, noise: as :class:`SimulatedSkin`.
+        pad_count: as :class:`SimulatedSkin`; ``board`` its keyword arguments (rate_hz,
+            seed, electrical, foam, noise).
         sweep: the sweep (levels, DAC bits, sense resistor).
     """
 
@@ -252,19 +245,9 @@ class PaperSkin(SimulatedSkin):
     4-wire board's limit is 1000 counts for both currents)."""
 
     def __init__(
-        self,
-        pad_count: int,
-        *,
-        rate_hz: float = 1000.0,
-        seed: int = 0,
-        electrical: ElectricalParameters | None = None,
-        foam: FoamParameters | None = None,
-        noise: bool = True,
-        sweep: SweepParameters | None = None,
+        self, pad_count: int, *, sweep: SweepParameters | None = None, **board: Any
     ) -> None:
-        super().__init__(
-            pad_count, rate_hz=rate_hz, seed=seed, electrical=electrical, foam=foam, noise=noise
-        )
+        super().__init__(pad_count, **board)  # rate_hz, seed, electrical, foam, noise
         self.sweep = sweep or SweepParameters()
         self._sweep_k = sweep_constants(self.sweep, self.electrical)
         self._reads = np.empty((pad_count, self.sweep.reads))
@@ -301,17 +284,12 @@ class PaperSkin(SimulatedSkin):
         Returns:
             (P, 6) uint16 channels, order :data:`~safetouch.skin.pad_model.CHANNELS`.
         """
-        p = self.pad_count
-        uu = _per_pad(u, p)
-        vv = _per_pad(v, p)
-        ff = _per_pad(force, p)
+        uu, vv, ff = self._frame_inputs(u, v, force)
         noise = bool(self.noise)
         if noise and self._paper_next >= self._paper_rows:
-            self._paper_block = self.rng.normal(
-                0.0, self.foam.noise_lsb, (self._paper_rows, p, self.sweep.reads)
-            )
+            self._paper_block = self._noise_draws(self._paper_rows, self.sweep.reads)
             self._paper_next = 0
-        out = np.empty((p, N_CHANNELS), dtype=np.uint16)
+        out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
         status = jit.kernels(_KERNELS).step(
             uu,
             vv,
@@ -361,8 +339,8 @@ class PaperSkin(SimulatedSkin):
             bool(s.open_y[pad]),
             bool(s.short_x[pad]),
             bool(s.short_y[pad]),
-            *self._board,
-            *self._sweep_k,
+            tuple(self._board),
+            tuple(self._sweep_k),
             out,
         )
         return float(out[0]), float(out[1]), float(out[2])

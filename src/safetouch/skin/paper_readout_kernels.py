@@ -25,7 +25,14 @@ from safetouch.skin.pad_model import (
     PadConstants,
     SkinState,
 )
-from safetouch.skin.pad_model_kernels import BAD_FORCE, OK, _contact_resistance, _hysteresis_creep
+from safetouch.skin.pad_model_kernels import (
+    BAD_FORCE,
+    OK,
+    _contact_resistance,
+    _hysteresis_creep,
+    final_count,
+    warm_up_arguments,
+)
 from safetouch.skin.paper_readout import PIN_N_MINUS, PIN_N_PLUS, PIN_X_PLUS, SweepConstants
 
 R_T_MAX = 1.0e9
@@ -174,21 +181,12 @@ def _report_pad(
 
 @kernel
 def report(
-    a: np.ndarray,
-    w_levels: Any,
-    w_r_sense: Any,
-    w_r_shunt: Any,
-    w_r_x: Any,
-    w_r_y: Any,
-    w_r_lead: Any,
-    zero: np.ndarray,
-    update: bool,
-    out: np.ndarray,
+    a: np.ndarray, sweep_fields: Any, zero: np.ndarray, update: bool, out: np.ndarray
 ) -> None:
-    """The channels (P, 6) of conversions ``a`` (P, 2K + 3) into ``out``; the fields of
-    :class:`SweepConstants` in order, then the offsets ``zero`` (P, 2) and whether to
-    update them."""
-    sw = SweepConstants(w_levels, w_r_sense, w_r_shunt, w_r_x, w_r_y, w_r_lead)
+    """The channels (P, 6) of conversions ``a`` (P, 2K + 3) into ``out``; the
+    :class:`SweepConstants` as a plain tuple of its fields, then the offsets ``zero``
+    (P, 2) and whether to update them (not a per-frame entry: :func:`step` reports)."""
+    sw = SweepConstants(*sweep_fields)
     for p in range(a.shape[0]):
         _report_pad(a[p], sw, zero[p], update, out[p])
 
@@ -210,36 +208,24 @@ def nodes(
     open_y: bool,
     short_x: bool,
     short_y: bool,
-    b_hysteresis: Any,
-    b_creep: Any,
-    b_creep_tau: Any,
-    b_r_series: Any,
-    b_beta: Any,
-    b_g_leak: Any,
-    b_leak_drift: Any,
-    b_drift_period: Any,
-    b_offset_drift_lsb: Any,
-    b_r_in: Any,
-    w_levels: Any,
-    w_r_sense: Any,
-    w_r_shunt: Any,
-    w_r_x: Any,
-    w_r_y: Any,
-    w_r_lead: Any,
+    board_fields: Any,
+    sweep_fields: Any,
     out: np.ndarray,
 ) -> None:
     """Noise-free N₋, N₊, X+ (counts) of one pad under a static touch into ``out`` (3,);
-    the pad's truth, its faults, then the fields of ``BoardConstants`` and
-    ``SweepConstants`` in order."""
-    g = b_g_leak
+    the pad's truth, its faults, then ``BoardConstants`` and ``SweepConstants`` as plain
+    tuples of their fields (a stand-in ADC's helper, not a per-frame entry)."""
+    board = BoardConstants(*board_fields)
+    sw = SweepConstants(*sweep_fields)
+    g = board.g_leak
     if force > 0.0:
-        g = 1.0 / _contact_resistance(force, b_r_series, r_c, b_beta) + b_g_leak
+        g = 1.0 / _contact_resistance(force, board.r_series, r_c, board.beta) + board.g_leak
     fx = u + a_x * math.sin(np.pi * u)
     fy = v + a_y * math.sin(np.pi * v)
     v_c, g_c, r_x_tot = _contact_node(g, fx, rx, rl, open_x, short_x)
-    inv_a, inv_b = _y_branches(fy, ry, rl, w_r_sense, open_y, short_y)
-    out[0], out[1] = _y_node(d_minus, d_plus, v_c, g_c, inv_a, inv_b, w_r_sense)
-    out[2] = ADC_SCALE if open_x else ADC_SCALE * r_x_tot / (w_r_shunt + r_x_tot)
+    inv_a, inv_b = _y_branches(fy, ry, rl, sw.r_sense, open_y, short_y)
+    out[0], out[1] = _y_node(d_minus, d_plus, v_c, g_c, inv_a, inv_b, sw.r_sense)
+    out[2] = ADC_SCALE if open_x else ADC_SCALE * r_x_tot / (sw.r_shunt + r_x_tot)
 
 
 @kernel
@@ -460,17 +446,7 @@ def sample(
         row[r + 2] = _convert(n_p, drift[PIN_N_PLUS], p, r + 2, noise_block, noise_row, noise)
         _report_pad(row, sweep, zero[p], True, raw)
         for c in range(N_CHANNELS):
-            count = np.rint(raw[c])
-            if count < 0.0:
-                count = 0.0
-            elif count > ADC_MAX:
-                count = float(ADC_MAX)
-            sv = state.stuck_value[p, c]
-            if sv == sv:  # not NaN: the channel is stuck
-                count = sv
-            if state.saturated[p, c]:
-                count = float(ADC_MAX)
-            state.last[p, c] = count
+            count = final_count(raw[c], p, c, state.stuck_value, state.saturated, state.last)
             out[p, c] = np.uint16(count)
     return OK
 
@@ -479,23 +455,14 @@ def sample(
 def _warm_up() -> None:
     """Compile (or load from the cache) the kernels for the argument types
     :mod:`safetouch.skin.paper_readout` passes."""
-    from safetouch.skin.pad_model import (
-        ElectricalParameters,
-        FoamParameters,
-        board_constants,
-        new_skin_state,
-    )
+    from safetouch.skin.pad_model import ElectricalParameters
     from safetouch.skin.paper_readout import SweepParameters, sweep_constants
 
-    el = ElectricalParameters()
     sw_p = SweepParameters(levels=3)
-    sw = sweep_constants(sw_p, el)
+    sw = sweep_constants(sw_p, ElectricalParameters())
+    pad, board, state = warm_up_arguments()
     z = np.zeros(1)
     o = np.ones(1)
-    o6 = np.ones((1, N_CHANNELS))
-    pad = PadConstants(o, o, o, o, z, z, z, o, o, o, z[:, None] * o6, o6)
-    board = board_constants(FoamParameters(), el)
-    state = new_skin_state(1)
     noise = np.zeros((1, 1, sw_p.reads))
     reads = np.empty((1, sw_p.reads))
     step(
@@ -515,7 +482,7 @@ def _warm_up() -> None:
         *sw,
         np.zeros((1, 2)),
     )
-    report(reads, *sw, np.zeros((1, 2)), False, np.empty((1, N_CHANNELS)))
+    report(reads, tuple(sw), np.zeros((1, 2)), False, np.empty((1, N_CHANNELS)))
     nodes(
         0.0,
         1.0,
@@ -532,7 +499,7 @@ def _warm_up() -> None:
         False,
         False,
         False,
-        *board,
-        *sw,
+        tuple(board),
+        tuple(sw),
         np.empty(3),
     )
