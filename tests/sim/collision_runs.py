@@ -36,6 +36,9 @@ from safetouch.sim.world import build_world
 
 IIWA_START = (0.0, 0.6, 0.0, -1.3, 0.0, 0.9, 0.0)
 """A start posture of the iiwa14 for the free reaches (rad)."""
+CORA_START = (0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0)
+"""CORA's start posture for the free reaches (rad): fig8's before issue 16 (fig8 now starts
+further back), so the campaign the shipped thresholds were calibrated on is unchanged."""
 
 
 def free_run(
@@ -85,7 +88,7 @@ def reach_scenarios(robot: Robot, count: int, seed: int = 0) -> list[Scenario]:
     """``count`` randomized free reaches of ``robot`` (targets 0.1–0.35 m away, checked
     reachable), built from the fig8 scenario without its person and obstacle."""
     base = load_scenario("fig8-no-human", robot=load_robot("cora"))
-    start = np.asarray(base.start if robot.name == "cora" else IIWA_START, float)
+    start = np.asarray(CORA_START if robot.name == "cora" else IIWA_START, float)
     hand = robot.fk(start)[:3, 3]
     rng = np.random.default_rng(seed)
     ctl = HapticController(robot)
