@@ -265,7 +265,7 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
     (
         "robot-unknown",
         put("robot", "cora2"),
-        r"robot: unknown robot 'cora2': not one of \['cora', 'iiwa14'\]",
+        r"robot: unknown robot 'cora2': not one of \['cora', 'cora9', 'iiwa14'\]",
     ),
     ("robot-type", put("robot", 7), r"robot: expected a string, got 7 \(an integer\)"),
     (
