@@ -265,7 +265,7 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
     (
         "robot-unknown",
         put("robot", "cora2"),
-        r"robot: unknown robot 'cora2': not one of \[.*'iiwa14'.*\]",
+        r"robot: unknown robot 'cora2': not one of \[.*'cora9'.*'iiwa14'.*\]",
     ),
     ("robot-type", put("robot", 7), r"robot: expected a string, got 7 \(an integer\)"),
     (
@@ -297,7 +297,8 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
         "config-section",
         put("config.atractor", {"accel_max": 0.5}),
         r"config\.atractor: unknown section, did you mean 'attractor'\? "
-        r"\(allowed: cycle, attractor, elbow, guiding, safety, collision, pfl, trunk, regions\)",
+        r"\(allowed: cycle, attractor, elbow, guiding, safety, collision, pfl, trunk, shoulder, "
+        r"regions\)",
     ),
     (
         "config-key",

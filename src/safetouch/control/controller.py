@@ -41,6 +41,7 @@ from safetouch.control.behaviours import (
     HandGuiding,
     Monitor,
     ProtectiveStop,
+    ShoulderElevation,
     SkinMonitor,
     TrackingMonitor,
     TrunkMotion,
@@ -173,6 +174,7 @@ class HapticController:
         self.behaviours: tuple[Behaviour, ...] = (
             HandGuiding(self.config),
             self.trunk,
+            ShoulderElevation(robot, self.config, self.resolver),
             GoalMotion(self.config),
             elbow_behaviour(robot, self.config, self.resolver),
         )
