@@ -151,3 +151,19 @@ def test_the_closed_form_refuses_a_non_srs_arm_by_name() -> None:
         with pytest.raises(NotClosedFormError, match="panda: its arm is not SRS"):
             call()
     assert np.isfinite(robot.arm_angle(np.zeros(robot.dof) + 0.1))  # still defined
+
+
+def test_a_panda_scenario_with_a_target_out_of_reach_says_by_how_much() -> None:
+    """Scenario checks on an arm without the closed form: the chain's reach bounds it."""
+    import tomllib
+    from importlib.resources import files
+
+    from safetouch.errors import ScenarioError
+    from safetouch.sim.scenario import parse_scenario
+
+    text = (files("safetouch") / "sim" / "scenarios" / "panda-elbow.toml").read_text()
+    data = tomllib.loads(text)
+    parse_scenario(data, "panda-elbow.toml")  # the shipped target is fine
+    data["target"] = [2.0, 0.0, 0.5]
+    with pytest.raises(ScenarioError, match=r"target: .* out of reach by 1\.1\d m"):
+        parse_scenario(data, "panda-elbow.toml")

@@ -170,6 +170,16 @@ def _check_target(r: _Reader, scenario: Scenario, robot: Robot, q: FloatArray) -
             raise r.fail("target", f"{where} lies inside the obstacle {o.name!r} (by {-gap:.3g} m)")
     d = robot.description
     lu, lf = d.upper_arm_length, d.forearm_length
+    if not d.closed_form:  # no closed form: a necessary condition, the reach of the chain
+        reach = lu + lf + d.hand_length
+        far = float(np.linalg.norm(target - robot.shoulder_centre(q))) - reach
+        if far > 0:
+            raise r.fail(
+                "target",
+                f"{where} is out of reach by {far:.3g} m (the tool reaches at most "
+                f"{reach:.3g} m from the shoulder)",
+            )
+        return
     shell = (
         f"the wrist centre must lie {abs(lu - lf):.3g}–{lu + lf:.3g} m from the shoulder, "
         f"the tool {d.hand_length:.3g} m beyond it, the hand keeping its start orientation"
