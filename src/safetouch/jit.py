@@ -63,6 +63,26 @@ def kernels(module: str) -> ModuleType:
     return mod
 
 
+def entry_point(dispatcher: Any, *example: object) -> Any:
+    """The compiled entry point of a kernel for the argument types of ``example`` (the
+    kernel is called with them once), or the kernel itself on another numba version.
+
+    numba's per-call type dispatch costs ~10 µs for a ``NamedTuple`` argument (numba 0.6x
+    computes its type in Python, field by field), more than many kernels take. A hot
+    path whose arguments always have exactly the example's types (C-ordered float64
+    arrays of the same dimensions, Python floats, ints and bools — the caller's boundary
+    guarantees it) calls the entry point directly. Never hand it other types: there is
+    no check.
+    """
+    from numba import typeof
+
+    dispatcher(*example)
+    try:
+        return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
+    except (AttributeError, KeyError):  # pragma: no cover - another numba version
+        return dispatcher
+
+
 def warm_up_hook(fn: Callable[[], None]) -> Callable[[], None]:
     """Register ``fn`` as the warm-up of the kernel module that defines it.
 

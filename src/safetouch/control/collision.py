@@ -106,6 +106,7 @@ class MomentumObserver:
         self.dynamics = dynamics
         self.params = ObserverParams(k, float(dt))
         self.state = ObserverState(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+        self._M: FloatArray | None = None
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
 
@@ -143,7 +144,15 @@ class MomentumObserver:
         M, C, g = self.dynamics.observer_terms(q, qd)
         s = self.state
         self._k.observer_step(M, C, g, qd, tau, self.params, s.p0, s.integral, s.beta, s.residual)
+        self._M = M
         return self.state.residual
+
+    @property
+    def mass_matrix(self) -> FloatArray | None:
+        """M(q) (n, n) kg·m² of the last :meth:`update` (None before one): a view of the
+        model's storage, valid until its next pinocchio call; symmetric, Fortran-ordered
+        (its transpose is C-ordered)."""
+        return self._M
 
     def contact_force(
         self, q: ArrayLike, link: int | str, point: ArrayLike | None = None, damping: float = 1e-2

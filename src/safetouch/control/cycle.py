@@ -46,6 +46,9 @@ class Cycle:
             (lower priority) leave the hand alone.
         tau: (n,) measured joint torques of the period that just ended (N·m, finite),
             or None without torque sensing.
+        mass_matrix: (n, n) C-ordered M(q) of the controller's model at the measured q
+            (kg·m²), computed once per cycle by the collision monitor's observer and
+            shared with the speed limiter; None where no observer ran.
     """
 
     t: float
@@ -60,11 +63,12 @@ class Cycle:
     alpha_prev: float
     hand_driven: bool = field(default=False)
     tau: FloatArray | None = None
+    mass_matrix: FloatArray | None = None
 
 
-def _finite(*arrays: FloatArray) -> bool:
-    """Whether every entry is finite (a sum of finite numbers is; NaN or ±inf is not)."""
-    return all(math.isfinite(float(a.sum())) for a in arrays)
+_SUM = np.add.reduce
+"""A sum of finite numbers is finite; one NaN or ±inf is not (the cheapest finiteness
+test of a small array: one ufunc call, no temporary)."""
 
 
 def invalid_input(state: JointState, skin: SkinInput, t: float, dof: int) -> str | None:
@@ -73,19 +77,21 @@ def invalid_input(state: JointState, skin: SkinInput, t: float, dof: int) -> str
     qd = np.asarray(state.qd, dtype=float)
     if q.shape != (dof,) or qd.shape != (dof,):
         return f"measured state has shapes {q.shape}, {qd.shape}, not ({dof},)"
-    if not _finite(q, qd):
+    if not (math.isfinite(_SUM(q)) and math.isfinite(_SUM(qd))):
         return "measured joint state contains NaN or inf"
     if state.tau is not None:
         tau = np.asarray(state.tau, dtype=float)
         if tau.shape != (dof,):
             return f"measured joint torques have shape {tau.shape}, not ({dof},)"
-        if not _finite(tau):
+        if not math.isfinite(_SUM(tau)):
             return "measured joint torques contain NaN or inf"
     if not math.isfinite(t) or not math.isfinite(skin.stamp):
         return "time or skin stamp is not finite"
     for c in skin.contacts:
         point, normal = np.asarray(c.point, float), np.asarray(c.normal, float)
-        if not (_finite(point, normal) and math.isfinite(float(c.force))):
+        if not (
+            math.isfinite(_SUM(point)) and math.isfinite(_SUM(normal)) and math.isfinite(c.force)
+        ):
             return f"contact on {c.cuff} contains NaN or inf"
     return None
 

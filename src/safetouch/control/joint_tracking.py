@@ -20,21 +20,37 @@ s ≤ min_k v_max,k / |J_k q̇_des|.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from safetouch.control import attractor
 from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
-from safetouch.control.limits import feasible_scale, track, velocity_bounds
+from safetouch.control.limits import KERNELS, joint_limits
 from safetouch.control.power_force_limit import LinkSpeedLimiter
 from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState, intent_pose
 from safetouch.control.types import JointCommand
+from safetouch.jit import entry_point, kernels, warm_up
 from safetouch.model.lie import FloatArray, exp_so3, log_so3, norm3
 from safetouch.model.robot import Robot
 
 RESYNC_DISTANCE = 0.02
 """If the commanded hand lags its intent by more than this, the intent re-syncs (m)."""
+
+
+def tool_reach(robot: Robot) -> float:
+    """An upper bound L (m) on the distance from any joint axis to the tool point.
+
+    Joint k's support point o_k lies on its axis, and o_{k+1} (and the tool point after
+    the last joint) is fixed in link k, so |o_{k+1} − o_k| does not change with q and
+    |p_tool − o_j| ≤ Σ_{k≥j} |o_{k+1} − o_k| ≤ L. The tool point then moves at most
+    L Σ_j |Δq_j| for a joint step Δq.
+    """
+    z = np.zeros(robot.dof)
+    points = np.vstack([robot.joint_frames(z)[:, :3, 3], robot.fk(z)[:3, 3]])
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
 class JointTracking:
@@ -52,31 +68,54 @@ class JointTracking:
         self.resolver = resolver
         self.dt = config.cycle.dt
         self.limiter = limiter
+        n = robot.dof
+        self.limits = joint_limits(
+            robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit
+        )
+        # The tool moves at most n·max|Δq|·L when the limits hold the joints back by
+        # max|Δq| from the IK target (whose tool pose is the intent): below the re-sync
+        # distance the forward kinematics need not run.
+        self._held_back_ok = RESYNC_DISTANCE / (n * 1.01 * tool_reach(robot))
+        self._lo, self._hi = np.zeros(n), np.zeros(n)
+        self._work = np.zeros((3, n))
+        warm_up(KERNELS)
+        k = kernels(KERNELS)
+        # Every cycle hands these kernels the same types (the state's arrays are
+        # C-ordered float64 (n,) arrays, the kernels' and the IK's outputs): their entry
+        # points skip numba's dispatch (``safetouch.jit.entry_point``).
+        z = np.zeros(n)
+        self._bounds_and_scale = entry_point(
+            k.step_bounds_and_scale, z, z, z, self.dt, self.limits, 1.0, z, z.copy(), self._work
+        )
+        self._track = entry_point(
+            k.track_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy()
+        )
 
     def command(self, cycle: Cycle, s: ControllerState) -> JointCommand | None:
         """The joint command of this cycle, or None if it came out non-finite."""
-        r, dt = self.robot, self.dt
+        dt = self.dt
         T_des = intent_pose(s)
-        lim = (r.lower, r.upper, r.velocity_limit, r.acceleration_limit)
-        lo, hi = velocity_bounds(s.q, s.qd, dt, *lim)
-        share = self.config.cycle.joint_speed_share if s.hand_v.any() else 1.0
-        soft = share * r.velocity_limit
+        lo, hi = self._lo, self._hi
+        hand_moves = bool(s.hand_v.any())
+        share = float(self.config.cycle.joint_speed_share) if hand_moves else 1.0
         q_ik = self.resolver.solve(T_des, s)
+        solved = q_ik is not None
         if q_ik is not None:
-            scale = feasible_scale(
-                (q_ik - s.q) / dt,
-                np.maximum(lo, np.minimum(-soft, hi)),
-                np.minimum(hi, np.maximum(soft, lo)),
+            scale = self._bounds_and_scale(
+                s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work
             )
-            if scale > 1.0 and s.obstacles and s.hand_v.any():
+            if scale > 1.0 and s.obstacles and hand_moves:
                 # A longer step than the barrier allowed could enter a margin.
                 scale = 1.0
             if self.limiter is not None:
-                self.limiter.update(cycle.q, cycle.qd, cycle.frames)
+                self.limiter.update(cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix)
                 scale = min(scale, self.limiter.scale((q_ik - s.q) / dt))
             if abs(scale - 1.0) > 1e-9:
                 T_des = time_scale(s, cycle, scale)
                 q_ik = self.resolver.solve(T_des, s)
+                solved = q_ik is not None
+        else:
+            self._bounds_and_scale(s.q, s.qd, s.q, dt, self.limits, share, lo, hi, self._work)
         if q_ik is None:
             s.ik_failures += 1
             s.hand, s.alpha, s.alpha_rate = cycle.hand_prev, cycle.alpha_prev, 0.0
@@ -85,14 +124,14 @@ class JointTracking:
             q_ik = s.q_ik
         v_ff = (q_ik - s.q_ik) / dt
         s.q_ik = q_ik
-        tracked = track(s.q, q_ik, v_ff, lo, hi, r.lower, r.upper, r.acceleration_limit, dt)
-        if tracked is None:
+        q_new, qd = np.empty_like(q_ik), np.empty_like(q_ik)
+        held_back = self._track(s.q, q_ik, v_ff, lo, hi, self.limits, dt, q_new, qd)
+        if not math.isfinite(held_back):
             return None
-        q_new, qd, held_back = tracked
         s.q, s.qd = q_new, qd
-        if held_back > 1e-9:
+        if held_back > 1e-9 and not (solved and held_back <= self._held_back_ok):
             # Limited: if the hand falls far behind its intent, the intent waits for it.
-            T_cmd = r.fk(q_new)
+            T_cmd = self.robot.fk(q_new)
             if norm3(T_cmd[:3, 3] - T_des[:3, 3]) > RESYNC_DISTANCE:
                 self.resolver.sync(s, q_new, qd)
         return JointCommand(cycle.t, q_new.copy(), qd.copy())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from types import ModuleType
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,6 +16,29 @@ KERNELS = "safetouch.control.limits_kernels"
 
 def _k() -> ModuleType:
     return kernels(KERNELS)
+
+
+class JointLimits(NamedTuple):
+    """A robot's joint limits as the kernels take them: (n,) C-contiguous, writeable
+    float64 arrays (one numba type), built by :func:`joint_limits`.
+
+    Attributes:
+        lower, upper: position limits (rad).
+        velocity: speed limits v_max (rad/s).
+        acceleration: acceleration limits a_max (rad/s²).
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+
+
+def joint_limits(
+    lower: FloatArray, upper: FloatArray, v_max: FloatArray, a_max: FloatArray
+) -> JointLimits:
+    """The limits in the one layout the kernels are compiled for (copies where needed)."""
+    return JointLimits(*(_writeable(a) for a in (lower, upper, v_max, a_max)))
 
 
 def braking_speed_scalar(distance: float, accel: float, dt: float) -> float:
@@ -62,8 +86,8 @@ def velocity_bounds(
     """
     lo = np.empty(np.shape(q))
     hi = np.empty(np.shape(q))
-    f = _float
-    _k().velocity_bounds_into(f(q), f(qd_prev), dt, f(lower), f(upper), f(v_max), f(a_max), lo, hi)
+    limits = joint_limits(lower, upper, v_max, a_max)
+    _k().velocity_bounds_into(_float(q), _float(qd_prev), dt, limits, lo, hi)
     return lo, hi
 
 
@@ -101,8 +125,9 @@ def track(
     q_new = np.empty(np.shape(q))
     qd = np.empty(np.shape(q))
     f = _float
-    args = (f(q), f(q_ik), f(v_ff), f(lo), f(hi), f(lower), f(upper), f(a_max))
-    held_back = float(_k().track_into(*args, dt, q_new, qd))
+    # The speed limit does not enter tracking (lo, hi hold it): a_max stands in for it.
+    limits = joint_limits(lower, upper, a_max, a_max)
+    held_back = float(_k().track_into(f(q), f(q_ik), f(v_ff), f(lo), f(hi), limits, dt, q_new, qd))
     if not np.isfinite(held_back):
         return None
     return q_new, qd, held_back
@@ -111,6 +136,12 @@ def track(
 def _float(a: FloatArray) -> FloatArray:
     """A contiguous float64 view (a copy only where needed) for the kernels."""
     return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _writeable(a: FloatArray) -> FloatArray:
+    """A contiguous, writeable float64 array (numba types read-only arrays apart)."""
+    out = np.ascontiguousarray(a, dtype=np.float64)
+    return out if out.flags.writeable else out.copy()
 
 
 def limit_velocity(

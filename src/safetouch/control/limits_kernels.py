@@ -1,9 +1,10 @@
 """Compiled (numba) joint limiting of one control cycle.
 
-The same equations as :mod:`safetouch.control.limits` (which documents them), written
-as scalar loops over the n joints: on n = 7–8 joints the numpy form costs ~20 µs per
-call in array overhead, these ~1 µs. numba caches the machine code on disk, so the
-compile happens once per checkout.
+The equations of :mod:`safetouch.control.limits` (which documents them), written as
+scalar loops over the n joints: on n = 7–8 joints the numpy form costs ~20 µs per call
+in array overhead, these ~1 µs. numba caches the machine code on disk, so the compile
+happens once per checkout. The limits travel as one
+:class:`~safetouch.control.limits.JointLimits`.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import math
 
 import numpy as np
 
+from safetouch.control.limits import JointLimits
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.lie import FloatArray
 
@@ -28,14 +30,12 @@ def velocity_bounds_into(
     q: FloatArray,
     qd_prev: FloatArray,
     dt: float,
-    lower: FloatArray,
-    upper: FloatArray,
-    v_max: FloatArray,
-    a_max: FloatArray,
+    limits: JointLimits,
     lo: FloatArray,
     hi: FloatArray,
 ) -> None:
     """lo, hi ← :func:`~safetouch.control.limits.velocity_bounds` (all (n,), rad/s)."""
+    lower, upper, v_max, a_max = limits
     for i in range(q.shape[0]):
         a = a_max[i]
         safe_hi = min(v_max[i], braking_speed_one(upper[i] - q[i], a, dt))
@@ -61,9 +61,7 @@ def track_into(
     v_ff: FloatArray,
     lo: FloatArray,
     hi: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    a_max: FloatArray,
+    limits: JointLimits,
     dt: float,
     q_new: FloatArray,
     qd_new: FloatArray,
@@ -73,6 +71,7 @@ def track_into(
     A NaN or inf in ``q_ik`` or ``v_ff`` returns NaN (and leaves the outputs partly
     written): the caller must not use them then.
     """
+    lower, upper, a_max = limits.lower, limits.upper, limits.acceleration
     worst = 0.0
     for i in range(q.shape[0]):
         e = q_ik[i] - q[i] - v_ff[i] * dt
@@ -107,23 +106,44 @@ def feasible_scale_of(qd_full: FloatArray, lo: FloatArray, hi: FloatArray, s_max
     return min(s_lo, s_max)
 
 
+@kernel
+def step_bounds_and_scale(
+    q: FloatArray,
+    qd_prev: FloatArray,
+    q_ik: FloatArray,
+    dt: float,
+    limits: JointLimits,
+    share: float,
+    lo: FloatArray,
+    hi: FloatArray,
+    work: FloatArray,
+) -> float:
+    """One cycle's bounds and time scale (:class:`~safetouch.control.joint_tracking.JointTracking`).
+
+    lo, hi ← :func:`velocity_bounds_into`; then the time scale
+    :func:`feasible_scale_of` of the full step (q_ik − q)/dt within the soft bounds
+    [max(lo, min(−v_s, hi)), min(hi, max(v_s, lo))], v_s = share · v_max (the speed a
+    moving hand leaves the joints). ``work`` is (3, n) scratch.
+    """
+    velocity_bounds_into(q, qd_prev, dt, limits, lo, hi)
+    qd_full, soft_lo, soft_hi = work[0], work[1], work[2]
+    for i in range(q.shape[0]):
+        soft = share * limits.velocity[i]
+        qd_full[i] = (q_ik[i] - q[i]) / dt
+        soft_lo[i] = max(lo[i], min(-soft, hi[i]))
+        soft_hi[i] = min(hi[i], max(soft, lo[i]))
+    return feasible_scale_of(qd_full, soft_lo, soft_hi, 2.0)
+
+
 @warm_up_hook
 def warm_up() -> None:
-    """Compile (or load) the kernels now, outside any control loop.
-
-    numba types read-only arrays apart from writable ones, and a robot's limit arrays are
-    read-only: both variants of the limit arguments are compiled.
-    """
+    """Compile (or load) the kernels now, outside any control loop (the limits as
+    :func:`~safetouch.control.limits.joint_limits` builds them: writeable arrays)."""
     z = np.zeros(1)
     o = np.ones(1)
-    for lo, hi in ((-o, o), (_read_only(-o), _read_only(o))):
-        velocity_bounds_into(z, z, 1e-3, lo, hi, hi, hi, z.copy(), z.copy())
-        track_into(z, z, z, -o, o, lo, hi, hi, 1e-3, z.copy(), z.copy())
+    limits = JointLimits(-o, o.copy(), o.copy(), o.copy())
+    velocity_bounds_into(z, z, 1e-3, limits, z.copy(), z.copy())
+    track_into(z, z, z, -o, o, limits, 1e-3, z.copy(), z.copy())
+    step_bounds_and_scale(z, z, z, 1e-3, limits, 1.0, z.copy(), z.copy(), np.zeros((3, 1)))
     feasible_scale_of(o, -o, o, 2.0)
     braking_speed_one(1.0, 1.0, 1e-3)  # limits.braking_speed_scalar calls it directly
-
-
-def _read_only(a: FloatArray) -> FloatArray:
-    out = a.copy()
-    out.flags.writeable = False
-    return out

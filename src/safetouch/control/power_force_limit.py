@@ -275,7 +275,8 @@ class LinkSpeedLimiter:
     motion m_R = (uᵀ J_k M⁻¹ J_kᵀ u)⁻¹, u = J_k q̇/|J_k q̇| (as :func:`link_speed_caps`;
     a point slower than 1 µm/s gets its worst direction, the smallest eigenvalue of
     J_k M⁻¹ J_kᵀ), so every cap is at most ``period`` cycles old and no cycle pays for all
-    points. M(q) comes from one pinocchio ``crba``; J M⁻¹ Jᵀ through its Cholesky factor,
+    points. M(q) is the momentum observer's of the same cycle (computed once per cycle,
+    issue 11) or else one pinocchio ``crba``; J M⁻¹ Jᵀ through its Cholesky factor,
     all in one compiled kernel (:mod:`~safetouch.control.power_force_limit_kernels`).
     :meth:`scale` only evaluates |J_k q̇| (one kernel call).
 
@@ -311,18 +312,28 @@ class LinkSpeedLimiter:
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
 
-    def update(self, q: FloatArray, qd: FloatArray, frames: FloatArray) -> None:
+    def update(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        frames: FloatArray,
+        mass_matrix: FloatArray | None = None,
+    ) -> None:
         """Refresh the next points' Jacobians and caps (every point on the first call).
 
         ``q``, ``qd`` (n,) and ``frames`` (n, 4, 4), the link frames at ``q``
-        (``Cycle.frames``): C-contiguous float64, not validated (hot path)."""
+        (``Cycle.frames``): C-contiguous float64, not validated (hot path).
+        ``mass_matrix``: M(q) (n, n) C-ordered if the cycle has it already
+        (``Cycle.mass_matrix``, from the momentum observer); else one ``crba`` here."""
         k = len(self.points)
         if not k:
             return
-        dyn = self.dynamics
-        M = dyn._pin.crba(dyn.model, dyn.data, q)
-        if not M.flags.c_contiguous:  # the one layout the kernel is compiled for
-            M = np.ascontiguousarray(M)
+        M = mass_matrix
+        if M is None:
+            dyn = self.dynamics
+            M = dyn._pin.crba(dyn.model, dyn.data, q)
+            if not M.flags.c_contiguous:  # the one layout the kernel is compiled for
+                M = np.ascontiguousarray(M)
         if not self._started:
             start, count = 0, k
             self._started = True

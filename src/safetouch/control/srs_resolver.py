@@ -14,27 +14,62 @@ import math
 
 import numpy as np
 
+from safetouch import jit
 from safetouch.control import attractor
 from safetouch.control.config import ControllerConfig
 from safetouch.control.state import ControllerState
-from safetouch.errors import SafetouchError
+from safetouch.model import srs
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
+_IK_KERNELS = "safetouch.model.ik_kernels"
+
 
 class SRSResolver:
-    """Closed-form IK of the SRS arm behind its prefix joints (:meth:`Robot.ik`)."""
+    """Closed-form IK of the SRS arm behind its prefix joints (:meth:`Robot.ik`).
+
+    The cycle's IK calls go to :meth:`Robot.ik`'s kernel
+    (:func:`safetouch.model.ik_kernels.ik_one`) directly, through its entry point
+    (:func:`safetouch.jit.entry_point`): the cycle's poses, arm angles and joint arrays
+    are already C-ordered float64 (the state's and the kernels' own arrays), so the
+    public method's input boundary would only repeat checks. Any error status (out of
+    reach, singular, no branch within the limits) is "no solution", as ``Robot.ik``'s
+    exceptions were.
+    """
 
     def __init__(self, robot: Robot, config: ControllerConfig) -> None:
         self.robot = robot
         self.config = config
+        n, p = robot.dof, robot.description.n_prefix
+        self._params = srs.arm_params(robot.srs)
+        robot.warm_up()
+        T = np.array(robot.description.T_base_tool_ref, dtype=float)
+        self._ik_one = jit.entry_point(
+            jit.kernels(_IK_KERNELS).ik_one,
+            T,
+            0.0,
+            np.zeros(p),
+            0,
+            np.zeros(n),
+            self._params,
+            True,
+            np.empty((1, n)),
+        )
+
+    def ik_near(
+        self, T: FloatArray, alpha: float, prefix: FloatArray, near: FloatArray
+    ) -> FloatArray | None:
+        """``Robot.ik(T, alpha, prefix=prefix, near=near)``, or None where it raises.
+
+        ``T`` (4, 4), ``prefix`` (p,) and ``near`` (n,): C-ordered float64 arrays (not
+        checked: the cycle's own arrays)."""
+        out = np.empty((1, self.robot.dof))
+        count, _, _ = self._ik_one(T, float(alpha), prefix, 0, near, self._params, True, out)
+        return out[0] if count == 1 else None
 
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
         """IK at the commanded α on the branch nearest the last target, or None."""
-        try:
-            return self.robot.ik(T_des, s.alpha, prefix=s.prefix, near=s.q_ik)
-        except (SafetouchError, ValueError):
-            return None
+        return self.ik_near(T_des, s.alpha, s.prefix, s.q_ik)
 
     def arm_angle_caps(self, T_des: FloatArray, s: ControllerState) -> tuple[float, float]:
         """|α̇| and |α̈| the joints can follow, from ∂q/∂α by a finite difference of the IK.
@@ -43,10 +78,9 @@ class SRSResolver:
         moves) and half of its acceleration; the other half stays for the hand.
         """
         h = 1e-4
-        try:
-            q_a = self.robot.ik(T_des, s.alpha, prefix=s.prefix, near=s.q_ik)
-            q_b = self.robot.ik(T_des, s.alpha + h, prefix=s.prefix, near=q_a)
-        except (SafetouchError, ValueError):
+        q_a = self.ik_near(T_des, s.alpha, s.prefix, s.q_ik)
+        q_b = None if q_a is None else self.ik_near(T_des, s.alpha + h, s.prefix, q_a)
+        if q_a is None or q_b is None:
             return math.inf, math.inf
         dq = np.abs(q_b - q_a) / h + 1e-9
         share = 0.5 * (1.0 if not s.hand_v.any() else self.config.cycle.joint_speed_share)

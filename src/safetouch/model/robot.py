@@ -81,21 +81,13 @@ class _Kernels(NamedTuple):
 
 def _entry(dispatcher: Any, *example: object) -> Any:
     """The compiled entry point of a numba ``dispatcher`` for the argument types of
-    ``example`` (which it is called with once), or the dispatcher itself.
+    ``example`` (:func:`safetouch.jit.entry_point`).
 
-    numba's per-call type dispatch costs ~10 µs for a NamedTuple argument (numba 0.68:
-    its type is computed in Python, field by field), three times the IK itself. The
-    boundary of every public method hands the kernels exactly these types (C-ordered,
+    The boundary of every public method hands the kernels exactly these types (C-ordered,
     writeable float64 arrays, Python floats, ints and bools), so the entry point of that
     one signature is called directly.
     """
-    from numba import typeof
-
-    dispatcher(*example)
-    try:
-        return dispatcher.overloads[tuple(typeof(a) for a in example)].entry_point
-    except (AttributeError, KeyError):  # pragma: no cover - another numba version
-        return dispatcher
+    return jit.entry_point(dispatcher, *example)
 
 
 def _angle(x: float, what: str) -> float:

@@ -106,6 +106,7 @@ class CollisionMonitor:
         impact; None after a joint-torque detection (the link's centre of mass is
         assumed)."""
         self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
+        self._M = np.zeros((robot.dof, robot.dof))
         warm_up(_JACOBIAN_KERNELS)
         self._jt = kernels(_JACOBIAN_KERNELS)
 
@@ -173,6 +174,10 @@ class CollisionMonitor:
             col.residual[:] = 0.0
             return None
         r = self.observer.update(cycle.q, cycle.qd, cycle.tau)
+        M = self.observer.mass_matrix
+        if M is not None:  # M(q) once per cycle: the speed limiter takes it from here
+            np.copyto(self._M, M.T)
+            cycle.mass_matrix = self._M
         col.residual[:] = r
         th = self._th
         if self.config.skin_compensation and cycle.contacts:

@@ -28,7 +28,7 @@ class TrackingMonitor:
 
     def check(self, cycle: Cycle, s: ControllerState) -> str | None:
         """The reason to stop, or None."""
-        err = float(np.max(np.abs(cycle.q - s.q)))
+        err = float(np.abs(cycle.q - s.q).max())
         if err > self.limit:
             return f"tracking error {err:.3f} rad > {self.limit:g} rad"
         return None
