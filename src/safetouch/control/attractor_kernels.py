@@ -104,6 +104,21 @@ def _perpendicular(v0: float, v1: float, v2: float) -> tuple[float, float, float
 
 
 @_jit
+def _towards(
+    a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, eps: float
+) -> tuple[float, float, float, float]:
+    """|b − a| and the unit vector from a to b (zeros where |b − a| ≤ eps; NaN stays
+    NaN)."""
+    d0 = b0 - a0
+    d1 = b1 - a1
+    d2 = b2 - a2
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if dist <= eps:
+        return dist, 0.0, 0.0, 0.0
+    return dist, d0 / dist, d1 / dist, d2 / dist
+
+
+@_jit
 def _closest(
     obstacles: FloatArray, i: int, x0: float, x1: float, x2: float
 ) -> tuple[float, float, float, float]:
@@ -140,14 +155,8 @@ def _heading_rate(
     r0 = 0.0
     r1 = 0.0
     r2 = 0.0
-    d0 = t0 - x0
-    d1 = t1 - x1
-    d2 = t2 - x2
-    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    dist, u0, u1, u2 = _towards(x0, x1, x2, t0, t1, t2, 1e-12)
     if dist > 1e-12:
-        u0 = d0 / dist
-        u1 = d1 / dist
-        u2 = d2 / dist
         uh = u0 * h0 + u1 * h1 + u2 * h2
         if uh < -1.0 + 1e-9:  # exactly away from the target: pick a side
             g0, g1, g2 = _perpendicular(h0, h1, h2)
@@ -165,15 +174,9 @@ def _heading_rate(
     hand_r = p.hand_radius
     for i in range(obstacles.shape[0]):
         c0, c1, c2, radius = _closest(obstacles, i, x0, x1, x2)
-        q0 = c0 - x0
-        q1 = c1 - x1
-        q2 = c2 - x2
-        dc = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        dc, ui0, ui1, ui2 = _towards(x0, x1, x2, c0, c1, c2, 0.0)
         if dc < 1e-12:
             continue
-        ui0 = q0 / dc
-        ui1 = q1 / dc
-        ui2 = q2 / dc
         d = max(dc - radius, 0.0)
         lam = beta1 * math.exp(-d / beta2)
         sigma = math.atan(tan_half + hand_r / (hand_r + d))
@@ -212,18 +215,9 @@ def _barrier(
     for _ in range(2):  # a second pass settles neighbouring constraints
         for i in range(obstacles.shape[0]):
             c0, c1, c2, radius = _closest(obstacles, i, x0, x1, x2)
-            q0 = x0 - c0
-            q1 = x1 - c1
-            q2 = x2 - c2
-            dc = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-            if dc > 1e-12:
-                n0 = q0 / dc
-                n1 = q1 / dc
-                n2 = q2 / dc
-            else:
-                n0 = 0.0
-                n1 = 0.0
-                n2 = 1.0
+            dc, n0, n1, n2 = _towards(c0, c1, c2, x0, x1, x2, 1e-12)
+            if not dc > 1e-12:
+                n0, n1, n2 = 0.0, 0.0, 1.0
             gap = dc - radius - margin
             floor = -gain * gap / dt
             if gap > 0.0 and braking:

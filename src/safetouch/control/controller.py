@@ -167,9 +167,7 @@ class HapticController:
             self.collision,
         )
         self.stop = ProtectiveStop(robot, self.config, self.safety, self.resolver)
-        self.reaction = CollisionReaction(
-            robot, self.config, self.safety, self.resolver, self.collision
-        )
+        self.reaction = CollisionReaction(self.stop, self.config, self.collision)
         self.trunk = TrunkMotion(robot, self.config, self.resolver)
         self.behaviours: tuple[Behaviour, ...] = (
             HandGuiding(self.config),

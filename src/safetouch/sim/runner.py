@@ -172,55 +172,19 @@ class _Recorder:
         self.contacts: list[list[float]] = []
 
     def add_cycle(self, sample: CycleSample, cuff_index: dict[str, int]) -> None:
-        """Record one cycle of a :class:`Simulation`."""
-        self.add_joints(sample.qd, sample.tau, sample.qd_cmd)
-        self.add_contacts(sample.contacts, cuff_index)
-        row = sample._asdict()
-        for name in ("qd", "tau", "qd_cmd", "contacts"):
-            del row[name]
-        self.add(**row)
-
-    def add_joints(self, qd: FloatArray, tau: FloatArray | None, qd_cmd: FloatArray) -> None:
-        """Record the velocities and torques of the cycle :meth:`add` records next."""
+        """Record one cycle of a :class:`Simulation` (arrays are copied into row k; the
+        fields are read straight off the sample, no per-cycle dict)."""
         k = self.count
-        self.qd[k] = qd
-        if tau is not None:
-            self.tau[k] = tau
-        self.qd_cmd[k] = qd_cmd
-
-    def add_contacts(self, contacts: Sequence[SkinContact], cuff_index: dict[str, int]) -> None:
-        """Record the skin contacts of the cycle :meth:`add` records next."""
-        k = float(self.count)
-        for c in contacts:
-            f = c.force_vector
-            p = c.point
-            self.contacts.append([k, cuff_index[c.cuff], p[0], p[1], p[2], f[0], f[1], f[2], c.pad])
-
-    def add(
-        self,
-        *,
-        t: float,
-        q: FloatArray,
-        q_cmd: FloatArray,
-        hand: FloatArray,
-        arm_angle: float,
-        skin_force: FloatArray,
-        contact_force: float,
-        clearance: FloatArray | None,
-        human: FloatArray | None,
-        mode: str,
-        qpos: FloatArray,
-        mocap: FloatArray,
-        body_force: FloatArray | None = None,
-        unplanned: bool = False,
-        residual: FloatArray | None = None,
-        threshold: FloatArray | None = None,
-    ) -> None:
-        """Record one cycle (arrays are copied)."""
-        k = self.count
-        if body_force is not None:
-            self.body_force[k] = body_force
-        self.unplanned[k] = unplanned
+        self.qd[k] = sample.qd
+        if sample.tau is not None:
+            self.tau[k] = sample.tau
+        self.qd_cmd[k] = sample.qd_cmd
+        if sample.contacts:
+            self.add_contacts(sample.contacts, cuff_index)
+        if sample.body_force is not None:
+            self.body_force[k] = sample.body_force
+        self.unplanned[k] = sample.unplanned
+        residual, threshold = sample.residual, sample.threshold
         if residual is not None and residual.shape == self.residual[k].shape:
             self.residual[k] = residual
             self.has_residual = True
@@ -230,21 +194,29 @@ class _Recorder:
             and threshold.shape == self.residual[k].shape
         ):
             self.threshold = threshold.copy()
-        self.t[k] = t
-        self.q[k] = q
-        self.q_cmd[k] = q_cmd
-        self.hand[k] = hand
-        self.arm_angle[k] = arm_angle
-        self.skin_force[k] = skin_force
-        self.contact_force[k] = contact_force
-        if clearance is not None:
-            self.clearance[k] = clearance
-        if human is not None:
-            self.human[k] = human
-        self.mode.append(mode)
-        self.qpos[k] = qpos
-        self.mocap[k] = mocap
+        self.t[k] = sample.t
+        self.q[k] = sample.q
+        self.q_cmd[k] = sample.q_cmd
+        self.hand[k] = sample.hand
+        self.arm_angle[k] = sample.arm_angle
+        self.skin_force[k] = sample.skin_force
+        self.contact_force[k] = sample.contact_force
+        if sample.clearance is not None:
+            self.clearance[k] = sample.clearance
+        if sample.human is not None:
+            self.human[k] = sample.human
+        self.mode.append(sample.mode)
+        self.qpos[k] = sample.qpos
+        self.mocap[k] = sample.mocap
         self.count = k + 1
+
+    def add_contacts(self, contacts: Sequence[SkinContact], cuff_index: dict[str, int]) -> None:
+        """Record the skin contacts of the cycle :meth:`add_cycle` records next."""
+        k = float(self.count)
+        for c in contacts:
+            f = c.force_vector
+            p = c.point
+            self.contacts.append([k, cuff_index[c.cuff], p[0], p[1], p[2], f[0], f[1], f[2], c.pad])
 
 
 class CycleSample(NamedTuple):

@@ -440,10 +440,7 @@ class TouchDecoder:
         Returns:
             The readings of the P pads.
         """
-        ch = np.asarray(channels)
-        p = self.pad_count
-        if ch.shape != (p, N_CHANNELS):
-            raise SkinError(f"channels: expected shape ({p}, {N_CHANNELS}), got {ch.shape}")
+        ch = self._channels(channels, batch=False)
         ps = None if pad_status is None else np.asarray(pad_status)[None]
         b = self.update_batch(ch[None], ps, dt)
         return PadArrays(b.touched[0], b.u[0], b.v[0], b.force[0], b.fault[0], bool(b.ready[0]))
@@ -468,10 +465,8 @@ class TouchDecoder:
         Returns:
             The readings, arrays of shape (k, P).
         """
-        ch = np.asarray(channels)
+        ch = self._channels(channels, batch=True)
         p = self.pad_count
-        if ch.ndim != 3 or ch.shape[1:] != (p, N_CHANNELS):
-            raise SkinError(f"channels: expected shape (k, {p}, {N_CHANNELS}), got {ch.shape}")
         k = ch.shape[0]
         if k == 0:
             raise SkinError("update_batch: no frames (channels has k = 0)")
@@ -550,6 +545,20 @@ class TouchDecoder:
             *state,
         )
         return PadBatch(touched_out, u, v, force, fault_out, ready)
+
+    def _channels(self, channels: npt.ArrayLike, batch: bool) -> np.ndarray:
+        """``channels`` as an array of shape (P, 6), or (k, P, 6) for a ``batch``.
+
+        Raises:
+            SkinError: another shape.
+        """
+        ch = np.asarray(channels)
+        want = (self.pad_count, N_CHANNELS)
+        lead = 1 if batch else 0
+        if ch.ndim != 2 + lead or ch.shape[lead:] != want:
+            shape = ("k, " if batch else "") + f"{want[0]}, {want[1]}"
+            raise SkinError(f"channels: expected shape ({shape}), got {ch.shape}")
+        return ch
 
     def _kernel_params(self) -> TouchParams:
         """Thresholds and constants as the kernel's :class:`TouchParams` (rebuilt if the

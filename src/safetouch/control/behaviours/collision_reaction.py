@@ -42,6 +42,7 @@ import math
 
 import numpy as np
 
+from safetouch.control.behaviours.protective_stop import ProtectiveStop
 from safetouch.control.collision import (
     CollisionThresholds,
     MomentumObserver,
@@ -50,7 +51,6 @@ from safetouch.control.collision import (
 from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
 from safetouch.control.safety import SafetySupervisor
-from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState
 from safetouch.control.types import JointCommand, SafetyEvent
 from safetouch.errors import ConfigError
@@ -228,22 +228,22 @@ def _smooth(x: float) -> tuple[float, float]:
 
 class CollisionReaction:
     """The command while a whole-arm collision is handled (category-1 stop, retreat,
-    clamp release), and the way back (stateless: the state is ``s.collision``)."""
+    clamp release), and the way back (stateless: the state is ``s.collision``).
+
+    Args:
+        stop: the controller's protective stop (its robot, supervisor, resolver and
+            period are this unit's too).
+        config: the controller configuration (``[collision]``).
+        monitor: the collision monitor (its observer, dynamics and thresholds).
+    """
 
     def __init__(
-        self,
-        robot: Robot,
-        config: ControllerConfig,
-        supervisor: SafetySupervisor,
-        resolver: SRSResolver,
-        monitor: CollisionMonitor,
+        self, stop: ProtectiveStop, config: ControllerConfig, monitor: CollisionMonitor
     ) -> None:
-        self.robot = robot
+        self.robot, self.supervisor, self.resolver = stop.robot, stop.supervisor, stop.resolver
+        self.dt = stop.dt
         self.config = config.collision
-        self.supervisor = supervisor
-        self.resolver = resolver
         self.monitor = monitor
-        self.dt = config.cycle.dt
         self._t_retreat = config.collision.retreat_time
 
     def engaged(self, s: ControllerState) -> bool:
