@@ -2,7 +2,9 @@
 
 Runs the 1 kHz cycle of ``HapticController`` against the ideal ``KinematicRobot`` with
 both cuffs touched (a 6 N push on the upper arm, 8 N on the forearm) and a target,
-for 10⁵ cycles (10⁴ with --quick), and prints median, p99 and max cycle time. The target
+for 10⁵ cycles (10⁴ with --quick), and prints median, p99 and max cycle time (wall
+clock; and the thread's CPU time, which other processes on a loaded machine do not
+inflate as much). The target
 is p99 ≤ 500 µs on one core, the collision monitor's momentum observer included (issue
 11): the kinematic robot's torque sensor reads what the nominal model needs for the
 commanded motion under the skin's forces, τ = M q̈ + C q̇ + g − Σ J_cᵀ f (outside the
@@ -17,6 +19,7 @@ closed-form parts that a user would otherwise run through a numerical solver: on
 from __future__ import annotations
 
 import argparse
+import os
 import time
 import warnings
 
@@ -77,6 +80,7 @@ def main() -> None:
     for k in range(200):
         kin.send(ctl.step(sensor.read([]), [], k * ctl.dt))
     times = np.empty(n)
+    cpu = np.empty(n)
     t = 200 * ctl.dt
     for k in range(n):
         if k % 3000 == 0:
@@ -92,9 +96,11 @@ def main() -> None:
             for c in (contacts if phase == 0 else contacts[:1] if phase == 1 else [])
         ]
         s = sensor.read(skin)
+        c0 = time.thread_time_ns()
         t0 = time.perf_counter()
         cmd = ctl.step(s, skin, t)
         times[k] = time.perf_counter() - t0
+        cpu[k] = time.thread_time_ns() - c0
         kin.send(cmd)
         t += ctl.dt
     us = times * 1e6
@@ -143,6 +149,12 @@ def main() -> None:
         "p99 cycle", f"{p99:.1f} µs", "PASS (≤ 500 µs)" if p99 <= 500 else "FAIL (≤ 500 µs)"
     )
     table.add_row("max cycle", f"{us.max():.1f} µs", "")
+    cpu_us = cpu * 1e-3
+    table.add_row(
+        "CPU time per cycle: median, p99",
+        f"{np.median(cpu_us):.1f} µs, {np.percentile(cpu_us, 99):.1f} µs",
+        f"load {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else "",
+    )
     table.add_row("cycles over 1 ms", f"{int((us > 1000).sum())}", "")
     table.add_row("safety events", f"{len(ctl.events)}", "")
     observing = ctl.collision.residual is not None
