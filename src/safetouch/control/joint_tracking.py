@@ -75,7 +75,10 @@ class JointTracking:
         # The tool moves at most n·max|Δq|·L when the limits hold the joints back by
         # max|Δq| from the IK target (whose tool pose is the intent): below the re-sync
         # distance the forward kinematics need not run.
-        self._held_back_ok = RESYNC_DISTANCE / (n * 1.01 * tool_reach(robot))
+        # That needs the IK target's tool pose to be the intent (to ~1e-12 m): the closed
+        # form's; a resolver with its own, approximate solve gets the FK check always.
+        exact = type(resolver).solve is SRSResolver.solve
+        self._held_back_ok = RESYNC_DISTANCE / (n * 1.01 * tool_reach(robot)) if exact else 0.0
         self._lo, self._hi = np.zeros(n), np.zeros(n)
         self._work = np.zeros((3, n))
         warm_up(KERNELS)

@@ -11,6 +11,8 @@ with the same methods.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import cached_property
 
 import numpy as np
 
@@ -40,21 +42,29 @@ class SRSResolver:
     def __init__(self, robot: Robot, config: ControllerConfig) -> None:
         self.robot = robot
         self.config = config
+
+    @cached_property
+    def _ik(self) -> tuple[Callable[..., tuple[int, float, float]], srs.ArmParams]:
+        """The IK kernel's entry point and this arm's parameters, built on the first
+        solve (by then ``HapticController.reset`` has compiled or loaded the kernel);
+        not in the constructor, so a resolver that never solves in closed form (a
+        subclass for an arm without one) never asks for the closed-form constants."""
+        robot = self.robot
         n, p = robot.dof, robot.description.n_prefix
-        self._params = srs.arm_params(robot.srs)
+        params = srs.arm_params(robot.srs)
         robot.warm_up()
-        T = np.array(robot.description.T_base_tool_ref, dtype=float)
-        self._ik_one = jit.entry_point(
+        entry = jit.entry_point(
             jit.kernels(_IK_KERNELS).ik_one,
-            T,
+            np.array(robot.description.T_base_tool_ref, dtype=float),
             0.0,
             np.zeros(p),
             0,
             np.zeros(n),
-            self._params,
+            params,
             True,
             np.empty((1, n)),
         )
+        return entry, params
 
     def ik_near(
         self, T: FloatArray, alpha: float, prefix: FloatArray, near: FloatArray
@@ -63,8 +73,9 @@ class SRSResolver:
 
         ``T`` (4, 4), ``prefix`` (p,) and ``near`` (n,): C-ordered float64 arrays (not
         checked: the cycle's own arrays)."""
+        ik_one, params = self._ik
         out = np.empty((1, self.robot.dof))
-        count, _, _ = self._ik_one(T, float(alpha), prefix, 0, near, self._params, True, out)
+        count, _, _ = ik_one(T, float(alpha), prefix, 0, near, params, True, out)
         return out[0] if count == 1 else None
 
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
