@@ -11,30 +11,76 @@ with the same methods.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import cached_property
 
 import numpy as np
 
+from safetouch import jit
 from safetouch.control import attractor
 from safetouch.control.config import ControllerConfig
 from safetouch.control.state import ControllerState
-from safetouch.errors import SafetouchError
+from safetouch.model import srs
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
+_IK_KERNELS = "safetouch.model.ik_kernels"
+
 
 class SRSResolver:
-    """Closed-form IK of the SRS arm behind its prefix joints (:meth:`Robot.ik`)."""
+    """Closed-form IK of the SRS arm behind its prefix joints (:meth:`Robot.ik`).
+
+    The cycle's IK calls go to :meth:`Robot.ik`'s kernel
+    (:func:`safetouch.model.ik_kernels.ik_one`) directly, through its entry point
+    (:func:`safetouch.jit.entry_point`): the cycle's poses, arm angles and joint arrays
+    are already C-ordered float64 (the state's and the kernels' own arrays), so the
+    public method's input boundary would only repeat checks. Any error status (out of
+    reach, singular, no branch within the limits) is "no solution", as ``Robot.ik``'s
+    exceptions were.
+    """
 
     def __init__(self, robot: Robot, config: ControllerConfig) -> None:
         self.robot = robot
         self.config = config
 
+    @cached_property
+    def _ik(self) -> tuple[Callable[..., tuple[int, float, float]], srs.ArmParams]:
+        """The IK kernel's entry point and this arm's parameters, built on the first
+        solve (by then ``HapticController.reset`` has compiled or loaded the kernel);
+        not in the constructor, so a resolver that never solves in closed form (a
+        subclass for an arm without one) never asks for the closed-form constants."""
+        robot = self.robot
+        n, p = robot.dof, robot.description.n_prefix
+        params = srs.arm_params(robot.srs)
+        robot.warm_up()
+        entry = jit.entry_point(
+            jit.kernels(_IK_KERNELS).ik_one,
+            np.array(robot.description.T_base_tool_ref, dtype=float),
+            0.0,
+            np.zeros(p),
+            0,
+            np.zeros(n),
+            params,
+            True,
+            np.empty((1, n)),
+        )
+        return entry, params
+
+    def ik_near(
+        self, T: FloatArray, alpha: float, prefix: FloatArray, near: FloatArray
+    ) -> FloatArray | None:
+        """``Robot.ik(T, alpha, prefix=prefix, near=near)``, or None where it raises.
+
+        ``T`` (4, 4), ``prefix`` (p,) and ``near`` (n,): C-ordered float64 arrays (not
+        checked: the cycle's own arrays)."""
+        ik_one, params = self._ik
+        out = np.empty((1, self.robot.dof))
+        count, _, _ = ik_one(T, float(alpha), prefix, 0, near, params, True, out)
+        return out[0] if count == 1 else None
+
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
         """IK at the commanded α on the branch nearest the last target, or None."""
-        try:
-            return self.robot.ik(T_des, s.alpha, prefix=s.prefix, near=s.q_ik)
-        except (SafetouchError, ValueError):
-            return None
+        return self.ik_near(T_des, s.alpha, s.prefix, s.q_ik)
 
     def arm_angle_caps(self, T_des: FloatArray, s: ControllerState) -> tuple[float, float]:
         """|α̇| and |α̈| the joints can follow, from ∂q/∂α by a finite difference of the IK.
@@ -43,10 +89,9 @@ class SRSResolver:
         moves) and half of its acceleration; the other half stays for the hand.
         """
         h = 1e-4
-        try:
-            q_a = self.robot.ik(T_des, s.alpha, prefix=s.prefix, near=s.q_ik)
-            q_b = self.robot.ik(T_des, s.alpha + h, prefix=s.prefix, near=q_a)
-        except (SafetouchError, ValueError):
+        q_a = self.ik_near(T_des, s.alpha, s.prefix, s.q_ik)
+        q_b = None if q_a is None else self.ik_near(T_des, s.alpha + h, s.prefix, q_a)
+        if q_a is None or q_b is None:
             return math.inf, math.inf
         dq = np.abs(q_b - q_a) / h + 1e-9
         share = 0.5 * (1.0 if not s.hand_v.any() else self.config.cycle.joint_speed_share)
