@@ -30,6 +30,7 @@ from safetouch.sim.scenario_checks import check_scenario
 from safetouch.sim.skin_bridge import SkinBridge
 from safetouch.sim.world import World, build_world
 from safetouch.skin.cuff import SkinContact
+from safetouch.skin.pad_model import PadFault
 
 
 def controller_config(scenario: Scenario) -> ControllerConfig:
@@ -297,7 +298,8 @@ class Simulation:
 
     Args:
         scenario: the experiment.
-        seed: seed of the skin board's variation and noise.
+        seed: seed of the skin board's variation and noise (the scenario's
+            ``[skin] seed`` wins); its ``[skin] faults`` are injected at their times.
         robot: the robot (loaded from ``scenario.robot`` if None).
         human: the person's hand; None: the scenario's scripted person (if any).
 
@@ -338,7 +340,9 @@ class Simulation:
         d.qpos[world.robot_qpos] = q0
         mujoco.mj_forward(m, d)
         self.arm = arm = MujocoRobot(world, d)
-        self.skin = SkinBridge(robot, world, seed=seed)
+        board_seed = seed if scenario.skin.seed is None else scenario.skin.seed
+        self.skin = SkinBridge(robot, world, seed=board_seed)
+        self._faults = sorted(scenario.skin.faults)  # (t, pad, fault) still to inject
         if human is None and scenario.human:
             human = HumanScript(scenario.human, robot, world, scenario.source)
         self.human = human
@@ -397,6 +401,9 @@ class Simulation:
         if not self.target_set and t >= scenario.target_time:
             ctl.set_target(np.asarray(scenario.target, float))
             self.target_set = True
+        while self._faults and self._faults[0][0] <= t:
+            _, pad, fault = self._faults.pop(0)
+            skin.skin.inject_fault(pad, PadFault.parse(fault))
         c0 = clock()
         contacts, faults = skin.read()
         self.contacts = contacts

@@ -28,6 +28,7 @@ __all__ = [
     "ObstacleSpec",
     "Scenario",
     "ScenarioError",
+    "SkinSpec",
     "available_scenarios",
     "load_scenario",
     "parse_scenario",
@@ -110,6 +111,15 @@ class HumanSpec:
 
 
 @dataclass(frozen=True)
+class SkinSpec:
+    """``[skin]``: the board's ``seed`` (None: the run's ``--seed``) and its ``faults``
+    ``(t s, pad, "kind:target")``, e.g. ``(0.0, 3, "open:x")`` (pads of all cuffs in order)."""
+
+    seed: int | None = None
+    faults: tuple[tuple[float, int, str], ...] = ()
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One experiment.
 
@@ -130,6 +140,7 @@ class Scenario:
         pending: names of ``checks`` that wait for the whole-arm collision monitor
             (issue 11): evaluated and reported like the others, but not yet expected
             to pass.
+        skin: the skin board's seed and injected pad faults.
     """
 
     name: str
@@ -148,6 +159,7 @@ class Scenario:
     config: dict[str, dict[str, Any]] = field(default_factory=dict)
     source: str = "<memory>"
     pending: tuple[str, ...] = ()
+    skin: SkinSpec = field(default_factory=SkinSpec)
 
     def without_human(self) -> Scenario:
         """The same scenario with nobody touching the robot.
@@ -178,7 +190,7 @@ def _replace(s: Scenario, **kw: Any) -> Scenario:
 
 _FIELDS = tuple(
     "name description robot duration physics_dt control_rate table_height start"
-    " target target_time obstacles human checks config pending".split()
+    " target target_time obstacles human checks config pending skin".split()
 )
 _OBSTACLE_FIELDS = ("name", "kind", "a", "b", "radius", "known")
 _HUMAN_FIELDS = tuple(f.name for f in fields(HumanSpec))
@@ -458,33 +470,6 @@ def _config(r: _Reader, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _check_timing(r: _Reader, sc: Scenario) -> None:
-    steps = 1.0 / sc.control_rate / sc.physics_dt
-    if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
-        raise r.fail(
-            "control_rate",
-            f"{sc.control_rate:g} Hz: the control period {1 / sc.control_rate:g} s is not a "
-            f"whole number of physics steps (physics_dt {sc.physics_dt:g} s)",
-        )
-    if sc.target is not None and sc.target_time >= sc.duration:
-        raise r.fail(
-            "target_time",
-            f"{sc.target_time:g} s is not before the end of the run ({sc.duration:g} s): the "
-            "target would never be given",
-        )
-    h = sc.human
-    if h is not None and h.press_start >= sc.duration:
-        raise r.fail(
-            "human.press_start",
-            f"{h.press_start:g} s is not before the end of the run ({sc.duration:g} s)",
-        )
-    if h is not None and h.scripted_press and h.press_start < h.approach:
-        raise r.fail(
-            "human.press_start",
-            f"{h.press_start:g} s is before the hand is in place (approach {h.approach:g} s)",
-        )
-
-
 def parse_scenario(
     data: dict[str, Any], source: str = "<memory>", robot: Robot | None = None
 ) -> Scenario:
@@ -500,6 +485,8 @@ def parse_scenario(
             :func:`safetouch.sim.scenario_checks.check_scenario` for the checks against
             the robot).
     """
+    from safetouch.sim.scenario_checks import check_scenario, check_timing, parse_skin
+
     r = _Reader(source)
     if not isinstance(data, dict):
         raise r.fail("", f"expected a table of fields, got {_kind(data)}")
@@ -526,13 +513,12 @@ def parse_scenario(
         checks=_checks(r, data, obstacles),
         config=_config(r, data),
         source=source,
+        skin=parse_skin(r, data),
     )
     sc = _replace(sc, pending=_pending(r, data, sc.checks))
     if target is None and "target_time" in data:
         raise r.fail("target_time", "given, but there is no target")
-    _check_timing(r, sc)
-    from safetouch.sim.scenario_checks import check_scenario
-
+    check_timing(r, sc)
     check_scenario(sc, robot)
     return sc
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from safetouch.errors import ConfigError, SafetouchError, ScenarioError
 from safetouch.model.lie import FloatArray
-from safetouch.sim.scenario import HumanSpec, Scenario, _Reader, _suggest
+from safetouch.sim.scenario import HumanSpec, Scenario, SkinSpec, _Reader, _kind, _suggest
 
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot
@@ -64,6 +64,65 @@ def _controller_config(scenario: Scenario, robot: Robot) -> None:
             f"{cfg.safety.stop_time:g} s is shorter than the {worst:.3g} s {robot.name} "
             "needs to stop from full speed",
         )
+
+
+def check_timing(r: _Reader, sc: Scenario) -> None:
+    """The control period is a whole number of physics steps; the target and the press
+    come before the end; a press starts after the hand's approach."""
+    steps = 1.0 / sc.control_rate / sc.physics_dt
+    if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+        raise r.fail(
+            "control_rate",
+            f"{sc.control_rate:g} Hz: the control period {1 / sc.control_rate:g} s is not a "
+            f"whole number of physics steps (physics_dt {sc.physics_dt:g} s)",
+        )
+    if sc.target is not None and sc.target_time >= sc.duration:
+        raise r.fail(
+            "target_time",
+            f"{sc.target_time:g} s is not before the end of the run ({sc.duration:g} s): the "
+            "target would never be given",
+        )
+    h = sc.human
+    if h is not None and h.press_start >= sc.duration:
+        raise r.fail(
+            "human.press_start",
+            f"{h.press_start:g} s is not before the end of the run ({sc.duration:g} s)",
+        )
+    if h is not None and h.scripted_press and h.press_start < h.approach:
+        raise r.fail(
+            "human.press_start",
+            f"{h.press_start:g} s is before the hand is in place (approach {h.approach:g} s)",
+        )
+
+
+def parse_skin(r: _Reader, data: dict[str, Any]) -> SkinSpec:
+    """The ``[skin]`` table: ``seed`` (an integer ≥ 0) and ``[[skin.faults]]`` (``t`` s,
+    ``pad``, ``fault`` as :meth:`~safetouch.skin.pad_model.PadFault.parse` reads it)."""
+    from safetouch.errors import SkinError
+    from safetouch.skin.pad_model import PadFault
+
+    t = r.table(data, "skin", "", "[skin]")
+    r.keys(t, ("seed", "faults"), "skin")
+    seed = t.get("seed")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
+        raise r.fail("skin.seed", f"expected an integer ≥ 0, got {seed!r} ({_kind(seed)})")
+    raw = t.get("faults", [])
+    if not isinstance(raw, list) or not all(isinstance(f, dict) for f in raw):
+        raise r.fail("skin.faults", f"expected an array of tables [[skin.faults]], got {raw!r}")
+    faults = []
+    for i, f in enumerate(raw):
+        w = f"skin.faults[{i}]"
+        r.keys(f, ("t", "pad", "fault"), w)
+        pad = f.get("pad")
+        if not isinstance(pad, int) or isinstance(pad, bool) or pad < 0:
+            raise r.fail(f"{w}.pad", f"expected a pad index ≥ 0, got {pad!r} ({_kind(pad)})")
+        text = r.string(f, "fault", w)
+        try:
+            PadFault.parse(text)
+        except SkinError as e:
+            raise r.fail(f"{w}.fault", f"{text!r}: {e}") from e
+        faults.append((r.number(f, "t", w, 0.0, 0.0, 1e4, "s"), pad, text))
+    return SkinSpec(seed=seed, faults=tuple(faults))
 
 
 def _check_start(r: _Reader, scenario: Scenario, robot: Robot) -> FloatArray:
@@ -200,7 +259,7 @@ def check_scenario(scenario: Scenario, robot: Robot | None = None) -> None:
     overlaps the robot's capsules or cuffs at the start (depth in m); the target is not
     inside an obstacle, within the arm's reach — the shoulder–wrist distance in
     ``[|l_u − l_f|, l_u + l_f]``, with the hand's start orientation — and reachable at
-    some arm angle within the joint limits.
+    some arm angle within the joint limits; the skin's faulty pads exist.
 
     Args:
         scenario: the scenario (``parse_scenario`` calls this; a hand-made
@@ -218,5 +277,11 @@ def check_scenario(scenario: Scenario, robot: Robot | None = None) -> None:
     if scenario.human is not None:
         _check_human(r, scenario.human, robot, frames)
     _check_obstacles(r, scenario, robot, frames)
+    pads = sum(c.pad_count for c in robot.description.cuffs)
+    for i, (_, pad, _) in enumerate(scenario.skin.faults):
+        if pad >= pads:
+            raise r.fail(
+                f"skin.faults[{i}].pad", f"{pad}: {robot.name}'s skin has pads 0…{pads - 1}"
+            )
     if scenario.target is not None:
         _check_target(r, scenario, robot, q)
