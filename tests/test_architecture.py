@@ -16,7 +16,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "safetouch"
 
 # Lowest first. A package may import itself, the base modules and anything earlier.
-LAYERS = ["model", "skin", "control", "sim", "ros", "report", "live", "cli"]
+LAYERS = ["model", "skin", "control", "sim", "ros", "report", "sweep", "live", "cli"]
 BASE = {"errors", "jit", "__init__", "py"}
 
 

@@ -165,3 +165,9 @@ class RosLinkError(SafetouchError, ValueError):
 
 class LiveError(SafetouchError, OSError):
     """The live app cannot start: its port is taken (the message names host and port)."""
+
+
+class SweepError(SafetouchError, ValueError):
+    """A validation campaign (``safetouch sweep``) that cannot run: a malformed family
+    file (the message names the file and the field), an output folder that holds another
+    sweep, a missing optional backend (Ray)."""

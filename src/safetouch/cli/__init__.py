@@ -27,6 +27,7 @@ _COMMANDS = [
     "safetouch.cli.model",
     "safetouch.cli.run",
     "safetouch.cli.skin",
+    "safetouch.cli.sweep",
     "safetouch.cli.up",
 ]
 

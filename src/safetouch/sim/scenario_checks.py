@@ -15,7 +15,7 @@ import numpy as np
 
 from safetouch.errors import ConfigError, SafetouchError, ScenarioError
 from safetouch.model.lie import FloatArray
-from safetouch.sim.scenario import HumanSpec, Scenario, SkinSpec, _Reader, _kind, _suggest
+from safetouch.sim.scenario import HumanSpec, Scenario, SkinSpec, _kind, _Reader, _suggest
 
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot
