@@ -18,6 +18,8 @@ from typing import Any
 from safetouch.errors import SweepError
 
 Row = dict[str, Any]
+#: A task's work: (case files, per-case timeout s) → their rows.
+BatchFn = Callable[[Sequence[str], float | None], list[Row]]
 BACKENDS = ("process", "ray")
 
 
@@ -50,10 +52,12 @@ def batches(paths: Sequence[str], workers: int, size: int | None = None) -> list
 
 
 class ProcessBackend:
-    """A pool of ``workers`` local processes (spawned: a clean interpreter each)."""
+    """A pool of ``workers`` local processes (spawned: a clean interpreter each) running
+    ``fn`` (a module-level function, :func:`run_batch` unless a test swaps it)."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, fn: BatchFn = run_batch) -> None:
         self.workers = max(1, workers)
+        self.fn = fn
 
     def _pool(self, workers: int) -> cf.ProcessPoolExecutor:
         ctx = multiprocessing.get_context("spawn")
@@ -71,7 +75,7 @@ class ProcessBackend:
                 while pending or futures:
                     while pending and len(futures) < window:
                         b = pending.pop()
-                        futures[pool.submit(run_batch, b, timeout_s)] = b
+                        futures[pool.submit(self.fn, b, timeout_s)] = b
                     done, _ = cf.wait(futures, return_when=cf.FIRST_COMPLETED)
                     for f in done:
                         b = futures.pop(f)
@@ -96,7 +100,7 @@ class ProcessBackend:
             for p in paths:
                 pool = pool or self._pool(1)
                 try:
-                    yield pool.submit(run_batch, [p], timeout_s).result()
+                    yield pool.submit(self.fn, [p], timeout_s).result()
                 except cf.process.BrokenProcessPool as e:
                     yield [crash_row(p, f"the worker process died: {e}")]
                     pool.shutdown(wait=True)
@@ -110,7 +114,7 @@ class RayBackend:
     """Ray tasks, one per batch, on the cluster at ``address`` (None: a local Ray of
     ``workers`` CPUs, or the one already initialised in this process)."""
 
-    def __init__(self, workers: int, address: str | None = None) -> None:
+    def __init__(self, workers: int, address: str | None = None, fn: BatchFn = run_batch) -> None:
         try:
             import ray
         except ImportError as e:
@@ -125,7 +129,7 @@ class RayBackend:
                 ray.init(address=address, runtime_env=env, log_to_driver=False)
             else:
                 ray.init(num_cpus=max(1, workers), runtime_env=env, log_to_driver=False)
-        self.task = ray.remote(max_retries=0)(run_batch)
+        self.task = ray.remote(max_retries=0)(fn)
 
     def run(self, work: list[list[str]], timeout_s: float | None) -> Iterator[list[Row]]:
         """Yield each batch's rows as it completes."""

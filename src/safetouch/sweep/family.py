@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from safetouch.errors import ScenarioError, SweepError
+from safetouch.sweep.toml_out import dumps
 
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot
@@ -322,7 +323,8 @@ def sample_case(family: Family, seed: int, index: int) -> dict[str, Any]:
     last = ""
     for _ in range(MAX_DRAWS):
         case = _draw(family, d, case_id, seed, index)
-        try:
+        try:  # the case as its file will read
+            case = tomllib.loads(dumps(case))
             parse_scenario(case, f"{case_id}.toml", _shipped_robot(case["robot"]))
         except ScenarioError as e:
             last = str(e)

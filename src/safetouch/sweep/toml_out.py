@@ -44,22 +44,25 @@ def _is_table_array(v: Any) -> bool:
 def _body(table: Mapping[str, Any], path: str, out: list[str]) -> None:
     nested = []
     for k, v in table.items():
-        if isinstance(v, Mapping) and not _inline(v):
-            nested.append((k, v))
-        elif _is_table_array(v):
+        if _section(v):
             nested.append((k, v))
         else:
             out.append(f"{_key(k)} = {_scalar(v)}")
     for k, v in nested:
         name = f"{path}.{_key(k)}" if path else _key(k)
         if isinstance(v, Mapping):
-            if any(not (isinstance(x, Mapping) or _is_table_array(x)) for x in v.values()):
-                out.append(f"\n[{name}]")  # a table of only tables needs no header
+            if not v or not all(_section(x) for x in v.values()):
+                out.append(f"\n[{name}]")  # a table of only sub-tables needs no header
             _body(v, name, out)
         else:
             for item in v:
                 out.append(f"\n[[{name}]]")
                 _body(item, name, out)
+
+
+def _section(v: Any) -> bool:
+    """Written as its own ``[table]`` or ``[[array]]``, not as ``key = value``."""
+    return (isinstance(v, Mapping) and not _inline(v)) or _is_table_array(v)
 
 
 def _inline(v: Mapping[str, Any]) -> bool:

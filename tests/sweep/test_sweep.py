@@ -1,0 +1,132 @@
+"""A sweep end to end on a tiny family: files, rows, resume, rerun alone, crash, timeout."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+import pytest
+
+from safetouch.cli import main
+from safetouch.errors import SweepError
+from safetouch.sweep.backends import ProcessBackend, run_batch
+from safetouch.sweep.campaign import SweepOptions, read_rows, run_sweep
+from safetouch.sweep.case import PROPERTIES, run_case
+from safetouch.sweep.report import write_report
+
+#: A family of short presses on cora, no target (no reference run): cheap cases.
+TINY = """
+name = "tiny"
+kind = "press"
+duration = [0.3, 0.35]
+[[setups]]
+robot = "cora"
+start = [0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0]
+start_spread = 0.05
+[target]
+share = 0.0
+[obstacles]
+count = [0, 1]
+[person]
+approach = [0.05, 0.08]
+delay = [0.0, 0.02]
+ramp = [0.03, 0.05]
+hold = [0.05, 0.1]
+[skin]
+fault_share = 0.5
+fault_time = [0.0, 0.1]
+[checks]
+peak_contact_force_human_n = { max = 280.0 }
+"""
+
+
+def tiny_family(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def _comparable(row: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in row.items() if k != "wall_s"}
+
+
+def test_sweep_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "sweep"
+    family = tiny_family(tmp_path)
+    args = ["sweep", str(family), "--n", "3", "--seed", "5", "--out", str(out), "--timeout", "120"]
+    assert main(args) == 0
+    assert "a stop where one is required" in capsys.readouterr().out
+    cases = sorted((out / "cases").glob("*.toml"))
+    assert [c.stem for c in cases] == ["tiny-00000", "tiny-00001", "tiny-00002"]
+    table = pq.read_table(out / "results.parquet").to_pylist()
+    assert [r["case"] for r in table] == [c.stem for c in cases]
+    assert all(r["status"] in ("passed", "failed") for r in table), table
+    for r in table:
+        assert set(PROPERTIES) <= set(r) and "peak_contact_force_human_n" in r
+        assert r["check_peak_contact_force_human_n"] is not None
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cases"] == 3 and summary["family"] == "tiny"
+    force = summary["properties"]["prop_force_within_limit"]
+    assert force["cases"] == 3 and force["upper_95"] >= 1 - 0.05 ** (1 / 3) - 1e-9
+    assert (out / "plots" / "peak_contact_force_human_n.png").stat().st_size > 0
+    assert "## Failing cases" in (out / "report.md").read_text()
+
+    # a case reruns alone with `safetouch run` and gives the metrics of its row
+    assert main(["run", str(cases[1]), "--no-render", "--no-bag", "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "tiny-00001" / "metrics.json").read_text())
+    for key in ("peak_contact_force_n", "peak_skin_force_n", "first_unplanned_contact_s"):
+        assert metrics[key] == table[1][key]
+
+    # without --resume the folder is refused; --resume runs only what is missing
+    with pytest.raises(SweepError, match="--resume"):
+        run_sweep(SweepOptions(str(family), 3, out, seed=5))
+    log = out / "results.jsonl"
+    lines = log.read_text().splitlines()
+    log.write_text("\n".join(lines[:2]) + "\n" + lines[2][:20])  # a torn last write
+    seen: list[str] = []
+    rows = run_sweep(
+        SweepOptions(str(family), 4, out, seed=5, resume=True),
+        lambda row, done, total: seen.append(row["case"]),
+    )
+    assert [r["case"] for r in rows] == [f"tiny-0000{i}" for i in range(4)]
+    assert sorted(seen[2:]) == ["tiny-00002", "tiny-00003"]  # two rows were kept
+    assert _comparable(rows[2]) == _comparable(table[2])  # the same seed, the same row
+    with pytest.raises(SweepError, match="seed 5, asked for 6"):
+        run_sweep(SweepOptions(str(family), 4, out, seed=6, resume=True))
+
+
+def crashing_batch(paths: Sequence[str], timeout_s: float | None) -> list[dict[str, Any]]:
+    """run_batch, but the worker process dies on a case named like 'boom'."""
+    if any("boom" in p for p in paths):
+        os._exit(3)
+    return [{"case": Path(p).stem, "status": "passed", "passed": True} for p in paths]
+
+
+def test_a_crashing_case_is_a_row(tmp_path: Path) -> None:
+    paths = [str(tmp_path / f"{name}.toml") for name in ("a", "b", "boom", "c", "d")]
+    backend = ProcessBackend(2, crashing_batch)
+    rows = [r for batch in backend.run([paths[:2], paths[2:4], paths[4:]], None) for r in batch]
+    by_case = {r["case"]: r for r in rows}
+    assert sorted(by_case) == ["a", "b", "boom", "c", "d"]
+    assert by_case["boom"]["status"] == "crash" and "died" in by_case["boom"]["error"]
+    assert all(by_case[c]["passed"] for c in "abcd")
+
+
+def test_errors_and_timeouts_are_rows(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\nduration = -1\nstart = [0.0]\n')
+    (row,) = run_batch([str(bad)], None)
+    assert row["status"] == "error" and "duration" in row["error"]
+    case = tmp_path / "slow.toml"
+    case.write_text(
+        'name = "slow"\nduration = 50.0\nstart = [0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0]\n'
+    )
+    row = run_case(case, timeout_s=0.5)
+    assert row["status"] == "timeout" and row["passed"] is False
+    summary = write_report([row], tmp_path, {"family": "x"})
+    assert summary["properties"]["prop_no_limit_violated"]["violations"] == 1
+    assert summary["failing"][0]["rerun"].endswith("slow.toml")
