@@ -14,49 +14,20 @@ import pytest
 from safetouch.cli import main
 from safetouch.errors import SweepError
 from safetouch.sweep.backends import ProcessBackend, run_batch
-from safetouch.sweep.campaign import SweepOptions, read_rows, run_sweep
+from safetouch.sweep.campaign import SweepOptions, run_sweep
 from safetouch.sweep.case import PROPERTIES, run_case
 from safetouch.sweep.report import write_report
-
-#: A family of short presses on cora, no target (no reference run): cheap cases.
-TINY = """
-name = "tiny"
-kind = "press"
-duration = [0.3, 0.35]
-[[setups]]
-robot = "cora"
-start = [0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0]
-start_spread = 0.05
-[target]
-share = 0.0
-[obstacles]
-count = [0, 1]
-[person]
-approach = [0.05, 0.08]
-delay = [0.0, 0.02]
-ramp = [0.03, 0.05]
-hold = [0.05, 0.1]
-[skin]
-fault_share = 0.5
-fault_time = [0.0, 0.1]
-[checks]
-peak_contact_force_human_n = { max = 280.0 }
-"""
-
-
-def tiny_family(tmp_path: Path) -> Path:
-    path = tmp_path / "tiny.toml"
-    path.write_text(TINY)
-    return path
 
 
 def _comparable(row: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in row.items() if k != "wall_s"}
 
 
-def test_sweep_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_sweep_end_to_end(
+    tmp_path: Path, tiny_family: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "sweep"
-    family = tiny_family(tmp_path)
+    family = tiny_family
     args = ["sweep", str(family), "--n", "3", "--seed", "5", "--out", str(out), "--timeout", "120"]
     assert main(args) == 0
     assert "a stop where one is required" in capsys.readouterr().out

@@ -1,0 +1,31 @@
+"""The Ray backend on a local Ray of 2 CPUs gives the rows the process pool gives."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from safetouch.sweep.campaign import SweepOptions, run_sweep
+
+ray = pytest.importorskip("ray")
+
+
+@pytest.fixture(scope="module")
+def local_ray() -> Iterator[None]:
+    """One Ray session for the module (its start-up is slow)."""
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_ray_rows_equal_process_rows(local_ray: None, tmp_path: Path, tiny_family: Path) -> None:
+    family = str(tiny_family)
+    rows = {}
+    for backend in ("ray", "process"):
+        out = tmp_path / backend
+        opts = SweepOptions(family, 2, out, seed=11, workers=2, backend=backend, batch_size=1)
+        rows[backend] = [{k: v for k, v in r.items() if k != "wall_s"} for r in run_sweep(opts)]
+    assert all(r["status"] in ("passed", "failed") for r in rows["ray"]), rows["ray"]
+    assert rows["ray"] == rows["process"]
