@@ -58,3 +58,24 @@ def test_family_errors_name_the_field(tmp_path: Path) -> None:
         load_family(bad)
     with pytest.raises(SweepError, match=r"unknown family 'nope'"):
         load_family("nope")
+
+
+def test_the_skin_table_is_checked(tmp_path: Path) -> None:
+    """``[skin]`` of a case: the board's seed and pad faults, checked like every field."""
+    from safetouch.errors import ScenarioError
+
+    base = 'name = "s"\nduration = 1.0\nstart = [0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0]\n'
+    path = tmp_path / "s.toml"
+    for skin, error in (
+        ("[skin]\nseed = -1\n", r"skin\.seed: expected an integer ≥ 0"),
+        ('[[skin.faults]]\npad = 1\nfault = "melted:x"\n', r"skin\.faults\[0\]\.fault: 'melted:x'"),
+        ('[[skin.faults]]\npad = 999\nfault = "open:x"\n', r"skin\.faults\[0\]\.pad: 999: cora's"),
+        ("[skin]\ncolour = 1\n", r"skin\.colour: unknown field"),
+    ):
+        path.write_text(base + skin)
+        with pytest.raises(ScenarioError, match=error):
+            load_scenario(path)
+    path.write_text(
+        base + '[skin]\nseed = 4\n[[skin.faults]]\nt = 0.2\npad = 3\nfault = "open:y"\n'
+    )
+    assert load_scenario(path).skin.faults == ((0.2, 3, "open:y"),)

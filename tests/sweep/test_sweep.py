@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,10 @@ def test_sweep_end_to_end(
     for r in table:
         assert set(PROPERTIES) <= set(r) and "peak_contact_force_human_n" in r
         assert r["check_peak_contact_force_human_n"] is not None
+    for r, path in zip(table, cases, strict=True):  # an injected pad fault stops the arm
+        faults = tomllib.loads(path.read_text())["skin"].get("faults", [])
+        if faults:
+            assert r["stop_reason"].startswith("skin fault"), r["stop_reason"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["cases"] == 3 and summary["family"] == "tiny"
     force = summary["properties"]["prop_force_within_limit"]

@@ -23,7 +23,7 @@ from typing import Any
 
 from safetouch.errors import SweepError
 from safetouch.sweep.backends import Row, batches, make_backend
-from safetouch.sweep.family import load_family, sample_case
+from safetouch.sweep.family import case_id, load_family, sample_case
 from safetouch.sweep.toml_out import dumps
 
 #: Called after every finished case: (its row, cases done, cases in the sweep).
@@ -76,14 +76,13 @@ def write_cases(opts: SweepOptions) -> list[Path]:
     cases.mkdir(parents=True, exist_ok=True)
     paths = []
     for i in range(opts.n):
-        case = sample_case(family, opts.seed, i)
-        path = cases / f"{case['name']}.toml"
-        if not path.exists():
+        path = cases / f"{case_id(family.name, i)}.toml"
+        if not path.exists():  # a resumed sweep's cases are there (same family and seed)
             header = (
                 f"Case {i} of the '{family.name}' sweep with seed {opts.seed}.\n"
                 f"Rerun: safetouch run {path}"
             )
-            path.write_text(dumps(case, header), "utf-8")
+            path.write_text(dumps(sample_case(family, opts.seed, i), header), "utf-8")
         paths.append(path)
     manifest_path.write_text(json.dumps(_manifest(opts, family.name), indent=2) + "\n")
     return paths

@@ -264,7 +264,7 @@ def _config(d: _Draw, fam: Family) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _draw(fam: Family, d: _Draw, case_id: str, seed: int, index: int) -> dict[str, Any]:
+def _draw(fam: Family, d: _Draw, cid: str, seed: int, index: int) -> dict[str, Any]:
     setups = fam.data["setups"]
     weights = np.array([float(s.get("weight", 1.0)) for s in setups])
     setup = setups[int(d.rng.choice(len(setups), p=weights / weights.sum()))]
@@ -274,7 +274,7 @@ def _draw(fam: Family, d: _Draw, case_id: str, seed: int, index: int) -> dict[st
     hand = robot.fk(q)[:3, 3]
     target = _target(d, fam, setup, hand)
     case: dict[str, Any] = {
-        "name": case_id,
+        "name": cid,
         "description": f"{fam.name} case {index} of the sweep with seed {seed}",
         "robot": setup["robot"],
         "duration": duration,
@@ -303,6 +303,11 @@ def _draw(fam: Family, d: _Draw, case_id: str, seed: int, index: int) -> dict[st
     return case
 
 
+def case_id(family: str, index: int) -> str:
+    """The name of case ``index`` of a sweep of ``family`` (its file's stem)."""
+    return f"{family}-{index:05d}"
+
+
 def case_rng(family: str, seed: int, index: int) -> np.random.Generator:
     """The generator of case ``index``: from (the family's name, the sweep seed, index)."""
     return np.random.default_rng([zlib.crc32(family.encode()), seed, index])
@@ -318,16 +323,16 @@ def sample_case(family: Family, seed: int, index: int) -> dict[str, Any]:
     """
     from safetouch.sim.scenario import parse_scenario
 
-    case_id = f"{family.name}-{index:05d}"
+    cid = case_id(family.name, index)
     d = _Draw(case_rng(family.name, seed, index), family.source)
     last = ""
     for _ in range(MAX_DRAWS):
-        case = _draw(family, d, case_id, seed, index)
+        case = _draw(family, d, cid, seed, index)
         try:  # the case as its file will read
             case = tomllib.loads(dumps(case))
-            parse_scenario(case, f"{case_id}.toml", _shipped_robot(case["robot"]))
+            parse_scenario(case, f"{cid}.toml", _shipped_robot(case["robot"]))
         except ScenarioError as e:
             last = str(e)
             continue
         return case
-    raise SweepError(f"{family.source}: no valid case {case_id} in {MAX_DRAWS} draws: {last}")
+    raise SweepError(f"{family.source}: no valid case {cid} in {MAX_DRAWS} draws: {last}")
