@@ -56,7 +56,14 @@ def _sweep(args: argparse.Namespace) -> int:
             failing += not row.get("passed")
             bar.update(task, completed=done, total=total, failed=failing)
 
-        rows = run_sweep(opts, on_row)
+        try:
+            rows = run_sweep(opts, on_row)
+        except KeyboardInterrupt:
+            console.print(
+                f"[yellow]interrupted[/yellow]: the rows so far are in {opts.out}; "
+                "--resume continues the sweep"
+            )
+            return 130
     meta = options_dict(opts)
     import json
 

@@ -43,12 +43,25 @@ def crash_row(path: str, error: str) -> Row:
     }
 
 
+#: The automatic batch size's upper end: a case is ≥ 1 s of work against a task's ~1 ms
+#: round trip (benchmarks/bench_sweep.py), so a few cases per task are plenty, and an
+#: interrupted sweep loses at most the batches in flight.
+MAX_BATCH = 4
+
+
 def batches(paths: Sequence[str], workers: int, size: int | None = None) -> list[list[str]]:
-    """``paths`` in batches of ``size`` (None: about four batches per worker, at most 16
-    cases each, so the pool stays busy to the end and a batch's result comes back often)."""
+    """``paths`` in batches of ``size`` (None: about eight batches per worker, at most
+    :data:`MAX_BATCH` cases each, so the pool stays busy to the end)."""
     if size is None:
-        size = max(1, min(16, -(-len(paths) // (4 * max(1, workers)))))
+        size = max(1, min(MAX_BATCH, len(paths) // (8 * max(1, workers))))
     return [list(paths[i : i + size]) for i in range(0, len(paths), size)]
+
+
+def _terminate(pool: cf.ProcessPoolExecutor) -> None:
+    """Stop the pool's worker processes now (their running cases are lost)."""
+    procs = getattr(pool, "_processes", None) or {}
+    for proc in list(procs.values()):
+        proc.terminate()
 
 
 class ProcessBackend:
@@ -88,6 +101,9 @@ class ProcessBackend:
                             suspects += b
                         futures.clear()
                         break
+            except BaseException:  # interrupted (Ctrl-C, the consumer stopped): no waiting
+                _terminate(pool)
+                raise
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
             yield from self._isolate(suspects, timeout_s)
