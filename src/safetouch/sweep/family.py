@@ -173,9 +173,7 @@ def _target(d: _Draw, fam: Family, setup: dict[str, Any], hand: np.ndarray) -> l
     return _r(hand + d.unit() * d.get(t, "distance", [0.05, 0.2], "target"))
 
 
-def _obstacles(
-    d: _Draw, fam: Family, anchors: list[np.ndarray], robot_name: str
-) -> list[dict[str, Any]]:
+def _obstacles(d: _Draw, fam: Family, anchors: list[np.ndarray]) -> list[dict[str, Any]]:
     spec = fam.data.get("obstacles", {})
     w = "obstacles"
     out: list[dict[str, Any]] = []
@@ -217,9 +215,11 @@ def _person(
         a, b = (elbow, wrist) if d.rng.uniform() < 0.5 else (shoulder, elbow)
         aim = a + d.rng.uniform(0.3, 0.8) * (b - a)
         direction = d.unit()
+        if direction[2] > 0.3:  # come level or from above: the forearm behind stays up
+            direction[2] = -direction[2]
         gap = d.get(p, "gap", [0.1, 0.2], w)
         start = aim - gap * direction
-        start[2] = max(start[2], 0.05)
+        start[2] = max(start[2], 0.08)
         speed = d.get(p, "speed", [0.2, 0.6], w)
         h.update(moving=True, direction=_r(direction, 4), start=_r(start), speed=round(speed, 3))
         h["press_start"] = round(d.get(p, "press_start", [0.3, 0.8], w), 3)
@@ -287,7 +287,7 @@ def _draw(fam: Family, d: _Draw, cid: str, seed: int, index: int) -> dict[str, A
         ttime = fam.data.get("target", {}).get("time", [0.2, 0.5])
         case["target_time"] = round(min(d.value(ttime, "target.time"), 0.5 * duration), 3)
         anchors.append(0.5 * (hand + np.asarray(target)))
-    obstacles = _obstacles(d, fam, anchors, setup["robot"])
+    obstacles = _obstacles(d, fam, anchors)
     if obstacles:
         case["obstacles"] = obstacles
     human = _person(d, fam, setup, robot, q, duration)
@@ -301,6 +301,29 @@ def _draw(fam: Family, d: _Draw, cid: str, seed: int, index: int) -> dict[str, A
     if checks:
         case["checks"] = dict(checks)
     return case
+
+
+#: The person's hand at its start (a moving or pinching one): the fingertip sphere and
+#: the forearm behind it, ``HAND_LENGTH`` m along −direction; it must clear the arm at
+#: the start by ``HAND_CLEARANCE`` m (sim.world: fingertip radius 0.03 m).
+HAND_LENGTH = 0.25
+HAND_RADIUS = 0.03
+HAND_CLEARANCE = {"moving": 0.02, "pinch": 0.005}
+
+
+def _hand_probe(case: dict[str, Any]) -> dict[str, Any]:
+    """``case`` with the person's hand as one more obstacle (and no person): the loader
+    refuses it if the hand starts on the arm."""
+    h = case["human"]
+    tip = np.asarray(h["start"], float)
+    back = tip - HAND_LENGTH * np.asarray(h["direction"], float) / np.linalg.norm(h["direction"])
+    margin = HAND_CLEARANCE["moving" if h.get("moving") else "pinch"]
+    hand = {"name": "person_hand", "kind": "capsule", "a": _r(tip), "b": _r(back)}
+    hand["radius"] = HAND_RADIUS + margin
+    probe = {k: v for k, v in case.items() if k not in ("human", "target", "target_time")}
+    probe["obstacles"] = [*case.get("obstacles", []), hand]
+    probe["checks"] = {}
+    return probe
 
 
 def case_id(family: str, index: int) -> str:
@@ -330,7 +353,10 @@ def sample_case(family: Family, seed: int, index: int) -> dict[str, Any]:
         case = _draw(family, d, cid, seed, index)
         try:  # the case as its file will read
             case = tomllib.loads(dumps(case))
-            parse_scenario(case, f"{cid}.toml", _shipped_robot(case["robot"]))
+            robot = _shipped_robot(case["robot"])
+            parse_scenario(case, f"{cid}.toml", robot)
+            if "human" in case and not case["human"].get("cuff"):
+                parse_scenario(_hand_probe(case), f"{cid}.toml (the person's hand)", robot)
         except ScenarioError as e:
             last = str(e)
             continue
