@@ -326,6 +326,28 @@ def _hand_probe(case: dict[str, Any]) -> dict[str, Any]:
     return probe
 
 
+def _reachable_with_trunk_held(case: dict[str, Any], robot: Robot) -> bool:
+    """The target is in reach with the prefix joints (the trunk) at their start angles.
+
+    The loader accepts a target the trunk must turn for (its reach check lets the trunk
+    rule choose the prefix); the controller, with the trunk held, refuses it at
+    ``set_target`` (``UnreachableTargetError``) — such a case would be an ``error`` row
+    that says nothing about safety, so the sampler draws again.
+    """
+    from safetouch.errors import SafetouchError
+
+    if "target" not in case or robot.n_prefix == 0:
+        return True
+    q = np.asarray(case["start"], float)
+    T = robot.fk(q).copy()
+    T[:3, 3] = case["target"]
+    try:
+        free = robot.feasible_arm_angles(T, prefix=q[: robot.n_prefix], wrist_rule=False)
+    except SafetouchError:
+        return False
+    return bool(free.size)
+
+
 def case_id(family: str, index: int) -> str:
     """The name of case ``index`` of a sweep of ``family`` (its file's stem)."""
     return f"{family}-{index:05d}"
@@ -357,6 +379,9 @@ def sample_case(family: Family, seed: int, index: int) -> dict[str, Any]:
             parse_scenario(case, f"{cid}.toml", robot)
             if "human" in case and not case["human"].get("cuff"):
                 parse_scenario(_hand_probe(case), f"{cid}.toml (the person's hand)", robot)
+            if not _reachable_with_trunk_held(case, robot):
+                last = f"{cid}: target {case['target']} out of reach with the trunk held"
+                continue
         except ScenarioError as e:
             last = str(e)
             continue
