@@ -318,7 +318,7 @@ def _hand_probe(case: dict[str, Any]) -> dict[str, Any]:
     tip = np.asarray(h["start"], float)
     back = tip - HAND_LENGTH * np.asarray(h["direction"], float) / np.linalg.norm(h["direction"])
     margin = HAND_CLEARANCE["moving" if h.get("moving") else "pinch"]
-    hand = {"name": "person_hand", "kind": "capsule", "a": _r(tip), "b": _r(back)}
+    hand: dict[str, Any] = {"name": "person_hand", "kind": "capsule", "a": _r(tip), "b": _r(back)}
     hand["radius"] = HAND_RADIUS + margin
     probe = {k: v for k, v in case.items() if k not in ("human", "target", "target_time")}
     probe["obstacles"] = [*case.get("obstacles", []), hand]
