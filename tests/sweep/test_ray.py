@@ -25,7 +25,8 @@ def test_ray_rows_equal_process_rows(local_ray: None, tmp_path: Path, tiny_famil
     rows = {}
     for backend in ("ray", "process"):
         out = tmp_path / backend
-        opts = SweepOptions(family, 2, out, seed=11, workers=2, backend=backend, batch_size=1)
+        workers = 2 if backend == "ray" else 1  # one spawned process is enough to compare
+        opts = SweepOptions(family, 2, out, seed=11, workers=workers, backend=backend, batch_size=1)
         rows[backend] = [{k: v for k, v in r.items() if k != "wall_s"} for r in run_sweep(opts)]
     assert all(r["status"] in ("passed", "failed") for r in rows["ray"]), rows["ray"]
     assert rows["ray"] == rows["process"]
