@@ -176,3 +176,9 @@ class RobotConnectionError(SafetouchError, OSError):
 class NotClosedFormError(SafetouchError, ValueError):
     """The robot's arm is not SRS (its robot file has ``arm.joints``, not ``arm.srs``), so
     the closed-form IK, the redundancy circle and the feasible arm angles do not apply."""
+
+
+class SweepError(SafetouchError, ValueError):
+    """A validation campaign (``safetouch sweep``) that cannot run: a malformed family
+    file (the message names the file and the field), an output folder that holds another
+    sweep, a missing optional backend (Ray)."""
