@@ -232,10 +232,21 @@ def test_recording_save_load_round_trip(rec: Recording, tmp_path: Path) -> None:
 # --- plots -------------------------------------------------------------------------------
 
 
-def test_plots_exist_are_images_and_not_blank(
-    rec: Recording, metrics: RunMetrics, tmp_path: Path
-) -> None:
-    paths = plots.write_plots(rec, metrics, tmp_path)
+@pytest.fixture(scope="module")
+def report_files(
+    rec: Recording, metrics: RunMetrics, tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, Path]:
+    """One whole report of ``rec`` (rendering stubbed: its own tests render), shared by the
+    tests that check the plots and the report's files (the plots cost seconds each)."""
+    out = tmp_path_factory.mktemp("report") / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(storyboard, "write_storyboard", lambda r, p, **kw: _stub(p))
+        mp.setattr(storyboard, "write_animation", lambda r, p, **kw: _stub(p))
+        return files.write_report(rec, metrics, out)
+
+
+def test_plots_exist_are_images_and_not_blank(report_files: dict[str, Path]) -> None:
+    paths = [p for k, p in report_files.items() if k not in ("metrics", "storyboard", "animation")]
     names = {p.name for p in paths}
     assert {
         "hand_path.png",
@@ -448,12 +459,8 @@ def test_animation_is_thinned_to_max_frames(rec: Recording, tmp_path: Path) -> N
 # --- the whole report ------------------------------------------------------------------
 
 
-def test_write_report_writes_everything(
-    rec: Recording, metrics: RunMetrics, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(storyboard, "write_storyboard", lambda r, p, **kw: _stub(p))
-    monkeypatch.setattr(storyboard, "write_animation", lambda r, p, **kw: _stub(p))
-    written = files.write_report(rec, metrics, tmp_path / "out")
+def test_write_report_writes_everything(rec: Recording, report_files: dict[str, Path]) -> None:
+    written = report_files
     assert set(written) == {
         "metrics",
         "hand_path",
@@ -466,7 +473,8 @@ def test_write_report_writes_everything(
         "storyboard",
         "animation",
     }
-    assert all(p.exists() and p.parent == tmp_path / "out" for p in written.values())
+    out = written["metrics"].parent
+    assert out.name == "out" and all(p.exists() and p.parent == out for p in written.values())
     assert json.loads(written["metrics"].read_text())["scenario"] == rec.scenario
 
 
