@@ -41,6 +41,25 @@ def touch(
     return SkinContact(cuff.name, cuff.link, point, inward, float(force), 0, stamp)
 
 
+def forearm_push(
+    robot: safetouch.Robot, direction: np.ndarray, force: float, until: float
+) -> tuple[Callable[[float, np.ndarray], list[SkinContact]], list[np.ndarray]]:
+    """A person's script for :func:`run`: ``force`` (N) on the forearm cuff toward
+    ``direction`` until ``until`` (s); and the list it fills with the force's direction in
+    the base frame at each press (the cuff turns with the forearm)."""
+    applied: list[np.ndarray] = []
+
+    def push(t: float, q: np.ndarray) -> list[SkinContact]:
+        if t >= until:
+            return []
+        c = touch(robot, q, "forearm_cuff", direction, force, stamp=t)
+        i = robot.link_names.index(c.link)
+        applied.append(robot.joint_frames(q)[i, :3, :3] @ c.normal)
+        return [c]
+
+    return push, applied
+
+
 def run(
     robot: safetouch.Robot,
     controller: HapticController,

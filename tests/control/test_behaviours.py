@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from control_helpers import CORA_Q0, make, run, touch
+from control_helpers import CORA_Q0, forearm_push, make, run, touch
 
 import safetouch
 from safetouch.control import redundancy
@@ -81,15 +81,7 @@ def test_forearm_push_guides_the_hand_along_the_force(cora: safetouch.Robot) -> 
     direction = np.cross(fore_axis, [0.0, 0.0, 1.0])
     direction = np.cross(direction, fore_axis) + 0.5 * np.cross(fore_axis, [0, 0, 1.0])
     direction /= np.linalg.norm(direction)
-    applied = []
-
-    def push(t: float, q: np.ndarray) -> list:
-        if t < 1.0:
-            c = touch(cora, q, "forearm_cuff", direction, 10.0, stamp=t)
-            i = cora.link_names.index(c.link)
-            applied.append(cora.joint_frames(q)[i, :3, :3] @ c.normal)
-            return [c]
-        return []
+    push, applied = forearm_push(cora, direction, 10.0, until=1.0)
 
     cmds, _ = run(cora, ctl, kin, 1.5, push)
     T = cora.fk(np.array([c.q for c in cmds]))

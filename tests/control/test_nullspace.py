@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from control_helpers import make, run, touch
+from control_helpers import forearm_push, make, run, touch
 
 import safetouch
 from safetouch.control.nullspace import (
@@ -82,15 +82,7 @@ def test_forearm_push_guides_the_hand_along_the_force(panda: safetouch.Robot) ->
     ctl, arm = make(panda, PANDA_Q0)
     T0 = panda.fk(PANDA_Q0)
     direction = np.array([0.0, 1.0, 0.0])  # sideways: perpendicular to the forearm cuff
-    applied = []
-
-    def push(t: float, q: np.ndarray) -> list:
-        if t < 1.0:
-            c = touch(panda, q, "forearm_cuff", direction, 10.0, stamp=t)
-            i = panda.link_names.index(c.link)
-            applied.append(panda.joint_frames(q)[i, :3, :3] @ c.normal)
-            return [c]
-        return []
+    push, applied = forearm_push(panda, direction, 10.0, until=1.0)
 
     cmds, _ = run(panda, ctl, arm, 1.0, push)
     T = panda.fk(np.array([c.q for c in cmds]))
