@@ -71,12 +71,20 @@ def pytest_configure(config: pytest.Config) -> None:
     import subprocess
     import sys
     import tempfile
+    import threading
 
     done = os.path.join(tempfile.mkdtemp(prefix="safetouch-warm-up-"), "done")
     os.environ[_WARM_DONE] = done  # the workers inherit it
-    config._safetouch_warm_up = subprocess.Popen(  # type: ignore[attr-defined]
-        [sys.executable, "-c", _WARM_UP, done]
-    )
+    proc = subprocess.Popen([sys.executable, "-c", _WARM_UP, done])
+    config._safetouch_warm_up = proc  # type: ignore[attr-defined]
+
+    def watch() -> None:  # a warm-up that dies without a word (a crash) must not hang the run
+        code = proc.wait()
+        if not os.path.exists(done):
+            with open(done, "w", encoding="utf-8") as f:
+                f.write(f"the warm-up process exited with code {code}")
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
