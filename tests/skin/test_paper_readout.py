@@ -5,7 +5,6 @@ through the unchanged host side, faults, and choosing the read-out."""
 from __future__ import annotations
 
 import functools
-import inspect
 
 import numpy as np
 import pytest
@@ -16,17 +15,13 @@ from hypothesis import strategies as st
 from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration, raw_features
 from safetouch.skin.pad_model import (
-    BoardConstants,
-    PadConstants,
     PadFault,
     SimulatedSkin,
-    SkinState,
     contact_resistance,
 )
 from safetouch.skin.paper_readout import (
     DEFAULT_READOUT,
     PaperSkin,
-    SweepConstants,
     SweepParameters,
     calibration_electrical,
     make_skin,
@@ -232,16 +227,3 @@ def test_choosing_the_readout() -> None:
         BoardSpec.from_toml("[skin]\npad_count = 3\nrate = 5\n")
     with pytest.raises(SkinError, match="levels"):
         SweepParameters(levels=2)
-
-
-def test_flattened_entry_lists_the_namedtuple_fields_in_order() -> None:
-    from safetouch.skin import paper_readout_kernels as k
-
-    names = list(inspect.signature(k.step.py_func).parameters)
-    fields = [
-        *("pad_" + f for f in PadConstants._fields),
-        *("b_" + f for f in BoardConstants._fields),
-        *("s_" + f for f in SkinState._fields),
-        *("w_" + f for f in SweepConstants._fields),
-    ]
-    assert names[-len(fields) - 1 :] == [*fields, "zero"]

@@ -88,6 +88,42 @@ def _hysteresis_creep(
 
 
 @kernel(inline="always")
+def foam_drive(
+    force: float,
+    p: int,
+    pad: PadConstants,
+    board: BoardConstants,
+    state: SkinState,
+    noise: bool,
+    dt: float,
+    two_pi_t: float,
+) -> tuple[float, float]:
+    """Pad p's foam for one sample: ``(F_eff, g_leak)``.
+
+    F_eff (N) from :func:`_hysteresis_creep` (``state.f_hyst[p]``, ``state.t_load[p]``
+    advanced), and the leak conductance (S) ``g_leak·(1 + d·sin(2πt/T_d + φ_p))`` with
+    noise, ``g_leak`` without (``two_pi_t`` = 2πt; the :class:`BoardConstants` fields
+    ``g_leak``, ``leak_drift``, ``drift_period``, the pad's ``leak_phase``).
+    """
+    f_eff = _hysteresis_creep(
+        force,
+        state.f_hyst,
+        state.t_load,
+        p,
+        board.hysteresis,
+        board.creep,
+        board.creep_tau,
+        noise,
+        dt,
+    )
+    if noise:
+        return f_eff, board.g_leak * (
+            1.0 + board.leak_drift * math.sin(two_pi_t / board.drift_period + pad.leak_phase[p])
+        )
+    return f_eff, board.g_leak
+
+
+@kernel(inline="always")
 def _contact_resistance(f_eff: float, r_series: float, r_c: float, beta: float) -> float:
     """Foam contact resistance ``r_series + r_c·F^(−β)`` (Ω); inf for F ≤ 0 or NaN."""
     if f_eff > 0:
@@ -212,24 +248,8 @@ def step(
     status = OK
     raw = np.empty(N_CHANNELS)
     for p in range(p_count):
-        f_eff = _hysteresis_creep(
-            force[p],
-            state.f_hyst,
-            state.t_load,
-            p,
-            board.hysteresis,
-            board.creep,
-            board.creep_tau,
-            noise,
-            dt,
-        )
+        f_eff, g_leak = foam_drive(force[p], p, pad, board, state, noise, dt, two_pi_t)
         touched = f_eff > 0
-        if noise:
-            g_leak = board.g_leak * (
-                1.0 + board.leak_drift * math.sin(two_pi_t / board.drift_period + pad.leak_phase[p])
-            )
-        else:
-            g_leak = board.g_leak
         if touched:
             g = 1.0 / _contact_resistance(f_eff, board.r_series, pad.r_c[p], board.beta) + g_leak
             uu = u[p]

@@ -253,7 +253,7 @@ class PaperSkin(SimulatedSkin):
         self._reads = np.empty((pad_count, self.sweep.reads))
         self.zero = np.zeros((pad_count, 2))
         """(P, 2) the auto-zero's estimate of the Y− and Y+ nodes' ADC offsets (counts)."""
-        self._packed_paper = (*self._pad, *self._board, *self._s, *self._sweep_k, self.zero)
+        self._packed_paper = (*self._packed, tuple(self._sweep_k), self.zero)
         self._paper_rows = max(1, (1 << 15) // (pad_count * self.sweep.reads))
         self._paper_block = np.zeros((1, pad_count, self.sweep.reads))
         self._paper_next = self._paper_rows
@@ -290,10 +290,11 @@ class PaperSkin(SimulatedSkin):
             self._paper_block = self._noise_draws(self._paper_rows, self.sweep.reads)
             self._paper_next = 0
         out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
-        status = jit.kernels(_KERNELS).step(
+        status = jit.kernels(_KERNELS).sample(
             uu,
             vv,
             ff,
+            *self._packed_paper,
             self._paper_block,
             self._paper_next,
             noise,
@@ -301,7 +302,6 @@ class PaperSkin(SimulatedSkin):
             self.dt,
             self._reads,
             out,
-            *self._packed_paper,
         )
         if status == _BAD_FORCE:
             raise SkinError("force contains NaN or inf")

@@ -29,8 +29,8 @@ from safetouch.skin.pad_model_kernels import (
     BAD_FORCE,
     OK,
     _contact_resistance,
-    _hysteresis_creep,
     final_count,
+    foam_drive,
     warm_up_arguments,
 )
 from safetouch.skin.paper_readout import PIN_N_MINUS, PIN_N_PLUS, PIN_X_PLUS, SweepConstants
@@ -45,7 +45,7 @@ about 0.03 N; the slope's noise is ≈ 1e-6 S at 3 LSB)."""
 ZERO_ALPHA = 1.0 / 64.0
 """Auto-zero low-pass coefficient per idle frame (64 frames: 64 ms at 1 kHz)."""
 
-__all__ = ["BAD_FORCE", "OK", "nodes", "report", "step"]
+__all__ = ["BAD_FORCE", "OK", "nodes", "report", "sample"]
 
 
 @kernel(inline="always")
@@ -185,7 +185,7 @@ def report(
 ) -> None:
     """The channels (P, 6) of conversions ``a`` (P, 2K + 3) into ``out``; the
     :class:`SweepConstants` as a plain tuple of its fields, then the offsets ``zero``
-    (P, 2) and whether to update them (not a per-frame entry: :func:`step` reports)."""
+    (P, 2) and whether to update them (not a per-frame entry: :func:`sample` reports)."""
     sw = SweepConstants(*sweep_fields)
     for p in range(a.shape[0]):
         _report_pad(a[p], sw, zero[p], update, out[p])
@@ -228,113 +228,6 @@ def nodes(
     out[2] = ADC_SCALE if open_x else ADC_SCALE * r_x_tot / (sw.r_shunt + r_x_tot)
 
 
-@kernel
-def step(
-    u: np.ndarray,
-    v: np.ndarray,
-    force: np.ndarray,
-    noise_block: np.ndarray,
-    noise_row: int,
-    noise: bool,
-    t: float,
-    dt: float,
-    reads: np.ndarray,
-    out: np.ndarray,
-    pad_r_c: Any,
-    pad_r_x: Any,
-    pad_r_y: Any,
-    pad_r_lead: Any,
-    pad_a_x: Any,
-    pad_a_y: Any,
-    pad_leak_phase: Any,
-    pad_ix0: Any,
-    pad_iy0: Any,
-    pad_i_short: Any,
-    pad_offset_phase: Any,
-    pad_offset_period: Any,
-    b_hysteresis: Any,
-    b_creep: Any,
-    b_creep_tau: Any,
-    b_r_series: Any,
-    b_beta: Any,
-    b_g_leak: Any,
-    b_leak_drift: Any,
-    b_drift_period: Any,
-    b_offset_drift_lsb: Any,
-    b_r_in: Any,
-    s_f_hyst: Any,
-    s_t_load: Any,
-    s_stuck_value: Any,
-    s_saturated: Any,
-    s_open_x: Any,
-    s_open_y: Any,
-    s_short_x: Any,
-    s_short_y: Any,
-    s_last: Any,
-    w_levels: Any,
-    w_r_sense: Any,
-    w_r_shunt: Any,
-    w_r_x: Any,
-    w_r_y: Any,
-    w_r_lead: Any,
-    zero: np.ndarray,
-) -> int:
-    """:func:`sample` with its NamedTuples flattened: the fields of ``PadConstants``,
-    ``BoardConstants``, ``SkinState`` and ``SweepConstants`` in order, then the
-    auto-zero offsets (P, 2)."""
-    return sample(
-        u,
-        v,
-        force,
-        PadConstants(
-            pad_r_c,
-            pad_r_x,
-            pad_r_y,
-            pad_r_lead,
-            pad_a_x,
-            pad_a_y,
-            pad_leak_phase,
-            pad_ix0,
-            pad_iy0,
-            pad_i_short,
-            pad_offset_phase,
-            pad_offset_period,
-        ),
-        BoardConstants(
-            b_hysteresis,
-            b_creep,
-            b_creep_tau,
-            b_r_series,
-            b_beta,
-            b_g_leak,
-            b_leak_drift,
-            b_drift_period,
-            b_offset_drift_lsb,
-            b_r_in,
-        ),
-        SkinState(
-            s_f_hyst,
-            s_t_load,
-            s_stuck_value,
-            s_saturated,
-            s_open_x,
-            s_open_y,
-            s_short_x,
-            s_short_y,
-            s_last,
-        ),
-        SweepConstants(w_levels, w_r_sense, w_r_shunt, w_r_x, w_r_y, w_r_lead),
-        zero,
-        noise_block,
-        noise_row,
-        noise,
-        t,
-        dt,
-        reads,
-        out,
-    )
-
-
 @kernel(inline="always")
 def _convert(
     volts: float,
@@ -363,10 +256,10 @@ def sample(
     u: np.ndarray,
     v: np.ndarray,
     force: np.ndarray,
-    pad: PadConstants,
-    board: BoardConstants,
-    state: SkinState,
-    sweep: SweepConstants,
+    pad_fields: Any,
+    board_fields: Any,
+    state_fields: Any,
+    sweep_fields: Any,
     zero: np.ndarray,
     noise_block: np.ndarray,
     noise_row: int,
@@ -378,7 +271,13 @@ def sample(
 ) -> int:
     """One swept frame of P pads: conversions into ``reads`` (P, 2K + 3), channels into
     ``out`` (P, 6) uint16, the auto-zero offsets ``zero`` (P, 2) updated; returns ``OK``
-    or ``BAD_FORCE`` (nothing changed)."""
+    or ``BAD_FORCE`` (nothing changed). ``PadConstants``, ``BoardConstants``, ``SkinState``
+    and ``SweepConstants`` come as plain tuples of their fields (see
+    :mod:`~safetouch.skin.pad_model_kernels`: numba types a plain tuple on its fast path)."""
+    pad = PadConstants(*pad_fields)
+    board = BoardConstants(*board_fields)
+    state = SkinState(*state_fields)
+    sweep = SweepConstants(*sweep_fields)
     p_count = u.shape[0]
     for p in range(p_count):
         if not math.isfinite(force[p]):
@@ -395,23 +294,7 @@ def sample(
                 drift[pin] = board.offset_drift_lsb * math.sin(
                     two_pi_t / pad.offset_period[p, pin] + pad.offset_phase[p, pin]
                 )
-        f_eff = _hysteresis_creep(
-            force[p],
-            state.f_hyst,
-            state.t_load,
-            p,
-            board.hysteresis,
-            board.creep,
-            board.creep_tau,
-            noise,
-            dt,
-        )
-        if noise:
-            g_leak = board.g_leak * (
-                1.0 + board.leak_drift * math.sin(two_pi_t / board.drift_period + pad.leak_phase[p])
-            )
-        else:
-            g_leak = board.g_leak
+        f_eff, g_leak = foam_drive(force[p], p, pad, board, state, noise, dt, two_pi_t)
         uu = min(max(u[p], 0.0), 1.0)
         vv = min(max(v[p], 0.0), 1.0)
         g = g_leak
@@ -465,10 +348,15 @@ def _warm_up() -> None:
     o = np.ones(1)
     noise = np.zeros((1, 1, sw_p.reads))
     reads = np.empty((1, sw_p.reads))
-    step(
+    sample(
         z,
         z,
         o,
+        tuple(pad),
+        tuple(board),
+        tuple(state),
+        tuple(sw),
+        np.zeros((1, 2)),
         noise,
         0,
         True,
@@ -476,11 +364,6 @@ def _warm_up() -> None:
         0.001,
         reads,
         np.empty((1, 6), np.uint16),
-        *pad,
-        *board,
-        *state,
-        *sw,
-        np.zeros((1, 2)),
     )
     report(reads, tuple(sw), np.zeros((1, 2)), False, np.empty((1, N_CHANNELS)))
     nodes(
