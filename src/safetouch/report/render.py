@@ -8,7 +8,6 @@ obstacles, picks a camera that frames the whole run and renders cycle after cycl
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 from typing import Any
@@ -26,7 +25,12 @@ from safetouch.sim.world import add_scenery
 class FrameRenderer:
     """Renders frames of a recording offscreen (one MuJoCo model, data and renderer)."""
 
-    def __init__(self, rec: Recording, width: int, height: int, trail: bool = True) -> None:
+    def __init__(
+        self, rec: Recording, width: int, height: int, trail: bool = True, shadows: bool = True
+    ) -> None:
+        """``width`` × ``height`` px frames of ``rec``; ``trail`` draws the hand's path so
+        far, ``shadows`` the key light's shadows (in software OpenGL the shadow pass costs
+        about three quarters of a frame, so small frames such as the GIF's go without)."""
         self.mj = import_mujoco()
         mj = self.mj
         if not rec.mjcf.strip():
@@ -53,6 +57,7 @@ class FrameRenderer:
         self.camera = self._camera()
         try:
             self.renderer = mj.Renderer(self.m, height=height, width=width)
+            self.renderer.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = shadows
         except Exception as err:
             backend = os.environ.get("MUJOCO_GL", "<unset>")
             raise RenderError(
@@ -261,12 +266,15 @@ class FrameRenderer:
         hand = np.asarray(rec.hand, float)[: i + 1]
         idx = np.unique(np.linspace(0, i, min(i + 1, 120)).round().astype(int))
         rgba = np.array([0.1, 0.16, 0.3, 0.9], np.float32)
-        for a, b in itertools.pairwise(idx):
+        pts = hand[idx]
+        # a segment is drawn when both ends are finite and it is not of zero length
+        drawn = np.isfinite(pts).all(axis=1)
+        drawn = drawn[:-1] & drawn[1:]
+        drawn &= ~np.isclose(pts[:-1], pts[1:]).all(axis=1)
+        for k in np.flatnonzero(drawn):
             if scn.ngeom >= scn.maxgeom:
                 break
-            p, q = hand[a], hand[b]
-            if not (np.isfinite(p).all() and np.isfinite(q).all()) or np.allclose(p, q):
-                continue
+            p, q = pts[k], pts[k + 1]
             g = scn.geoms[scn.ngeom]
             mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye, rgba)
             mj.mjv_connector(g, mj.mjtGeom.mjGEOM_LINE, 3.0, p, q)

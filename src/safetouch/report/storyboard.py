@@ -195,7 +195,7 @@ def write_animation(
     speed = rec.duration_s / (len(idx) / fps) if idx else 1.0
     stamp_font = font(max(10, h // 20))
     frames = []
-    with FrameRenderer(rec, w, h) as fr:
+    with FrameRenderer(rec, w, h, shadows=False) as fr:
         for i in idx:
             im = Image.fromarray(fr.render(i))
             draw = ImageDraw.Draw(im)
