@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 # MuJoCo picks its OpenGL backend when first imported; offscreen rendering needs EGL
 # (or OSMesa) on a machine without a display. `make test` exports the same default.
@@ -93,12 +94,12 @@ def pytest_unconfigure(config: pytest.Config) -> None:
         proc.kill()
 
 
-def pytest_runtest_setup(item: pytest.Item) -> None:
-    """Wait for the controller's kernel warm-up (see :func:`pytest_configure`) unless the
-    test is marked ``packaging``; a failed warm-up is reported once and then ignored (the
-    tests compile what they need themselves)."""
+def wait_for_warm_up() -> None:
+    """Wait for the controller's kernel warm-up (see :func:`pytest_configure`), once per
+    worker; a failed warm-up is reported once and then ignored (the tests compile what
+    they need themselves). Returns at once without pytest-xdist."""
     done = os.environ.get(_WARM_DONE)
-    if not done or item.get_closest_marker("packaging") is not None:
+    if not done:
         return
     import time
 
@@ -113,3 +114,16 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
         import warnings
 
         warnings.warn(f"the kernel warm-up failed; tests compile themselves:\n{text}", stacklevel=1)
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """Wait for the kernel warm-up before every test not marked ``packaging`` (the wheel
+    test waits itself, once it has built and installed the wheel)."""
+    if item.get_closest_marker("packaging") is None:
+        wait_for_warm_up()
+
+
+@pytest.fixture
+def warm_up_waiter() -> Callable[[], None]:
+    """:func:`wait_for_warm_up`, for a test that waits for the kernel warm-up itself."""
+    return wait_for_warm_up

@@ -4,11 +4,16 @@ The slow test builds the wheel (``python -m build --wheel``), installs it into a
 without system site-packages (its dependencies from the registry, constrained by
 ``requirements/runtime.txt``), and runs ``safetouch demo`` and ``safetouch run fig7`` from
 a folder outside the source tree — so the robot, controller and scenario files must come
-from the wheel's package data. It takes 2–4 min on an idle 2-core machine, most of it
-numba compiling the kernels afresh in the new venv (about 9 min with 7 other jobs on the
-same 2 cores); ``SAFETOUCH_SKIP_PACKAGING=1`` skips it locally (CI runs it as part of
-``make test``). Downloaded wheels are kept in ``~/.cache/safetouch-wheelhouse`` (or
-``SAFETOUCH_WHEELHOUSE``) so a second run does not fetch them again.
+from the wheel's package data. Compiling every numba kernel afresh in the new venv costs
+about two minutes of CPU: the compile the test session's warm-up has just done for the
+checkout. So, once the warm-up is done, the test copies the checkout's kernel cache
+(``__pycache__/*_kernels.*.nbi|nbc``) beside each installed kernel module whose source is
+byte-identical (numba keys its cache by the source file's hash and the function's
+bytecode, so an entry for other code is never used). ``SAFETOUCH_PACKAGING_COMPILE=1``
+skips the copy, to time what a user's first run costs. ``SAFETOUCH_SKIP_PACKAGING=1``
+skips the test locally (CI runs it as part of ``make test``). Downloaded wheels are kept
+in ``~/.cache/safetouch-wheelhouse`` (or ``SAFETOUCH_WHEELHOUSE``) so a second run does
+not fetch them again.
 """
 
 from __future__ import annotations
@@ -16,10 +21,12 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -71,9 +78,29 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
     return proc.stdout
 
 
+def _seed_kernel_cache(installed: Path) -> int:
+    """Copy the checkout's numba cache files of every kernel module whose installed source
+    (under the package folder ``installed``) is byte-identical to the checkout's; the
+    number of files copied."""
+    copied = 0
+    package = ROOT / "src" / "safetouch"
+    for source in package.rglob("*_kernels.py"):
+        target = installed / source.relative_to(package)
+        if not target.is_file() or target.read_bytes() != source.read_bytes():
+            continue
+        cache = source.parent / "__pycache__"
+        for entry in [*cache.glob(f"{source.stem}.*.nbi"), *cache.glob(f"{source.stem}.*.nbc")]:
+            (target.parent / "__pycache__").mkdir(exist_ok=True)
+            shutil.copy2(entry, target.parent / "__pycache__" / entry.name)
+            copied += 1
+    return copied
+
+
 @pytest.mark.packaging
 @pytest.mark.skipif(bool(os.environ.get(SKIP_ENV)), reason=f"{SKIP_ENV} is set")
-def test_wheel_installs_into_a_clean_venv_and_runs(tmp_path: Path) -> None:
+def test_wheel_installs_into_a_clean_venv_and_runs(
+    tmp_path: Path, warm_up_waiter: Callable[[], None]
+) -> None:
     try:
         import build  # noqa: F401  (the wheel builder of the dev extra)
     except ImportError:
@@ -81,7 +108,11 @@ def test_wheel_installs_into_a_clean_venv_and_runs(tmp_path: Path) -> None:
             raise
         pytest.skip("`build` is not installed (pip install -r requirements/dev.txt)")
     # A clean environment: nothing of this checkout or its venv leaks into the children.
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "VIRTUAL_ENV", "NUMBA_CACHE_DIR")
+    }
     env["MUJOCO_GL"] = env.get("MUJOCO_GL", "egl")
     dist = tmp_path / "dist"
     _run(
@@ -132,6 +163,9 @@ def test_wheel_installs_into_a_clean_venv_and_runs(tmp_path: Path) -> None:
     work.mkdir()
     where = _run([str(py), "-c", "import safetouch; print(safetouch.__file__)"], work, env, 60)
     assert Path(where.strip()).is_relative_to(venv), f"safetouch imported from {where}"
+    if not os.environ.get("SAFETOUCH_PACKAGING_COMPILE"):
+        warm_up_waiter()  # the checkout's kernels are compiled and cached by now
+        _seed_kernel_cache(Path(where.strip()).parent)
 
     _run([str(cli), "demo", "--out", "out"], work, env, 600)
     for name in ("cora.urdf", "cora.xml", "cora.png"):
