@@ -104,12 +104,16 @@ def test_skin_is_registered_in_the_safetouch_command() -> None:
 def test_simulate_and_monitor_over_a_pty(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # The monitor learns each pad's baseline from the untouched frames it first sees, so
+    # it must start within the board's idle time (8 s: a loaded machine may take several
+    # seconds to start it) and run into the first press (from 8 s on); the board runs
+    # longer than that (it is stopped below), since its link goes away when it ends.
     link = tmp_path / "skin"
     monkeypatch.setenv("COLUMNS", "160")
     env = dict(os.environ, COLUMNS="150")
     sim = subprocess.Popen(
         [sys.executable, "-m", "safetouch.cli", "skin", "simulate", "--port", str(link),
-         "--seconds", "8", "--idle", "1.5", "--period", "10", "--fault", "2.5:20:short:x"],
+         "--seconds", "60", "--idle", "8", "--period", "10", "--fault", "2.5:20:short:x"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
     )  # fmt: skip
     try:
@@ -117,7 +121,7 @@ def test_simulate_and_monitor_over_a_pty(
         while not link.is_symlink() and time.monotonic() < end:
             time.sleep(0.05)
         assert link.is_symlink(), "the simulated board did not come up"
-        assert main(["monitor", "--port", str(link), "--seconds", "3", "--refresh", "2"]) == 0
+        assert main(["monitor", "--port", str(link), "--seconds", "10", "--refresh", "2"]) == 0
     finally:
         sim.terminate()
         out_sim, _ = sim.communicate(timeout=10)
