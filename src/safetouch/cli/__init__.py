@@ -1,9 +1,10 @@
 """The ``safetouch`` command: one entry point, one small module per sub-command.
 
-Each module in this package registers its sub-commands through an
-``add_parser(subparsers)`` function listed in :data:`_COMMANDS` and only handles
-arguments; the work is done by the library (``safetouch.report``, ``safetouch.sim``,
-``safetouch.skin``). Also runnable as ``python -m safetouch.cli ...``.
+Each module in :data:`_COMMANDS` declares its sub-commands as a ``COMMANDS`` tuple of
+:class:`~safetouch.cli.command.Command` values (name, help, arguments, the function that
+runs it) and only handles arguments; the work is done by the library
+(``safetouch.report``, ``safetouch.sim``, ``safetouch.skin``…). Also runnable as
+``python -m safetouch.cli ...``.
 
 Errors: a :class:`~safetouch.errors.SafetouchError` (bad input, a scenario, a serial
 port…) or an :class:`OSError` (a missing file…) prints one line
@@ -20,7 +21,7 @@ from collections.abc import Sequence
 
 from safetouch.errors import SafetouchError
 
-# module path → it exposes add_parser(subparsers); each parser sets func(args) -> int.
+# the modules that declare COMMANDS (see safetouch.cli.command)
 _COMMANDS = [
     "safetouch.cli.bag",
     "safetouch.cli.drive",
@@ -41,8 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod in _COMMANDS:
-        importlib.import_module(mod).add_parser(sub)
+    for name in _COMMANDS:
+        module = importlib.import_module(name)
+        if hasattr(module, "COMMANDS"):
+            for command in module.COMMANDS:
+                command.register(sub)
+        else:
+            module.add_parser(sub)
     return parser
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from safetouch.cli.command import Command, arg
+
 
 def _info(args: argparse.Namespace) -> int:
     from rich.console import Console
@@ -29,18 +31,20 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``bag`` (with ``bag info``)."""
-    p = sub.add_parser(
+COMMANDS = (
+    Command(
         "bag",
         help="inspect the rosbag2 bags (MCAP) that runs write",
         description="Every `safetouch run` writes OUT/SCENARIO/bag/ (ROS 2 Jazzy types, CDR).",
-    )
-    bag_sub = p.add_subparsers(dest="bag_command", metavar="COMMAND", required=True)
-    i = bag_sub.add_parser(
-        "info",
-        help="print a bag's topics, types, message counts, rates and duration",
-        description="PATH is a bag folder (with metadata.yaml) or a run folder holding bag/.",
-    )
-    i.add_argument("path", metavar="PATH", help="bag folder or run folder")
-    i.set_defaults(func=_info)
+        children=(
+            Command(
+                "info",
+                help="print a bag's topics, types, message counts, rates and duration",
+                description="PATH is a bag folder (with metadata.yaml) or a run folder "
+                "holding bag/.",
+                arguments=(arg("path", metavar="PATH", help="bag folder or run folder"),),
+                run=_info,
+            ),
+        ),
+    ),
+)

@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+from safetouch.cli.command import NO_BAG, Command, arg, out, seed
 from safetouch.errors import ScenarioError
 
 
@@ -103,32 +104,38 @@ _DESCRIPTION = (
 )
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``drive``."""
-    p = sub.add_parser("drive", help=_HELP, description=_DESCRIPTION)
-    p.add_argument(
-        "--robot",
-        required=True,
-        type=_robot_spec,
-        metavar="franka:HOST",
-        help="the robot, e.g. franka:172.16.0.2",
-    )
-    p.add_argument("--scenario", required=True, metavar="NAME", help="scenario name or TOML file")
-    p.add_argument("--out", default="out", help="output folder (default: out)")
-    p.add_argument("--skin", metavar="PORT", help="a real skin board's serial port")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated skin board")
-    p.add_argument(
-        "--no-realtime",
-        action="store_true",
-        help="do not require a real-time kernel (a simulator such as franky-sim)",
-    )
-    p.add_argument(
-        "--collision-thresholds",
-        type=_thresholds,
-        metavar="T1,…,T7",
-        help="per-joint thresholds (N·m) on the robot's external-torque estimate "
-        "(tau_ext_hat_filtered) for the whole-arm collision stop; default: none (calibrate "
-        "them on your arm, docs/hardware.md)",
-    )
-    p.add_argument("--no-bag", action="store_true", help="skip the rosbag2 bag")
-    p.set_defaults(func=_drive)
+COMMANDS = (
+    Command(
+        "drive",
+        help=_HELP,
+        description=_DESCRIPTION,
+        arguments=(
+            arg(
+                "--robot",
+                required=True,
+                type=_robot_spec,
+                metavar="franka:HOST",
+                help="the robot, e.g. franka:172.16.0.2",
+            ),
+            arg("--scenario", required=True, metavar="NAME", help="scenario name or TOML file"),
+            out(),
+            arg("--skin", metavar="PORT", help="a real skin board's serial port"),
+            seed("the simulated skin board"),
+            arg(
+                "--no-realtime",
+                action="store_true",
+                help="do not require a real-time kernel (a simulator such as franky-sim)",
+            ),
+            arg(
+                "--collision-thresholds",
+                type=_thresholds,
+                metavar="T1,…,T7",
+                help="per-joint thresholds (N·m) on the robot's external-torque estimate "
+                "(tau_ext_hat_filtered) for the whole-arm collision stop; default: none "
+                "(calibrate them on your arm, docs/hardware.md)",
+            ),
+            NO_BAG,
+        ),
+        run=_drive,
+    ),
+)

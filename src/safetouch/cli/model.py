@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from safetouch.cli.command import Command, arg, out
+
 
 def _model(args: argparse.Namespace) -> int:
     from safetouch.model.robot import load_robot
@@ -25,20 +27,29 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``model`` and ``demo``."""
+def _model_description() -> str:
     from safetouch.model.robot import available_robots
 
-    p = sub.add_parser(
+    return f"Shipped robots: {', '.join(available_robots())}; or a path to a TOML file."
+
+
+COMMANDS = (
+    Command(
         "model",
         help="print a robot's joints and segments; export URDF/MJCF; draw it",
-        description=f"Shipped robots: {', '.join(available_robots())}; or a path to a TOML file.",
-    )
-    p.add_argument("robot", metavar="NAME", help="robot name or path to a robot TOML file")
-    p.add_argument("--urdf", type=Path, help="write the URDF here")
-    p.add_argument("--mjcf", type=Path, help="write the MJCF here")
-    p.add_argument("--png", type=Path, help="save a picture (reference and bent pose) here")
-    p.set_defaults(func=_model)
-    d = sub.add_parser("demo", help="the main job: CORA's model, exports and picture in OUT")
-    d.add_argument("--out", default="out", help="output directory (default: out)")
-    d.set_defaults(func=_demo)
+        description=_model_description,
+        arguments=(
+            arg("robot", metavar="NAME", help="robot name or path to a robot TOML file"),
+            arg("--urdf", type=Path, help="write the URDF here"),
+            arg("--mjcf", type=Path, help="write the MJCF here"),
+            arg("--png", type=Path, help="save a picture (reference and bent pose) here"),
+        ),
+        run=_model,
+    ),
+    Command(
+        "demo",
+        help="the main job: CORA's model, exports and picture in OUT",
+        arguments=(out(what="output directory"),),
+        run=_demo,
+    ),
+)

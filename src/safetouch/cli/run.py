@@ -12,6 +12,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from safetouch.cli.command import NO_BAG, Command, arg, out, seed
+
 
 def _console() -> Console:
     c = Console()
@@ -86,21 +88,21 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``run``."""
-    p = sub.add_parser(
+COMMANDS = (
+    Command(
         "run",
         help="simulate a scenario (MuJoCo, scripted person) and write its report",
         description="Runs the scenario and its undisturbed reference; writes metrics.json, "
         "plots, a storyboard, an animation and a rosbag2 bag (MCAP) into OUT/SCENARIO.",
-    )
-    p.add_argument(
-        "scenario", nargs="*", metavar="SCENARIO", help="scenario name(s) or TOML file(s)"
-    )
-    p.add_argument("--list", action="store_true", help="list the shipped scenarios")
-    p.add_argument("--out", default="out", help="output folder (default: out)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the skin board's noise")
-    p.add_argument("--no-render", action="store_true", help="skip the storyboard and animation")
-    p.add_argument("--no-bag", action="store_true", help="skip the rosbag2 bag (OUT/SCENARIO/bag/)")
-    p.add_argument("--viewer", action="store_true", help="replay in the interactive MuJoCo viewer")
-    p.set_defaults(func=_run)
+        arguments=(
+            arg("scenario", nargs="*", metavar="SCENARIO", help="scenario name(s) or TOML file(s)"),
+            arg("--list", action="store_true", help="list the shipped scenarios"),
+            out(),
+            seed("the skin board's noise"),
+            arg("--no-render", action="store_true", help="skip the storyboard and animation"),
+            NO_BAG,
+            arg("--viewer", action="store_true", help="replay in the interactive MuJoCo viewer"),
+        ),
+        run=_run,
+    ),
+)

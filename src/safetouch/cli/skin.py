@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any
 
 import numpy as np
 
+from safetouch.cli.command import Command, arg, seed
 from safetouch.errors import SkinError
 from safetouch.skin.calibration import (
     SkinCalibration,
@@ -134,50 +134,74 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 # -- registration --------------------------------------------------------------------------
-def add_parser(subparsers: Any) -> None:
-    """Add the ``skin`` command with ``simulate``, ``monitor`` and ``calibrate``."""
-    skin = subparsers.add_parser("skin", help="artificial skin: simulate, monitor, calibrate")
-    skin.set_defaults(func=lambda a: (skin.print_help(), 2)[1])
-    sub = skin.add_subparsers(dest="skin_command", metavar="SKIN_COMMAND")
+_BOARD = (
+    arg("--robot", default="cora", help="robot whose cuffs the board covers"),
+    arg("--rate", type=float, default=1000.0, help="frame rate (Hz)"),
+    arg(
+        "--readout",
+        choices=READOUTS,
+        default=DEFAULT_READOUT,
+        help=f"the board's read-out scheme (default {DEFAULT_READOUT}; docs/skin.md)",
+    ),
+)
+_SECONDS = arg("--seconds", type=float, default=0.0, help="run time (0: until Ctrl-C)")
 
-    def common(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--robot", default="cora", help="robot whose cuffs the board covers")
-        p.add_argument("--rate", type=float, default=1000.0, help="frame rate (Hz)")
-        p.add_argument(
-            "--readout",
-            choices=READOUTS,
-            default=DEFAULT_READOUT,
-            help=f"the board's read-out scheme (default {DEFAULT_READOUT}; docs/skin.md)",
-        )
-
-    s = sub.add_parser("simulate", help="a simulated board with a scripted touch pattern")
-    s.add_argument("--port", required=True, help="path of the symlink to the board's pty")
-    common(s)
-    s.add_argument("--seed", type=int, default=0, help="seed of the pads' variation and noise")
-    s.add_argument("--seconds", type=float, default=0.0, help="run time (0: until Ctrl-C)")
-    s.add_argument("--period", type=float, default=2.0, help="seconds per pad in the pattern")
-    s.add_argument("--idle", type=float, default=1.0, help="untouched seconds at the start")
-    s.add_argument("--peak", type=float, default=12.0, help="peak force of the pattern (N)")
-    s.add_argument("--idle-only", action="store_true", help="never touch (no pattern)")
-    s.add_argument(
-        "--fault", action="append", metavar="T:PAD:KIND:TARGET", help="inject e.g. 3:4:open:x"
-    )
-    s.set_defaults(func=cmd_simulate)
-
-    m = sub.add_parser("monitor", help="live table of pads, touches, faults and counters")
-    m.add_argument("--port", required=True, help="pyserial URL or device (e.g. /dev/ttyUSB0)")
-    common(m)
-    m.add_argument("--baud", type=int, default=2_000_000, help="baud rate of a real port")
-    m.add_argument("--calibration", help="calibration file (default: nominal)")
-    m.add_argument("--seconds", type=float, default=0.0, help="run time (0: until Ctrl-C)")
-    m.add_argument("--refresh", type=float, default=10.0, help="table refreshes per second")
-    m.set_defaults(func=cmd_monitor)
-
-    c = sub.add_parser("calibrate", help="fit a calibration file from reference loads")
-    c.add_argument("--out", required=True, help="calibration file to write (JSON)")
-    c.add_argument("--samples", help="reference samples CSV (pad,u,v,force_n,branch,x,…,iy)")
-    c.add_argument("--simulate", action="store_true", help="run the reference procedure on the sim")
-    common(c)
-    c.add_argument("--seed", type=int, default=0, help="seed of the simulated board")
-    c.add_argument("--write-samples", help="also write the simulated reference samples (CSV)")
-    c.set_defaults(func=cmd_calibrate)
+COMMANDS = (
+    Command(
+        "skin",
+        help="artificial skin: simulate, monitor, calibrate",
+        children=(
+            Command(
+                "simulate",
+                help="a simulated board with a scripted touch pattern",
+                arguments=(
+                    arg("--port", required=True, help="path of the symlink to the board's pty"),
+                    *_BOARD,
+                    seed("the pads' variation and noise"),
+                    _SECONDS,
+                    arg("--period", type=float, default=2.0, help="seconds per pad in the pattern"),
+                    arg("--idle", type=float, default=1.0, help="untouched seconds at the start"),
+                    arg("--peak", type=float, default=12.0, help="peak force of the pattern (N)"),
+                    arg("--idle-only", action="store_true", help="never touch (no pattern)"),
+                    arg(
+                        "--fault",
+                        action="append",
+                        metavar="T:PAD:KIND:TARGET",
+                        help="inject e.g. 3:4:open:x",
+                    ),
+                ),
+                run=cmd_simulate,
+            ),
+            Command(
+                "monitor",
+                help="live table of pads, touches, faults and counters",
+                arguments=(
+                    arg("--port", required=True, help="pyserial URL or device (e.g. /dev/ttyUSB0)"),
+                    *_BOARD,
+                    arg("--baud", type=int, default=2_000_000, help="baud rate of a real port"),
+                    arg("--calibration", help="calibration file (default: nominal)"),
+                    _SECONDS,
+                    arg("--refresh", type=float, default=10.0, help="table refreshes per second"),
+                ),
+                run=cmd_monitor,
+            ),
+            Command(
+                "calibrate",
+                help="fit a calibration file from reference loads",
+                arguments=(
+                    arg("--out", required=True, help="calibration file to write (JSON)"),
+                    arg("--samples", help="reference samples CSV (pad,u,v,force_n,branch,x,…,iy)"),
+                    arg(
+                        "--simulate",
+                        action="store_true",
+                        help="run the reference procedure on the sim",
+                    ),
+                    *_BOARD,
+                    seed("the simulated board"),
+                    arg("--write-samples", help="also write the simulated reference samples (CSV)"),
+                ),
+                run=cmd_calibrate,
+            ),
+        ),
+    ),
+)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from safetouch.cli.command import Command, arg, out, seed
+
 
 def _sweep(args: argparse.Namespace) -> int:
     from rich.console import Console
@@ -80,24 +82,26 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``sweep``."""
-    p = sub.add_parser(
+COMMANDS = (
+    Command(
         "sweep",
         help="a validation campaign: N randomized cases of a family, with safety bounds",
         description="Samples N cases of FAMILY as scenario files (OUT/cases/ID.toml), runs "
         "them on a process pool or Ray, and writes results.parquet, summary.json (violation "
         "rates with one-sided 95 %% Clopper-Pearson upper bounds) and report.md.",
-    )
-    p.add_argument("family", nargs="?", default="touches", help="a shipped family or a TOML file")
-    p.add_argument("--list", action="store_true", help="list the shipped families")
-    p.add_argument("--n", type=int, default=100, help="number of cases (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0)")
-    p.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
-    p.add_argument("--backend", choices=("process", "ray"), default="process")
-    p.add_argument("--ray-address", default=None, help="a Ray cluster (default: a local Ray)")
-    p.add_argument("--out", required=False, default="out/sweep", help="output folder")
-    p.add_argument("--resume", action="store_true", help="continue the sweep in --out")
-    p.add_argument("--timeout", type=float, default=300.0, help="per-case timeout (s; 0: none)")
-    p.add_argument("--batch", type=int, default=None, help="cases per task (default: auto)")
-    p.set_defaults(func=_sweep)
+        arguments=(
+            arg("family", nargs="?", default="touches", help="a shipped family or a TOML file"),
+            arg("--list", action="store_true", help="list the shipped families"),
+            arg("--n", type=int, default=100, help="number of cases (default 100)"),
+            seed("the sampling"),
+            arg("--workers", type=int, default=1, help="parallel workers (default 1)"),
+            arg("--backend", choices=("process", "ray"), default="process"),
+            arg("--ray-address", default=None, help="a Ray cluster (default: a local Ray)"),
+            out("out/sweep"),
+            arg("--resume", action="store_true", help="continue the sweep in --out"),
+            arg("--timeout", type=float, default=300.0, help="per-case timeout (s; 0: none)"),
+            arg("--batch", type=int, default=None, help="cases per task (default: auto)"),
+        ),
+        run=_sweep,
+    ),
+)
