@@ -45,53 +45,74 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 _WARM_DONE = "SAFETOUCH_TEST_WARM_UP_DONE"
 _WARM_UP = """
-import sys, traceback
-done = sys.argv[1]
+import os, sys, traceback
+claims, result = sys.argv[1], sys.argv[2]
 try:
+    from pathlib import Path
     import safetouch.jit as j
-    j.warm_up_all()
+    root = Path(j.__file__).parent
+    def size(name):
+        return (root.joinpath(*name.split(".")[1:])).with_suffix(".py").stat().st_size
+    for name in sorted(j.kernel_modules(), key=size, reverse=True):  # the largest first
+        try:  # a module is warmed by the process that claims it first
+            os.close(os.open(os.path.join(claims, name), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue
+        j.warm_up(name)
     text = "ok"
 except BaseException:
     text = traceback.format_exc()
-with open(done + ".tmp", "w") as f:
+with open(result, "w") as f:
     f.write(text)
-import os
-os.replace(done + ".tmp", done)
 """
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """Under pytest-xdist, fill numba's kernel cache once, in one process the controller
-    starts, while the workers begin: otherwise each worker (and each process a test
-    starts) compiles the same kernels at the same moment and they write the same cache
-    files together. The warm-up runs beside the tests that need no kernels of this
-    checkout (the clean-venv wheel test, which compiles its own); every other test waits
-    for it (:func:`pytest_runtest_setup`)."""
-    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+    """Under pytest-xdist, fill numba's kernel cache once, before the tests that need it:
+    otherwise each worker (and each process a test starts) compiles the same kernels at
+    the same moment and they write the same cache files together. One warm-up process
+    per worker shares the kernel modules out (each claims the next one, the largest
+    first), so the compile uses every core. The warm-up runs beside the tests that need
+    no kernels of this checkout (the clean-venv wheel test builds and installs its wheel
+    meanwhile); every other test waits for it (:func:`pytest_runtest_setup`)."""
+    workers = config.getoption("numprocesses", None)
+    if hasattr(config, "workerinput") or not workers:
         return
     import subprocess
     import sys
     import tempfile
     import threading
 
-    done = os.path.join(tempfile.mkdtemp(prefix="safetouch-warm-up-"), "done")
+    folder = tempfile.mkdtemp(prefix="safetouch-warm-up-")
+    done = os.path.join(folder, "done")
+    claims = os.path.join(folder, "claims")
+    os.mkdir(claims)
     os.environ[_WARM_DONE] = done  # the workers inherit it
-    proc = subprocess.Popen([sys.executable, "-c", _WARM_UP, done])
-    config._safetouch_warm_up = proc  # type: ignore[attr-defined]
+    count = max(1, min(int(workers) if str(workers).isdigit() else 2, os.cpu_count() or 1))
+    results = [os.path.join(folder, f"result-{k}") for k in range(count)]
+    procs = [subprocess.Popen([sys.executable, "-c", _WARM_UP, claims, r]) for r in results]
+    config._safetouch_warm_up = procs  # type: ignore[attr-defined]
 
     def watch() -> None:  # a warm-up that dies without a word (a crash) must not hang the run
-        code = proc.wait()
-        if not os.path.exists(done):
-            with open(done, "w", encoding="utf-8") as f:
-                f.write(f"the warm-up process exited with code {code}")
+        texts = []
+        for proc, result in zip(procs, results, strict=True):
+            code = proc.wait()
+            if os.path.exists(result):
+                texts.append(open(result, encoding="utf-8").read())
+            else:
+                texts.append(f"a warm-up process exited with code {code}")
+        bad = [t for t in texts if t != "ok"]
+        with open(done + ".tmp", "w", encoding="utf-8") as f:
+            f.write("\n".join(bad) if bad else "ok")
+        os.replace(done + ".tmp", done)
 
     threading.Thread(target=watch, daemon=True).start()
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
-    proc = getattr(config, "_safetouch_warm_up", None)
-    if proc is not None and proc.poll() is None:
-        proc.kill()
+    for proc in getattr(config, "_safetouch_warm_up", ()):
+        if proc.poll() is None:
+            proc.kill()
 
 
 def wait_for_warm_up() -> None:
