@@ -248,7 +248,7 @@ def test_noise_blocks_refill_deterministically_per_seed() -> None:
     from reference_pad_model import ReferenceSkin
 
     new, old = SimulatedSkin(16, seed=5), ReferenceSkin(16, seed=5)
-    rows = new._noise_rows
+    rows = new._noise.rows
     got = np.array([new.step(0.5, 0.5, 1.0) for _ in range(2 * rows + 3)])
     want = np.array([old.step(0.5, 0.5, 1.0) for _ in range(2 * rows + 3)])
     np.testing.assert_array_equal(got, want)

@@ -59,7 +59,7 @@ def test_compiled_sweep_equals_the_numpy_oracle_noise_off_and_on() -> None:
     noisy = PaperSkin(P, seed=5, foam=quiet.foam)
     for _ in range(3):  # the same noise block rows, the creep held off by a fresh load
         noisy.step(U, V, 0.0)
-    noise = noisy._paper_block[noisy._paper_next]
+    noise = noisy._paper_noise.block[noisy._paper_noise.row]
     t = noisy.t
     zero = noisy.zero.copy()
     assert np.all(zero != 0)  # the auto-zero has followed the idle offsets

@@ -49,7 +49,7 @@ value), ``saturated`` (a channel at full scale).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, NamedTuple, TypeVar
 
@@ -392,6 +392,28 @@ def new_skin_state(pad_count: int) -> SkinState:
     )
 
 
+class NoiseStream:
+    """Noise blocks for a sample loop: ``draw()`` gives (rows, P, width) values at a time,
+    and each noisy sample reads the next row (one RNG call per block, not per sample)."""
+
+    def __init__(self, draw: Callable[[], FloatArray], rows: int) -> None:
+        self._draw, self.rows = draw, rows
+        self.block: FloatArray = np.zeros((1, 1, 1))
+        self.row = rows  # the first noisy sample draws a block
+
+    def take(self, noise: bool) -> tuple[FloatArray, int]:
+        """The block and the row of this sample (a new block when ``noise`` and it is used up)."""
+        if noise and self.row >= self.rows:
+            self.block = self._draw()
+            self.row = 0
+        return self.block, self.row
+
+    def used(self, noise: bool) -> None:
+        """The sample read its row (only a noisy one does)."""
+        if noise:
+            self.row += 1
+
+
 class SimulatedSkin:
     """The pads of one sensor board, sampled at a fixed rate.
 
@@ -465,9 +487,7 @@ class SimulatedSkin:
         # the NamedTuples as plain tuples, as the kernels take them (pad_model_kernels.step)
         self._packed = (tuple(self._pad), tuple(self._board), tuple(self._s))
         # Gaussian noise, drawn NOISE_BLOCK_VALUES at a time (see step)
-        self._noise_rows = max(1, NOISE_BLOCK_VALUES // (p * N_CHANNELS))
-        self._noise_block = np.zeros((1, p, N_CHANNELS))
-        self._noise_next = self._noise_rows  # the first noisy step draws a block
+        self._noise = self._noise_stream(N_CHANNELS)
         jit.warm_up(_KERNELS)  # compile or load the kernels now, not at the first sample
 
     # -- faults ----------------------------------------------------------------------
@@ -525,9 +545,12 @@ class SimulatedSkin:
         p = self.pad_count
         return _per_pad(u, p), _per_pad(v, p), _per_pad(force, p)
 
-    def _noise_draws(self, rows: int, width: int) -> FloatArray:
-        """(rows, P, width) Gaussian noise (LSB, σ = ``foam.noise_lsb``): a block of frames."""
-        return self.rng.normal(0.0, self.foam.noise_lsb, (rows, self.pad_count, width))
+    def _noise_stream(self, width: int) -> NoiseStream:
+        """Gaussian noise (LSB, σ = ``foam.noise_lsb``) for ``width`` values per pad and
+        sample, drawn from :attr:`rng` :data:`NOISE_BLOCK_VALUES` at a time."""
+        rows = max(1, NOISE_BLOCK_VALUES // (self.pad_count * width))
+        sigma, shape = self.foam.noise_lsb, (rows, self.pad_count, width)
+        return NoiseStream(lambda: self.rng.normal(0.0, sigma, shape), rows)
 
     def step(self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike) -> np.ndarray:
         """Sample every pad once.
@@ -547,16 +570,14 @@ class SimulatedSkin:
         """
         uu, vv, ff = self._frame_inputs(u, v, force)
         noise = bool(self.noise)
-        if noise and self._noise_next >= self._noise_rows:
-            self._noise_block = self._noise_draws(self._noise_rows, N_CHANNELS)
-            self._noise_next = 0
+        block, row = self._noise.take(noise)
         out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
         status = jit.kernels(_KERNELS).step(
             uu,
             vv,
             ff,
-            self._noise_block,
-            self._noise_next,
+            block,
+            row,
             noise,
             self.t,
             self.dt,
@@ -568,8 +589,7 @@ class SimulatedSkin:
                 raise SkinError("force contains NaN or inf")
             # a NaN position on a touched pad: numpy's cast to uint16 warns and gives 0
             warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=2)
-        if noise:
-            self._noise_next += 1
+        self._noise.used(noise)
         self.t += self.dt
         return out
 

@@ -88,6 +88,15 @@ def _hysteresis_creep(
 
 
 @kernel(inline="always")
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every value of the 1-D array ``x`` is finite (no NaN, no inf)."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@kernel(inline="always")
 def foam_drive(
     force: float,
     p: int,
@@ -239,10 +248,9 @@ def step(
     pad = PadConstants(*pad_fields)
     board = BoardConstants(*board_fields)
     state = SkinState(*state_fields)
+    if not all_finite(force):
+        return BAD_FORCE
     p_count = u.shape[0]
-    for p in range(p_count):
-        if not math.isfinite(force[p]):
-            return BAD_FORCE
     r_in = board.r_in
     two_pi_t = 2.0 * np.pi * t
     status = OK

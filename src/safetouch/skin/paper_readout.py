@@ -254,9 +254,7 @@ class PaperSkin(SimulatedSkin):
         self.zero = np.zeros((pad_count, 2))
         """(P, 2) the auto-zero's estimate of the Y− and Y+ nodes' ADC offsets (counts)."""
         self._packed_paper = (*self._packed, tuple(self._sweep_k), self.zero)
-        self._paper_rows = max(1, (1 << 15) // (pad_count * self.sweep.reads))
-        self._paper_block = np.zeros((1, pad_count, self.sweep.reads))
-        self._paper_next = self._paper_rows
+        self._paper_noise = self._noise_stream(self.sweep.reads)
         jit.warm_up(_KERNELS)
 
     @property
@@ -286,17 +284,15 @@ class PaperSkin(SimulatedSkin):
         """
         uu, vv, ff = self._frame_inputs(u, v, force)
         noise = bool(self.noise)
-        if noise and self._paper_next >= self._paper_rows:
-            self._paper_block = self._noise_draws(self._paper_rows, self.sweep.reads)
-            self._paper_next = 0
+        block, row = self._paper_noise.take(noise)
         out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
         status = jit.kernels(_KERNELS).sample(
             uu,
             vv,
             ff,
             *self._packed_paper,
-            self._paper_block,
-            self._paper_next,
+            block,
+            row,
             noise,
             self.t,
             self.dt,
@@ -305,8 +301,7 @@ class PaperSkin(SimulatedSkin):
         )
         if status == _BAD_FORCE:
             raise SkinError("force contains NaN or inf")
-        if noise:
-            self._paper_next += 1
+        self._paper_noise.used(noise)
         self.t += self.dt
         return out
 

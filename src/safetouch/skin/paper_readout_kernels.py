@@ -29,6 +29,7 @@ from safetouch.skin.pad_model_kernels import (
     BAD_FORCE,
     OK,
     _contact_resistance,
+    all_finite,
     final_count,
     foam_drive,
     warm_up_arguments,
@@ -278,10 +279,9 @@ def sample(
     board = BoardConstants(*board_fields)
     state = SkinState(*state_fields)
     sweep = SweepConstants(*sweep_fields)
+    if not all_finite(force):
+        return BAD_FORCE
     p_count = u.shape[0]
-    for p in range(p_count):
-        if not math.isfinite(force[p]):
-            return BAD_FORCE
     levels = sweep.levels
     k_count = levels.shape[0]
     r_s = sweep.r_sense
