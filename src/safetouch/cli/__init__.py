@@ -43,12 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMANDS:
-        module = importlib.import_module(name)
-        if hasattr(module, "COMMANDS"):
-            for command in module.COMMANDS:
-                command.register(sub)
-        else:
-            module.add_parser(sub)
+        for command in importlib.import_module(name).COMMANDS:
+            command.register(sub)
     return parser
 
 
