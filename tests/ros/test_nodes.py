@@ -24,12 +24,14 @@ import numpy as np
 import pytest
 
 from safetouch.cli import main
+from safetouch.control.types import JointState
 from safetouch.errors import SafetouchError
 from safetouch.model.robot import load_robot
 from safetouch.ros import messages, rmw_zenoh
 from safetouch.ros.live_session import find_router, start_node, stop_nodes
 from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import NodeOptions
+from safetouch.ros.nodes.controller_node import STATE_QUEUE, StateInputs
 from safetouch.sim.scenario import load_scenario
 from safetouch.skin import FAULT_REASONS, SkinContact
 
@@ -202,6 +204,56 @@ def test_a_skin_stream_that_never_starts_stops_the_arm(
         _until(lambda: watch.mode() in ("stopping", "stopped"), 5.0, "the stop's status")
     finally:
         watch.close()
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_the_joint_state_gap_is_the_streams_not_a_late_loops() -> None:
+    """The bench_zenoh false start-up stop: the controller's first cycles ran late, it
+    dropped the stale states and took the stamp gap to the next one it ran for the
+    stream's ("joint states missing for 8 ms" at t = 0.008). The gap is measured where
+    the states arrive: states that came on time are no gap, however late they are run;
+    a wall-clock pause, a stamp jump or a freeze (a burst after silence) are one."""
+    clock, dt = _Clock(), 0.002
+    inputs = StateInputs(warm=3, clock=clock)
+    q = np.zeros(2)
+    k = 0
+
+    def arrive(n: int, wall: float = dt, stamp: float = dt) -> None:
+        nonlocal k
+        for _ in range(n):
+            clock.now += wall
+            inputs.add_state(JointState(k * stamp, q, q))
+            k += 1
+
+    arrive(15)  # the loop was busy for 30 ms: 15 states arrived on time meanwhile
+    got = inputs.next_state(0.0, stale=3 * dt)
+    assert got is not None
+    state, gap = got
+    assert state.t == pytest.approx(11 * dt)  # the stale ones dropped, never run on
+    assert gap == pytest.approx(dt)  # … and no gap: the stream never stopped
+    while inputs.next_state(0.0, stale=3 * dt) is not None:
+        pass
+    arrive(1, wall=10 * dt)  # a freeze of the sender (or of this process): a burst after
+    arrive(4, wall=0.0)
+    gaps = [g for _s, g in iter(lambda: inputs.next_state(0.0, stale=1.0), None)]
+    assert gaps[0] == pytest.approx(10 * dt) and max(gaps[1:]) == pytest.approx(dt)
+    arrive(1, stamp=dt)  # states lost on the way: a jump in the stamps …
+    k += 5
+    arrive(1)
+    gaps = [g for _s, g in iter(lambda: inputs.next_state(0.0, stale=1.0), None)]
+    assert gaps[-1] == pytest.approx(6 * dt)
+    # … that a full queue or stale drop does not hide: it moves on to the state run next
+    k += 9
+    arrive(1 + STATE_QUEUE)
+    got = inputs.next_state(0.0, stale=1.0)
+    assert got is not None and got[1] == pytest.approx(10 * dt)
 
 
 def test_skin_contacts_survive_the_wire() -> None:

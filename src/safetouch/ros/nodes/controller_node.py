@@ -15,20 +15,24 @@ command controller's topic.
 of a throwaway controller (kernels loaded, first-call caches filled), so that its
 subscriptions appear — what the sim node and the benchmark wait for — only once a
 cycle costs what every later one does. The watchdogs arm on the first message: the
-joint-state gap is measured from the first state (in its first :data:`WARM_CYCLES`
-cycles with the start-up timeout :data:`FIRST_INPUT_TIMEOUT` of wall clock), the
-skin's lateness from the first skin message; until that one comes the node answers
-each state with a hold (its measured position, zero velocity: the task does not run
-blind), for at most
-:data:`FIRST_INPUT_TIMEOUT` after the first state — then it cycles without skin and the
-skin watchdog stops the arm: a stream that never starts is a fault like one that stops.
+joint-state gap is measured from the first state (the stamps' gap from the second
+state, the wall clock's from the :data:`WARM_CYCLES`-th: the first states of a session
+come slowly), the skin's lateness from the first skin message; until that one comes the
+node answers each state at once with a hold (its measured position, zero velocity: the
+task does not run blind), for at most :data:`FIRST_INPUT_TIMEOUT` after the first state
+— then it cycles without skin and the skin watchdog stops the arm: a stream that never
+starts is a fault like one that stops. In the first :data:`WARM_CYCLES` cycles a state
+is dropped as stale only when :data:`FIRST_INPUT_TIMEOUT` older than the newest.
 
 **Watchdogs across processes.** The skin's: the controller's own (``safety.skin_period``
 is the skin stream's period here, one control period, so more than three periods
 without skin stops the arm — the skin node died, froze or its link is cut). The joint
-states': no state for ``state_timeout_periods`` periods of the wall clock triggers the
-same protective stop and publishes a zero-velocity command (what keeps a velocity
-interface from running on); the stop stays until released and ``/safetouch/resume`` —
+states': a gap of more than ``state_timeout_periods`` periods between two states — in
+their stamps, or in the wall clock *where they arrive* (:class:`StateInputs`, on Zenoh's
+thread), so a cycle that runs late and drops stale states is not taken for a stream
+that stopped — or no state at all for as long triggers the same protective stop and
+publishes a zero-velocity command (what keeps a velocity interface from running on);
+the stop stays until released and ``/safetouch/resume`` —
 a node that comes back never restarts the motion by itself. On SIGINT / SIGTERM the
 node sends a zero-velocity command before it leaves.
 """
@@ -37,6 +41,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -63,30 +68,62 @@ FIRST_INPUT_TIMEOUT = 2.0
 WARM_UP_STEPS = 30
 
 
-class _Inputs(Mailbox):
-    """The joint states to answer (oldest first), the newest skin, a resume request."""
+class StateInputs(Mailbox):
+    """The joint states to answer (oldest first), the newest skin, a resume request —
+    and the joint-state stream's gaps, measured where the states *arrive* (Zenoh's
+    thread), not where the loop takes them: a loop that falls behind and drops stale
+    states has not seen the stream stop.
 
-    def __init__(self) -> None:
+    Args:
+        warm: arrivals before the wall-clock gap counts (the first states of a session
+            come slowly: kernels, physics and routes warm up); the stamp gap counts from
+            the second.
+        clock: the wall clock (s), ``time.monotonic``.
+    """
+
+    def __init__(self, warm: int = WARM_CYCLES, clock: Callable[[], float] = time.monotonic):
         super().__init__()
-        self.states: deque[JointState] = deque(maxlen=STATE_QUEUE)
+        self.clock = clock
+        self.warm = warm
+        #: (state, its stream gap (s): stamps and, once warm, wall clock since the one before)
+        self.states: deque[tuple[JointState, float]] = deque()
         self.skin: SkinInput | None = None
         self.resume = False
+        self.arrivals = 0
+        self.last_arrival = -np.inf  # wall clock of the newest state's arrival (s)
+        self._last_t = -np.inf
+        self._carry = 0.0  # the largest gap of states dropped before the next one taken
 
     def add_state(self, state: JointState) -> None:
+        """A state arrives (Zenoh's thread): queue it with its gap; the oldest queued one
+        goes if :data:`STATE_QUEUE` are waiting (its gap moves on to the next)."""
+        now = self.clock()
         with self.cond:
-            self.states.append(state)
+            gap = 0.0
+            if self.arrivals:
+                gap = state.t - self._last_t
+                if self.arrivals >= self.warm:
+                    gap = max(gap, now - self.last_arrival)
+            self.arrivals += 1
+            self._last_t, self.last_arrival = state.t, now
+            if len(self.states) == STATE_QUEUE:
+                self._carry = max(self._carry, self.states.popleft()[1])
+            self.states.append((state, gap))
             self.cond.notify_all()
 
-    def next_state(self, timeout: float, stale: float) -> JointState | None:
+    def next_state(self, timeout: float, stale: float) -> tuple[JointState, float] | None:
         """The oldest queued joint state not older than the newest by more than
-        ``stale`` (s), after waiting up to ``timeout`` (s) for one; None if none came."""
+        ``stale`` (s) and the largest stream gap (s) up to it (those dropped included),
+        after waiting up to ``timeout`` (s) for one; None if none came."""
         if not self.wait(lambda: bool(self.states), timeout):
             return None
         with self.cond:
-            newest = self.states[-1].t
-            while self.states[0].t < newest - stale:
-                self.states.popleft()
-            return self.states.popleft()
+            newest = self.states[-1][0].t
+            while self.states[0][0].t < newest - stale:
+                self._carry = max(self._carry, self.states.popleft()[1])
+            state, gap = self.states.popleft()
+            gap, self._carry = max(gap, self._carry), 0.0
+            return state, gap
 
     def wait_skin(self, since: float, timeout: float) -> bool:
         """Wait up to ``timeout`` (s) for skin stamped after ``since``."""
@@ -135,7 +172,7 @@ def run(options: NodeOptions) -> int:
 
     node = LiveNode("safetouch_controller", options)
     node.install_signals()
-    inputs = _Inputs()
+    inputs = StateInputs()
     if ros2_control:
         vel_pub = node.publisher(options.velocity_topic, wire.FLOAT64_ARRAY)
     else:
@@ -176,7 +213,6 @@ def run(options: NodeOptions) -> int:
     logged = 0
     node.log("ready")
     last_t = -np.inf
-    last_wall = time.monotonic()
     last: JointCommand | None = None
     seen = 0
     mode = ""
@@ -184,41 +220,39 @@ def run(options: NodeOptions) -> int:
     try:
         while not node.stop.is_set():
             wait = timeout if seen >= WARM_CYCLES else max(timeout, FIRST_INPUT_TIMEOUT)
-            state = inputs.next_state(wait, stale=timeout)
-            if state is None or state.t <= last_t:
+            got = inputs.next_state(wait, stale=wait)
+            if got is None or got[0].t <= last_t:
                 # none, or an old or repeated one (a publisher that restarted): not fresh
-                quiet = time.monotonic() - last_wall >= wait
+                quiet = time.monotonic() - inputs.last_arrival >= wait
                 if quiet and last is not None and not ctl.safety.stopped:
                     ctl.safety.trigger(last_t, f"joint states missing for > {wait * 1e3:g} ms")
                     send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
                     status(last_t)
                     logged = log_events(logged)
                 continue
+            state, gap = got
             t = state.t
             if first_wall is None:
                 first_wall = time.monotonic()
-            gap = 0.0
-            if last is not None:
-                wall = time.monotonic() - last_wall if seen >= WARM_CYCLES else 0.0
-                gap = max(t - last_t, wall)
             if gap > timeout and not ctl.safety.stopped:
-                # a frozen controller or a burst of late states: never run on them
+                # the stream stopped (or this process froze): never run on after a gap
                 ctl.safety.trigger(t, f"joint states missing for {gap * 1e3:.0f} ms")
-            inputs.wait_skin(t - 0.5 * dt, timeout)
             if inputs.resume:
                 inputs.resume = False
                 ctl.resume()
             if inputs.skin is None and time.monotonic() - first_wall < FIRST_INPUT_TIMEOUT:
-                # the skin stream has not started yet: hold, do not run the task blind
+                # the skin stream has not started yet: hold at once (waiting here would
+                # only queue the states behind), do not run the task blind
                 last = JointCommand(t, state.q.copy(), np.zeros_like(state.q))
             else:
+                inputs.wait_skin(t - 0.5 * dt, timeout)
                 skin = inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
                 if t >= target_time and target is not None:
                     ctl.set_target(target)
                     target = None
                 last = ctl.step(state, skin, t)
             send(last)
-            last_t, last_wall = t, time.monotonic()
+            last_t = t
             seen += 1
             logged = log_events(logged)
             if ctl.mode != mode or seen % STATUS_EVERY == 0:
