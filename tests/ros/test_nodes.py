@@ -244,6 +244,11 @@ def test_the_joint_state_gap_is_the_streams_not_a_late_loops() -> None:
     arrive(4, wall=0.0)
     gaps = [g for _s, g in iter(lambda: inputs.next_state(0.0, stale=1.0), None)]
     assert gaps[0] == pytest.approx(10 * dt) and max(gaps[1:]) == pytest.approx(dt)
+    clock.now += 25 * dt  # a sender that waits for the answer (the sim node) …
+    inputs.answered()
+    arrive(1, wall=0.5 * dt)  # … is not late while this node worked or waited for skin
+    got = inputs.next_state(0.0, stale=1.0)
+    assert got is not None and got[1] == pytest.approx(dt)
     arrive(1, stamp=dt)  # states lost on the way: a jump in the stamps …
     k += 5
     arrive(1)

@@ -72,7 +72,10 @@ class StateInputs(Mailbox):
     """The joint states to answer (oldest first), the newest skin, a resume request —
     and the joint-state stream's gaps, measured where the states *arrive* (Zenoh's
     thread), not where the loop takes them: a loop that falls behind and drops stale
-    states has not seen the stream stop.
+    states has not seen the stream stop. The wall-clock gap of a state runs from the
+    later of the previous state's arrival and the loop's answer to it
+    (:meth:`answered`): a sender that waits for the command (the sim node) is not late
+    while this node works or waits for the skin.
 
     Args:
         warm: arrivals before the wall-clock gap counts (the first states of a session
@@ -91,6 +94,7 @@ class StateInputs(Mailbox):
         self.resume = False
         self.arrivals = 0
         self.last_arrival = -np.inf  # wall clock of the newest state's arrival (s)
+        self._answered = -np.inf  # wall clock of the loop's newest answer (s)
         self._last_t = -np.inf
         self._carry = 0.0  # the largest gap of states dropped before the next one taken
 
@@ -103,13 +107,23 @@ class StateInputs(Mailbox):
             if self.arrivals:
                 gap = state.t - self._last_t
                 if self.arrivals >= self.warm:
-                    gap = max(gap, now - self.last_arrival)
+                    gap = max(gap, self.silence())
             self.arrivals += 1
             self._last_t, self.last_arrival = state.t, now
             if len(self.states) == STATE_QUEUE:
                 self._carry = max(self._carry, self.states.popleft()[1])
             self.states.append((state, gap))
             self.cond.notify_all()
+
+    def answered(self) -> None:
+        """The loop has sent its command for the state it took (wall clock: now)."""
+        with self.cond:
+            self._answered = self.clock()
+
+    def silence(self) -> float:
+        """Wall-clock time (s) since the newest state's arrival or answer, the later."""
+        with self.cond:
+            return self.clock() - max(self.last_arrival, self._answered)
 
     def next_state(self, timeout: float, stale: float) -> tuple[JointState, float] | None:
         """The oldest queued joint state not older than the newest by more than
@@ -223,7 +237,7 @@ def run(options: NodeOptions) -> int:
             got = inputs.next_state(wait, stale=wait)
             if got is None or got[0].t <= last_t:
                 # none, or an old or repeated one (a publisher that restarted): not fresh
-                quiet = time.monotonic() - inputs.last_arrival >= wait
+                quiet = inputs.silence() >= wait
                 if quiet and last is not None and not ctl.safety.stopped:
                     ctl.safety.trigger(last_t, f"joint states missing for > {wait * 1e3:g} ms")
                     send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
@@ -252,6 +266,7 @@ def run(options: NodeOptions) -> int:
                     target = None
                 last = ctl.step(state, skin, t)
             send(last)
+            inputs.answered()
             last_t = t
             seen += 1
             logged = log_events(logged)
