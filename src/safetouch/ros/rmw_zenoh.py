@@ -62,6 +62,11 @@ ATTACHMENT_SIZE = _ATTACHMENT.size  # 33
 #: 1 ms (rmw_zenoh's congestion control for keep-last QoS): with 2, a sending thread
 #: that the OS schedules 1 ms late loses samples on a busy machine; 16 is Zenoh's maximum.
 TX_QUEUE_BATCHES = 16
+#: Run subscription callbacks on Zenoh's receiving thread (zenoh-python's
+#: ``Callback(indirect=False)``) instead of handing each sample on to a Python thread of
+#: zenoh-python's (its default): one thread hand-off less a message. The callbacks must
+#: be short (the nodes' only decode and queue: their loops do the work).
+DIRECT_CALLBACKS = True
 #: Entity kinds of a liveliness token.
 NODE, PUBLISHER, SUBSCRIPTION = "NN", "MP", "MS"
 
@@ -325,7 +330,8 @@ class Subscription:
                     att = None
             callback(sample.payload.to_bytes(), att)
 
-        self._sub = node.session.declare_subscriber(self.key, on_sample)
+        handler = zenoh.handlers.Callback(on_sample, indirect=not DIRECT_CALLBACKS)
+        self._sub = node.session.declare_subscriber(self.key, handler)
         self._live = node.session.liveliness().declare_token(self.token)
 
     def close(self) -> None:

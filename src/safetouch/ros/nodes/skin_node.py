@@ -5,7 +5,14 @@ Each ``/skin/board`` message goes through the host chain that runs against a rea
 (the board's factory calibration) → :meth:`~safetouch.skin.SkinLayout.contacts`; the
 newest frame's contacts and pad faults go out on ``/safetouch/skin_contacts``, stamped
 with the frame's board time. A message without a complete frame publishes nothing: the
-controller's watchdog sees the skin go quiet. Before it declares anything the node
+controller's watchdog sees the skin go quiet.
+
+Zenoh's receiving thread only queues the messages (:class:`BoardQueue`); the node's
+loop takes *every* message waiting and decodes their bytes as one chunk (the frame
+decoder and the touch decoder take any number of frames), then publishes the newest
+frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled late
+catches up in one cycle instead of working through a backlog, publishing contacts that
+grow older each period. Before it declares anything the node
 decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
 subscription appears only once a message costs what every later one does.
 """
@@ -16,13 +23,38 @@ import numpy as np
 
 from safetouch.model.robot import load_robot
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, NodeOptions
+from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import board_calibration
 from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder, encode_frame
 
 #: Board frames a throwaway host decodes before the node declares itself.
 WARM_UP_FRAMES = 40
+
+
+#: How long the loop waits for a board message before it looks at its stop event (s).
+POLL = 0.1
+
+
+class BoardQueue(Mailbox):
+    """The ``/skin/board`` messages received and not yet decoded, oldest first."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.messages: list[bytes] = []
+
+    def add(self, cdr: bytes) -> None:
+        """Queue one message (Zenoh's thread)."""
+        with self.cond:
+            self.messages.append(cdr)
+            self.cond.notify_all()
+
+    def take(self, timeout: float) -> list[bytes]:
+        """Every queued message, after waiting up to ``timeout`` (s) for one."""
+        with self.cond:
+            self.cond.wait_for(lambda: bool(self.messages), timeout)
+            out, self.messages = self.messages, []
+            return out
 
 
 class SkinHost:
@@ -80,17 +112,17 @@ def run(options: NodeOptions) -> int:
     node.install_signals()
     pub = node.publisher(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY)
 
-    def on_board(cdr: bytes, _att: object) -> None:
-        if node.stop.is_set():
-            return  # leaving: the session may be closed under this callback
-        frame = host.feed(wire.board_bytes_of(cdr))
-        if frame is not None:
-            pub.put(wire.contacts_cdr(frame, index))
-
-    node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, on_board)
+    queue = BoardQueue()
+    node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, lambda cdr, _a: queue.add(cdr))
     node.log("ready")
     try:
-        node.stop.wait()
+        while not node.stop.is_set():
+            messages = queue.take(POLL)
+            if not messages:
+                continue
+            frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
+            if frame is not None:
+                pub.put(wire.contacts_cdr(frame, index))
     finally:
         node.close()
     node.log("stopped")
