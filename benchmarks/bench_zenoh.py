@@ -1,16 +1,18 @@
 """Live-node benchmark: skin frame in → joint command out across processes over Zenoh,
 against the same chain as a plain in-process call.
 
-    python benchmarks/bench_zenoh.py [--quick] [--seconds S] [--rate HZ]
+    python benchmarks/bench_zenoh.py [--quick] [--seconds S] [--rate HZ] [--mode peer]
 
 This process plays the robot and its skin board at ``--rate`` (500 Hz): each period it
 publishes the board's bytes (two 1 kHz frames of the simulated board) on ``/skin/board``
 and the joint state on ``/joint_states``, in rmw_zenoh's wire format, to a skin node and
 a controller node (``python -m safetouch.ros.nodes``, real child processes) through a
-Zenoh router in this process. The latency of a period is the time from publishing its
-board bytes to receiving the ``/joint_command`` stamped with its state; a period whose
-command never arrives is lost. The baseline does the same work as one in-process call
-per period: frame decoding, touch decoding, contacts, ``HapticController.step``.
+Zenoh router in this process (``--mode peer``: the sessions are peers the router
+introduces, and the samples go directly between them). The latency of a period is the
+time from publishing its board bytes to receiving the ``/joint_command`` stamped with
+its state; a period whose command never arrives is lost. The baseline does the same
+work as one in-process call per period: frame decoding, touch decoding, contacts,
+``HapticController.step``.
 
 Targets (issue 12): median ≤ 1 ms, p99 ≤ 5 ms at 500 Hz, 0 lost in 60 s (``--quick``:
 5 s). On a shared 2-core machine the figures depend on the load: the table prints it.
@@ -97,14 +99,16 @@ def _baseline(periods: int, rate: float) -> np.ndarray:
     return out
 
 
-def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, list[float], list[str]]:
+def _live(
+    seconds: float, rate: float, mode: str = "client"
+) -> tuple[np.ndarray, int, list[float], list[str]]:
     """Latencies (s) of the received periods, the periods sent, the stamps (s) of those
     lost, and the nodes' lines."""
     sc = load_scenario(SCENARIO)
     robot = load_robot(sc.robot)
     endpoint = _free_endpoint()
     router = rmw_zenoh.start_router(endpoint)
-    opts = NodeOptions(SCENARIO, connect=(endpoint,), rate=rate)
+    opts = NodeOptions(SCENARIO, connect=(endpoint,), rate=rate, mode=mode)
     procs = {
         k: start_node(k, opts, stdout=subprocess.PIPE, env=dict(os.environ))
         for k in ("skin", "controller")
@@ -112,7 +116,7 @@ def _live(seconds: float, rate: float) -> tuple[np.ndarray, int, list[float], li
     lines: list[str] = []
     for p in procs.values():
         threading.Thread(target=lambda p=p: lines.extend(p.stdout), daemon=True).start()
-    session = rmw_zenoh.open_session([endpoint])
+    session = rmw_zenoh.open_session([endpoint], mode)
     node = rmw_zenoh.Node(session, "bench_robot")
     arrived: dict[float, float] = {}
     latest: list[JointCommand | None] = [None]
@@ -193,14 +197,23 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="5 s instead of 60 s")
     ap.add_argument("--seconds", type=float, default=None)
     ap.add_argument("--rate", type=float, default=500.0)
+    ap.add_argument(
+        "--mode",
+        choices=rmw_zenoh.SESSION_MODES,
+        default="client",
+        help="the sessions' mode: client (through the router, the default) or peer",
+    )
     a = ap.parse_args()
     seconds = a.seconds or (5.0 if a.quick else 60.0)
     load = os.getloadavg()[0]
     base = _baseline(min(2000, round(seconds * a.rate)), a.rate) * 1e3
-    lat, periods, lost_at, lines = _live(seconds, a.rate)
+    lat, periods, lost_at, lines = _live(seconds, a.rate, a.mode)
     lost = len(lost_at)
     lat_ms = lat * 1e3
-    print(f"skin frame in → joint command out, {a.rate:g} Hz, {seconds:g} s, load {load:.1f}")
+    print(
+        f"skin frame in → joint command out, {a.rate:g} Hz, {seconds:g} s, {a.mode} sessions, "
+        f"load {load:.1f} (at the end {os.getloadavg()[0]:.1f})"
+    )
     print(f"{'path':34s} {'median ms':>10s} {'p99 ms':>8s} {'max ms':>8s} {'lost':>8s}")
     print(
         f"{'in-process call (baseline)':34s} {np.median(base):10.3f} "

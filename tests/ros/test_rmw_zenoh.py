@@ -107,11 +107,22 @@ def test_attachment_with_a_wrong_gid_length_is_refused() -> None:
         rz.Attachment.decode(bytes(wire))
 
 
-def test_publish_and_subscribe_across_two_sessions() -> None:
+@pytest.mark.parametrize("mode", rz.SESSION_MODES)
+def test_publish_and_subscribe_across_two_sessions(mode: str) -> None:
+    """Clients talk through the router; peers (rmw_zenoh's mode) are introduced by it
+    and link to each other directly."""
     endpoint = free_endpoint()
     router = rz.start_router(endpoint)
-    a, b = rz.open_session([endpoint]), rz.open_session([endpoint])
+    a, b = rz.open_session([endpoint], mode), rz.open_session([endpoint], mode)
     try:
+
+        def direct() -> bool:
+            return str(b.info.zid()) in {str(z) for z in a.info.peers_zid()}
+
+        deadline = time.monotonic() + 5.0
+        while mode == "peer" and not direct() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert direct() == (mode == "peer")
         talker, listener = rz.Node(a, "talker"), rz.Node(b, "listener", domain=0)
         got: list[tuple[bytes, rz.Attachment | None]] = []
         done = threading.Event()
@@ -135,6 +146,8 @@ def test_publish_and_subscribe_across_two_sessions() -> None:
         assert [x.sequence for x in atts if x] == [1, 2, 3]  # from 1, per publisher
         talker.close()
         assert _graph_until(b, lambda g: pub.token not in g)
+        with pytest.raises(RosLinkError, match="session mode 'router'"):
+            rz.open_session([endpoint], "router")
     finally:
         a.close()
         b.close()

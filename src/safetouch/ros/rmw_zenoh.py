@@ -26,7 +26,9 @@ of the token (no xxhash in the environment). ROS 2 tools treat the GID as an opa
 so only a tool comparing GIDs to tokens would notice.
 
 The sessions: :func:`open_session` (``client`` mode by default: all traffic through the
-router, so taking the router down cuts every link — the fault the nodes must survive)
+router, so taking the router down cuts every link — the fault the nodes must survive;
+``peer``, rmw_zenoh's own mode: the router introduces the sessions, which then talk
+directly, one hop less a sample)
 and :func:`start_router` (a router session in this process, where ``rmw_zenohd`` would
 listen: ``tcp/127.0.0.1:7447``).
 """
@@ -67,6 +69,8 @@ TX_QUEUE_BATCHES = 16
 #: zenoh-python's (its default): one thread hand-off less a message. The callbacks must
 #: be short (the nodes' only decode and queue: their loops do the work).
 DIRECT_CALLBACKS = True
+#: The session modes of :func:`open_session`.
+SESSION_MODES = ("client", "peer")
 #: Entity kinds of a liveliness token.
 NODE, PUBLISHER, SUBSCRIPTION = "NN", "MP", "MS"
 
@@ -253,13 +257,22 @@ def start_router(listen: str = DEFAULT_ROUTER) -> zenoh.Session:
 
 
 def open_session(connect: Sequence[str] = (DEFAULT_ROUTER,), mode: str = "client") -> zenoh.Session:
-    """A session joined to the router(s) at ``connect``.
+    """A session joined to the router(s) at ``connect``: a ``client`` (all its traffic
+    through them) or a ``peer`` (rmw_zenoh's mode: it listens on a free port — of the
+    loopback if every router is local — and, introduced by the router's gossip, links
+    to the other peers directly).
 
     Raises:
-        RosLinkError: a malformed endpoint, or no router answers there.
+        RosLinkError: a malformed endpoint or mode, or no router answers there.
     """
+    if mode not in SESSION_MODES:
+        raise RosLinkError(f"session mode {mode!r}: expected one of {', '.join(SESSION_MODES)}")
+    listen: list[str] = []
+    if mode == "peer":
+        local = all(_host_port(e)[0] in ("127.0.0.1", "localhost", "::1") for e in connect)
+        listen = ["tcp/127.0.0.1:0" if local else "tcp/0.0.0.0:0"]
     try:
-        return zenoh.open(_config(mode, connect=connect))
+        return zenoh.open(_config(mode, connect=connect, listen=listen))
     except zenoh.ZError as err:
         raise RosLinkError(f"router at {', '.join(connect)}: cannot connect ({err})") from err
 
@@ -439,6 +452,7 @@ __all__ = [
     "ADMIN_SPACE",
     "ATTACHMENT_SIZE",
     "DEFAULT_ROUTER",
+    "SESSION_MODES",
     "Attachment",
     "Callback",
     "Node",

@@ -39,6 +39,10 @@ class NodeOptions:
         state_timeout_periods: wall-clock control periods without a joint state (or
             command) after which the controller (or robot) stops.
         out: output folder: the recorder writes ``out/NAME/bag/``; None: no recorder.
+        mode: the nodes' Zenoh session mode: ``"client"`` (every sample through the
+            router: taking it down cuts every link) or ``"peer"`` (rmw_zenoh's own: the
+            router introduces the nodes, which then talk directly — one hop less a
+            message, but a router that goes down no longer cuts them apart).
     """
 
     scenario: str
@@ -51,6 +55,7 @@ class NodeOptions:
     velocity_topic: str = wire.VELOCITY_TOPIC
     state_timeout_periods: float = 3.0
     out: str | None = None
+    mode: str = "client"
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, **fields: Any) -> NodeOptions:
@@ -58,7 +63,7 @@ class NodeOptions:
         ``scenario``); ``fields`` set the others."""
         a = args
         opts = cls(a.scenario, domain=a.domain, seed=a.seed, rate=a.rate, duration=a.duration)
-        return replace(opts, robot=a.robot, velocity_topic=a.velocity_topic, **fields)
+        return replace(opts, robot=a.robot, velocity_topic=a.velocity_topic, mode=a.mode, **fields)
 
     def argv(self) -> list[str]:
         """These options as command-line arguments of ``python -m safetouch.ros.nodes``."""
@@ -70,7 +75,7 @@ class NodeOptions:
         if self.duration is not None:
             out += ["--duration", repr(self.duration)]
         out += ["--robot", self.robot, "--velocity-topic", self.velocity_topic]
-        out += ["--state-timeout-periods", repr(self.state_timeout_periods)]
+        out += ["--state-timeout-periods", repr(self.state_timeout_periods), "--mode", self.mode]
         if self.out is not None:
             out += ["--out", self.out]
         return out
@@ -79,7 +84,7 @@ class NodeOptions:
 def add_session_arguments(p: argparse.ArgumentParser) -> None:
     """Add the options every node of a session shares (``safetouch up`` and
     ``python -m safetouch.ros.nodes``): ``--domain --seed --rate --duration --robot
-    --velocity-topic``."""
+    --velocity-topic --mode``."""
     p.add_argument("--domain", type=int, default=0, help="ROS domain id (default 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the skin board's noise")
     p.add_argument("--rate", type=float, help="control rate in Hz (default: the scenario's)")
@@ -94,6 +99,14 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
         "--velocity-topic",
         default=wire.VELOCITY_TOPIC,
         help=f"the ros2_control command topic (default {wire.VELOCITY_TOPIC})",
+    )
+    p.add_argument(
+        "--mode",
+        choices=rmw_zenoh.SESSION_MODES,
+        default="client",
+        help="client: every sample through the router (default); peer: rmw_zenoh's mode, "
+        "the nodes talk directly once the router has introduced them (faster; a router "
+        "that goes down no longer cuts them apart)",
     )
 
 
@@ -132,7 +145,7 @@ class LiveNode:
         self.name = name
         self.options = options
         self.stop = threading.Event()
-        self.session = rmw_zenoh.open_session(options.connect)
+        self.session = rmw_zenoh.open_session(options.connect, options.mode)
         self.node = rmw_zenoh.Node(self.session, name, options.domain)
 
     def install_signals(self) -> None:
