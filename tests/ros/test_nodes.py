@@ -217,46 +217,58 @@ class _Clock:
 def test_the_joint_state_gap_is_the_streams_not_a_late_loops() -> None:
     """The bench_zenoh false start-up stop: the controller's first cycles ran late, it
     dropped the stale states and took the stamp gap to the next one it ran for the
-    stream's ("joint states missing for 8 ms" at t = 0.008). The gap is measured where
-    the states arrive: states that came on time are no gap, however late they are run;
-    a wall-clock pause, a stamp jump or a freeze (a burst after silence) are one."""
+    stream's ("joint states missing for 8 ms" at t = 0.008). The gap comes from when
+    the states arrived: states that came on time are no gap however late they are run,
+    nor is a sender that waits for the answer (the sim node) while this node waits for
+    skin; a pause after an answer, a freeze (a burst after silence) and a stamp jump are."""
     clock, dt = _Clock(), 0.002
     inputs = StateInputs(warm=3, clock=clock)
     q = np.zeros(2)
     k = 0
 
-    def arrive(n: int, wall: float = dt, stamp: float = dt) -> None:
+    def arrive(n: int = 1, wall: float = dt, stamps: int = 1) -> None:
         nonlocal k
         for _ in range(n):
             clock.now += wall
-            inputs.add_state(JointState(k * stamp, q, q))
-            k += 1
+            k += stamps
+            inputs.add_state(JointState(k * dt, q, q))
+
+    def run(busy: float = 0.0, stale: float = 1.0) -> list[tuple[float, float]]:
+        """Take and answer every queued state, ``busy`` s a cycle: (stamp, gap) each."""
+        out = []
+        while (got := inputs.next_state(0.0, stale)) is not None:
+            clock.now += busy
+            inputs.answered()
+            out.append((got[0].t, got[1]))
+        return out
 
     arrive(15)  # the loop was busy for 30 ms: 15 states arrived on time meanwhile
-    got = inputs.next_state(0.0, stale=3 * dt)
-    assert got is not None
-    state, gap = got
-    assert state.t == pytest.approx(11 * dt)  # the stale ones dropped, never run on
-    assert gap == pytest.approx(dt)  # … and no gap: the stream never stopped
-    while inputs.next_state(0.0, stale=3 * dt) is not None:
-        pass
-    arrive(1, wall=10 * dt)  # a freeze of the sender (or of this process): a burst after
-    arrive(4, wall=0.0)
-    gaps = [g for _s, g in iter(lambda: inputs.next_state(0.0, stale=1.0), None)]
+    ((t, gap), *rest) = run(stale=3 * dt)
+    assert t == pytest.approx(12 * dt)  # the stale ones dropped, never run on …
+    assert gap == pytest.approx(dt) and all(g == pytest.approx(dt) for _t, g in rest)  # no gap
+    arrive(wall=10 * dt)  # a pause after the answer (or a freeze of this process) …
+    arrive(4, wall=0.0)  # … and the burst after it
+    gaps = [g for _t, g in run()]
     assert gaps[0] == pytest.approx(10 * dt) and max(gaps[1:]) == pytest.approx(dt)
-    clock.now += 25 * dt  # a sender that waits for the answer (the sim node) …
+    # the sim node waits 25 periods for each answer while this node waits as long for
+    # the skin: each state comes just before the answer to the one before — no gap (the
+    # skin watchdog stops the arm)
+    arrive()
+    assert inputs.next_state(0.0, 1.0) is not None
+    gaps = []
+    for _ in range(5):
+        arrive(wall=25 * dt)
+        clock.now += 0.5 * dt
+        inputs.answered()
+        got = inputs.next_state(0.0, 1.0)
+        assert got is not None
+        gaps.append(got[1])
+    assert gaps == pytest.approx([dt] * 5)
     inputs.answered()
-    arrive(1, wall=0.5 * dt)  # … is not late while this node worked or waited for skin
-    got = inputs.next_state(0.0, stale=1.0)
-    assert got is not None and got[1] == pytest.approx(dt)
-    arrive(1, stamp=dt)  # states lost on the way: a jump in the stamps …
-    k += 5
-    arrive(1)
-    gaps = [g for _s, g in iter(lambda: inputs.next_state(0.0, stale=1.0), None)]
-    assert gaps[-1] == pytest.approx(6 * dt)
-    # … that a full queue or stale drop does not hide: it moves on to the state run next
-    k += 9
-    arrive(1 + STATE_QUEUE)
+    arrive(stamps=6)  # states lost on the way: a jump in the stamps …
+    assert run()[-1][1] == pytest.approx(6 * dt)
+    arrive(stamps=10)  # … that a full queue does not hide: it moves on to the next state
+    arrive(STATE_QUEUE)
     got = inputs.next_state(0.0, stale=1.0)
     assert got is not None and got[1] == pytest.approx(10 * dt)
 

@@ -29,10 +29,11 @@ is the skin stream's period here, one control period, so more than three periods
 without skin stops the arm — the skin node died, froze or its link is cut). The joint
 states': a gap of more than ``state_timeout_periods`` periods between two states — in
 their stamps, or in the wall clock *where they arrive* (:class:`StateInputs`, on Zenoh's
-thread), so a cycle that runs late and drops stale states is not taken for a stream
-that stopped — or no state at all for as long triggers the same protective stop and
-publishes a zero-velocity command (what keeps a velocity interface from running on);
-the stop stays until released and ``/safetouch/resume`` —
+thread, up to the node's answer to the state before), so a cycle that runs late and
+drops stale states is not taken for a stream that stopped — or no state at all for as
+long triggers the same protective stop and publishes a zero-velocity command (what
+keeps a velocity interface from running on); the stop stays until released and
+``/safetouch/resume`` —
 a node that comes back never restarts the motion by itself. On SIGINT / SIGTERM the
 node sends a zero-velocity command before it leaves.
 """
@@ -70,12 +71,17 @@ WARM_UP_STEPS = 30
 
 class StateInputs(Mailbox):
     """The joint states to answer (oldest first), the newest skin, a resume request —
-    and the joint-state stream's gaps, measured where the states *arrive* (Zenoh's
-    thread), not where the loop takes them: a loop that falls behind and drops stale
-    states has not seen the stream stop. The wall-clock gap of a state runs from the
-    later of the previous state's arrival and the loop's answer to it
-    (:meth:`answered`): a sender that waits for the command (the sim node) is not late
-    while this node works or waits for the skin.
+    and the joint-state stream's gaps, from when the states *arrived* (Zenoh's thread),
+    not from when the loop takes them: a loop that falls behind and drops stale states
+    has not seen the stream stop.
+
+    The gap of a state is the jump in stamps from the state that arrived before it and,
+    once warm, the wall clock from the later of that state's arrival and the loop's
+    answer to the state it ran before (:meth:`answered`) to this state's arrival — zero
+    if it came before that answer. So a sender that waits for the command (the sim
+    node) is not late while this node works or waits for the skin, an open-loop sender
+    is not late while this node catches up, and a node that was frozen while it waited
+    sees the freeze in the first state after it.
 
     Args:
         warm: arrivals before the wall-clock gap counts (the first states of a session
@@ -87,9 +93,9 @@ class StateInputs(Mailbox):
     def __init__(self, warm: int = WARM_CYCLES, clock: Callable[[], float] = time.monotonic):
         super().__init__()
         self.clock = clock
-        self.warm = warm
-        #: (state, its stream gap (s): stamps and, once warm, wall clock since the one before)
-        self.states: deque[tuple[JointState, float]] = deque()
+        self.warm = max(1, warm)
+        #: (state, stamp gap (s), arrival (s), the previous arrival (s), wall gap counts)
+        self.states: deque[tuple[JointState, float, float, float, bool]] = deque()
         self.skin: SkinInput | None = None
         self.resume = False
         self.arrivals = 0
@@ -99,21 +105,27 @@ class StateInputs(Mailbox):
         self._carry = 0.0  # the largest gap of states dropped before the next one taken
 
     def add_state(self, state: JointState) -> None:
-        """A state arrives (Zenoh's thread): queue it with its gap; the oldest queued one
-        goes if :data:`STATE_QUEUE` are waiting (its gap moves on to the next)."""
+        """A state arrives (Zenoh's thread): queue it; the oldest queued one goes if
+        :data:`STATE_QUEUE` are waiting (its gap moves on to the next)."""
         now = self.clock()
         with self.cond:
-            gap = 0.0
-            if self.arrivals:
-                gap = state.t - self._last_t
-                if self.arrivals >= self.warm:
-                    gap = max(gap, self.silence())
+            stamp_gap = state.t - self._last_t if self.arrivals else 0.0
+            item = (state, stamp_gap, now, self.last_arrival, self.arrivals >= self.warm)
             self.arrivals += 1
             self._last_t, self.last_arrival = state.t, now
             if len(self.states) == STATE_QUEUE:
-                self._carry = max(self._carry, self.states.popleft()[1])
-            self.states.append((state, gap))
+                self._drop()
+            self.states.append(item)
             self.cond.notify_all()
+
+    def _gap(self, item: tuple[JointState, float, float, float, bool]) -> float:
+        _state, stamp_gap, arrival, before, wall = item
+        if not wall:
+            return stamp_gap
+        return max(stamp_gap, arrival - max(before, self._answered))
+
+    def _drop(self) -> None:
+        self._carry = max(self._carry, self._gap(self.states.popleft()))
 
     def answered(self) -> None:
         """The loop has sent its command for the state it took (wall clock: now)."""
@@ -134,10 +146,10 @@ class StateInputs(Mailbox):
         with self.cond:
             newest = self.states[-1][0].t
             while self.states[0][0].t < newest - stale:
-                self._carry = max(self._carry, self.states.popleft()[1])
-            state, gap = self.states.popleft()
-            gap, self._carry = max(gap, self._carry), 0.0
-            return state, gap
+                self._drop()
+            item = self.states.popleft()
+            gap, self._carry = max(self._gap(item), self._carry), 0.0
+            return item[0], gap
 
     def wait_skin(self, since: float, timeout: float) -> bool:
         """Wait up to ``timeout`` (s) for skin stamped after ``since``."""
