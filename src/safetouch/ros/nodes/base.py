@@ -10,6 +10,7 @@ to stdout, ``[node] text`` — what ``safetouch up`` shows and the fault tests r
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -133,8 +134,19 @@ class Mailbox:
             return self.cond.wait_for(ready, timeout)
 
 
+def freeze_heap() -> None:
+    """Collect the garbage of the start-up and move every object left (modules, numba's
+    kernels, the warm-up's caches: ~150 000 objects) out of the cyclic collector's
+    reach (:func:`gc.freeze`). Otherwise each of the collector's full passes (Python
+    starts one once enough new objects have survived) scans them all: 330 ms for the
+    controller node's heap at load 10, a pause in which the node answers nothing."""
+    gc.collect()
+    gc.freeze()
+
+
 class LiveNode:
-    """A node's session, ROS node, stop event and log.
+    """A node's session, ROS node, stop event and log. Made once the node has warmed up:
+    it freezes the heap built so far (:func:`freeze_heap`).
 
     Args:
         name: the ROS node name.
@@ -145,6 +157,7 @@ class LiveNode:
         self.name = name
         self.options = options
         self.stop = threading.Event()
+        freeze_heap()
         self.session = rmw_zenoh.open_session(options.connect, options.mode)
         self.node = rmw_zenoh.Node(self.session, name, options.domain)
 
