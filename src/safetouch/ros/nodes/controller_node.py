@@ -15,20 +15,25 @@ command controller's topic.
 of a throwaway controller (kernels loaded, first-call caches filled), so that its
 subscriptions appear — what the sim node and the benchmark wait for — only once a
 cycle costs what every later one does. The watchdogs arm on the first message: the
-joint-state gap is measured from the first state (in its first :data:`WARM_CYCLES`
-cycles with the start-up timeout :data:`FIRST_INPUT_TIMEOUT` of wall clock), the
-skin's lateness from the first skin message; until that one comes the node answers
-each state with a hold (its measured position, zero velocity: the task does not run
-blind), for at most
-:data:`FIRST_INPUT_TIMEOUT` after the first state — then it cycles without skin and the
-skin watchdog stops the arm: a stream that never starts is a fault like one that stops.
+joint-state gap is measured from the first state (the stamps' gap from the second
+state, the wall clock's from the :data:`WARM_CYCLES`-th: the first states of a session
+come slowly), the skin's lateness from the first skin message; until that one comes the
+node answers each state at once with a hold (its measured position, zero velocity: the
+task does not run blind), for at most :data:`FIRST_INPUT_TIMEOUT` after the first state
+— then it cycles without skin and the skin watchdog stops the arm: a stream that never
+starts is a fault like one that stops. In the first :data:`WARM_CYCLES` cycles a state
+is dropped as stale only when :data:`FIRST_INPUT_TIMEOUT` older than the newest.
 
 **Watchdogs across processes.** The skin's: the controller's own (``safety.skin_period``
 is the skin stream's period here, one control period, so more than three periods
 without skin stops the arm — the skin node died, froze or its link is cut). The joint
-states': no state for ``state_timeout_periods`` periods of the wall clock triggers the
-same protective stop and publishes a zero-velocity command (what keeps a velocity
-interface from running on); the stop stays until released and ``/safetouch/resume`` —
+states': a gap of more than ``state_timeout_periods`` periods between two states — in
+their stamps, or in the wall clock *where they arrive* (:class:`StateInputs`, on Zenoh's
+thread, up to the node's answer to the state before), so a cycle that runs late and
+drops stale states is not taken for a stream that stopped — or no state at all for as
+long triggers the same protective stop and publishes a zero-velocity command (what
+keeps a velocity interface from running on); the stop stays until released and
+``/safetouch/resume`` —
 a node that comes back never restarts the motion by itself. On SIGINT / SIGTERM the
 node sends a zero-velocity command before it leaves.
 """
@@ -37,6 +42,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 
@@ -63,30 +69,87 @@ FIRST_INPUT_TIMEOUT = 2.0
 WARM_UP_STEPS = 30
 
 
-class _Inputs(Mailbox):
-    """The joint states to answer (oldest first), the newest skin, a resume request."""
+class StateInputs(Mailbox):
+    """The joint states to answer (oldest first), the newest skin, a resume request —
+    and the joint-state stream's gaps, from when the states *arrived* (Zenoh's thread),
+    not from when the loop takes them: a loop that falls behind and drops stale states
+    has not seen the stream stop.
 
-    def __init__(self) -> None:
+    The gap of a state is the jump in stamps from the state that arrived before it and,
+    once warm, the wall clock from the later of that state's arrival and the loop's
+    answer to the state it ran before (:meth:`answered`) to this state's arrival — zero
+    if it came before that answer. So a sender that waits for the command (the sim
+    node) is not late while this node works or waits for the skin, an open-loop sender
+    is not late while this node catches up, and a node that was frozen while it waited
+    sees the freeze in the first state after it.
+
+    Args:
+        warm: arrivals before the wall-clock gap counts (the first states of a session
+            come slowly: kernels, physics and routes warm up); the stamp gap counts from
+            the second.
+        clock: the wall clock (s), ``time.monotonic``.
+    """
+
+    def __init__(self, warm: int = WARM_CYCLES, clock: Callable[[], float] = time.monotonic):
         super().__init__()
-        self.states: deque[JointState] = deque(maxlen=STATE_QUEUE)
+        self.clock = clock
+        self.warm = max(1, warm)
+        #: (state, stamp gap (s), arrival (s), the previous arrival (s), wall gap counts)
+        self.states: deque[tuple[JointState, float, float, float, bool]] = deque()
         self.skin: SkinInput | None = None
         self.resume = False
+        self.arrivals = 0
+        self.last_arrival = -np.inf  # wall clock of the newest state's arrival (s)
+        self._answered = -np.inf  # wall clock of the loop's newest answer (s)
+        self._last_t = -np.inf
+        self._carry = 0.0  # the largest gap of states dropped before the next one taken
 
     def add_state(self, state: JointState) -> None:
+        """A state arrives (Zenoh's thread): queue it; the oldest queued one goes if
+        :data:`STATE_QUEUE` are waiting (its gap moves on to the next)."""
+        now = self.clock()
         with self.cond:
-            self.states.append(state)
+            stamp_gap = state.t - self._last_t if self.arrivals else 0.0
+            item = (state, stamp_gap, now, self.last_arrival, self.arrivals >= self.warm)
+            self.arrivals += 1
+            self._last_t, self.last_arrival = state.t, now
+            if len(self.states) == STATE_QUEUE:
+                self._drop()
+            self.states.append(item)
             self.cond.notify_all()
 
-    def next_state(self, timeout: float, stale: float) -> JointState | None:
+    def _gap(self, item: tuple[JointState, float, float, float, bool]) -> float:
+        _state, stamp_gap, arrival, before, wall = item
+        if not wall:
+            return stamp_gap
+        return max(stamp_gap, arrival - max(before, self._answered))
+
+    def _drop(self) -> None:
+        self._carry = max(self._carry, self._gap(self.states.popleft()))
+
+    def answered(self) -> None:
+        """The loop has sent its command for the state it took (wall clock: now)."""
+        with self.cond:
+            self._answered = self.clock()
+
+    def silence(self) -> float:
+        """Wall-clock time (s) since the newest state's arrival or answer, the later."""
+        with self.cond:
+            return self.clock() - max(self.last_arrival, self._answered)
+
+    def next_state(self, timeout: float, stale: float) -> tuple[JointState, float] | None:
         """The oldest queued joint state not older than the newest by more than
-        ``stale`` (s), after waiting up to ``timeout`` (s) for one; None if none came."""
+        ``stale`` (s) and the largest stream gap (s) up to it (those dropped included),
+        after waiting up to ``timeout`` (s) for one; None if none came."""
         if not self.wait(lambda: bool(self.states), timeout):
             return None
         with self.cond:
-            newest = self.states[-1].t
-            while self.states[0].t < newest - stale:
-                self.states.popleft()
-            return self.states.popleft()
+            newest = self.states[-1][0].t
+            while self.states[0][0].t < newest - stale:
+                self._drop()
+            item = self.states.popleft()
+            gap, self._carry = max(self._gap(item), self._carry), 0.0
+            return item[0], gap
 
     def wait_skin(self, since: float, timeout: float) -> bool:
         """Wait up to ``timeout`` (s) for skin stamped after ``since``."""
@@ -135,7 +198,7 @@ def run(options: NodeOptions) -> int:
 
     node = LiveNode("safetouch_controller", options)
     node.install_signals()
-    inputs = _Inputs()
+    inputs = StateInputs()
     if ros2_control:
         vel_pub = node.publisher(options.velocity_topic, wire.FLOAT64_ARRAY)
     else:
@@ -176,7 +239,6 @@ def run(options: NodeOptions) -> int:
     logged = 0
     node.log("ready")
     last_t = -np.inf
-    last_wall = time.monotonic()
     last: JointCommand | None = None
     seen = 0
     mode = ""
@@ -184,41 +246,40 @@ def run(options: NodeOptions) -> int:
     try:
         while not node.stop.is_set():
             wait = timeout if seen >= WARM_CYCLES else max(timeout, FIRST_INPUT_TIMEOUT)
-            state = inputs.next_state(wait, stale=timeout)
-            if state is None or state.t <= last_t:
+            got = inputs.next_state(wait, stale=wait)
+            if got is None or got[0].t <= last_t:
                 # none, or an old or repeated one (a publisher that restarted): not fresh
-                quiet = time.monotonic() - last_wall >= wait
+                quiet = inputs.silence() >= wait
                 if quiet and last is not None and not ctl.safety.stopped:
                     ctl.safety.trigger(last_t, f"joint states missing for > {wait * 1e3:g} ms")
                     send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
                     status(last_t)
                     logged = log_events(logged)
                 continue
+            state, gap = got
             t = state.t
             if first_wall is None:
                 first_wall = time.monotonic()
-            gap = 0.0
-            if last is not None:
-                wall = time.monotonic() - last_wall if seen >= WARM_CYCLES else 0.0
-                gap = max(t - last_t, wall)
             if gap > timeout and not ctl.safety.stopped:
-                # a frozen controller or a burst of late states: never run on them
+                # the stream stopped (or this process froze): never run on after a gap
                 ctl.safety.trigger(t, f"joint states missing for {gap * 1e3:.0f} ms")
-            inputs.wait_skin(t - 0.5 * dt, timeout)
             if inputs.resume:
                 inputs.resume = False
                 ctl.resume()
             if inputs.skin is None and time.monotonic() - first_wall < FIRST_INPUT_TIMEOUT:
-                # the skin stream has not started yet: hold, do not run the task blind
+                # the skin stream has not started yet: hold at once (waiting here would
+                # only queue the states behind), do not run the task blind
                 last = JointCommand(t, state.q.copy(), np.zeros_like(state.q))
             else:
+                inputs.wait_skin(t - 0.5 * dt, timeout)
                 skin = inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
                 if t >= target_time and target is not None:
                     ctl.set_target(target)
                     target = None
                 last = ctl.step(state, skin, t)
             send(last)
-            last_t, last_wall = t, time.monotonic()
+            inputs.answered()
+            last_t = t
             seen += 1
             logged = log_events(logged)
             if ctl.mode != mode or seen % STATUS_EVERY == 0:
