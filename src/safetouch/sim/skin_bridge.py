@@ -13,6 +13,8 @@ board frame is encoded (:func:`~safetouch.skin.encode_frame`) into a byte stream
 
 from __future__ import annotations
 
+import functools
+
 import mujoco
 import numpy as np
 
@@ -51,16 +53,21 @@ class SkinBridge:
         robot: the robot (its cuffs and link names).
         world: the MuJoCo world.
         seed: the board's part-to-part variation and noise.
+        host: build the host side (:attr:`decoder`, :attr:`touch` and the board's
+            calibration, fitted from a simulated reference procedure) now; a board whose
+            bytes are decoded elsewhere (the live sim node) passes False and never pays
+            for them (they are built on first use).
     """
 
-    def __init__(self, robot: Robot, world: World, seed: int = 0) -> None:
+    def __init__(self, robot: Robot, world: World, seed: int = 0, *, host: bool = True) -> None:
         self.robot = robot
         self.world = world
         self.layout = SkinLayout.from_cuffs(robot.description.cuffs)
         self.pad_count = self.layout.pad_count
+        self.seed = seed
         self.skin = SimulatedSkin(self.pad_count, seed=seed)
-        self.decoder = FrameDecoder(self.pad_count)
-        self.touch = TouchDecoder(board_calibration(self.pad_count, seed))
+        if host:  # fit and warm up now, not inside the first cycle
+            _ = self.decoder, self.touch
         cuffs = {c.name: c for c in robot.description.cuffs}
         self._body_of_cuff = {c.name: world.model.body(c.link).id for c in robot.description.cuffs}
         # geom id → index into self._cuffs, or -1 for every geom that is not a cuff
@@ -76,6 +83,16 @@ class SkinBridge:
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
+
+    @functools.cached_property
+    def decoder(self) -> FrameDecoder:
+        """The host's frame decoder (bytes → frames)."""
+        return FrameDecoder(self.pad_count)
+
+    @functools.cached_property
+    def touch(self) -> TouchDecoder:
+        """The host's touch decoder, calibrated on this board (:func:`board_calibration`)."""
+        return TouchDecoder(board_calibration(self.pad_count, self.seed))
 
     def sense(self, data: mujoco.MjData) -> None:
         """One board sample from the current contacts (call after each physics step)."""

@@ -86,7 +86,7 @@ def run(options: NodeOptions) -> int:
     d.qpos[world.robot_qpos] = np.asarray(scenario.start, float)
     mujoco.mj_forward(m, d)
     arm = MujocoRobot(world, d)
-    board = SkinBridge(robot, world, seed=options.seed)
+    board = SkinBridge(robot, world, seed=options.seed, host=False)  # the skin node decodes
     human = HumanScript(scenario.human, robot, world, scenario.source) if scenario.human else None
     rate = options.rate or scenario.control_rate
     steps = max(1, round(1.0 / rate / scenario.physics_dt))
