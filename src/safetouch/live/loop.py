@@ -461,7 +461,7 @@ class LiveLoop:
     def _arrows(self) -> FloatArray:
         sim = self.sim
         m, d = sim.model, sim.data
-        robot = sim._is_robot
+        robot = sim.contact_scan.is_robot
         f6 = np.zeros(6)
         out = []
         for i, (g1, g2) in enumerate(d.contact.geom.tolist()):

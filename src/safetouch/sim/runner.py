@@ -22,6 +22,7 @@ from safetouch.errors import ScenarioError, SimulationWarning
 from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot, load_robot
+from safetouch.sim.contact_scan import ContactScan
 from safetouch.sim.human import HumanScript
 from safetouch.sim.recording import Recording
 from safetouch.sim.robot import MujocoRobot
@@ -379,22 +380,15 @@ class Simulation:
         ctl.reset(arm.read_state())
         self.steps_per_cycle = max(1, round(cfg.cycle.dt / scenario.physics_dt))
         self._fromto = np.zeros(6)
-        self._f6 = np.zeros(6)
         self.target_set = scenario.target is None
-        self._is_robot = [False] * m.ngeom  # geom id → part of the robot
-        for g in world.robot_geoms.tolist():
-            self._is_robot[g] = True
         self.cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
-        self._partner = world.geom_partner.tolist()  # geom id → index into world.partners, -1
-        self._is_cuff = [g in world.cuff_geoms for g in range(m.ngeom)]
-        self._is_base = [g in world.base_geoms for g in range(m.ngeom)]
-        self._table = world.partners.index("table")
         h = scenario.human
         self.press = (
             (h.press_start, h.press_window()[1] + PRESS_RELEASE_S)
             if h is not None and h.scripted_press
             else (math.inf, -math.inf)
         )
+        self.contact_scan = ContactScan(world, self.press)
         self._tool_site = m.site(robot.description.tool_name).id
         self._state = arm.read_state()
         # The collision monitor's thresholds (constant), recorded beside its residuals; the
@@ -414,15 +408,7 @@ class Simulation:
         """
         scenario, world, m, d = self.scenario, self.world, self.model, self.data
         arm, skin, human, ctl = self.arm, self.skin, self.human, self.ctl
-        f6 = self._f6
-        is_robot, partner, is_cuff, is_base = (
-            self._is_robot,
-            self._partner,
-            self._is_cuff,
-            self._is_base,
-        )
-        table, press = self._table, self.press
-        n_partners = len(world.partners)
+        scan = self.contact_scan
         clock = time.perf_counter
         w_phys = w_board = w_host = w_ctl = w_drive = 0.0
         t = float(d.time)
@@ -442,9 +428,7 @@ class Simulation:
         c2 = clock()
         w_host += c1 - c0
         w_ctl += c2 - c1
-        peak = 0.0
-        body_peak = [0.0] * n_partners
-        unplanned = False
+        scan.begin()
         for _ in range(self.steps_per_cycle):
             c0 = clock()
             if human is not None:
@@ -458,30 +442,7 @@ class Simulation:
             w_drive += c1 - c0
             w_phys += c2 - c1
             w_board += c3 - c2
-            # per partner, the total force (world frame) on the robot this step
-            if not d.ncon:
-                continue  # nothing touches (the common case): no contact to scan
-            totals: dict[int, list[float]] = {}
-            deliberate = press[0] <= float(d.time) <= press[1]
-            con = d.contact  # one wrapper per step (each attribute read builds one)
-            for i, (g1, g2) in enumerate(con.geom.tolist()):
-                if not (is_robot[g1] or is_robot[g2]):
-                    continue
-                mujoco.mj_contactForce(m, d, i, f6)
-                peak = max(peak, float(f6[0]))
-                rg, og = (g1, g2) if is_robot[g1] else (g2, g1)
-                p = partner[og]
-                if p < 0 or (p == table and is_base[rg]):
-                    continue  # the base is bolted to the table
-                if not (p == 0 and deliberate and is_cuff[rg]):
-                    unplanned = True
-                fr = con.frame[i].tolist()
-                fn, ft1, ft2 = f6[:3].tolist()
-                acc = totals.setdefault(p, [0.0, 0.0, 0.0])
-                for a in range(3):
-                    acc[a] += fn * fr[a] + ft1 * fr[3 + a] + ft2 * fr[6 + a]
-            for p, (fx, fy, fz) in totals.items():
-                body_peak[p] = max(body_peak[p], math.sqrt(fx * fx + fy * fy + fz * fz))
+            scan.step(d)
         if np.any(d.warning.number):
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
@@ -504,14 +465,14 @@ class Simulation:
             hand=d.site_xpos[self._tool_site],
             arm_angle=ctl.arm_angle,
             skin_force=per_cuff,
-            contact_force=peak,
+            contact_force=scan.peak,
             clearance=_clearances(world, d, self._fromto) if world.obstacle_geoms else None,
             human=human.position(d) if human else None,
             mode=ctl.mode,
             qpos=d.qpos,
             mocap=d.mocap_pos,
-            body_force=np.array(body_peak),
-            unplanned=unplanned,
+            body_force=np.array(scan.body_peak),
+            unplanned=scan.unplanned,
             residual=residual,
             threshold=threshold,
             qd=state.qd,
