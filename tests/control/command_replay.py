@@ -59,10 +59,8 @@ def record(name: str, n_cycles: int) -> dict[str, Any]:
         log["tau"].append(np.array(state.tau, float))
         log["stamp"].append(skin.stamp)
         for c in skin.contacts:
-            contacts.append(
-                [k, cuffs.index(c.cuff), links.index(c.link), *c.point, *c.normal]
-                + [c.force, c.pad, c.stamp]
-            )
+            row = [k, cuffs.index(c.cuff), links.index(c.link), *c.point, *c.normal]
+            contacts.append([*row, c.force, c.pad, c.stamp])
         cmd = step(state, skin, t)
         log["cmd_q"].append(np.array(cmd.q))
         log["cmd_qd"].append(np.array(cmd.qd))

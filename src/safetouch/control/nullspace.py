@@ -35,18 +35,22 @@ controller takes this path instead, chosen by :func:`resolver_for` and
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from safetouch import jit
 from safetouch.control import attractor
 from safetouch.control.behaviours.elbow_motion import ElbowMotion
 from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
 from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState
-from safetouch.model import kinematics as kin
-from safetouch.model.lie import FloatArray, cross, log_so3
+from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
+
+if TYPE_CHECKING:
+    from safetouch.control.nullspace_kernels import NullspaceParams
 
 EPSILON = 0.04
 """σ_min below which the least squares are damped (m or rad per rad)."""
@@ -66,42 +70,8 @@ LIMIT_GAIN = 2.0
 """Rate (1/s) of the limit avoidance per radian inside the margin."""
 
 
-def point_jacobian(chain: kin.Chain, F: FloatArray, link: int, p: FloatArray) -> FloatArray:
-    """(3, n) Jacobian of the base-frame velocity of point p (m) fixed on link ``link``.
-
-    Column j ≤ link is v_j + ω_j × p for joint j's moved twist (v_j, ω_j); later joints
-    do not move the link (zero columns).
-    """
-    cols = kin.space_columns(chain, F)  # (n, 6)
-    J = np.zeros((3, chain.dof))
-    w = cols[: link + 1, 3:]
-    J[:, : link + 1] = (cols[: link + 1, :3] + cross(w, p)).T
-    return J
-
-
-def tool_jacobian(chain: kin.Chain, F: FloatArray, T: FloatArray) -> FloatArray:
-    """(6, n) Jacobian of the tool point's velocity and the angular velocity (base frame)."""
-    cols = kin.space_columns(chain, F)
-    J = np.empty((6, chain.dof))
-    J[:3] = (cols[:, :3] + cross(cols[:, 3:], T[:3, 3])).T
-    J[3:] = cols[:, 3:].T
-    return J
-
-
-def damped_pinv(J: FloatArray) -> FloatArray:
-    """(n, m) damped pseudo-inverse J⁺_λ = Jᵀ (J Jᵀ + λ² I)⁻¹ with λ from σ_min (above)."""
-    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    smin = float(sv[-1])
-    lam2 = LAMBDA_MAX**2 * (1.0 - (smin / EPSILON) ** 2) if smin < EPSILON else 0.0
-    return (Vt.T * (sv / (sv * sv + lam2))) @ U.T
-
-
-def pose_error(T_des: FloatArray, T: FloatArray) -> FloatArray:
-    """(6,) position and orientation error of T against T_des, base frame (m, rad)."""
-    e = np.empty(6)
-    e[:3] = T_des[:3, 3] - T[:3, 3]
-    e[3:] = log_so3(T_des[:3, :3] @ T[:3, :3].T)
-    return e
+KERNELS = "safetouch.control.nullspace_kernels"
+"""The compiled DLS and null-space kernels (warmed up by :class:`NullspaceResolver`)."""
 
 
 class NullspaceResolver(SRSResolver):
@@ -123,46 +93,55 @@ class NullspaceResolver(SRSResolver):
             + float(np.linalg.norm(tool - np.asarray(d.wrist_ref)))
         )
         self.null_qd = np.zeros(robot.dof)
-        self._last: tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray]] | None = None
-
-    def nullspace(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Link frames (n, 4, 4), the tool Jacobian (6, n) and N(q) = I − J⁺_λ J (n, n).
-
-        The elbow behaviour and the next solve ask at the same q (the last target): the
-        last answer is kept for that q."""
-        if self._last is not None and np.array_equal(self._last[0], q):
-            return self._last[1]
-        T, F = kin.fk_and_frames(self.robot.chain, q)
-        J = tool_jacobian(self.robot.chain, F, T)
-        out = (F, J, np.eye(self.robot.dof) - damped_pinv(J) @ J)
-        self._last = (np.array(q, dtype=float), out)
-        return out
+        c, e = robot.chain, config.elbow
+        jit.warm_up(KERNELS)
+        k = jit.kernels(KERNELS)
+        self.params: NullspaceParams = k.NullspaceParams(
+            c.B_first,  # read-only, as fk_one is compiled for them
+            c.C_next_T,
+            c.C_tool_T,
+            c.C_link_T,
+            np.array(c.axes, dtype=float),
+            *(np.array(a, dtype=float) for a in (robot.lower, robot.upper)),
+            *(np.array(a, dtype=float) for a in (robot.velocity_limit, robot.acceleration_limit)),
+            float(config.cycle.dt),
+            ITERATIONS,
+            TOLERANCE,
+            EPSILON,
+            LAMBDA_MAX,
+            LIMIT_MARGIN,
+            LIMIT_GAIN,
+            float(e.deadband),
+            float(e.admittance),
+            G_MAX,
+            float(config.cycle.joint_speed_share),
+        )
+        # The cycle's arrays are C-ordered float64 (the state's, the kernels' own): the
+        # entry points skip numba's per-call dispatch (``safetouch.jit.entry_point``).
+        n, z = robot.dof, np.zeros(robot.dof)
+        self._solve = jit.entry_point(k.solve_into, z, z, np.eye(4), self.params, z.copy())
+        self.elbow_step = jit.entry_point(
+            k.elbow_into,
+            z,
+            np.zeros((n, 4, 4)),
+            np.zeros(1, dtype=np.int64),
+            np.zeros((1, 3)),
+            np.zeros((1, 3)),
+            self.params,
+            z.copy(),
+        )
+        """``elbow_into(q_ik, frames, links, points, forces, params, null_qd)`` (see
+        :func:`~safetouch.control.nullspace_kernels.elbow_into`), dispatch skipped."""
 
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
         """The joints that put the hand at T_des, from the last target plus this cycle's
-        null-space motion; None if the DLS does not get within ``MAX_ERROR``."""
-        r = self.robot
-        q = np.array(s.q_ik, dtype=float)
-        qd_n = self.null_qd + self._limit_avoidance(q)
-        if qd_n.any():
-            q += self.config.cycle.dt * (self.nullspace(q)[2] @ qd_n)
-        e = np.zeros(6)
-        for _ in range(ITERATIONS):
-            T, F = kin.fk_and_frames(r.chain, q)
-            e = pose_error(T_des, T)
-            if np.abs(e).max() < TOLERANCE:
-                break
-            q += damped_pinv(tool_jacobian(r.chain, F, T)) @ e
-        if not np.isfinite(q).all() or float(np.linalg.norm(e[:3])) > MAX_ERROR:
+        null-space motion (``null_qd``, plus the limit avoidance); None if the DLS does
+        not get within ``MAX_ERROR`` (compiled: :func:`~safetouch.control.
+        nullspace_kernels.solve_into`)."""
+        q = np.empty(self.robot.dof)
+        if not self._solve(s.q_ik, self.null_qd, T_des, self.params, q) <= MAX_ERROR:
             return None
         return q
-
-    def _limit_avoidance(self, q: FloatArray) -> FloatArray:
-        """Joint velocity (rad/s) pushing joints inside ``LIMIT_MARGIN`` of a limit back."""
-        r = self.robot
-        low = np.maximum(0.0, r.lower + LIMIT_MARGIN - q)
-        high = np.maximum(0.0, q - (r.upper - LIMIT_MARGIN))
-        return LIMIT_GAIN * (low - high)
 
     def arm_angle_caps(self, T_des: FloatArray, s: ControllerState) -> tuple[float, float]:
         """No arm angle on this path: no caps on α̇ (the joint limits bound the motion)."""
@@ -202,36 +181,19 @@ class NullspaceElbowMotion:
         self._link = {name: i for i, name in enumerate(robot.link_names)}
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
-        """This cycle's null-space joint velocity q̇_n (rad/s), left in the resolver."""
-        cfg = self.config.elbow
-        qd = np.zeros(self.robot.dof)
+        """This cycle's null-space joint velocity q̇_n (rad/s), left in the resolver
+        (compiled: :func:`~safetouch.control.nullspace_kernels.elbow_into`)."""
         pushes = cycle.touching.get(self.role, [])
-        if pushes:
-            N = self.resolver.nullspace(s.q_ik)[2]
-            for c in pushes:
-                f = c.force_vector
-                size = float(np.linalg.norm(f)) - cfg.deadband
-                if size <= 0.0:
-                    continue
-                Jc = point_jacobian(
-                    self.robot.chain, cycle.frames, self._link[c.contact.link], c.point
-                )
-                d = N @ (Jc.T @ f)
-                v = float(np.linalg.norm(Jc @ d))
-                if v < 1e-12:
-                    continue
-                g = min(cfg.admittance * size / v, G_MAX)
-                qd += g * d
-        r, dt = self.robot, self.config.cycle.dt
-        share = self.config.cycle.joint_speed_share
-        over = float(np.max(np.abs(qd) / (share * r.velocity_limit)))
-        if over > 1.0:
-            qd /= over
-        # Ramp q̇_n at half the joints' acceleration limits (the other half stays for the
-        # hand), so that the tracked joints follow the targets exactly and the hand with them.
-        step = qd - self.resolver.null_qd
-        over = float(np.max(np.abs(step) / (0.5 * r.acceleration_limit * dt)))
-        self.resolver.null_qd = self.resolver.null_qd + (step / over if over > 1.0 else step)
+        k = len(pushes)
+        links = np.empty(k, dtype=np.int64)
+        points, forces = np.empty((k, 3)), np.empty((k, 3))
+        for i, c in enumerate(pushes):
+            links[i] = self._link[c.contact.link]
+            points[i] = c.point
+            forces[i] = c.force_vector
+        self.resolver.elbow_step(
+            s.q_ik, cycle.frames, links, points, forces, self.resolver.params, self.resolver.null_qd
+        )
 
 
 def resolver_for(robot: Robot, config: ControllerConfig) -> SRSResolver:
