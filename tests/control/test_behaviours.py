@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import reference_redundancy
 from control_helpers import CORA_Q0, forearm_push, make, run, touch
 
 import safetouch
-from safetouch.control import redundancy
 from safetouch.model.lie import log_so3
 
 
 def _tangent(robot: safetouch.Robot, q: np.ndarray) -> np.ndarray:
-    return redundancy.circle_geometry(robot.arm_points(q))[2]
+    return reference_redundancy.circle_geometry(robot.arm_points(q))[2]
 
 
 def test_tangent_points_towards_increasing_arm_angle(cora: safetouch.Robot) -> None:
@@ -19,7 +19,7 @@ def test_tangent_points_towards_increasing_arm_angle(cora: safetouch.Robot) -> N
     rng = np.random.default_rng(0)
     for q in cora.random_configuration(rng, 50):
         pts = cora.arm_points(q)
-        if redundancy.circle_geometry(pts)[3] < 0.05:
+        if reference_redundancy.circle_geometry(pts)[3] < 0.05:
             continue
         T = cora.fk(q)
         a = cora.arm_angle(q)

@@ -10,10 +10,10 @@ from importlib import resources
 from typing import Any
 
 import numpy as np
+import reference_redundancy
 from control_helpers import CORA_Q0, make, run, touch
 
 import safetouch
-from safetouch.control import redundancy
 from safetouch.model.description import parse_description
 
 
@@ -24,7 +24,7 @@ def _cora(change: Any) -> safetouch.Robot:
 
 
 def _tangent(robot: safetouch.Robot, q: np.ndarray) -> np.ndarray:
-    return redundancy.circle_geometry(robot.arm_points(q))[2]
+    return reference_redundancy.circle_geometry(robot.arm_points(q))[2]
 
 
 def _swap(cuffs: list[dict[str, Any]]) -> None:

@@ -82,7 +82,11 @@ from safetouch.model.robot import Robot
 from safetouch.skin.cuff import SkinContact
 
 #: The kernel modules of one cycle, compiled (or loaded) by :meth:`HapticController.reset`.
-CYCLE_KERNELS = ("safetouch.control.limits_kernels", "safetouch.control.attractor_kernels")
+CYCLE_KERNELS = (
+    "safetouch.control.limits_kernels",
+    "safetouch.control.attractor_kernels",
+    "safetouch.control.redundancy_kernels",
+)
 
 
 def _controller_dynamics(robot: Robot, config: ControllerConfig) -> RigidBodyDynamics:

@@ -34,7 +34,6 @@ controller takes this path instead, chosen by :func:`resolver_for` and
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -142,10 +141,6 @@ class NullspaceResolver(SRSResolver):
         if not self._solve(s.q_ik, self.null_qd, T_des, self.params, q) <= MAX_ERROR:
             return None
         return q
-
-    def arm_angle_caps(self, T_des: FloatArray, s: ControllerState) -> tuple[float, float]:
-        """No arm angle on this path: no caps on α̇ (the joint limits bound the motion)."""
-        return math.inf, math.inf
 
     def reach_error(self, T: FloatArray, prefix: FloatArray) -> float:
         """How far (m) the tool point of T lies beyond the arm's straight length from the

@@ -24,58 +24,22 @@ keeps the posture it was given unless a repellor pushes it away.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from safetouch.control.config import ElbowConfig
-from safetouch.control.limits import braking_speed_scalar
-from safetouch.model.lie import FloatArray, cross, norm3
-from safetouch.skin.cuff import BaseContact
+from safetouch.jit import entry_point, kernels
+from safetouch.model.lie import FloatArray
+
+if TYPE_CHECKING:
+    from safetouch.control.redundancy_kernels import ElbowParams
+    from safetouch.model.srs import ArmParams
+
+KERNELS = "safetouch.control.redundancy_kernels"
+"""The compiled step of α (warmed up by ``HapticController.reset``)."""
 
 TWO_PI = 2.0 * math.pi
-
-
-def circle_geometry(points: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, float]:
-    """Axis u, centre c, tangent t (for increasing α) and radius r of the elbow circle.
-
-    Args:
-        points: (3, 3) shoulder centre, elbow, wrist centre (m, base frame).
-    """
-    s, e, w = points
-    sw = w - s
-    u = sw / norm3(sw)
-    c = s + float((e - s) @ u) * u
-    radial = e - c
-    r = norm3(radial)
-    if r < 1e-9:
-        return u, c, np.zeros(3), 0.0
-    return u, c, cross(radial / r, u), r
-
-
-def touch_drive(
-    contacts: Sequence[BaseContact], points: FloatArray, cfg: ElbowConfig
-) -> tuple[float, bool]:
-    """α̇ (rad/s) from upper-arm contacts and whether any tangential push is felt."""
-    if not contacts:
-        return 0.0, False
-    s, e, _ = points
-    _, _, t, r = circle_geometry(points)
-    if r < 1e-6:
-        return 0.0, False
-    se = e - s
-    L2 = float(se @ se)
-    rate = 0.0
-    felt = False
-    for c in contacts:
-        ft = float(c.force_vector @ t)
-        if abs(ft) <= cfg.deadband:
-            continue
-        felt = True
-        ft -= math.copysign(cfg.deadband, ft)
-        frac = min(1.0, max(0.0, float((c.point - s) @ se) / L2))
-        rate += cfg.admittance * frac * ft / r
-    return rate, felt
 
 
 def merge_wrap(intervals: FloatArray) -> list[tuple[float, float]]:
@@ -117,64 +81,50 @@ def nearest_feasible(intervals: FloatArray, alpha: float) -> float | None:
     return best
 
 
-def arm_angle_rate(
+def alpha_step(
+    frames: FloatArray,
+    push_points: FloatArray,
+    push_forces: FloatArray,
     alpha: float,
     alpha_pref: float,
-    drive: float | None,
+    alpha_rate: float,
+    settling: bool,
     arc: tuple[float, float] | None,
-    cfg: ElbowConfig,
-) -> float:
-    """α̇ (rad/s), saturated at ``rate_max``; ``drive`` None means not touched."""
-    if drive is None:
-        rate = -cfg.lambda_preferred * math.sin(alpha - alpha_pref)
-    else:
-        rate = drive
-    if arc is not None and math.isfinite(arc[0]):
-        lo, hi = arc
-        rate += cfg.repel_strength * (
-            _bump(alpha - lo, cfg.repel_range) - _bump(hi - alpha, cfg.repel_range)
-        )
-    return max(-cfg.rate_max, min(cfg.rate_max, rate))
+    rate_in: float,
+    T_des: FloatArray,
+    prefix: FloatArray,
+    q_ik: FloatArray,
+    arm: ArmParams,
+    share: float,
+    params: ElbowParams,
+) -> tuple[float, float, float, bool]:
+    """One cycle of α (compiled: :func:`~safetouch.control.redundancy_kernels.alpha_step`).
 
+    On its feasible arc (``arc`` not None): the touch drive of the pushes (``push_points``
+    and ``push_forces``, (k, 3) m and N, base frame, on the upper arm whose shoulder,
+    elbow and wrist come from the link ``frames``), else — just released (``settling``:
+    α̇ brakes to rest, and the posture where it stops becomes α_pref) or untouched — the
+    preferred posture; plus the repellors at the arc's edges, saturated at ``rate_max``.
+    Off every arc the rate is ``rate_in`` (towards the nearest arc). Then the joints' caps:
+    |α̇| ≤ min_j ``share``·v_j / |∂q_j/∂α| and |α̈| ≤ min_j a_j / (2 |∂q_j/∂α|), with
+    ∂q/∂α a finite difference of the closed-form IK at ``T_des`` (branch nearest
+    ``q_ik``, trunk ``prefix`` held; ``share`` is half the speed share the hand leaves);
+    then |α̈| ≤ ``accel_max``, braking before the arc's edges minus ``boundary_margin``,
+    and the clamp inside that margin.
 
-def _bump(d: float, width: float) -> float:
-    """Repellor profile: 1 at an edge, falling to 0 at ``width`` inside (C¹, compact)."""
-    x = max(0.0, 1.0 - max(d, 0.0) / width)
-    return x * x
-
-
-def limit_rate(
-    rate: float,
-    rate_prev: float,
-    alpha: float,
-    arc: tuple[float, float] | None,
-    cfg: ElbowConfig,
-    dt: float,
-    rate_cap: float = math.inf,
-    accel_cap: float = math.inf,
-) -> float:
-    """Limit |α̇| and α̈ and brake before the arc's edges (minus the margin).
-
-    ``rate_cap`` and ``accel_cap`` come from the joints (what ∂q/∂α lets them follow);
-    the arm angle slows down smoothly instead of stopping dead at a forbidden sector, so
-    the joints can follow and the hand stays still.
+    Every array is C-ordered float64 (the cycle's own). Returns (α, α̇, α_pref, settling).
     """
-    a = min(cfg.accel_max, accel_cap)
-    rate = min(max(rate, -rate_cap), rate_cap)
-    rate = min(max(rate, rate_prev - a * dt), rate_prev + a * dt)
-    if arc is not None and math.isfinite(arc[0]):
-        lo, hi = arc[0] + cfg.boundary_margin, arc[1] - cfg.boundary_margin
-        up = braking_speed_scalar(hi - alpha, a, dt)
-        down = braking_speed_scalar(alpha - lo, a, dt)
-        rate = min(max(rate, -down), up)
-    return rate
+    lo, hi = arc if arc is not None else (0.0, 0.0)
+    args = (
+        frames, push_points, push_forces, float(alpha), float(alpha_pref), float(alpha_rate),
+        bool(settling), arc is not None, float(lo), float(hi), float(rate_in), T_des, prefix,
+        q_ik, arm, float(share), params,
+    )  # fmt: skip
+    if not _ENTRY:  # numba's dispatch costs more than the step (``jit.entry_point``)
+        _ENTRY.append(entry_point(kernels(KERNELS).alpha_step, *args))
+    out: tuple[float, float, float, bool] = _ENTRY[0](*args)
+    return out
 
 
-def clamp_to_arc(alpha: float, arc: tuple[float, float] | None, margin: float) -> float:
-    """Keep α at least ``margin`` inside its arc (its middle if the arc is narrower)."""
-    if arc is None or not math.isfinite(arc[0]):
-        return alpha
-    lo, hi = arc[0] + margin, arc[1] - margin
-    if lo > hi:
-        return (arc[0] + arc[1]) / 2.0
-    return min(max(alpha, lo), hi)
+_ENTRY: list[Callable[..., tuple[float, float, float, bool]]] = []
+"""The kernel's compiled entry point for the cycle's argument types, once built."""

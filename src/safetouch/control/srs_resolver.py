@@ -10,7 +10,6 @@ with the same methods.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from functools import cached_property
 
@@ -81,23 +80,6 @@ class SRSResolver:
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
         """IK at the commanded α on the branch nearest the last target, or None."""
         return self.ik_near(T_des, s.alpha, s.prefix, s.q_ik)
-
-    def arm_angle_caps(self, T_des: FloatArray, s: ControllerState) -> tuple[float, float]:
-        """|α̇| and |α̈| the joints can follow, from ∂q/∂α by a finite difference of the IK.
-
-        Self-motion may use half of each joint's speed (the share left over when the hand
-        moves) and half of its acceleration; the other half stays for the hand.
-        """
-        h = 1e-4
-        q_a = self.ik_near(T_des, s.alpha, s.prefix, s.q_ik)
-        q_b = None if q_a is None else self.ik_near(T_des, s.alpha + h, s.prefix, q_a)
-        if q_a is None or q_b is None:
-            return math.inf, math.inf
-        dq = np.abs(q_b - q_a) / h + 1e-9
-        share = 0.5 * (1.0 if not s.hand_v.any() else self.config.cycle.joint_speed_share)
-        rate = float(np.min(share * self.robot.velocity_limit / dq))
-        accel = float(np.min(0.5 * self.robot.acceleration_limit / dq))
-        return rate, accel
 
     def reach_error(self, T: FloatArray, prefix: FloatArray) -> float:
         """How far (m) pose T's wrist centre lies outside the reachable shell around the

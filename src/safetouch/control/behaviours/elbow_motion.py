@@ -11,6 +11,8 @@ null-space motion: the hand does not move.
 from __future__ import annotations
 
 import math
+from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,8 +22,16 @@ from safetouch.control.cycle import Cycle
 from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState, intent_pose
 from safetouch.errors import SafetouchError
-from safetouch.model import kinematics as kin
+from safetouch.jit import kernels
+from safetouch.model import srs
 from safetouch.model.robot import Robot
+
+if TYPE_CHECKING:
+    from safetouch.control.redundancy_kernels import ElbowParams
+    from safetouch.model.srs import ArmParams
+
+ARM_ANGLE_STEP = 1e-4
+"""The finite difference (rad) of α by which ∂q/∂α is taken for the joints' caps."""
 
 
 class ElbowMotion:
@@ -34,6 +44,21 @@ class ElbowMotion:
         self.config = config
         self.resolver = resolver
         self.dt = config.cycle.dt
+        e, c = config.elbow, robot.chain
+        self._params: ElbowParams = kernels(redundancy.KERNELS).ElbowParams(
+            e.deadband, e.admittance, e.lambda_preferred, e.repel_strength, e.repel_range,
+            e.rate_max, e.accel_max, e.boundary_margin, self.dt, ARM_ANGLE_STEP,
+            np.array(robot.velocity_limit, dtype=float),
+            np.array(robot.acceleration_limit, dtype=float),
+            np.array(c.point_frame, dtype=np.int64), np.array(c.point_joint, dtype=np.int64),
+            np.array(c.points_local, dtype=float), np.array(c.points_ref, dtype=float),
+        )  # fmt: skip
+
+    @cached_property
+    def _arm(self) -> ArmParams:
+        """The closed-form IK's constants of the arm (built on the first cycle, as the
+        resolver's own)."""
+        return srs.arm_params(self.robot.srs)
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """One step of α (and α̇) at this cycle's hand intent."""
@@ -44,38 +69,23 @@ class ElbowMotion:
         arc = s.arc
         if arc is None or not (arc[0] <= s.alpha <= arc[1]):
             arc = s.arc = redundancy.containing_arc(s.intervals, s.alpha)
-        pushes = cycle.touching.get(self.role, [])
-        drive, felt = (
-            redundancy.touch_drive(
-                pushes, kin.points_from_frames(self.robot.chain, cycle.frames), cfg
-            )
-            if pushes
-            else (0.0, False)
-        )
+        pushes = cycle.touching.get(self.role, ())
+        points, forces = np.empty((len(pushes), 3)), np.empty((len(pushes), 3))
+        for i, c in enumerate(pushes):
+            points[i] = c.point
+            forces[i] = c.force_vector
+        rate = 0.0
         if arc is None:
             # Outside every feasible arc (the constraints moved): head for the nearest.
             near = redundancy.nearest_feasible(s.intervals, s.alpha)
             rate = 0.0 if near is None else math.copysign(cfg.rate_max, near - s.alpha)
             if near is not None and abs(near - s.alpha) < cfg.rate_max * dt:
                 rate = (near - s.alpha) / dt
-        else:
-            # Touched: the contact drives α. Just released: α̇ brakes to zero and the
-            # posture where it comes to rest becomes the preferred one.
-            if felt:
-                s.settling = True
-            elif s.settling and abs(s.alpha_rate) < 1e-9:
-                s.settling = False
-            push = drive if felt else (0.0 if s.settling else None)
-            rate = redundancy.arm_angle_rate(s.alpha, s.alpha_pref, push, arc, cfg)
-        rate_cap, accel_cap = (
-            self.resolver.arm_angle_caps(T_des, s) if rate or s.alpha_rate else (math.inf, math.inf)
-        )
-        rate = redundancy.limit_rate(rate, s.alpha_rate, s.alpha, arc, cfg, dt, rate_cap, accel_cap)
-        alpha = redundancy.clamp_to_arc(s.alpha + rate * dt, arc, cfg.boundary_margin)
-        if s.settling:
-            s.alpha_pref = alpha
-        s.alpha_rate = (alpha - s.alpha) / dt
-        s.alpha = alpha
+        share = 0.5 * (1.0 if not s.hand_v.any() else self.config.cycle.joint_speed_share)
+        s.alpha, s.alpha_rate, s.alpha_pref, s.settling = redundancy.alpha_step(
+            cycle.frames, points, forces, s.alpha, s.alpha_pref, s.alpha_rate, s.settling,
+            arc, rate, T_des, s.prefix, s.q_ik, self._arm, share, self._params,
+        )  # fmt: skip
 
     def _update_arcs(self, t: float, T_des: np.ndarray, s: ControllerState) -> None:
         """Recompute the feasible arm angles when they are due."""
