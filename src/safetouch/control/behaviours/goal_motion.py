@@ -7,12 +7,16 @@ the hand this cycle (guiding pauses the goal motion). Without a target the hand 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import cached_property
+
 import numpy as np
 
 from safetouch.control import attractor
 from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
 from safetouch.control.state import ControllerState
+from safetouch.jit import entry_point, kernels
 
 
 class GoalMotion:
@@ -22,19 +26,35 @@ class GoalMotion:
         self.config = config
         self.dt = config.cycle.dt
 
+    @cached_property
+    def _step(self) -> Callable[..., float]:
+        """:func:`attractor.hand_step`'s kernel through its entry point (built on the
+        first step, after ``HapticController.reset`` compiled it): the hand state's
+        arrays are the kernel's own outputs or fresh C-ordered float64 copies, and the
+        target is copied contiguous each cycle, so numba's dispatch only repeats checks."""
+        z, R = np.zeros(3), np.eye(3)
+        return entry_point(
+            kernels(attractor.KERNELS).hand_step_into,
+            z, R, np.array([1.0, 0.0, 0.0]), 0.0, z, z, R, np.empty((0, 7)),
+            attractor.attractor_params(self.config.attractor), self.dt,
+            np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
+        )  # fmt: skip
+
     def update(self, cycle: Cycle, s: ControllerState) -> None:
-        """One step towards the target, if the hand is free this cycle."""
+        """One step of :func:`attractor.hand_step` towards the target, if the hand is
+        free this cycle."""
         if cycle.hand_driven:
             return
         if s.target is None:
             s.hand_v = np.zeros(3)
             return
-        s.hand, s.hand_v = attractor.hand_step(
-            s.hand,
-            s.target[:3, 3],
-            s.target[:3, :3],
-            s.packed_obstacles,
-            self.config.attractor,
-            self.dt,
-        )
+        h, T = s.hand, s.target
+        x, R, heading, v = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3)
+        speed = self._step(
+            h.position, h.rotation, h.heading, float(h.speed), h.velocity,
+            np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
+            s.packed_obstacles, attractor.attractor_params(self.config.attractor), self.dt,
+            x, R, heading, v,
+        )  # fmt: skip
+        s.hand, s.hand_v = attractor.HandState(x, R, heading, speed, v), v
         cycle.hand_driven = True
