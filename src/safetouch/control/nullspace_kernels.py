@@ -143,11 +143,13 @@ def _factor(J: FloatArray, epsilon: float, lambda_max: float, A: FloatArray, L: 
 
 
 @kernel
-def _solve_factored(L: FloatArray, b: FloatArray, y: FloatArray) -> None:
-    """y ← (L Lᵀ)⁻¹ b."""
-    m = L.shape[0]
-    for i in range(m):
-        s = b[i]
+def _pinv_times(
+    J: FloatArray, L: FloatArray, e: FloatArray, y: FloatArray, out: FloatArray
+) -> None:
+    """out ← J⁺_λ e = Jᵀ (L Lᵀ)⁻¹ e (n,); y (6,) ← (L Lᵀ)⁻¹ e on the way."""
+    m, n = J.shape
+    for i in range(m):  # L z = e, then Lᵀ y = z
+        s = e[i]
         for k in range(i):
             s -= L[i, k] * y[k]
         y[i] = s / L[i, i]
@@ -156,15 +158,6 @@ def _solve_factored(L: FloatArray, b: FloatArray, y: FloatArray) -> None:
         for k in range(i + 1, m):
             s -= L[k, i] * y[k]
         y[i] = s / L[i, i]
-
-
-@kernel
-def _pinv_times(
-    J: FloatArray, L: FloatArray, e: FloatArray, y: FloatArray, out: FloatArray
-) -> None:
-    """out ← J⁺_λ e = Jᵀ (L Lᵀ)⁻¹ e (n,)."""
-    _solve_factored(L, e, y)
-    m, n = J.shape
     for k in range(n):
         s = 0.0
         for i in range(m):
