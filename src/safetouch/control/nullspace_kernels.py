@@ -321,7 +321,7 @@ def example_params(n: int) -> NullspaceParams:
     is the one compiled for ``kinematics``; the rest fresh float64 arrays)."""
 
     def frozen(a: FloatArray) -> FloatArray:
-        a = np.array(a, dtype=np.float64)
+        a = np.ascontiguousarray(a, dtype=np.float64).copy()  # C-ordered, as the chain's
         a.flags.writeable = False
         return a
 
