@@ -14,6 +14,7 @@ import safetouch
 from safetouch.control import ControllerConfig, redundancy
 from safetouch.control.behaviours.elbow_motion import ElbowMotion
 from safetouch.control.srs_resolver import SRSResolver
+from safetouch.control.state import ControllerState
 from safetouch.model import kinematics as kin
 from safetouch.skin.cuff import SkinContact
 
@@ -58,10 +59,11 @@ def test_the_compiled_alpha_step_is_the_python_one(
     prefix = q[: CORA.description.n_prefix].copy()
     points = np.array([b.point for b in pushes]).reshape(-1, 3)
     forces = np.array([b.force_vector for b in pushes]).reshape(-1, 3)
-    got = redundancy.alpha_step(
-        F, points, forces, alpha, pref, rate_prev, settling, arc, rate_in, T, prefix, q,
-        ELBOW._arm, share, ELBOW._params,
-    )  # fmt: skip
+    s = ControllerState.empty(CORA.dof, CORA.description.n_prefix)
+    s.alpha, s.alpha_pref, s.alpha_rate, s.settling = alpha, pref, rate_prev, settling
+    s.prefix, s.q_ik = prefix, q
+    redundancy.alpha_step(s, F, (points, forces), arc, rate_in, T, ELBOW._arm, share, ELBOW._params)
+    got = (s.alpha, s.alpha_rate, s.alpha_pref, s.settling)
     want = ref.alpha_step(
         CORA, F, pushes, alpha, pref, rate_prev, settling, arc, rate_in, T, prefix, q,
         share, CFG.elbow, CFG.cycle.dt,

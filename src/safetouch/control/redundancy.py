@@ -34,6 +34,7 @@ from safetouch.model.lie import FloatArray
 
 if TYPE_CHECKING:
     from safetouch.control.redundancy_kernels import ElbowParams
+    from safetouch.control.state import ControllerState
     from safetouch.model.srs import ArmParams
 
 KERNELS = "safetouch.control.redundancy_kernels"
@@ -82,48 +83,42 @@ def nearest_feasible(intervals: FloatArray, alpha: float) -> float | None:
 
 
 def alpha_step(
+    s: ControllerState,
     frames: FloatArray,
-    push_points: FloatArray,
-    push_forces: FloatArray,
-    alpha: float,
-    alpha_pref: float,
-    alpha_rate: float,
-    settling: bool,
+    pushes: tuple[FloatArray, FloatArray],
     arc: tuple[float, float] | None,
     rate_in: float,
     T_des: FloatArray,
-    prefix: FloatArray,
-    q_ik: FloatArray,
     arm: ArmParams,
     share: float,
     params: ElbowParams,
-) -> tuple[float, float, float, bool]:
-    """One cycle of α (compiled: :func:`~safetouch.control.redundancy_kernels.alpha_step`).
+) -> None:
+    """One cycle of α: updates ``s.alpha``, ``s.alpha_rate``, ``s.alpha_pref`` and
+    ``s.settling`` (compiled: :func:`~safetouch.control.redundancy_kernels.alpha_step`).
 
-    On its feasible arc (``arc`` not None): the touch drive of the pushes (``push_points``
-    and ``push_forces``, (k, 3) m and N, base frame, on the upper arm whose shoulder,
-    elbow and wrist come from the link ``frames``), else — just released (``settling``:
-    α̇ brakes to rest, and the posture where it stops becomes α_pref) or untouched — the
-    preferred posture; plus the repellors at the arc's edges, saturated at ``rate_max``.
-    Off every arc the rate is ``rate_in`` (towards the nearest arc). Then the joints' caps:
+    On its feasible arc (``arc`` not None): the touch drive of the ``pushes`` (points and
+    forces, each (k, 3) m and N, base frame, on the upper arm whose shoulder, elbow and
+    wrist come from the link ``frames``), else — just released (``settling``: α̇ brakes
+    to rest, and the posture where it stops becomes α_pref) or untouched — the preferred
+    posture; plus the repellors at the arc's edges, saturated at ``rate_max``. Off every
+    arc the rate is ``rate_in`` (towards the nearest arc). Then the joints' caps:
     |α̇| ≤ min_j ``share``·v_j / |∂q_j/∂α| and |α̈| ≤ min_j a_j / (2 |∂q_j/∂α|), with
     ∂q/∂α a finite difference of the closed-form IK at ``T_des`` (branch nearest
-    ``q_ik``, trunk ``prefix`` held; ``share`` is half the speed share the hand leaves);
-    then |α̈| ≤ ``accel_max``, braking before the arc's edges minus ``boundary_margin``,
-    and the clamp inside that margin.
+    ``s.q_ik``, trunk ``s.prefix`` held; ``share`` is half the speed share the hand
+    leaves); then |α̈| ≤ ``accel_max``, braking before the arc's edges minus
+    ``boundary_margin``, and the clamp inside that margin.
 
-    Every array is C-ordered float64 (the cycle's own). Returns (α, α̇, α_pref, settling).
+    Every array is C-ordered float64 (the cycle's own: not checked).
     """
     lo, hi = arc if arc is not None else (0.0, 0.0)
     args = (
-        frames, push_points, push_forces, float(alpha), float(alpha_pref), float(alpha_rate),
-        bool(settling), arc is not None, float(lo), float(hi), float(rate_in), T_des, prefix,
-        q_ik, arm, float(share), params,
+        frames, pushes[0], pushes[1], float(s.alpha), float(s.alpha_pref),
+        float(s.alpha_rate), bool(s.settling), arc is not None, float(lo), float(hi),
+        float(rate_in), T_des, s.prefix, s.q_ik, arm, float(share), params,
     )  # fmt: skip
     if not _ENTRY:  # numba's dispatch costs more than the step (``jit.entry_point``)
         _ENTRY.append(entry_point(kernels(KERNELS).alpha_step, *args))
-    out: tuple[float, float, float, bool] = _ENTRY[0](*args)
-    return out
+    s.alpha, s.alpha_rate, s.alpha_pref, s.settling = _ENTRY[0](*args)
 
 
 _ENTRY: list[Callable[..., tuple[float, float, float, bool]]] = []

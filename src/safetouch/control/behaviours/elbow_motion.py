@@ -82,10 +82,9 @@ class ElbowMotion:
             if near is not None and abs(near - s.alpha) < cfg.rate_max * dt:
                 rate = (near - s.alpha) / dt
         share = 0.5 * (1.0 if not s.hand_v.any() else self.config.cycle.joint_speed_share)
-        s.alpha, s.alpha_rate, s.alpha_pref, s.settling = redundancy.alpha_step(
-            cycle.frames, points, forces, s.alpha, s.alpha_pref, s.alpha_rate, s.settling,
-            arc, rate, T_des, s.prefix, s.q_ik, self._arm, share, self._params,
-        )  # fmt: skip
+        redundancy.alpha_step(
+            s, cycle.frames, (points, forces), arc, rate, T_des, self._arm, share, self._params
+        )
 
     def _update_arcs(self, t: float, T_des: np.ndarray, s: ControllerState) -> None:
         """Recompute the feasible arm angles when they are due."""
