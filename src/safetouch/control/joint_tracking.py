@@ -33,6 +33,7 @@ from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState, intent_pose
 from safetouch.control.types import JointCommand
 from safetouch.jit import entry_point, kernels, warm_up
+from safetouch.model import kinematics as kin
 from safetouch.model.lie import FloatArray, exp_so3, log_so3, norm3
 from safetouch.model.robot import Robot
 
@@ -134,7 +135,7 @@ class JointTracking:
         s.q, s.qd = q_new, qd
         if held_back > 1e-9 and not (solved and held_back <= self._held_back_ok):
             # Limited: if the hand falls far behind its intent, the intent waits for it.
-            T_cmd = self.robot.fk(q_new)
+            T_cmd = kin.fk(self.robot.chain, q_new)  # q_new: the kernel's own (n,) output
             if norm3(T_cmd[:3, 3] - T_des[:3, 3]) > RESYNC_DISTANCE:
                 self.resolver.sync(s, q_new, qd)
         return JointCommand(cycle.t, q_new.copy(), qd.copy())
