@@ -91,6 +91,16 @@ class _Watcher:
         self.resume_pub = self.node.publisher(
             wire.RESUME_TOPIC, wire.EMPTY, wire.type_hash(wire.EMPTY)
         )
+        # the sim's ground truth: the table's force on the robot (the base rests on it: 0)
+        self.table_force: list[float] = []
+        self.node.subscription(
+            wire.sim_force_topic("table"),
+            wire.FLOAT64,
+            wire.type_hash(wire.FLOAT64),
+            lambda cdr, _a: self.table_force.append(
+                float(messages.deserialize(cdr, wire.FLOAT64).data)
+            ),
+        )
 
     def mode(self) -> str:
         return self.status.get("mode", "")
@@ -144,6 +154,8 @@ def test_every_fault_ends_in_a_protective_stop_and_nothing_restarts_by_itself(
         _until(lambda: sim.has("started"), 90.0, "the sim node to start")
         _until(lambda: watch.mode() == "task", 20.0, "the arm to move to its target")
         assert not ctl.has("stop at")
+        _until(lambda: len(watch.table_force) > 10, 10.0, "the sim's /sim/contact_force")
+        assert watch.table_force[-1] == 0.0  # the base bolted to the table is no contact
 
         # freeze the skin node: the skin watchdog stops the arm
         os.kill(procs["skin"].pid, signal.SIGSTOP)
@@ -408,3 +420,18 @@ def test_the_recorder_writes_the_wire_bytes_and_a_run_bags_topics(tmp_path: Path
     assert (wire.COMMAND_TOPIC, wire.JOINT_STATE) in topics(NodeOptions("fig6"))
     with pytest.raises(SafetouchError, match="exists already"):
         write_live_bag(folder, robot, records)
+
+
+def test_the_sims_ground_truth_is_rosbags_bytes() -> None:
+    from safetouch.ros.bag import topic_name
+
+    for x in (0.0, 12.5, -3.25e-9):
+        assert wire.float64_cdr(x) == messages.serialize(messages.float64(x))
+    cdr = wire.point_cdr(1.5, "base", np.array([0.1, -0.2, 0.3]))
+    p = messages.deserialize(cdr, wire.POINT_STAMPED)
+    assert (p.header.frame_id, p.point.x, p.point.z) == ("base", 0.1, 0.3)
+    assert wire.sim_topics(["person", "box 1"], person=True) == [
+        ("/sim/contact_force/person", wire.FLOAT64),
+        (f"/sim/contact_force/{topic_name('box 1')}", wire.FLOAT64),
+        (wire.SIM_HAND_TOPIC, wire.POINT_STAMPED),
+    ]

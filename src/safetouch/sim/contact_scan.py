@@ -17,7 +17,21 @@ import math
 import mujoco
 import numpy as np
 
+from safetouch.sim.scenario import Scenario
 from safetouch.sim.world import World
+
+PRESS_RELEASE_S = 0.1
+"""How long (s) after its scripted release the person's hand still counts as the
+deliberate press (it takes that long to leave the cuff)."""
+
+
+def press_window(scenario: Scenario) -> tuple[float, float]:
+    """(start, end) s in which the person's contact with a cuff is the deliberate press;
+    (inf, -inf) when the scenario scripts none."""
+    h = scenario.human
+    if h is None or not h.scripted_press:
+        return (math.inf, -math.inf)
+    return (h.press_start, h.press_window()[1] + PRESS_RELEASE_S)
 
 
 class ContactScan:
@@ -91,4 +105,4 @@ class ContactScan:
             peaks[p] = max(peaks[p], math.sqrt(fx * fx + fy * fy + fz * fz))
 
 
-__all__ = ["ContactScan"]
+__all__ = ["PRESS_RELEASE_S", "ContactScan", "press_window"]

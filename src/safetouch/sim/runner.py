@@ -22,7 +22,7 @@ from safetouch.errors import ScenarioError, SimulationWarning
 from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot, load_robot
-from safetouch.sim.contact_scan import ContactScan
+from safetouch.sim.contact_scan import ContactScan, press_window
 from safetouch.sim.human import HumanScript
 from safetouch.sim.recording import Recording
 from safetouch.sim.robot import MujocoRobot
@@ -83,11 +83,6 @@ def _clearances(world: World, data: mujoco.MjData, fromto: np.ndarray) -> np.nda
             best = min(best, mujoco.mj_geomDistance(m, data, int(geoms[i]), og, 0.5, fromto))
         out[k] = best
     return out
-
-
-#: After the scripted press ends the hand takes a moment to let go (s): its contact with
-#: the cuff until then is still the deliberate press.
-PRESS_RELEASE_S = 0.1
 
 
 def _array_or_none(value: object) -> FloatArray | None:
@@ -382,12 +377,7 @@ class Simulation:
         self._fromto = np.zeros(6)
         self.target_set = scenario.target is None
         self.cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
-        h = scenario.human
-        self.press = (
-            (h.press_start, h.press_window()[1] + PRESS_RELEASE_S)
-            if h is not None and h.scripted_press
-            else (math.inf, -math.inf)
-        )
+        self.press = press_window(scenario)
         self.contact_scan = ContactScan(world, self.press)
         self._tool_site = m.site(robot.description.tool_name).id
         self._state = arm.read_state()

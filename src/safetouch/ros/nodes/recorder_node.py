@@ -16,8 +16,8 @@ them by the functions :func:`~safetouch.ros.bag.write_run_bag` uses
   message (its contacts carry cuff, point, normal and force in the cuff's link frame:
   the force vector is ``force · normal``), stamped with the frame's board time.
 
-The run bags' ``/sim/*`` topics (MuJoCo's contact forces, the scripted person) are not on
-the wire and not in a live bag.
+* ``/sim/contact_force/<body>`` and ``/sim/human/hand``: the sim node's ground truth, as
+  it sent it (the run bags' ``/sim/*`` topics).
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from safetouch.ros import bag
 from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import LiveNode, NodeOptions
 from safetouch.sim.scenario import load_scenario
+from safetouch.sim.world import build_world
 
 #: (topic, type, receive time ns, CDR bytes)
 Record = tuple[str, str, int, bytes]
@@ -133,7 +134,11 @@ def run(options: NodeOptions) -> int:
 
         node.subscription(topic, msgtype, on)
 
-    for topic, msgtype in topics(options):
+    world = build_world(robot, scenario)  # its partner bodies name the /sim topics
+    for topic, msgtype in [
+        *topics(options),
+        *wire.sim_topics(world.partners, scenario.human is not None),
+    ]:
         keep(topic, msgtype)
     node.log(f"recording into {folder}")
     try:

@@ -10,7 +10,9 @@ one on ``/skin/board``), every control period ``dt``:
    the newest command there is — on a loaded machine the session slows down rather
    than running on old commands;
 3. step the physics ``dt / physics_dt`` times (person, servo, ``mj_step``, board sample);
-4. sleep to the next period of the wall clock.
+4. publish the period's ground truth (``/sim/contact_force/<body>``, ``/sim/human/hand``;
+   :mod:`~safetouch.ros.nodes.wire`);
+5. sleep to the next period of the wall clock.
 
 **Its own watchdog.** A command older than ``state_timeout_periods`` periods of
 simulated time (the
@@ -31,8 +33,10 @@ import numpy as np
 from safetouch.control.types import JointCommand, JointState
 from safetouch.model.robot import load_robot
 from safetouch.ros import rmw_zenoh
+from safetouch.ros.bag import urdf_tree
 from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
+from safetouch.sim.contact_scan import ContactScan, press_window
 from safetouch.sim.human import HumanScript
 from safetouch.sim.robot import MujocoRobot
 from safetouch.sim.scenario import load_scenario
@@ -115,6 +119,10 @@ def run(options: NodeOptions) -> int:
 
     board_pub = node.publisher(wire.BOARD_TOPIC, wire.UINT8_ARRAY)
     state_pub = node.publisher(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE)
+    scan = ContactScan(world, press_window(scenario))
+    force_pubs = [node.publisher(wire.sim_force_topic(b), wire.FLOAT64) for b in world.partners]
+    hand_pub = node.publisher(wire.SIM_HAND_TOPIC, wire.POINT_STAMPED) if human else None
+    root = urdf_tree(robot.urdf())[0]
     if ros2_control:
         node.subscription(options.velocity_topic, wire.FLOAT64_ARRAY, on_velocity)
     else:
@@ -152,12 +160,20 @@ def run(options: NodeOptions) -> int:
                 arm.send(JointCommand(state.t, held.q, held.qd))
             elif cmd is not None:
                 arm.send(cmd)
+            scan.begin()
             for _ in range(steps):
                 if human is not None:
                     human.apply(d)
                 arm.apply()
                 mujoco.mj_step(m, d)
                 board.sense(d)
+                scan.step(d)
+            for pub, force in zip(force_pubs, scan.body_peak, strict=True):
+                pub.put(wire.float64_cdr(force))
+            if hand_pub is not None and human is not None:
+                hand = human.position(d)
+                if np.isfinite(hand).all():
+                    hand_pub.put(wire.point_cdr(float(d.time), root, hand))
             k += 1
             lag = wall0 + k * dt - time.perf_counter()
             if lag > 0:

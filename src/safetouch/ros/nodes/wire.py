@@ -12,7 +12,14 @@ topic                                       type                               f
 ``/forward_velocity_controller/commands``   std_msgs/msg/Float64MultiArray     ctl → robot
 ``/safetouch/status``                       diagnostic_msgs/msg/DiagnosticArray ctl → all
 ``/safetouch/resume``                       std_msgs/msg/Empty                 user → ctl
+``/sim/contact_force/<body>``               std_msgs/msg/Float64               sim → rec
+``/sim/human/hand``                         geometry_msgs/msg/PointStamped     sim → rec
 ==========================================  =================================  ==========
+
+``/sim/*`` is the simulation's ground truth, as in the run bags: per control period each
+partner body's largest total force on the robot (N; see
+:class:`~safetouch.sim.contact_scan.ContactScan`) and the person's hand (m, in the robot's
+root frame, while a person is scripted and the hand is in the world).
 
 ``/skin/board`` carries the board's raw bytes of one control period (its frames, the
 wire format of docs/skin-protocol.md). ``/safetouch/skin_contacts`` is the decoded skin
@@ -28,6 +35,7 @@ microseconds); the rare ones (status, resume) by :mod:`safetouch.ros.messages`.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +53,8 @@ FLOAT64_ARRAY = "std_msgs/msg/Float64MultiArray"
 UINT8_ARRAY = "std_msgs/msg/UInt8MultiArray"
 DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
 EMPTY = "std_msgs/msg/Empty"
+FLOAT64 = "std_msgs/msg/Float64"
+POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 
 BOARD_TOPIC = "/skin/board"
 JOINT_STATES_TOPIC = "/joint_states"
@@ -53,6 +63,7 @@ COMMAND_TOPIC = "/joint_command"
 VELOCITY_TOPIC = "/forward_velocity_controller/commands"
 STATUS_TOPIC = "/safetouch/status"
 RESUME_TOPIC = "/safetouch/resume"
+SIM_HAND_TOPIC = "/sim/human/hand"
 
 #: The columns of one contact row of ``/safetouch/skin_contacts``.
 CONTACT_FIELDS = ("cuff", "pad", "px", "py", "pz", "nx", "ny", "nz", "force")
@@ -204,3 +215,27 @@ def status_of(data: bytes) -> dict[str, str]:
 def empty_cdr() -> bytes:
     """``std_msgs/msg/Empty``."""
     return messages.serialize(_t(EMPTY)(structure_needs_at_least_one_member=0))
+
+
+def sim_force_topic(body: str) -> str:
+    """``/sim/contact_force/<body>``: the topic of a partner body's force on the robot."""
+    from safetouch.ros.bag import topic_name
+
+    return f"/sim/contact_force/{topic_name(body)}"
+
+
+def sim_topics(partners: Sequence[str], person: bool) -> list[tuple[str, str]]:
+    """The (topic, type) pairs of the sim node's ground truth for these partner bodies
+    (and the person's hand when ``person``)."""
+    out = [(sim_force_topic(b), FLOAT64) for b in partners]
+    return [*out, (SIM_HAND_TOPIC, POINT_STAMPED)] if person else out
+
+
+def float64_cdr(x: float) -> bytes:
+    """``std_msgs/msg/Float64`` (the encapsulation header, then the 8-aligned double)."""
+    return cdr.HEADER_LE + struct.pack("<d", x)
+
+
+def point_cdr(t: float, frame_id: str, p: FloatArray) -> bytes:
+    """``geometry_msgs/msg/PointStamped`` of the point ``p`` (3,) m in ``frame_id``."""
+    return messages.serialize(messages.point_stamped(t, frame_id, p))
