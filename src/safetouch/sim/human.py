@@ -9,6 +9,14 @@ where the cuff's inward normal points closest to the push direction; with ``foll
 person keeps their hand on that spot of the moving cuff. A ``moving`` hand instead
 travels through space at a fixed speed (the impact scenario), a ``pinch`` hand holds its
 fingertip still at ``start``; both give way on their springs.
+
+A deliberate press is a touch, not an impact: from ``press_start`` the fingertip reaches
+in from its rest 5 cm off the spot on a velocity servo, v = min(0.4, v_p + 15 g) m/s at a
+gap g, so it arrives at ``press_speed`` v_p (default 0.1 m/s, ISO/TS 15066's quasi-static
+regime ≤ 0.25 m/s); only once it touches does the force build up, following the script
+but rising no faster than its ramp, ``force`` / ``ramp``. (Before, the full scripted
+force drove the 0.3–0.8 kg hand across the gap: it arrived at 0.3–1.3 m/s and its
+arrival spike read as a collision to the skin's rise-rate check and to the joints.)
 """
 
 from __future__ import annotations
@@ -25,6 +33,9 @@ from safetouch.sim.scenario import HumanSpec
 from safetouch.sim.world import HUMAN_RADIUS, World
 
 _STANDOFF = 0.05  # m between fingertip and cuff when the hand is at rest on its spot
+_REACH_SPEED = 0.4  # m/s, the fastest a pressing fingertip reaches in
+_REACH_GAIN = 15.0  # 1/s, how the reach slows down with the gap: v = v_p + gain · gap
+_REACH_SERVO = 30.0  # N·s/m, the velocity servo of the reaching hand (beside its damping)
 
 
 def _quat_z_to(d: FloatArray) -> FloatArray:
@@ -65,6 +76,9 @@ class HumanScript:
         self._start = np.asarray(spec.start, float) if not spec.scripted_press else np.zeros(3)
         self._quat = _quat_z_to(self.direction)
         self._colliding: bool | None = None  # the hand geom's collision flags, once set
+        self._touched = False  # a pressing fingertip has arrived on the cuff
+        self._push = 0.0  # N, the press force of the last step once touched
+        self._dt = float(world.model.opt.timestep)
         # _spot's inputs as Python floats: push direction (base), cuff axis and the point
         # on the axis at ``along`` (link frame)
         c = self.cuff
@@ -151,11 +165,37 @@ class HumanScript:
             data.mocap_pos[w.human_mocap] = rest
             data.mocap_quat[w.human_mocap] = _quat_z_to(inward)
         f = self.force_at(t)
-        push = f if f > 0 else -3.0  # pulled back when not pressing
+        if s.force > 0.0 and t >= s.press_start:
+            push = self._press(data, t, f)
+        else:  # not pressing (or the live hand, whose force_at is the whole press)
+            push = f if f > 0 else -3.0  # pulled back when not pressing
         q = float(data.qpos[w.human_push_qpos])
         if q < 0.0:  # pushed back behind the rest position: the arm's spring
             push -= s.stiffness * q
         data.ctrl[w.human_act] = push
+
+    def _press(self, data: mujoco.MjData, t: float, f: float) -> float:
+        """The push (N) of a scripted press at time t ≥ ``press_start`` with the
+        script's force ``f``: reach in until the fingertip touches, then the force."""
+        s, w = self.spec, self.world
+        if not self._touched:
+            tip = w.human_geom
+            if data.ncon and any(tip in pair for pair in data.contact.geom.tolist()):
+                self._touched = True
+            elif f <= 0.0:
+                return -3.0  # the press is over before the finger arrived
+            else:
+                spot, inward = self._spot(data)
+                gap = float((spot - data.geom_xpos[tip]) @ inward) - HUMAN_RADIUS
+                v_goal = min(_REACH_SPEED, s.press_speed + _REACH_GAIN * max(gap, 0.0))
+                v = float(data.qvel[w.human_push_dof])
+                return s.arm_damping * v_goal + _REACH_SERVO * (v_goal - v)
+        if f <= 0.0:
+            self._push = 0.0
+            return -3.0  # let go
+        rate = s.force / max(s.ramp, self._dt)
+        self._push = min(f, self._push + rate * self._dt)
+        return self._push
 
     def position(self, data: mujoco.MjData) -> FloatArray:
         """Fingertip position (m)."""

@@ -74,6 +74,9 @@ class HumanSpec:
         damping: the arm's damping per axis (N·s/m); None: 30 for a pressing hand, 20
             for a moving or pinching one.
         mass: mass of the hand on its springs (kg).
+        press_speed: the speed at which a pressing fingertip arrives on the cuff (m/s):
+            a deliberate press reaches in fast and slows down to this before it touches
+            (ISO/TS 15066's quasi-static contact, ≤ 0.25 m/s), then builds up its force.
     """
 
     cuff: str
@@ -92,6 +95,7 @@ class HumanSpec:
     stiffness: float = 2500.0
     damping: float | None = None
     mass: float = 0.5
+    press_speed: float = 0.1
 
     @property
     def scripted_press(self) -> bool:
@@ -404,6 +408,7 @@ def _human(r: _Reader, data: dict[str, Any]) -> HumanSpec | None:
         stiffness=r.number(h, "stiffness", w, 2500.0, 0.0, 1e7, "N/m", positive=True),
         damping=damping,
         mass=r.number(h, "mass", w, 0.5, 0.0, 20.0, "kg", positive=True),
+        press_speed=r.number(h, "press_speed", w, 0.1, 0.0, 1.0, "m/s", positive=True),
     )
 
 

@@ -5,11 +5,25 @@
 of the arm (:class:`~safetouch.model.dynamics.RigidBodyDynamics` with masses and centres
 of mass off by up to ``collision.model_error``, so the thresholds are honest) and the
 measured joint torques ``JointState.tau``. The skin's own contacts (a deliberate press)
-are subtracted, r_eff = r − τ_skin with τ_skin = Σ J_cᵀ F_skin, so a touch on a cuff
-stays the skin's business (the threshold widens by ``skin_uncertainty`` |τ_skin|: the
-skin reads normal forces only); a residual above its threshold is a collision:
+are subtracted, so a touch on a cuff stays the skin's business while a contact the skin
+does not see is still a collision. The subtraction is matched to the observer in time and
+in bandwidth:
 
-    any |r_eff,i| > th_i + u |τ_skin,i|
+    τ_skin,k = Σ J_cᵀ F_skin           (each contact at its measured point on its link)
+    s_k = s_{k−1} + K_O Δt (τ_skin,k − s_{k−1})   (the observer's own first-order filter)
+    r_eff,k = r_{k−L} − s_k              (L = ``skin_latency`` / Δt cycles)
+
+The residual r is a first-order low-pass of the external torque (ṙ = K_O (τ_ext − r)),
+so the skin torque goes through the same filter before it is subtracted; and the skin's
+contacts reach the controller ``skin_latency`` after the joints feel them (board
+sampling, frame, decoding: 2–4 ms), so the residual is compared L cycles late, with the
+skin torque of the same physical instant. Without either, a press shows as a joint-torque
+transient of K_O·latency ≈ 20 % of its torque at contact, and as a residual overshoot of
+the unfiltered skin torque (issue 11, the touches sweep). The threshold widens by
+``skin_uncertainty`` · max(|τ_skin|, |s|) (the skin reads normal forces only, to within
+its calibration):
+
+    any |r_eff,i| > th_i + u max(|τ_skin,i|, |s_i|)
         →  stop "collision (joints): joint k residual X N m > th, …"
 
 :class:`CollisionReaction`, beside :class:`ProtectiveStop`, then drives the arm:
@@ -107,6 +121,13 @@ class CollisionMonitor:
         assumed)."""
         self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
         self._M = np.zeros((robot.dof, robot.dof))
+        # r_{k−L}: the last L + 1 residuals, a ring; s: the filtered skin torque
+        self._lag = max(0, round(c.skin_latency / config.cycle.dt))
+        self._ring = np.zeros((self._lag + 1, robot.dof))
+        self._ring_k = 0
+        self._skin_lp = np.zeros(robot.dof)
+        self._skin_tau = np.zeros(robot.dof)
+        self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
         warm_up(_JACOBIAN_KERNELS)
         self._jt = kernels(_JACOBIAN_KERNELS)
 
@@ -114,6 +135,8 @@ class CollisionMonitor:
         """Restart the observer at the next cycle's state."""
         self._started = False
         self.contact_point = None
+        self._ring[:] = 0.0
+        self._skin_lp[:] = 0.0
 
     @property
     def residual(self) -> FloatArray | None:
@@ -178,14 +201,25 @@ class CollisionMonitor:
         if M is not None:  # M(q) once per cycle: the speed limiter takes it from here
             np.copyto(self._M, M.T)
             cycle.mass_matrix = self._M
-        col.residual[:] = r
         th = self._th
-        if self.config.skin_compensation and cycle.contacts:
-            tau_skin = self.skin_torque(cycle)
-            col.residual -= tau_skin
-            # The skin reads normal forces only, to within its calibration: the
-            # threshold widens by that share of the torque it explains.
-            th = th + self.config.skin_uncertainty * np.abs(tau_skin)
+        if self.config.skin_compensation:
+            ring = self._ring
+            ring[self._ring_k] = r
+            self._ring_k = (self._ring_k + 1) % len(ring)
+            col.residual[:] = ring[self._ring_k]  # r_{k−L}, the skin's instant
+            lp = self._skin_lp
+            if not cycle.contacts and float(np.abs(lp).max()) < 1e-9:
+                lp[:] = 0.0
+            else:
+                tau_skin = self.skin_torque(cycle)
+                lp += self._lp_gain * (tau_skin - lp)
+                col.residual -= lp
+                # The skin reads normal forces only, to within its calibration: the
+                # threshold widens by that share of the torque it explains.
+                np.maximum(np.abs(tau_skin), np.abs(lp), out=self._skin_tau)
+                th = th + self.config.skin_uncertainty * self._skin_tau
+        else:
+            col.residual[:] = r
         if col.phase != "none":
             return None
         ratio = np.abs(col.residual) / th
