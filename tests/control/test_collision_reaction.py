@@ -3,12 +3,20 @@ NaN torques, and the ISO/TS 15066 link speed cap (kinematic robot, no MuJoCo).""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
-from tests.control.control_helpers import CORA_Q0
+from tests.control.control_helpers import CORA_Q0, touch
 
 import safetouch
-from safetouch.control import ControllerConfig, HapticController, JointState, KinematicRobot
+from safetouch.control import (
+    ControllerConfig,
+    HapticController,
+    JointState,
+    KinematicRobot,
+    SkinInput,
+)
 from safetouch.control.power_force_limit import body_region, link_speed_caps, max_speed
 
 
@@ -130,3 +138,36 @@ def test_the_pfl_cap_holds_on_every_link_point(cora, region) -> None:
     if region == "chest":
         # The chest's cap binds (≈ 0.3 m/s at the hand) where the hand asked 1.5 m/s.
         assert max_speed(body_region("chest"), 1e9) < 0.4
+
+
+@pytest.mark.parametrize("seen", [True, False])
+def test_a_press_the_skin_sees_is_not_a_joint_collision_an_unseen_one_is(cora, seen) -> None:
+    """A 30 N press on the upper-arm cuff, ramped in 50 ms (a hand arriving), torques the
+    joints, τ_ext = J_cᵀ F; the skin reports it 4 ms late (its latency). With the skin's
+    contacts the monitor stays quiet (the residual minus the filtered skin torque of the
+    same instant); the same torque without a skin contact is a collision (joints)."""
+    ctl = _exact_controller(cora)
+    dyn, lag, t_on = ctl.dynamics, 0.004, 0.05
+    cuff = next(c for c in cora.description.cuffs if c.name == "upper_arm_cuff")
+    contact = touch(cora, CORA_Q0, cuff.name, np.array([0.0, 0.0, 1.0]), 1.0)
+
+    def force(t: float) -> float:
+        return 30.0 * min(max((t - t_on) / 0.05, 0.0), 1.0)
+
+    def external(q, t):
+        R = cora.joint_frames(q)[cora.link_names.index(cuff.link), :3, :3]
+        J = dyn.point_jacobian(q, cuff.link, contact.point)
+        return J.T @ (R @ contact.normal) * force(t)
+
+    arm = TorqueRobot(cora, CORA_Q0, ctl.dynamics, external, ctl.dt)
+    t = 0.0
+    while t < 0.4:
+        t += ctl.dt
+        f = force(t - lag)
+        skin = [dataclasses.replace(contact, force=f, stamp=t)] if seen and f > 0 else []
+        arm.send(ctl.step(arm.read_state(), SkinInput(t, tuple(skin)), t))
+    joints = [e for e in ctl.events if e.reason.startswith("collision (joints)")]
+    if seen:
+        assert not ctl.events, ctl.events
+    else:
+        assert joints and joints[0].t - t_on <= 0.06, ctl.events  # within the ramp + lag

@@ -210,7 +210,10 @@ class CollisionConfig:
         metadata={"doc": "subtract the skin's measured contacts (J_cᵀ F) from the residual"},
     )
     skin_uncertainty: float = _f(
-        1.0, 0.0, 5.0, "1", "the thresholds widen by this share of the skin-explained torque"
+        0.5, 0.0, 5.0, "1", "the thresholds widen by this share of the skin-explained torque"
+    )
+    skin_friction: float = _f(
+        0.5, 0.0, 2.0, "1", "tangential force the skin cannot read, as a share of the normal"
     )
     skin_latency: float = _f(
         0.004, 0.0, 0.05, "s", "the skin's contacts arrive this late: the residual waits for them"

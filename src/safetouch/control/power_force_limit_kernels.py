@@ -217,16 +217,21 @@ def joint_torque_add(
     direction: FloatArray,
     magnitude: float,
     out: FloatArray,
+    tangential: FloatArray,
 ) -> None:
     """out (n,) += J_pᵀ f: the joint torques (N·m) of the force f = ``magnitude`` (N)
-    · ``direction`` (3,) at the base-frame point ``point`` (3,) m on ``link``,
-    τ_j = (v_j + ω_j × p)·f for j ≤ link (link frames ``frames`` (n, 4, 4))."""
-    f0 = magnitude * direction[0]
-    f1 = magnitude * direction[1]
-    f2 = magnitude * direction[2]
+    · ``direction`` (3,) (a unit vector) at the base-frame point ``point`` (3,) m on
+    ``link``, τ_j = (v_j + ω_j × p)·f for j ≤ link (link frames ``frames`` (n, 4, 4));
+    and ``tangential`` (n,) += |f| |c_j − (c_j·d) d| with c_j = v_j + ω_j × p: the
+    largest torque on joint j of a force of that size across ``direction`` (N·m), the
+    bound of what a sensor of normal forces cannot see."""
+    d0, d1, d2 = direction[0], direction[1], direction[2]
     for j in range(link + 1):
         c0, c1, c2 = _column(frames, axes, j, point[0], point[1], point[2])
-        out[j] += c0 * f0 + c1 * f1 + c2 * f2
+        cn = c0 * d0 + c1 * d1 + c2 * d2
+        out[j] += magnitude * cn
+        t0, t1, t2 = c0 - cn * d0, c1 - cn * d1, c2 - cn * d2
+        tangential[j] += abs(magnitude) * math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
 
 
 @kernel
@@ -267,5 +272,5 @@ def _warm_up() -> None:
     # pinocchio's crba returns M C-ordered (the limiter makes sure of it).
     refresh_caps(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps)
     speed_scale(jac, caps, np.zeros(n))
-    joint_torque_add(frames, axes, 1, np.zeros(3), np.zeros(3), 0.0, np.zeros(n))
+    joint_torque_add(frames, axes, 1, np.zeros(3), np.zeros(3), 0.0, np.zeros(n), np.zeros(n))
     point_speed(frames, axes, 1, np.zeros(3), np.zeros(n))

@@ -12,7 +12,7 @@ fingertip still at ``start``; both give way on their springs.
 
 A deliberate press is a touch, not an impact: from ``press_start`` the fingertip reaches
 in from its rest 5 cm off the spot on a velocity servo, v = min(0.4, v_p + 15 g) m/s at a
-gap g, so it arrives at ``press_speed`` v_p (default 0.1 m/s, ISO/TS 15066's quasi-static
+gap g, so it arrives at ``press_speed`` v_p (default 0.2 m/s, ISO/TS 15066's quasi-static
 regime ≤ 0.25 m/s); only once it touches does the force build up, following the script
 but rising no faster than its ramp, ``force`` / ``ramp``. (Before, the full scripted
 force drove the 0.3–0.8 kg hand across the gap: it arrived at 0.3–1.3 m/s and its

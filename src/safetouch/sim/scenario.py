@@ -95,7 +95,7 @@ class HumanSpec:
     stiffness: float = 2500.0
     damping: float | None = None
     mass: float = 0.5
-    press_speed: float = 0.1
+    press_speed: float = 0.2
 
     @property
     def scripted_press(self) -> bool:
@@ -408,7 +408,7 @@ def _human(r: _Reader, data: dict[str, Any]) -> HumanSpec | None:
         stiffness=r.number(h, "stiffness", w, 2500.0, 0.0, 1e7, "N/m", positive=True),
         damping=damping,
         mass=r.number(h, "mass", w, 0.5, 0.0, 20.0, "kg", positive=True),
-        press_speed=r.number(h, "press_speed", w, 0.1, 0.0, 1.0, "m/s", positive=True),
+        press_speed=r.number(h, "press_speed", w, 0.2, 0.0, 1.0, "m/s", positive=True),
     )
 
 

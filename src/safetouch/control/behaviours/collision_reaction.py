@@ -20,10 +20,12 @@ sampling, frame, decoding: 2–4 ms), so the residual is compared L cycles late,
 skin torque of the same physical instant. Without either, a press shows as a joint-torque
 transient of K_O·latency ≈ 20 % of its torque at contact, and as a residual overshoot of
 the unfiltered skin torque (issue 11, the touches sweep). The threshold widens by
-``skin_uncertainty`` · max(|τ_skin|, |s|) (the skin reads normal forces only, to within
-its calibration):
+``skin_uncertainty`` u · max(|τ_skin|, |s|) (the normal force's calibration) and by
+``skin_friction`` μ · max(t, t_s): the skin reads normal forces only, and the friction
+that comes with a press, up to μ F across the normal, torques joint j by at most
+t_j = Σ F |J_c,j − (J_c,j·n) n| (t_s filtered like s):
 
-    any |r_eff,i| > th_i + u max(|τ_skin,i|, |s_i|)
+    any |r_eff,i| > th_i + u max(|τ_skin,i|, |s_i|) + μ max(t_i, t_s,i)
         →  stop "collision (joints): joint k residual X N m > th, …"
 
 :class:`CollisionReaction`, beside :class:`ProtectiveStop`, then drives the arm:
@@ -127,6 +129,9 @@ class CollisionMonitor:
         self._ring_k = 0
         self._skin_lp = np.zeros(robot.dof)
         self._skin_tau = np.zeros(robot.dof)
+        self._skin_tan_lp = np.zeros(robot.dof)
+        self.skin_tangential = np.zeros(robot.dof)
+        """Σ F |J_c,j ⊥ n| of the last :meth:`skin_torque` (n,) N·m."""
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
         warm_up(_JACOBIAN_KERNELS)
         self._jt = kernels(_JACOBIAN_KERNELS)
@@ -137,6 +142,7 @@ class CollisionMonitor:
         self.contact_point = None
         self._ring[:] = 0.0
         self._skin_lp[:] = 0.0
+        self._skin_tan_lp[:] = 0.0
 
     @property
     def residual(self) -> FloatArray | None:
@@ -145,16 +151,22 @@ class CollisionMonitor:
         return self.observer.residual if self.active and self._started else None
 
     def skin_torque(self, cycle: Cycle) -> FloatArray:
-        """Σ J_cᵀ F over the skin's contacts (n,) N·m: what the skin explains."""
+        """Σ J_cᵀ F over the skin's contacts (n,) N·m: what the skin explains. Also sets
+        :attr:`skin_tangential`, Σ F |J_c,j ⊥ n| (n,) N·m: the largest torque a force
+        of each contact's size across its normal (which the skin cannot read) would
+        put on each joint."""
         n = self.robot.dof
         out = np.zeros(n)
+        tangential = self.skin_tangential
+        tangential[:] = 0.0
         if not cycle.contacts:
             return out
         add = self._jt.joint_torque_add
         for b in cycle.contacts:
             # Column j of the point Jacobian is v_j + ω_j × p; τ_j = (v_j + ω_j × p)·f.
             i = self._link_index[b.contact.link]
-            add(cycle.frames, self._axes, i, b.point, b.normal, float(b.contact.force), out)
+            f = float(b.contact.force)
+            add(cycle.frames, self._axes, i, b.point, b.normal, f, out, tangential)
         return out
 
     def skin_impact(self, cycle: Cycle, s: ControllerState) -> bool:
@@ -213,11 +225,17 @@ class CollisionMonitor:
             else:
                 tau_skin = self.skin_torque(cycle)
                 lp += self._lp_gain * (tau_skin - lp)
+                tan = self._skin_tan_lp
+                tan += self._lp_gain * (self.skin_tangential - tan)
                 col.residual -= lp
                 # The skin reads normal forces only, to within its calibration: the
-                # threshold widens by that share of the torque it explains.
+                # threshold widens by that share of the torque it explains, and by the
+                # torque of the friction that may come with them (≤ μ F across n).
+                c = self.config
                 np.maximum(np.abs(tau_skin), np.abs(lp), out=self._skin_tau)
-                th = th + self.config.skin_uncertainty * self._skin_tau
+                th = th + c.skin_uncertainty * self._skin_tau
+                np.maximum(self.skin_tangential, tan, out=self._skin_tau)
+                th += c.skin_friction * self._skin_tau
         else:
             col.residual[:] = r
         if col.phase != "none":
