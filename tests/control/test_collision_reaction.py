@@ -171,3 +171,27 @@ def test_a_press_the_skin_sees_is_not_a_joint_collision_an_unseen_one_is(cora, s
         assert not ctl.events, ctl.events
     else:
         assert joints and joints[0].t - t_on <= 0.06, ctl.events  # within the ramp + lag
+
+
+def test_a_retreat_from_an_estimated_contact_moves_no_point_far(cora) -> None:
+    """A torque on the trunk joint alone isolates the contact at the torso (a lower
+    bound): J⁺Δx at the torso's centre of mass, near the trunk axis, would be a large
+    rotation that swings the arm (in the touches sweep into an obstacle at 585 N). The
+    retreat is capped so that no point moves more than 2 × ``retreat_distance`` (a bound
+    over every joint's lever): here the hand moves 2.6 cm, 5.9 cm without the cap."""
+    ctl = _exact_controller(cora)
+
+    def external(q, t):
+        tau = np.zeros(cora.dof)
+        tau[0] = 5.0 if 0.05 < t < 0.1 else 0.0
+        return tau
+
+    arm = TorqueRobot(cora, CORA_Q0, ctl.dynamics, external, ctl.dt)
+    t, hands = 0.0, []
+    while t < 0.6:
+        t += ctl.dt
+        arm.send(ctl.step(arm.read_state(), [], t))
+        hands.append(cora.fk(arm.read_state().q)[:3, 3])
+    assert ctl.events and ctl.events[0].reason.startswith("collision (joints): joint 0")
+    moved = np.linalg.norm(np.array(hands) - cora.fk(CORA_Q0)[:3, 3], axis=1)
+    assert 0.0 < moved.max() <= 1.5 * ctl.config.collision.retreat_distance, moved.max()

@@ -79,6 +79,12 @@ _JACOBIAN_KERNELS = "safetouch.control.power_force_limit_kernels"  # J_pᵀ f
 
 STANDSTILL_SPEED = 0.02
 """Measured joint speeds below this count as standstill (rad/s)."""
+RETREAT_SPREAD = 2.0
+"""After a joint-torque detection no point of the arm retreats further than this many
+times ``collision.retreat_distance``."""
+REACH_MARGIN = 0.1
+"""Added to the arm's reach (joint origins to the tool point) for the hand's and the
+links' thickness (m)."""
 
 
 class CollisionMonitor:
@@ -298,6 +304,10 @@ class CollisionReaction:
         self.monitor = monitor
         self._t_retreat = config.collision.retreat_time
 
+    def _tool(self, q: FloatArray) -> FloatArray:
+        """The tool point (3,) m, base frame."""
+        return np.asarray(self.robot.fk(q)[:3, 3])
+
     def engaged(self, s: ControllerState) -> bool:
         """Whether a collision is being handled."""
         return s.collision.phase != "none"
@@ -320,9 +330,18 @@ class CollisionReaction:
             lam = 1e-2
             dq = J.T @ np.linalg.solve(J @ J.T + lam * lam * np.eye(3), dx)
             if p is None:
-                # Joint-torque detection (point and direction estimated): a smoothstep
-                # over retreat_time, shortened so that its peak speed 1.5 |Δq| / T
-                # keeps every joint's velocity limit.
+                # Joint-torque detection (point and direction estimated): the isolated
+                # link is a lower bound, so the assumed point (its centre of mass) may be
+                # near an axis the contact is far from, and J⁺Δx a large rotation (a
+                # retreat "at the torso" swung cora's arm into an obstacle at 585 N).
+                # No point of the arm moves more than RETREAT_SPREAD × the distance:
+                # |Δx_any| ≤ Σ |Δq_i| R with R the arm's reach from any joint.
+                frames = self.robot.joint_frames(s.q)
+                reach = float(np.max(np.linalg.norm(frames[:, :3, 3] - self._tool(s.q), axis=1)))
+                spread = float(np.sum(np.abs(dq))) * (reach + REACH_MARGIN)
+                dq *= min(1.0, RETREAT_SPREAD * c.retreat_distance / max(spread, 1e-12))
+                # A smoothstep over retreat_time, shortened so that its peak speed
+                # 1.5 |Δq| / T keeps every joint's velocity limit.
                 peak = 1.5 * np.abs(dq) / c.retreat_time
                 with np.errstate(divide="ignore"):
                     k = float(np.min(np.where(peak > 0.0, r.velocity_limit / peak, np.inf)))
