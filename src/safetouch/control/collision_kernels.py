@@ -64,6 +64,54 @@ def observer_step(
         residual[i] = params.gain[i] * (p - p0[i] - integral[i])
 
 
+@kernel
+def compensate_skin(
+    r: FloatArray,
+    ring: FloatArray,
+    k: int,
+    tau_skin: FloatArray,
+    tangential: FloatArray,
+    gain: FloatArray,
+    lp: FloatArray,
+    tan_lp: FloatArray,
+    th0: FloatArray,
+    u: float,
+    mu: float,
+    touched: bool,
+    residual: FloatArray,
+    th: FloatArray,
+) -> int:
+    """One cycle of the collision monitor's skin compensation (the equations are in
+    :mod:`safetouch.control.behaviours.collision_reaction`); returns the next ring slot.
+
+    ring[k] ← r, then residual ← ring[k + 1] (r_{k−L}); while ``touched`` or the filtered
+    skin torque ``lp`` has not decayed: lp, tan_lp ← first-order filters (``gain`` K_O Δt)
+    of τ_skin and of the tangential bound t, residual −= lp and th = th0 + u max(|τ_skin|,
+    |lp|) + μ max(t, tan_lp); else th = th0 (all (n,); ring (L + 1, n))."""
+    n = r.shape[0]
+    ring[k, :] = r
+    k = (k + 1) % ring.shape[0]
+    active = touched
+    if not active:
+        for i in range(n):
+            if abs(lp[i]) > 1e-9 or tan_lp[i] > 1e-9:
+                active = True
+    for i in range(n):
+        residual[i] = ring[k, i]
+        if active:
+            lp[i] += gain[i] * (tau_skin[i] - lp[i])
+            tan_lp[i] += gain[i] * (tangential[i] - tan_lp[i])
+            residual[i] -= lp[i]
+            th[i] = (
+                th0[i] + u * max(abs(tau_skin[i]), abs(lp[i])) + mu * max(tangential[i], tan_lp[i])
+            )
+        else:
+            lp[i] = 0.0
+            tan_lp[i] = 0.0
+            th[i] = th0[i]
+    return k
+
+
 @warm_up_hook
 def _warm_up() -> None:
     # pinocchio hands out its matrices as Fortran-ordered views, its vectors C-ordered.
@@ -74,3 +122,7 @@ def _warm_up() -> None:
     state = ObserverState(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
     momentum_beta_into(M, C, g, qd, state.p0, state.beta)
     observer_step(M, C, g, qd, np.zeros(2), ObserverParams(np.ones(2), 1e-3), *state)
+    z = np.zeros(2)
+    compensate_skin(
+        z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, z.copy(), z.copy()
+    )

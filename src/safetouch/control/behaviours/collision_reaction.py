@@ -76,6 +76,7 @@ from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
 _JACOBIAN_KERNELS = "safetouch.control.power_force_limit_kernels"  # J_pᵀ f
+_OBSERVER_KERNELS = "safetouch.control.collision_kernels"  # the skin compensation
 
 STANDSTILL_SPEED = 0.02
 """Measured joint speeds below this count as standstill (rad/s)."""
@@ -134,13 +135,15 @@ class CollisionMonitor:
         self._ring = np.zeros((self._lag + 1, robot.dof))
         self._ring_k = 0
         self._skin_lp = np.zeros(robot.dof)
-        self._skin_tau = np.zeros(robot.dof)
+        self._skin_tau = np.zeros(robot.dof)  # stays zero: τ_skin of an untouched cycle
+        self._th_eff = np.zeros(robot.dof)
         self._skin_tan_lp = np.zeros(robot.dof)
         self.skin_tangential = np.zeros(robot.dof)
         """Σ F |J_c,j ⊥ n| of the last :meth:`skin_torque` (n,) N·m."""
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
         warm_up(_JACOBIAN_KERNELS)
         self._jt = kernels(_JACOBIAN_KERNELS)
+        self._kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
@@ -221,27 +224,29 @@ class CollisionMonitor:
             cycle.mass_matrix = self._M
         th = self._th
         if self.config.skin_compensation:
-            ring = self._ring
-            ring[self._ring_k] = r
-            self._ring_k = (self._ring_k + 1) % len(ring)
-            col.residual[:] = ring[self._ring_k]  # r_{k−L}, the skin's instant
-            lp = self._skin_lp
-            if not cycle.contacts and float(np.abs(lp).max()) < 1e-9:
-                lp[:] = 0.0
-            else:
-                tau_skin = self.skin_torque(cycle)
-                lp += self._lp_gain * (tau_skin - lp)
-                tan = self._skin_tan_lp
-                tan += self._lp_gain * (self.skin_tangential - tan)
-                col.residual -= lp
-                # The skin reads normal forces only, to within its calibration: the
-                # threshold widens by that share of the torque it explains, and by the
-                # torque of the friction that may come with them (≤ μ F across n).
-                c = self.config
-                np.maximum(np.abs(tau_skin), np.abs(lp), out=self._skin_tau)
-                th = th + c.skin_uncertainty * self._skin_tau
-                np.maximum(self.skin_tangential, tan, out=self._skin_tau)
-                th += c.skin_friction * self._skin_tau
+            # r_{k−L} minus the filtered skin torque; the threshold widened by the share
+            # of it the skin may misread and by the friction it cannot read (one kernel).
+            c = self.config
+            touched = bool(cycle.contacts)
+            tau_skin = self.skin_torque(cycle) if touched else self._skin_tau
+            tangential = self.skin_tangential if touched else self._skin_tau
+            self._ring_k = self._kc.compensate_skin(
+                r,
+                self._ring,
+                self._ring_k,
+                tau_skin,
+                tangential,
+                self._lp_gain,
+                self._skin_lp,
+                self._skin_tan_lp,
+                self._th,
+                c.skin_uncertainty,
+                c.skin_friction,
+                touched,
+                col.residual,
+                self._th_eff,
+            )
+            th = self._th_eff
         else:
             col.residual[:] = r
         if col.phase != "none":
