@@ -3,12 +3,20 @@ NaN torques, and the ISO/TS 15066 link speed cap (kinematic robot, no MuJoCo).""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
-from tests.control.control_helpers import CORA_Q0
+from tests.control.control_helpers import CORA_Q0, touch
 
 import safetouch
-from safetouch.control import ControllerConfig, HapticController, JointState, KinematicRobot
+from safetouch.control import (
+    ControllerConfig,
+    HapticController,
+    JointState,
+    KinematicRobot,
+    SkinInput,
+)
 from safetouch.control.power_force_limit import body_region, link_speed_caps, max_speed
 
 
@@ -130,3 +138,60 @@ def test_the_pfl_cap_holds_on_every_link_point(cora, region) -> None:
     if region == "chest":
         # The chest's cap binds (≈ 0.3 m/s at the hand) where the hand asked 1.5 m/s.
         assert max_speed(body_region("chest"), 1e9) < 0.4
+
+
+@pytest.mark.parametrize("seen", [True, False])
+def test_a_press_the_skin_sees_is_not_a_joint_collision_an_unseen_one_is(cora, seen) -> None:
+    """A 30 N press on the upper-arm cuff, ramped in 50 ms (a hand arriving), torques the
+    joints, τ_ext = J_cᵀ F; the skin reports it 4 ms late (its latency). With the skin's
+    contacts the monitor stays quiet (the residual minus the filtered skin torque of the
+    same instant); the same torque without a skin contact is a collision (joints)."""
+    ctl = _exact_controller(cora)
+    dyn, lag, t_on = ctl.dynamics, 0.004, 0.05
+    cuff = next(c for c in cora.description.cuffs if c.name == "upper_arm_cuff")
+    contact = touch(cora, CORA_Q0, cuff.name, np.array([0.0, 0.0, 1.0]), 1.0)
+
+    def force(t: float) -> float:
+        return 30.0 * min(max((t - t_on) / 0.05, 0.0), 1.0)
+
+    def external(q, t):
+        R = cora.joint_frames(q)[cora.link_names.index(cuff.link), :3, :3]
+        J = dyn.point_jacobian(q, cuff.link, contact.point)
+        return J.T @ (R @ contact.normal) * force(t)
+
+    arm = TorqueRobot(cora, CORA_Q0, ctl.dynamics, external, ctl.dt)
+    t = 0.0
+    while t < 0.4:
+        t += ctl.dt
+        f = force(t - lag)
+        skin = [dataclasses.replace(contact, force=f, stamp=t)] if seen and f > 0 else []
+        arm.send(ctl.step(arm.read_state(), SkinInput(t, tuple(skin)), t))
+    joints = [e for e in ctl.events if e.reason.startswith("collision (joints)")]
+    if seen:
+        assert not ctl.events, ctl.events
+    else:
+        assert joints and joints[0].t - t_on <= 0.06, ctl.events  # within the ramp + lag
+
+
+def test_a_retreat_from_an_estimated_contact_moves_no_point_far(cora) -> None:
+    """A torque on the trunk joint alone isolates the contact at the torso (a lower
+    bound): J⁺Δx at the torso's centre of mass, near the trunk axis, would be a large
+    rotation that swings the arm (in the touches sweep into an obstacle at 585 N). The
+    retreat is capped so that no point moves more than 2 × ``retreat_distance`` (a bound
+    over every joint's lever): here the hand moves 2.6 cm, 5.9 cm without the cap."""
+    ctl = _exact_controller(cora)
+
+    def external(q, t):
+        tau = np.zeros(cora.dof)
+        tau[0] = 5.0 if 0.05 < t < 0.1 else 0.0
+        return tau
+
+    arm = TorqueRobot(cora, CORA_Q0, ctl.dynamics, external, ctl.dt)
+    t, hands = 0.0, []
+    while t < 0.6:
+        t += ctl.dt
+        arm.send(ctl.step(arm.read_state(), [], t))
+        hands.append(cora.fk(arm.read_state().q)[:3, 3])
+    assert ctl.events and ctl.events[0].reason.startswith("collision (joints): joint 0")
+    moved = np.linalg.norm(np.array(hands) - cora.fk(CORA_Q0)[:3, 3], axis=1)
+    assert 0.0 < moved.max() <= 1.5 * ctl.config.collision.retreat_distance, moved.max()

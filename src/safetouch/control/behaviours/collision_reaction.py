@@ -5,11 +5,27 @@
 of the arm (:class:`~safetouch.model.dynamics.RigidBodyDynamics` with masses and centres
 of mass off by up to ``collision.model_error``, so the thresholds are honest) and the
 measured joint torques ``JointState.tau``. The skin's own contacts (a deliberate press)
-are subtracted, r_eff = r − τ_skin with τ_skin = Σ J_cᵀ F_skin, so a touch on a cuff
-stays the skin's business (the threshold widens by ``skin_uncertainty`` |τ_skin|: the
-skin reads normal forces only); a residual above its threshold is a collision:
+are subtracted, so a touch on a cuff stays the skin's business while a contact the skin
+does not see is still a collision. The subtraction is matched to the observer in time and
+in bandwidth:
 
-    any |r_eff,i| > th_i + u |τ_skin,i|
+    τ_skin,k = Σ J_cᵀ F_skin           (each contact at its measured point on its link)
+    s_k = s_{k−1} + K_O Δt (τ_skin,k − s_{k−1})   (the observer's own first-order filter)
+    r_eff,k = r_{k−L} − s_k              (L = ``skin_latency`` / Δt cycles)
+
+The residual r is a first-order low-pass of the external torque (ṙ = K_O (τ_ext − r)),
+so the skin torque goes through the same filter before it is subtracted; and the skin's
+contacts reach the controller ``skin_latency`` after the joints feel them (board
+sampling, frame, decoding: 2–4 ms), so the residual is compared L cycles late, with the
+skin torque of the same physical instant. Without either, a press shows as a joint-torque
+transient of K_O·latency ≈ 20 % of its torque at contact, and as a residual overshoot of
+the unfiltered skin torque (issue 11, the touches sweep). The threshold widens by
+``skin_uncertainty`` u · max(|τ_skin|, |s|) (the normal force's calibration) and by
+``skin_friction`` μ · max(t, t_s): the skin reads normal forces only, and the friction
+that comes with a press, up to μ F across the normal, torques joint j by at most
+t_j = Σ F |J_c,j − (J_c,j·n) n| (t_s filtered like s):
+
+    any |r_eff,i| > th_i + u max(|τ_skin,i|, |s_i|) + μ max(t_i, t_s,i)
         →  stop "collision (joints): joint k residual X N m > th, …"
 
 :class:`CollisionReaction`, beside :class:`ProtectiveStop`, then drives the arm:
@@ -60,9 +76,16 @@ from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
 _JACOBIAN_KERNELS = "safetouch.control.power_force_limit_kernels"  # J_pᵀ f
+_OBSERVER_KERNELS = "safetouch.control.collision_kernels"  # the skin compensation
 
 STANDSTILL_SPEED = 0.02
 """Measured joint speeds below this count as standstill (rad/s)."""
+RETREAT_SPREAD = 2.0
+"""After a joint-torque detection no point of the arm retreats further than this many
+times ``collision.retreat_distance``."""
+REACH_MARGIN = 0.1
+"""Added to the arm's reach (joint origins to the tool point) for the hand's and the
+links' thickness (m)."""
 
 
 class CollisionMonitor:
@@ -107,13 +130,28 @@ class CollisionMonitor:
         assumed)."""
         self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
         self._M = np.zeros((robot.dof, robot.dof))
+        # r_{k−L}: the last L + 1 residuals, a ring; s: the filtered skin torque
+        self._lag = max(0, round(c.skin_latency / config.cycle.dt))
+        self._ring = np.zeros((self._lag + 1, robot.dof))
+        self._ring_k = 0
+        self._skin_lp = np.zeros(robot.dof)
+        self._skin_tau = np.zeros(robot.dof)  # stays zero: τ_skin of an untouched cycle
+        self._th_eff = np.zeros(robot.dof)
+        self._skin_tan_lp = np.zeros(robot.dof)
+        self.skin_tangential = np.zeros(robot.dof)
+        """Σ F |J_c,j ⊥ n| of the last :meth:`skin_torque` (n,) N·m."""
+        self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
         warm_up(_JACOBIAN_KERNELS)
         self._jt = kernels(_JACOBIAN_KERNELS)
+        self._kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
         self._started = False
         self.contact_point = None
+        self._ring[:] = 0.0
+        self._skin_lp[:] = 0.0
+        self._skin_tan_lp[:] = 0.0
 
     @property
     def residual(self) -> FloatArray | None:
@@ -122,16 +160,22 @@ class CollisionMonitor:
         return self.observer.residual if self.active and self._started else None
 
     def skin_torque(self, cycle: Cycle) -> FloatArray:
-        """Σ J_cᵀ F over the skin's contacts (n,) N·m: what the skin explains."""
+        """Σ J_cᵀ F over the skin's contacts (n,) N·m: what the skin explains. Also sets
+        :attr:`skin_tangential`, Σ F |J_c,j ⊥ n| (n,) N·m: the largest torque a force
+        of each contact's size across its normal (which the skin cannot read) would
+        put on each joint."""
         n = self.robot.dof
         out = np.zeros(n)
+        tangential = self.skin_tangential
+        tangential[:] = 0.0
         if not cycle.contacts:
             return out
         add = self._jt.joint_torque_add
         for b in cycle.contacts:
             # Column j of the point Jacobian is v_j + ω_j × p; τ_j = (v_j + ω_j × p)·f.
             i = self._link_index[b.contact.link]
-            add(cycle.frames, self._axes, i, b.point, b.normal, float(b.contact.force), out)
+            f = float(b.contact.force)
+            add(cycle.frames, self._axes, i, b.point, b.normal, f, out, tangential)
         return out
 
     def skin_impact(self, cycle: Cycle, s: ControllerState) -> bool:
@@ -178,14 +222,33 @@ class CollisionMonitor:
         if M is not None:  # M(q) once per cycle: the speed limiter takes it from here
             np.copyto(self._M, M.T)
             cycle.mass_matrix = self._M
-        col.residual[:] = r
         th = self._th
-        if self.config.skin_compensation and cycle.contacts:
-            tau_skin = self.skin_torque(cycle)
-            col.residual -= tau_skin
-            # The skin reads normal forces only, to within its calibration: the
-            # threshold widens by that share of the torque it explains.
-            th = th + self.config.skin_uncertainty * np.abs(tau_skin)
+        if self.config.skin_compensation:
+            # r_{k−L} minus the filtered skin torque; the threshold widened by the share
+            # of it the skin may misread and by the friction it cannot read (one kernel).
+            c = self.config
+            touched = bool(cycle.contacts)
+            tau_skin = self.skin_torque(cycle) if touched else self._skin_tau
+            tangential = self.skin_tangential if touched else self._skin_tau
+            self._ring_k = self._kc.compensate_skin(
+                r,
+                self._ring,
+                self._ring_k,
+                tau_skin,
+                tangential,
+                self._lp_gain,
+                self._skin_lp,
+                self._skin_tan_lp,
+                self._th,
+                c.skin_uncertainty,
+                c.skin_friction,
+                touched,
+                col.residual,
+                self._th_eff,
+            )
+            th = self._th_eff
+        else:
+            col.residual[:] = r
         if col.phase != "none":
             return None
         ratio = np.abs(col.residual) / th
@@ -246,6 +309,10 @@ class CollisionReaction:
         self.monitor = monitor
         self._t_retreat = config.collision.retreat_time
 
+    def _tool(self, q: FloatArray) -> FloatArray:
+        """The tool point (3,) m, base frame."""
+        return np.asarray(self.robot.fk(q)[:3, 3])
+
     def engaged(self, s: ControllerState) -> bool:
         """Whether a collision is being handled."""
         return s.collision.phase != "none"
@@ -268,9 +335,18 @@ class CollisionReaction:
             lam = 1e-2
             dq = J.T @ np.linalg.solve(J @ J.T + lam * lam * np.eye(3), dx)
             if p is None:
-                # Joint-torque detection (point and direction estimated): a smoothstep
-                # over retreat_time, shortened so that its peak speed 1.5 |Δq| / T
-                # keeps every joint's velocity limit.
+                # Joint-torque detection (point and direction estimated): the isolated
+                # link is a lower bound, so the assumed point (its centre of mass) may be
+                # near an axis the contact is far from, and J⁺Δx a large rotation (a
+                # retreat "at the torso" swung cora's arm into an obstacle at 585 N).
+                # No point of the arm moves more than RETREAT_SPREAD × the distance:
+                # |Δx_any| ≤ Σ |Δq_i| R with R the arm's reach from any joint.
+                frames = self.robot.joint_frames(s.q)
+                reach = float(np.max(np.linalg.norm(frames[:, :3, 3] - self._tool(s.q), axis=1)))
+                spread = float(np.sum(np.abs(dq))) * (reach + REACH_MARGIN)
+                dq *= min(1.0, RETREAT_SPREAD * c.retreat_distance / max(spread, 1e-12))
+                # A smoothstep over retreat_time, shortened so that its peak speed
+                # 1.5 |Δq| / T keeps every joint's velocity limit.
                 peak = 1.5 * np.abs(dq) / c.retreat_time
                 with np.errstate(divide="ignore"):
                     k = float(np.min(np.where(peak > 0.0, r.velocity_limit / peak, np.inf)))
