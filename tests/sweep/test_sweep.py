@@ -21,7 +21,9 @@ from safetouch.sweep.report import write_report
 
 
 def _comparable(row: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in row.items() if k != "wall_s"}
+    """A row without its wall time; a metric the case did not have (None, as the parquet
+    table fills it in for a column other rows have) counts as absent."""
+    return {k: v for k, v in row.items() if k != "wall_s" and v is not None}
 
 
 def test_sweep_end_to_end(

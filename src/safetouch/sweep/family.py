@@ -209,6 +209,8 @@ def _person(
         h["ramp"] = round(d.get(p, "ramp", [0.1, 0.3], w), 3)
         h["hold"] = round(d.get(p, "hold", [0.3, 1.5], w), 3)
         h["follow"] = bool(d.get(p, "follow", True, w))
+        if "press_speed" in p:  # how fast the hand arrives at the cuff (m/s)
+            h["press_speed"] = round(d.get(p, "press_speed", 0.2, w), 3)
     elif fam.person == "moving":
         # aim at a point of the upper arm or forearm at the start; come from `gap` away
         shoulder, elbow, wrist = robot.shoulder_centre(q), robot.elbow(q), robot.wrist_centre(q)
