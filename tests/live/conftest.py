@@ -1,9 +1,9 @@
 """A live app and a headless Chromium on it, once per module (see test_live_app.py).
 
-The browser test is still opt-in (``SAFETOUCH_BROWSER_TESTS=1``): on this loaded 2-core
-machine its upper-arm step has not passed yet (issue 13; docs/live.md). Opted in, it
-runs when Chromium (``chromium`` on the PATH) and Playwright for Python are there;
-otherwise it skips and says how to get them, or fails when ``SAFETOUCH_REQUIRE_BROWSER=1``.
+The browser test runs whenever Chromium (``chromium`` on the PATH) and Playwright for
+Python are there. Without them it skips and says how to get them — or fails, when
+``SAFETOUCH_REQUIRE_BROWSER=1`` (``.ci/run`` sets it, so CI always runs it).
+``SAFETOUCH_BROWSER_TESTS=0`` skips it even with a browser.
 """
 
 from __future__ import annotations
@@ -21,14 +21,11 @@ BROWSER_ARGS = [
     "--enable-unsafe-swiftshader",
     "--disable-background-networking",
 ]
-OPT_IN = (
-    "the live-app browser test is opt-in until its upper-arm step passes reliably on a "
-    "2-core machine (issue 13): SAFETOUCH_BROWSER_TESTS=1 runs it (needs `chromium`)"
-)
 HOW_TO = (
-    "the live-app browser tests need Chromium and Playwright for Python: "
+    "the live-app browser test needs Chromium and Playwright for Python: "
     "`sudo apt-get install chromium` (the executable `chromium` on the PATH) and "
-    "`pip install playwright`; SAFETOUCH_REQUIRE_BROWSER=1 makes a missing browser a failure"
+    "`pip install playwright` enable it; SAFETOUCH_REQUIRE_BROWSER=1 makes a missing "
+    "browser a failure"
 )
 #: The page draws at most this many frames a second (s⁻¹). Headless Chromium draws the
 #: WebGL view in software (SwiftShader); at the display's 60/s that takes a core of a
@@ -55,10 +52,10 @@ THROTTLE_JS = f"""
 
 
 def chromium_path() -> str | None:
-    """The Chromium executable; skips without it (fails when
-    ``SAFETOUCH_REQUIRE_BROWSER=1``); skips unless opted in (:data:`OPT_IN`)."""
-    if os.environ.get("SAFETOUCH_BROWSER_TESTS") != "1":
-        pytest.skip(OPT_IN)
+    """The Chromium executable; skips without it or Playwright (:data:`HOW_TO`), fails
+    instead when ``SAFETOUCH_REQUIRE_BROWSER=1``."""
+    if os.environ.get("SAFETOUCH_BROWSER_TESTS") == "0":
+        pytest.skip("SAFETOUCH_BROWSER_TESTS=0: the live-app browser test is switched off")
     path = shutil.which("chromium") or shutil.which("chromium-browser")
     try:
         import playwright.sync_api  # noqa: F401

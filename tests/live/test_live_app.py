@@ -5,8 +5,9 @@ process (the hand, the elbow, the controller's mode) and from the page (the pane
 text). The checks are the steps of one test, in order, on one app and one page: a
 module of separate tests could be split over two pytest-xdist workers, and two apps and
 two software-drawn browsers do not fit a 2-core machine. Without Chromium the module
-skips (see conftest.HOW_TO); with ``SAFETOUCH_SCREENSHOT=1`` it also writes
-docs/img/live.png (the app while the forearm cuff is pressed).
+skips (see conftest.HOW_TO); with ``SAFETOUCH_SCREENSHOT=PATH`` it also writes a
+screenshot of the app while the forearm cuff is pressed to PATH (docs/img/live.png is
+made so: ``SAFETOUCH_SCREENSHOT=docs/img/live.png``).
 """
 
 from __future__ import annotations
@@ -26,11 +27,15 @@ import numpy as np
 import pytest
 
 SCENARIO = "fig7"  # no target: the hand holds still unless pushed
+#: The page's size: the screenshot's, or smaller (fewer pixels for software WebGL to draw).
 VIEW = {"width": 1100, "height": 680}
+VIEW_TEST = {"width": 960, "height": 600}
 #: How far the camera stands from the pad it aims at (m): the whole arm in view.
 CAMERA_M = 1.2
 #: The pushes of the tests (world directions).
 FOREARM_PUSH = np.array([-0.45, 0.89, 0.0])
+#: fig6's push on the upper arm (`safetouch run fig6`); a push straight along the elbow
+#: circle's tangent also turns the trunk's joint residual past its collision threshold.
 UPPER_ARM_PUSH = np.array([-0.8, 0.2, 0.56])
 #: The mean RGB of the 5×5 canvas pixels around the page point [x, y] (CSS pixels).
 READ_PIXELS_JS = """([x, y]) => {
@@ -48,7 +53,6 @@ READ_PIXELS_JS = """([x, y]) => {
 }"""
 #: The colour :meth:`Live.aim` paints a pad with to find it on the screen (cyan).
 MARK = (0, 230, 230)
-SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "img" / "live.png"
 
 
 def free_port() -> int:
@@ -63,6 +67,7 @@ class Live:
     page: Any
     client: Any
     released_at: float = 0.0
+    aimed: tuple[str, int, np.ndarray] | None = None  # the last aim: cuff, pad, its centre
 
     @property
     def frame(self) -> Any:
@@ -157,8 +162,17 @@ class Live:
         for a pad's orange, and the mouse would then grab the table (and orbit)."""
         from safetouch.live.scene import PAD_IDLE
 
+        if self.aimed is not None and self.aimed[0] == cuff:
+            # the camera is still on a pad of this cuff: if the arm has not moved since,
+            # it is still where it was seen (seeing it again costs seconds of drawing)
+            k, seen = self.aimed[1], self.aimed[2]
+            now = self.pads(cuff)[0][k]
+            if float(np.linalg.norm(now - seen)) < 0.003:
+                return now
+        self.aimed = None
         layout = self.app.loop.sim.skin.layout
         scene = self.app.scene
+        began = time.monotonic()
         for tried, (position, centre, k) in enumerate(self.views(cuff, push)):
             if tried >= 8:
                 break
@@ -168,12 +182,15 @@ class Live:
             node = scene._pads[board]
             node.color = MARK
             try:
-                end = time.monotonic() + 30.0  # the browser draws the new view
+                end = time.monotonic() + 12.0  # the browser draws the new view
                 rgb = np.zeros(3)
                 while time.monotonic() < end:
-                    time.sleep(0.3)
+                    time.sleep(0.2)
                     rgb = self.pixel(centre)
                     if self.is_mark(rgb):
+                        took = time.monotonic() - began
+                        print(f"live app: aimed at {cuff} pad {k} in {took:.1f} s", flush=True)
+                        self.aimed = (cuff, k, centre)
                         return centre
                 print(f"live app: {cuff} pad {k} not seen from {position} ({rgb})", flush=True)
             finally:
@@ -183,8 +200,10 @@ class Live:
 
     @staticmethod
     def is_mark(rgb: np.ndarray) -> bool:
+        """Cyan, lit or in shade: green and blue alike and well above red (a lit pad
+        facing a light reads about (160, 227, 230))."""
         r, g, b = rgb
-        return bool(g > r + 80 and b > r + 80)
+        return bool(g > r + 50 and b > r + 50 and abs(g - b) < 40)
 
     def pixel(self, p: np.ndarray) -> np.ndarray:
         """Mean RGB of the 5×5 pixels of the 3-D view around the world point p: read from
@@ -232,19 +251,26 @@ class Live:
         x1, y1 = self.screen(a + length * d)
         mouse = self.page.mouse
         mouse.move(x0, y0)
+        t0, w0 = self.frame.t, time.monotonic()
         mouse.down()
-        mouse.move(x0 + 0.1 * (x1 - x0), y0 + 0.1 * (y1 - y0), steps=4)
-        mouse.move(x1, y1, steps=12)
-        t0 = self.frame.t
+        # few pointer moves: each waits for the browser to handle it (seconds apiece when
+        # software WebGL has the machine busy); the first sets the push's direction
+        mouse.move(x0 + 0.2 * (x1 - x0), y0 + 0.2 * (y1 - y0), steps=2)
+        mouse.move(x1, y1, steps=3)
         try:
             self.wait(
                 lambda: until() or self.frame.t > t0 + hold_sim, 300.0, f"the press on {cuff}"
             )
+            took, sim = time.monotonic() - w0, self.frame.t - t0
+            print(f"live app: pressed {cuff} {sim:.2f} s sim in {took:.1f} s", flush=True)
             if before_release is not None:
                 before_release()
         finally:
             self.released_at = time.perf_counter()
             mouse.up()
+        loop = self.app.loop
+        self.wait(lambda: loop.released_at > self.released_at, 30, "the release in the loop")
+        CLICKS_MS.append(1e3 * (loop.released_at - self.released_at))
         return d
 
     def settle(self, timeout: float = 120.0) -> None:
@@ -285,7 +311,7 @@ def live(browser: Any) -> Iterator[Live]:
 
     app = LiveApp(SCENARIO, port=free_port())
     page = browser.new_page()
-    page.set_viewport_size(VIEW)
+    page.set_viewport_size(VIEW if os.environ.get("SAFETOUCH_SCREENSHOT") else VIEW_TEST)
     page.set_default_timeout(300_000)  # a loaded machine's software WebGL is slow
     try:
         page.goto(app.url)
@@ -297,7 +323,7 @@ def live(browser: Any) -> Iterator[Live]:
         live = Live(app, page, client)
         live.wait(lambda: client.camera._state.update_timestamp != 0.0, 300, "the camera")
         page.wait_for_function("document.body.innerText.includes('sim time')")
-        live.wait(lambda: live.canvas()["width"] > 600, 120, "the 3-D view")
+        live.wait(lambda: live.canvas()["width"] > 500, 120, "the 3-D view")
         # Chromium's "software WebGL" notice would cover part of the view (and the README
         # screenshot): hide the page's notifications
         page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
@@ -329,9 +355,16 @@ def forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
     h0 = live.frame.hand.copy()
 
     def shot() -> None:
-        if os.environ.get("SAFETOUCH_SCREENSHOT") == "1":
-            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-            live.page.screenshot(path=str(SCREENSHOT))
+        path = os.environ.get("SAFETOUCH_SCREENSHOT")
+        if path:
+            # the simulation waits meanwhile (a screenshot of software WebGL can take
+            # minutes on a loaded machine, and the press would go on all that time)
+            loop = live.app.loop
+            loop.pause(True)
+            live.wait(lambda: live.frame.paused, 30, "the pause")
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            live.page.screenshot(path=path)
+            loop.pause(False)
 
     drag = live.drag(
         "forearm_cuff",
@@ -354,9 +387,9 @@ def upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
 
     def moved() -> bool:
         worst[0] = max(worst[0], float(np.linalg.norm(live.frame.hand - h0)))
-        return float(np.linalg.norm(live.frame.elbow - e0)) > 0.04
+        return float(np.linalg.norm(live.frame.elbow - e0)) > 0.03
 
-    live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.08, until=moved)
+    live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.06, until=moved, hold_sim=4.0)
     elbow = float(np.linalg.norm(live.frame.elbow - e0))
     assert live.app.last_drag is not None and live.app.last_drag[0] == "upper_arm_cuff"
     assert elbow > 0.02, f"elbow moved {elbow:.4f} m; {live.press_report()}"
@@ -371,10 +404,9 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
 
     live.drag("forearm_cuff", FOREARM_PUSH, 0.32, until=stopped, hold_sim=8.0)
     assert stopped(), live.press_report()
-    # the click (mouse-up) reaches the simulation: the release runs in the loop
-    loop = live.app.loop
-    live.wait(lambda: loop.last_command_at > live.released_at, 30, "the release in the loop")
-    FIGURES["click → simulation (ms)"] = 1e3 * (loop.last_command_at - live.released_at)
+    # every mouse-up so far reached the simulation (the release ran in the loop) soon
+    FIGURES["click → simulation, worst (ms)"] = worst = max(CLICKS_MS)
+    assert worst <= CLICK_MS, f"mouse-up → simulation took {CLICKS_MS} ms"
     live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 60, "the event")
     live.wait(lambda: live.frame.press is None, 60, "the release")
     live.wait_sim(0.3)  # at standstill
@@ -406,6 +438,11 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
 
 #: What the test measured (printed at its end: ``pytest -s`` shows them).
 FIGURES: dict[str, float] = {}
+#: How long each mouse-up took to reach the simulation (ms): from just before Playwright
+#: sends it to the browser to the release running in the loop's thread.
+CLICKS_MS: list[float] = []
+#: The bound on that (ms; the issue asks ≤ 50 ms).
+CLICK_MS = 50.0
 
 
 def test_live_app_in_a_browser(live: Live) -> None:
@@ -422,6 +459,7 @@ def test_live_app_in_a_browser(live: Live) -> None:
         t0 = time.monotonic()
         print(f"live app: {step.__name__} at sim time {live.frame.t:.2f} s", flush=True)
         step(live)
-        FIGURES[f"{step.__name__} (s)"] = time.monotonic() - t0
+        FIGURES[f"{step.__name__} (s)"] = took = time.monotonic() - t0
+        print(f"live app: {step.__name__} took {took:.1f} s", flush=True)
     FIGURES["load average"] = os.getloadavg()[0]
     print("\n".join(f"live app: {k}: {v:.3g}" for k, v in FIGURES.items()))

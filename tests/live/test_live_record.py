@@ -31,6 +31,9 @@ def test_record_writes_the_report_and_a_bag_that_reads_back(tmp_path: Path) -> N
         wait(lambda: loop.written, 120, "the files")
     finally:
         loop.close()
+    # the frames' elbow is the elbow point, not the upper-arm link's origin by the shoulder
+    q = loop.sim.data.qpos[loop.sim.world.robot_qpos]
+    assert np.linalg.norm(loop.frame.elbow - loop.robot.elbow(q)) < 0.01
     files = loop.written[0]
     folder = files["recording"]
     assert folder.parent == tmp_path and folder.name == "fig7-001"

@@ -99,7 +99,9 @@ class Frame:
         history: the last :data:`HISTORY_S` seconds: ``t`` (k,) s, ``arm_angle`` (k,)
             rad, ``skin`` (k, cuffs) N, ``clearance`` (k,) m (NaN: no obstacle).
         latency_ms: how long the last command waited for the simulation (ms).
-        elbow: (3,) m, the origin of the elbow cuff's link.
+        elbow: (3,) m, the elbow point (on the elbow axis, :meth:`Robot.elbow`): what a
+            push on the upper-arm cuff moves round its redundancy circle. (The upper-arm
+            link's origin sits 6 cm from the shoulder and moves ~5× less.)
         recording: s of sim time recorded so far, or None (not recording).
         record_note: what the last recording became ('' before the first).
     """
@@ -146,6 +148,7 @@ class LiveLoop:
         self.written: list[dict[str, Path]] = []  # the files of every finished recording
         self._writers: list[threading.Thread] = []
         self.last_command_at = 0.0  # perf_counter() when the last command ran
+        self.released_at = 0.0  # perf_counter() when the last release reached the simulation
         self._commands: deque[tuple[float, Callable[[], None]]] = deque()
         self._wake = threading.Condition()
         self._stop = False
@@ -184,7 +187,7 @@ class LiveLoop:
         self._rtf_marks: deque[tuple[float, float]] = deque()
         self._lagging_until = -math.inf
         self._pad_force = np.zeros(sim.skin.pad_count)
-        self._elbow_body = sim.model.body(robot.description.cuffs[0].link).id
+        self._robot_qpos = np.asarray(sim.world.robot_qpos, np.intp)
         self._recorder: CycleRecorder | None = None
         # wall s, sim.wall and sim time s at the start of the recording
         self._record_from: tuple[float, dict[str, float], float] = (0.0, {}, 0.0)
@@ -295,6 +298,7 @@ class LiveLoop:
         """Let go of the cuff."""
 
         def run() -> None:
+            self.released_at = time.perf_counter()
             self.hand.release()
             t = float(self.sim.data.time)
             let_go = self.hand.force / 100.0 + 0.3  # the slew to zero, then pulling back
@@ -445,7 +449,7 @@ class LiveLoop:
             press=(hand.goal, hand.force) if hand.pressing else None,
             history=self._plot_history(now),
             latency_ms=1e3 * self.latencies[-1] if self.latencies else 0.0,
-            elbow=d.xpos[self._elbow_body].copy(),
+            elbow=self.robot.elbow(d.qpos[self._robot_qpos]),
             recording=None if rec is None else t - self._record_from[2],
             record_note=self.record_note,
         )
