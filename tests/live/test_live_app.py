@@ -238,6 +238,7 @@ class Live:
         until: Callable[[], bool],
         hold_sim: float = 6.0,
         steps: int = 3,
+        before_release: Callable[[], None] | None = None,
     ) -> np.ndarray:
         """Press the mouse on ``cuff``, drag ``length`` m along ``push`` (its part across
         the view; the last 80 % in ``steps`` pointer moves), hold until ``until()`` or
@@ -267,6 +268,8 @@ class Live:
             )
             took, sim = time.monotonic() - w0, self.frame.t - t0
             print(f"live app: pressed {cuff} {sim:.2f} s sim in {took:.1f} s", flush=True)
+            if before_release is not None:
+                before_release()
         finally:
             self.released_at = time.perf_counter()
             mouse.up()
@@ -353,12 +356,8 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
 
 
 def screenshot(live: Live, path: str) -> None:
-    """The app while a press is on, from the app's opening camera, to ``path``. The
-    simulation waits meanwhile: a screenshot of software WebGL can take minutes on a
-    loaded machine, and the press would go on all that time."""
+    """The app, paused, from its opening camera, to ``path``; then it goes on."""
     loop, cam = live.app.loop, live.client.camera
-    loop.pause(True)
-    live.wait(lambda: live.frame.paused, 30, "the pause")
     position, look_at = np.array(cam.position), np.array(cam.look_at)
     cam.position = live.app.server.initial_camera.position
     cam.look_at = live.app.server.initial_camera.look_at
@@ -366,8 +365,8 @@ def screenshot(live: Live, path: str) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     live.page.screenshot(path=path)
     cam.position, cam.look_at = position, look_at
-    time.sleep(1.0)
     loop.pause(False)
+    live.aimed = None  # the camera moved
 
 
 def forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
@@ -375,15 +374,23 @@ def forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
     h0 = live.frame.hand.copy()
 
     path = os.environ.get("SAFETOUCH_SCREENSHOT")
-    todo = [path] if path else []
 
-    def until() -> bool:
-        press = live.frame.press
-        if todo and press is not None and press[1] >= 2.0:
-            screenshot(live, todo.pop())
-        return float(np.linalg.norm(live.frame.hand - h0)) > 0.035
+    def pause() -> None:
+        # for the screenshot: the simulation stops before the mouse-up, so the pads and
+        # the arrows still show the press (a screenshot during the drag shows viser's
+        # drag plane; of software WebGL it can take minutes on a loaded machine)
+        live.app.loop.pause(True)
+        live.wait(lambda: live.frame.paused, 30, "the pause")
 
-    drag = live.drag("forearm_cuff", FOREARM_PUSH, 0.08, until=until)
+    drag = live.drag(
+        "forearm_cuff",
+        FOREARM_PUSH,
+        0.08,
+        until=lambda: float(np.linalg.norm(live.frame.hand - h0)) > 0.035,
+        before_release=pause if path else None,
+    )
+    if path:
+        screenshot(live, path)
     assert live.app.last_drag is not None and live.app.last_drag[0] == "forearm_cuff"
     moved = live.frame.hand - h0
     assert np.linalg.norm(moved) >= 0.03, f"hand moved {moved}; {live.press_report()}"
