@@ -435,6 +435,11 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
 
 
 def sim_time_keeps_wall_clock_pace(live: Live) -> None:
+    """The pace is measured here, in the app's process (sim time of the loop's frames over
+    the wall clock); the page's text is read only for what it says: a loaded browser
+    shows the panel late, so its sim time over the wall clock between two reads is not a
+    pace, and its real-time factor is the last second's."""
+
     def shown() -> tuple[float, float, bool]:
         text = live.text()
         m = re.search(r"sim time\s*([\d.]+) s.*?real time\s*([\d.]+)", text, re.S)
@@ -442,17 +447,19 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
         return float(m.group(1)), float(m.group(2)), "cannot keep up" in text
 
     s0, _, _ = shown()
-    w0 = time.monotonic()
+    t0, w0 = live.frame.t, time.monotonic()
     time.sleep(3.0)
+    t1, w1 = live.frame.t, time.monotonic()
+    pace = (t1 - t0) / (w1 - w0)
     s1, rtf, warned = shown()
-    pace = (s1 - s0) / (time.monotonic() - w0)
     FIGURES["real-time factor (panel)"] = rtf
     FIGURES["real-time factor (measured)"] = pace
-    assert s1 > s0, "sim time does not advance"
+    assert s1 > s0, "the panel's sim time does not advance"
+    assert t1 > t0, "sim time does not advance"
     assert pace <= 1.05, f"faster than real time: {pace:.2f}×"
+    assert 0.0 < rtf <= 1.1, f"the panel says {rtf}× real time"
     # either it keeps up, or the panel says it cannot (a loaded machine)
     assert pace >= 0.95 or warned, f"{pace:.2f}× and no warning on the panel"
-    assert rtf == pytest.approx(pace, abs=0.15 + 0.3 * pace)
 
 
 #: What the test measured (printed at its end: ``pytest -s`` shows them).
