@@ -5,8 +5,9 @@ process (the hand, the elbow, the controller's mode) and from the page (the pane
 text). The checks are the steps of one test, in order, on one app and one page: a
 module of separate tests could be split over two pytest-xdist workers, and two apps and
 two software-drawn browsers do not fit a 2-core machine. Without Chromium the module
-skips (see conftest.HOW_TO); with ``SAFETOUCH_SCREENSHOT=1`` it also writes
-docs/img/live.png (the app while the forearm cuff is pressed).
+skips (see conftest.HOW_TO); with ``SAFETOUCH_SCREENSHOT=PATH`` it also writes a
+screenshot of the app while the forearm cuff is pressed to PATH (docs/img/live.png is
+made so: ``SAFETOUCH_SCREENSHOT=docs/img/live.png``).
 """
 
 from __future__ import annotations
@@ -26,11 +27,15 @@ import numpy as np
 import pytest
 
 SCENARIO = "fig7"  # no target: the hand holds still unless pushed
+#: The page's size: the screenshot's, or smaller (fewer pixels for software WebGL to draw).
 VIEW = {"width": 1100, "height": 680}
+VIEW_TEST = {"width": 960, "height": 600}
 #: How far the camera stands from the pad it aims at (m): the whole arm in view.
 CAMERA_M = 1.2
 #: The pushes of the tests (world directions).
 FOREARM_PUSH = np.array([-0.45, 0.89, 0.0])
+#: fig6's push on the upper arm (`safetouch run fig6`); a push straight along the elbow
+#: circle's tangent also turns the trunk's joint residual past its collision threshold.
 UPPER_ARM_PUSH = np.array([-0.8, 0.2, 0.56])
 #: The mean RGB of the 5×5 canvas pixels around the page point [x, y] (CSS pixels).
 READ_PIXELS_JS = """([x, y]) => {
@@ -48,7 +53,6 @@ READ_PIXELS_JS = """([x, y]) => {
 }"""
 #: The colour :meth:`Live.aim` paints a pad with to find it on the screen (cyan).
 MARK = (0, 230, 230)
-SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "img" / "live.png"
 
 
 def free_port() -> int:
@@ -63,6 +67,7 @@ class Live:
     page: Any
     client: Any
     released_at: float = 0.0
+    aimed: tuple[str, int, np.ndarray] | None = None  # the last aim: cuff, pad, its centre
 
     @property
     def frame(self) -> Any:
@@ -103,9 +108,9 @@ class Live:
         sim = self.app.loop.sim
         spec = next(c for c in sim.skin.layout.cuffs if c.name == cuff)
         b = sim.model.body(spec.link).id
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, self.frame.xquat[b])
-        R = R.reshape(3, 3)
+        flat = np.zeros(9)
+        mujoco.mju_quat2Mat(flat, self.frame.xquat[b])
+        R = flat.reshape(3, 3)
         k = np.arange(spec.pad_count)
         pts, inward = pad_surface(spec, k, np.full(k.size, 0.5), np.full(k.size, 0.5))
         out = -inward @ R.T
@@ -157,8 +162,17 @@ class Live:
         for a pad's orange, and the mouse would then grab the table (and orbit)."""
         from safetouch.live.scene import PAD_IDLE
 
+        if self.aimed is not None and self.aimed[0] == cuff:
+            # the camera is still on a pad of this cuff: if the arm has not moved since,
+            # it is still where it was seen (seeing it again costs seconds of drawing)
+            k, seen = self.aimed[1], self.aimed[2]
+            now = self.pads(cuff)[0][k]
+            if float(np.linalg.norm(now - seen)) < 0.003:
+                return now
+        self.aimed = None
         layout = self.app.loop.sim.skin.layout
         scene = self.app.scene
+        began = time.monotonic()
         for tried, (position, centre, k) in enumerate(self.views(cuff, push)):
             if tried >= 8:
                 break
@@ -168,12 +182,15 @@ class Live:
             node = scene._pads[board]
             node.color = MARK
             try:
-                end = time.monotonic() + 30.0  # the browser draws the new view
+                end = time.monotonic() + 20.0  # the browser draws the new view
                 rgb = np.zeros(3)
                 while time.monotonic() < end:
-                    time.sleep(0.3)
+                    time.sleep(0.2)
                     rgb = self.pixel(centre)
                     if self.is_mark(rgb):
+                        took = time.monotonic() - began
+                        print(f"live app: aimed at {cuff} pad {k} in {took:.1f} s", flush=True)
+                        self.aimed = (cuff, k, centre)
                         return centre
                 print(f"live app: {cuff} pad {k} not seen from {position} ({rgb})", flush=True)
             finally:
@@ -183,8 +200,10 @@ class Live:
 
     @staticmethod
     def is_mark(rgb: np.ndarray) -> bool:
+        """Cyan, lit or in shade: green and blue alike and well above red (a lit pad
+        facing a light reads about (160, 227, 230))."""
         r, g, b = rgb
-        return bool(g > r + 80 and b > r + 80)
+        return bool(g > r + 50 and b > r + 50 and abs(g - b) < 40)
 
     def pixel(self, p: np.ndarray) -> np.ndarray:
         """Mean RGB of the 5×5 pixels of the 3-D view around the world point p: read from
@@ -218,12 +237,17 @@ class Live:
         length: float,
         until: Callable[[], bool],
         hold_sim: float = 6.0,
+        steps: int = 3,
         before_release: Callable[[], None] | None = None,
     ) -> np.ndarray:
         """Press the mouse on ``cuff``, drag ``length`` m along ``push`` (its part across
-        the view), hold until ``until()`` or ``hold_sim`` s of sim time, let go
-        (:attr:`released_at`: ``perf_counter()`` just before the mouse-up). Returns the
-        drag's direction (world, unit)."""
+        the view; the last 80 % in ``steps`` pointer moves), hold until ``until()`` or
+        ``hold_sim`` s of sim time, let go (:attr:`released_at`: ``perf_counter()`` just
+        before the mouse-up). Returns the drag's direction (world, unit).
+
+        The force is set by the pointer's lead at each pointer move, and a loaded
+        browser takes seconds per move, in which the arm catches up: a hard press is
+        one long move (``steps=1``)."""
         a = self.aim(cuff, push)
         look = self.look()
         d = push - np.dot(push, look) * look
@@ -232,19 +256,26 @@ class Live:
         x1, y1 = self.screen(a + length * d)
         mouse = self.page.mouse
         mouse.move(x0, y0)
+        t0, w0 = self.frame.t, time.monotonic()
         mouse.down()
-        mouse.move(x0 + 0.1 * (x1 - x0), y0 + 0.1 * (y1 - y0), steps=4)
-        mouse.move(x1, y1, steps=12)
-        t0 = self.frame.t
+        # few pointer moves: each waits for the browser to handle it (seconds apiece when
+        # software WebGL has the machine busy); the first sets the push's direction
+        mouse.move(x0 + 0.2 * (x1 - x0), y0 + 0.2 * (y1 - y0), steps=2)
+        mouse.move(x1, y1, steps=steps)
         try:
             self.wait(
                 lambda: until() or self.frame.t > t0 + hold_sim, 300.0, f"the press on {cuff}"
             )
+            took, sim = time.monotonic() - w0, self.frame.t - t0
+            print(f"live app: pressed {cuff} {sim:.2f} s sim in {took:.1f} s", flush=True)
             if before_release is not None:
                 before_release()
         finally:
             self.released_at = time.perf_counter()
             mouse.up()
+        loop = self.app.loop
+        self.wait(lambda: loop.released_at > self.released_at, 30, "the release in the loop")
+        CLICKS_MS.append(1e3 * (loop.released_at - self.released_at))
         return d
 
     def settle(self, timeout: float = 120.0) -> None:
@@ -285,7 +316,7 @@ def live(browser: Any) -> Iterator[Live]:
 
     app = LiveApp(SCENARIO, port=free_port())
     page = browser.new_page()
-    page.set_viewport_size(VIEW)
+    page.set_viewport_size(VIEW if os.environ.get("SAFETOUCH_SCREENSHOT") else VIEW_TEST)
     page.set_default_timeout(300_000)  # a loaded machine's software WebGL is slow
     try:
         page.goto(app.url)
@@ -297,7 +328,7 @@ def live(browser: Any) -> Iterator[Live]:
         live = Live(app, page, client)
         live.wait(lambda: client.camera._state.update_timestamp != 0.0, 300, "the camera")
         page.wait_for_function("document.body.innerText.includes('sim time')")
-        live.wait(lambda: live.canvas()["width"] > 600, 120, "the 3-D view")
+        live.wait(lambda: live.canvas()["width"] > 500, 120, "the 3-D view")
         # Chromium's "software WebGL" notice would cover part of the view (and the README
         # screenshot): hide the page's notifications
         page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
@@ -324,22 +355,42 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
     FIGURES["scene updates /s"] = rate
 
 
+def screenshot(live: Live, path: str) -> None:
+    """The app, paused, from its opening camera, to ``path``; then it goes on."""
+    loop, cam = live.app.loop, live.client.camera
+    position, look_at = np.array(cam.position), np.array(cam.look_at)
+    cam.position = live.app.server.initial_camera.position
+    cam.look_at = live.app.server.initial_camera.look_at
+    time.sleep(3.0)  # the browser draws the view
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    live.page.screenshot(path=path)
+    cam.position, cam.look_at = position, look_at
+    loop.pause(False)
+    live.aimed = None  # the camera moved
+
+
 def forearm_drag_moves_hand_along_the_drag(live: Live) -> None:
     live.settle()
     h0 = live.frame.hand.copy()
 
-    def shot() -> None:
-        if os.environ.get("SAFETOUCH_SCREENSHOT") == "1":
-            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-            live.page.screenshot(path=str(SCREENSHOT))
+    path = os.environ.get("SAFETOUCH_SCREENSHOT")
+
+    def pause() -> None:
+        # for the screenshot: the simulation stops before the mouse-up, so the pads and
+        # the arrows still show the press (a screenshot during the drag shows viser's
+        # drag plane; of software WebGL it can take minutes on a loaded machine)
+        live.app.loop.pause(True)
+        live.wait(lambda: live.frame.paused, 30, "the pause")
 
     drag = live.drag(
         "forearm_cuff",
         FOREARM_PUSH,
         0.08,
         until=lambda: float(np.linalg.norm(live.frame.hand - h0)) > 0.035,
-        before_release=shot,
+        before_release=pause if path else None,
     )
+    if path:
+        screenshot(live, path)
     assert live.app.last_drag is not None and live.app.last_drag[0] == "forearm_cuff"
     moved = live.frame.hand - h0
     assert np.linalg.norm(moved) >= 0.03, f"hand moved {moved}; {live.press_report()}"
@@ -354,9 +405,9 @@ def upper_arm_drag_moves_elbow_hand_stays(live: Live) -> None:
 
     def moved() -> bool:
         worst[0] = max(worst[0], float(np.linalg.norm(live.frame.hand - h0)))
-        return float(np.linalg.norm(live.frame.elbow - e0)) > 0.04
+        return float(np.linalg.norm(live.frame.elbow - e0)) > 0.03
 
-    live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.08, until=moved)
+    live.drag("upper_arm_cuff", UPPER_ARM_PUSH, 0.06, until=moved, hold_sim=4.0)
     elbow = float(np.linalg.norm(live.frame.elbow - e0))
     assert live.app.last_drag is not None and live.app.last_drag[0] == "upper_arm_cuff"
     assert elbow > 0.02, f"elbow moved {elbow:.4f} m; {live.press_report()}"
@@ -369,12 +420,12 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
     def stopped() -> bool:
         return any(k == "stop" for _, k, _ in live.frame.events)
 
-    live.drag("forearm_cuff", FOREARM_PUSH, 0.32, until=stopped, hold_sim=8.0)
+    live.drag("forearm_cuff", FOREARM_PUSH, 0.4, until=stopped, hold_sim=8.0, steps=1)
     assert stopped(), live.press_report()
-    # the click (mouse-up) reaches the simulation: the release runs in the loop
-    loop = live.app.loop
-    live.wait(lambda: loop.last_command_at > live.released_at, 30, "the release in the loop")
-    FIGURES["click → simulation (ms)"] = 1e3 * (loop.last_command_at - live.released_at)
+    # every mouse-up so far reached the simulation (the release ran in the loop) soon
+    FIGURES["click → simulation, worst (ms)"] = worst = max(CLICKS_MS)
+    bound = click_bound_ms()
+    assert worst <= bound, f"mouse-up → simulation took {CLICKS_MS} ms (> {bound:.0f} ms)"
     live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 60, "the event")
     live.wait(lambda: live.frame.press is None, 60, "the release")
     live.wait_sim(0.3)  # at standstill
@@ -384,6 +435,11 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
 
 
 def sim_time_keeps_wall_clock_pace(live: Live) -> None:
+    """The pace is measured here, in the app's process (sim time of the loop's frames over
+    the wall clock); the page's text is read only for what it says: a loaded browser
+    shows the panel late, so its sim time over the wall clock between two reads is not a
+    pace, and its real-time factor is the last second's."""
+
     def shown() -> tuple[float, float, bool]:
         text = live.text()
         m = re.search(r"sim time\s*([\d.]+) s.*?real time\s*([\d.]+)", text, re.S)
@@ -391,37 +447,56 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
         return float(m.group(1)), float(m.group(2)), "cannot keep up" in text
 
     s0, _, _ = shown()
-    w0 = time.monotonic()
+    t0, w0 = live.frame.t, time.monotonic()
     time.sleep(3.0)
+    t1, w1 = live.frame.t, time.monotonic()
+    pace = (t1 - t0) / (w1 - w0)
     s1, rtf, warned = shown()
-    pace = (s1 - s0) / (time.monotonic() - w0)
     FIGURES["real-time factor (panel)"] = rtf
     FIGURES["real-time factor (measured)"] = pace
-    assert s1 > s0, "sim time does not advance"
+    assert s1 > s0, "the panel's sim time does not advance"
+    assert t1 > t0, "sim time does not advance"
     assert pace <= 1.05, f"faster than real time: {pace:.2f}×"
+    assert 0.0 < rtf <= 1.1, f"the panel says {rtf}× real time"
     # either it keeps up, or the panel says it cannot (a loaded machine)
     assert pace >= 0.95 or warned, f"{pace:.2f}× and no warning on the panel"
-    assert rtf == pytest.approx(pace, abs=0.15 + 0.3 * pace)
 
 
 #: What the test measured (printed at its end: ``pytest -s`` shows them).
 FIGURES: dict[str, float] = {}
+#: How long each mouse-up took to reach the simulation (ms): from just before Playwright
+#: sends it to the browser to the release running in the loop's thread.
+CLICKS_MS: list[float] = []
+#: The bound on that with a core to spare (ms; the issue asks ≤ 50 ms).
+CLICK_MS = 50.0
+
+
+def click_bound_ms() -> float:
+    """:data:`CLICK_MS`, stretched by how oversubscribed the machine is (load average
+    per core above 1): the browser, viser's event loop and the simulation's thread wait
+    for a core in turn. Measured at load 10–11 on 2 cores: 59–67 ms."""
+    cores = os.cpu_count() or 1
+    return CLICK_MS * max(1.0, os.getloadavg()[0] / cores)
 
 
 def test_live_app_in_a_browser(live: Live) -> None:
     """The page draws the robot; a forearm drag guides the hand, an upper-arm drag turns
     the elbow with the hand still, a hard drag stops the arm, resume works, and sim time
     keeps the wall clock's pace (or the panel says it cannot)."""
-    for step in (
-        draws_robot_and_keeps_updating,
-        forearm_drag_moves_hand_along_the_drag,
-        upper_arm_drag_moves_elbow_hand_stays,
-        hard_drag_stops_the_arm_and_resume_works,
-        sim_time_keeps_wall_clock_pace,
-    ):
-        t0 = time.monotonic()
-        print(f"live app: {step.__name__} at sim time {live.frame.t:.2f} s", flush=True)
-        step(live)
-        FIGURES[f"{step.__name__} (s)"] = time.monotonic() - t0
-    FIGURES["load average"] = os.getloadavg()[0]
-    print("\n".join(f"live app: {k}: {v:.3g}" for k, v in FIGURES.items()))
+    try:
+        for step in (
+            draws_robot_and_keeps_updating,
+            forearm_drag_moves_hand_along_the_drag,
+            upper_arm_drag_moves_elbow_hand_stays,
+            hard_drag_stops_the_arm_and_resume_works,
+            sim_time_keeps_wall_clock_pace,
+        ):
+            t0 = time.monotonic()
+            print(f"live app: {step.__name__} at sim time {live.frame.t:.2f} s", flush=True)
+            step(live)
+            FIGURES[f"{step.__name__} (s)"] = took = time.monotonic() - t0
+            print(f"live app: {step.__name__} took {took:.1f} s", flush=True)
+    finally:
+        FIGURES["load average"] = os.getloadavg()[0]
+        print("\n".join(f"live app: {k}: {v:.3g}" for k, v in FIGURES.items()))
+        print(f"live app: mouse-up → simulation (ms): {CLICKS_MS}")
