@@ -24,15 +24,15 @@ from safetouch.sim.scenario import load_scenario
 
 
 def _run(folder: Path) -> tuple[Recording, Robot, Path]:
-    """fig7's forearm push, short, with a stop force below the push: contacts from
-    0.57 s, a mode change and a protective stop in 0.9 s."""
+    """fig7's forearm push, short, with a stop force below the push: contacts after the
+    skin's 0.5 s of zero-level learning, a mode change and a protective stop in 1.4 s."""
     base = load_scenario("fig7")
     assert base.human is not None
     human = dataclasses.replace(
-        base.human, force=6.0, approach=0.2, press_start=0.25, ramp=0.1, hold=0.3
+        base.human, force=6.0, approach=0.4, press_start=0.6, ramp=0.1, hold=0.4
     )
     sc = dataclasses.replace(
-        base, duration=0.9, human=human, config={"safety": {"stop_force": 3.0}}
+        base, duration=1.4, human=human, config={"safety": {"stop_force": 3.0}}
     )
     robot = load_robot(sc.robot)
     rec = run_scenario(sc, robot=robot)
