@@ -79,3 +79,27 @@ def test_big_endian_payloads_are_read_by_rosbags_and_truncated_ones_are_errors()
         cdr.read_float64_multi_array(cdr.float64_multi_array([1.0, 2.0])[:-3])
     with pytest.raises(MessageError, match="position: 1 values for 2 joints"):
         cdr.joint_state(0.0, ["a", "b"], [1.0])
+
+
+_finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@given(
+    st.floats(0.0, 1e6),
+    st.text(max_size=12),
+    st.lists(_finite, min_size=3, max_size=3),
+    _finite,
+)
+def test_the_sims_ground_truth_is_rosbags_bytes(
+    t: float, frame: str, p: list[float], x: float
+) -> None:
+    assert cdr.float64(x) == messages.serialize(messages.float64(x))
+    assert cdr.point_stamped(t, frame, p) == messages.serialize(
+        messages.point_stamped(t, frame, np.array(p))
+    )
+
+
+def test_a_point_must_be_three_finite_numbers() -> None:
+    for bad in ([0.0, 1.0], [0.0, np.nan, 1.0]):
+        with pytest.raises(MessageError, match="three finite numbers"):
+            cdr.point_stamped(0.0, "base", bad)

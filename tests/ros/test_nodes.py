@@ -422,11 +422,9 @@ def test_the_recorder_writes_the_wire_bytes_and_a_run_bags_topics(tmp_path: Path
         write_live_bag(folder, robot, records)
 
 
-def test_the_sims_ground_truth_is_rosbags_bytes() -> None:
+def test_the_sims_ground_truth_topics_and_messages() -> None:
     from safetouch.ros.bag import topic_name
 
-    for x in (0.0, 12.5, -3.25e-9):
-        assert wire.float64_cdr(x) == messages.serialize(messages.float64(x))
     cdr = wire.point_cdr(1.5, "base", np.array([0.1, -0.2, 0.3]))
     p = messages.deserialize(cdr, wire.POINT_STAMPED)
     assert (p.header.frame_id, p.point.x, p.point.z) == ("base", 0.1, 0.3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from safetouch.model.robot import load_robot
+from safetouch.sim import skin_bridge
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import SkinBridge, board_calibration
 from safetouch.sim.world import build_world
@@ -15,7 +16,7 @@ def test_a_board_decoded_elsewhere_fits_no_calibration() -> None:
     seed = 987_654  # a seed no other test calibrates, so the per-process cache is cold
     remote = SkinBridge(robot, world, seed=seed, host=False)
     assert "touch" not in vars(remote) and "decoder" not in vars(remote)
-    assert (remote.pad_count, seed) not in board_calibration.__globals__["_CAL_CACHE"]
+    assert (remote.pad_count, seed) not in skin_bridge._CAL_CACHE
     local = SkinBridge(robot, world, seed=seed)
     assert "touch" in vars(local) and "decoder" in vars(local)
     assert local.touch.calibration is board_calibration(local.pad_count, seed)

@@ -3,12 +3,13 @@
 The live nodes exchange four messages every control period (``/skin/board``,
 ``/joint_states``, ``/safetouch/skin_contacts``, ``/joint_command``). rosbags' generic
 serialiser costs 0.1–0.4 ms per message in Python (a third of the whole period budget of
-the issue-12 target), so these three types are written and read here directly, byte for
+the issue-12 target), so these types are written (and the first three read) here directly, byte for
 byte as rosbags (and so rmw_zenoh_cpp's Fast-CDR) writes them — the tests compare every
 byte against rosbags, the oracle:
 
 * ``sensor_msgs/msg/JointState``;
 * ``std_msgs/msg/Float64MultiArray``;
+* ``std_msgs/msg/Float64`` and ``geometry_msgs/msg/PointStamped`` (the sim's ground truth);
 * ``std_msgs/msg/UInt8MultiArray``.
 
 The format: XCDR1 little endian (encapsulation header ``00 01 00 00``), every primitive
@@ -149,6 +150,33 @@ def _names_block(frame_id: str, names: tuple[str, ...]) -> bytes:
     for n in names:
         w.string(n)
     return bytes(w.buf[12:])
+
+
+_F64 = struct.Struct("<d")
+_POINT = struct.Struct("<3d")
+
+
+def float64(x: float) -> bytes:
+    """The CDR of a ``std_msgs/msg/Float64`` (the header, then the 8-aligned double)."""
+    return HEADER_LE + _F64.pack(x)
+
+
+def point_stamped(t: float, frame_id: str, p: npt.ArrayLike) -> bytes:
+    """The CDR of a ``geometry_msgs/msg/PointStamped`` at ``t`` (s) of the point ``p``
+    (3,) m in ``frame_id`` — the bytes ``messages.serialize(messages.point_stamped(...))``
+    gives.
+
+    Raises:
+        MessageError: ``p`` is not three finite numbers, or a bad stamp.
+    """
+    a = np.asarray(p, np.float64).ravel()
+    if a.size != 3 or not np.isfinite(a).all():
+        raise MessageError(f"point: expected three finite numbers, got {p!r}")
+    w = _Writer(HEADER_LE + _stamp(t))
+    w.string(frame_id)
+    w.align(8)
+    w.buf += _POINT.pack(*a.tolist())
+    return bytes(w.buf)
 
 
 def joint_array(x: npt.ArrayLike | None, n: int, what: str) -> npt.NDArray[np.float64]:

@@ -35,7 +35,6 @@ microseconds); the rare ones (status, resume) by :mod:`safetouch.ros.messages`.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -232,10 +231,11 @@ def sim_topics(partners: Sequence[str], person: bool) -> list[tuple[str, str]]:
 
 
 def float64_cdr(x: float) -> bytes:
-    """``std_msgs/msg/Float64`` (the encapsulation header, then the 8-aligned double)."""
-    return cdr.HEADER_LE + struct.pack("<d", x)
+    """``std_msgs/msg/Float64`` (:func:`safetouch.ros.cdr.float64`)."""
+    return cdr.float64(x)
 
 
 def point_cdr(t: float, frame_id: str, p: FloatArray) -> bytes:
-    """``geometry_msgs/msg/PointStamped`` of the point ``p`` (3,) m in ``frame_id``."""
-    return messages.serialize(messages.point_stamped(t, frame_id, p))
+    """``geometry_msgs/msg/PointStamped`` of the point ``p`` (3,) m in ``frame_id``
+    (:func:`safetouch.ros.cdr.point_stamped`, a few µs: the sim node sends one a period)."""
+    return cdr.point_stamped(t, frame_id, p)
