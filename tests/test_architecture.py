@@ -17,7 +17,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "safetouch"
 
 # Lowest first. A package may import itself, the base modules and anything earlier.
 LAYERS = ["model", "skin", "control", "hardware", "sim", "ros", "report", "sweep", "live", "cli"]
-BASE = {"errors", "jit", "__init__", "py"}
+BASE = {"errors", "fields", "jit", "__init__", "py"}
 
 
 def _package(path: Path) -> str:

@@ -122,12 +122,12 @@ _DELETE = object()
 BAD_CASES = [
     # (robot, path, value, expected field, expected problem)
     ("cora", ["joints", 2, "axis"], [0.0, 0.0, 1.2], r"joints\[2\]\.axis", "not a unit vector"),
-    ("cora", ["joints", 0, "axis"], [0.0, 0.0], r"joints\[0\]\.axis", "list of 3 numbers"),
+    ("cora", ["joints", 0, "axis"], [0.0, 0.0], r"joints\[0\]\.axis", "expected 3 numbers"),
     ("cora", ["joints", 1, "lower"], "low", r"joints\[1\]\.lower", "expected a number"),
     ("cora", ["joints", 1, "upper"], -3.0, r"joints\[1\]\.upper", "must exceed lower"),
-    ("cora", ["joints", 1, "velocity"], 0.0, r"joints\[1\]\.velocity", "must be > 0"),
+    ("cora", ["joints", 1, "velocity"], 0.0, r"joints\[1\]\.velocity", "must be positive"),
     ("cora", ["joints", 1, "velocity"], _DELETE, r"joints\[1\]\.velocity", "missing"),
-    ("cora", ["joints", 3, "link", "mass"], -1.0, r"joints\[3\]\.link\.mass", "> 0"),
+    ("cora", ["joints", 3, "link", "mass"], -1.0, r"joints\[3\]\.link\.mass", "must be positive"),
     ("cora", ["joints", 3, "name"], "trunk", r"joints\[3\]\.name", "duplicate"),
     # Shoulder pitch moved off the arm line: the shoulder axes no longer intersect.
     (

@@ -19,7 +19,8 @@ import numpy as np
 from safetouch.model.lie import FloatArray
 
 if TYPE_CHECKING:  # pragma: no cover - types only
-    from safetouch.model.description import JointSpec, _Reader
+    from safetouch.fields import FieldReader
+    from safetouch.model.description import JointSpec
 
 INTERSECT_TOL = 1e-9
 """How far apart (m) two axes may pass and still count as intersecting."""
@@ -45,7 +46,7 @@ def closest_points(
     return p1 + t1 * d1, p2 + t2 * d2
 
 
-def spherical_centre(r: _Reader, joints: Sequence[JointSpec], what: str) -> FloatArray:
+def spherical_centre(r: FieldReader, joints: Sequence[JointSpec], what: str) -> FloatArray:
     """Common point of three revolute axes (a spherical joint), or a clear error."""
     pts = []
     for i in range(2):
@@ -81,7 +82,9 @@ def spherical_centre(r: _Reader, joints: Sequence[JointSpec], what: str) -> Floa
     return centre
 
 
-def srs_points(r: _Reader, arm: Sequence[JointSpec]) -> tuple[FloatArray, FloatArray, FloatArray]:
+def srs_points(
+    r: FieldReader, arm: Sequence[JointSpec]
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Shoulder, elbow and wrist centre of an SRS arm, after checking its geometry."""
     shoulder = spherical_centre(r, arm[0:3], "shoulder")
     wrist = spherical_centre(r, arm[4:7], "wrist")
@@ -108,7 +111,7 @@ def srs_points(r: _Reader, arm: Sequence[JointSpec]) -> tuple[FloatArray, FloatA
     return shoulder, elbow, wrist
 
 
-def _axis_meet(r: _Reader, a: JointSpec, b: JointSpec) -> FloatArray:
+def _axis_meet(r: FieldReader, a: JointSpec, b: JointSpec) -> FloatArray:
     """The point on a's axis closest to b's axis (a's support point if they are parallel)."""
     if np.linalg.norm(np.cross(a.axis, b.axis)) < 1e-6:
         return np.array(a.point, dtype=float)
@@ -116,7 +119,7 @@ def _axis_meet(r: _Reader, a: JointSpec, b: JointSpec) -> FloatArray:
 
 
 def general_points(
-    r: _Reader, arm: Sequence[JointSpec]
+    r: FieldReader, arm: Sequence[JointSpec]
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Shoulder, elbow and wrist points of a 7-joint arm without the SRS geometry.
 
@@ -134,13 +137,13 @@ def general_points(
     return shoulder, elbow, wrist
 
 
-def arm_joint_names(r: _Reader, arm_d: dict[str, Any]) -> tuple[list[str], bool]:
+def arm_joint_names(r: FieldReader, arm_d: dict[str, Any]) -> tuple[list[str], bool]:
     """The seven arm joints of ``[arm]`` and whether they form an SRS arm (``arm.srs``)
     rather than a general one (``arm.joints``); exactly one of the two is given."""
     if ("srs" in arm_d) == ("joints" in arm_d):
         raise r.fail("arm", "give exactly one of srs (an SRS arm) or joints (any 7-joint arm)")
     key = "srs" if "srs" in arm_d else "joints"
-    names = r.names(arm_d, key, f"arm.{key}")
+    names = r.names(arm_d, key, "arm", "joint names")
     if len(names) != 7:
         what = "an SRS arm" if key == "srs" else "the arm"
         raise r.fail(f"arm.{key}", f"{what} has 7 joints, got {len(names)}")

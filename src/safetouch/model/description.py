@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from safetouch.errors import RobotDescriptionError
+from safetouch.fields import FieldReader
 from safetouch.model.arm_geometry import arm_joint_names, general_points, srs_points
 from safetouch.model.lie import FloatArray, is_rotation
 
-_UNIT_TOL = 1e-9
 CUFF_ROLES = ("elbow", "hand", "none")  #: the ``role`` a cuff may declare
 
 
@@ -206,93 +206,8 @@ class RobotDescription:
         raise KeyError(f"{self.name}: no link named {name!r}")
 
 
-class _Reader:
-    """Typed, path-tracking access to parsed TOML, raising descriptive errors."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, path: str, problem: str) -> RobotDescriptionError:
-        return RobotDescriptionError(self.source, path, problem)
-
-    def table(self, d: dict[str, Any], key: str, path: str) -> dict[str, Any]:
-        v = self.get(d, key, path)
-        if not isinstance(v, dict):
-            raise self.fail(path, f"expected a table, got {type(v).__name__}")
-        return v
-
-    def get(self, d: dict[str, Any], key: str, path: str) -> Any:
-        if key not in d:
-            raise self.fail(path, "missing required field")
-        return d[key]
-
-    def string(self, d: dict[str, Any], key: str, path: str, default: str | None = None) -> str:
-        if key not in d and default is not None:
-            return default
-        v = self.get(d, key, path)
-        if not isinstance(v, str) or (not v.strip() and default is None):
-            raise self.fail(path, f"expected a non-empty string, got {v!r}")
-        return v
-
-    def number(
-        self,
-        d: dict[str, Any],
-        key: str,
-        path: str,
-        *,
-        positive: bool = False,
-        nonnegative: bool = False,
-        default: float | None = None,
-    ) -> float:
-        if key not in d and default is not None:
-            return default
-        v = self.get(d, key, path)
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise self.fail(path, f"expected a number, got {v!r}")
-        x = float(v)
-        if not math.isfinite(x):
-            raise self.fail(path, f"must be finite, got {x}")
-        if positive and x <= 0.0:
-            raise self.fail(path, f"must be > 0, got {x}")
-        if nonnegative and x < 0.0:
-            raise self.fail(path, f"must be >= 0, got {x}")
-        return x
-
-    def integer(self, d: dict[str, Any], key: str, path: str, *, minimum: int = 1) -> int:
-        v = self.get(d, key, path)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(path, f"expected an integer, got {v!r}")
-        if v < minimum:
-            raise self.fail(path, f"must be >= {minimum}, got {v}")
-        return v
-
-    def vector(self, d: dict[str, Any], key: str, path: str, n: int = 3) -> FloatArray:
-        v = self.get(d, key, path)
-        if not isinstance(v, list) or len(v) != n:
-            raise self.fail(path, f"expected a list of {n} numbers, got {v!r}")
-        if any(isinstance(x, bool) or not isinstance(x, int | float) for x in v):
-            raise self.fail(path, f"expected a list of {n} numbers, got {v!r}")
-        arr = np.array(v, dtype=float)
-        if not np.all(np.isfinite(arr)):
-            raise self.fail(path, f"must be finite, got {v!r}")
-        return arr
-
-    def unit(self, d: dict[str, Any], key: str, path: str) -> FloatArray:
-        v = self.vector(d, key, path)
-        norm = float(np.linalg.norm(v))
-        if abs(norm - 1.0) > _UNIT_TOL:
-            raise self.fail(path, f"not a unit vector (norm {norm:.6g})")
-        return v
-
-    def names(self, d: dict[str, Any], key: str, path: str) -> list[str]:
-        v = self.get(d, key, path)
-        if not isinstance(v, list) or any(not isinstance(x, str) for x in v):
-            raise self.fail(path, f"expected a list of joint names, got {v!r}")
-        return list(v)
-
-
 def _capsules(
-    r: _Reader, d: dict[str, Any], path: str, origin: FloatArray
+    r: FieldReader, d: dict[str, Any], path: str, origin: FloatArray
 ) -> tuple[CapsuleSpec, ...]:
     raw = d.get("capsules", [])
     if not isinstance(raw, list):
@@ -302,9 +217,9 @@ def _capsules(
         p = f"{path}.capsules[{k}]"
         if not isinstance(c, dict):
             raise r.fail(p, "expected a table {a, b, radius}")
-        a = r.vector(c, "a", f"{p}.a")
-        b = r.vector(c, "b", f"{p}.b")
-        radius = r.number(c, "radius", f"{p}.radius", positive=True)
+        a = r.vector(c, "a", p)
+        b = r.vector(c, "b", p)
+        radius = r.number(c, "radius", p, positive=True)
         out.append(CapsuleSpec(_frozen(a - origin, (3,)), _frozen(b - origin, (3,)), radius))
     return tuple(out)
 
@@ -315,13 +230,13 @@ def _translation(p: FloatArray) -> FloatArray:
     return _frozen(T, (4, 4))
 
 
-def _cuff(r: _Reader, d: dict[str, Any], path: str, links: dict[str, LinkSpec]) -> CuffSpec:
-    name = r.string(d, "name", f"{path}.name")
-    link_name = r.string(d, "link", f"{path}.link")
+def _cuff(r: FieldReader, d: dict[str, Any], path: str, links: dict[str, LinkSpec]) -> CuffSpec:
+    name = r.string(d, "name", path)
+    link_name = r.string(d, "link", path)
     if link_name not in links:
         raise r.fail(f"{path}.link", f"no link named {link_name!r} (links: {sorted(links)})")
     link = links[link_name]
-    role = r.get(d, "role", f"{path}.role")
+    role = r.get(d, "role", path)
     if role not in CUFF_ROLES:
         raise r.fail(f"{path}.role", f"expected one of {list(CUFF_ROLES)}, got {role!r}")
     k = d.get("capsule", 0)
@@ -336,20 +251,20 @@ def _cuff(r: _Reader, d: dict[str, Any], path: str, links: dict[str, LinkSpec]) 
     if cap.length <= 0.0:
         raise r.fail(f"{path}.capsule", "the capsule has zero length: no axis for a cuff")
     axis = (cap.b - cap.a) / cap.length
-    offset = r.number(d, "offset", f"{path}.offset", nonnegative=True)
-    length = r.number(d, "length", f"{path}.length", positive=True)
+    offset = r.number(d, "offset", path, lo=0.0)
+    length = r.number(d, "length", path, positive=True)
     if offset + length > cap.length + 1e-9:
         raise r.fail(
             f"{path}.length",
             f"offset + length = {offset + length:.4g} m exceeds the capsule's {cap.length:.4g} m",
         )
-    radius = r.number(d, "radius", f"{path}.radius", positive=True)
+    radius = r.number(d, "radius", path, positive=True)
     if radius < cap.radius:
         raise r.fail(
             f"{path}.radius", f"{radius} m is inside the link capsule (radius {cap.radius} m)"
         )
     if "zero_direction" in d:
-        zero = r.unit(d, "zero_direction", f"{path}.zero_direction")
+        zero = r.unit(d, "zero_direction", path)
         if abs(float(zero @ axis)) > 1e-9:
             raise r.fail(f"{path}.zero_direction", "must be perpendicular to the cuff axis")
     else:
@@ -365,8 +280,8 @@ def _cuff(r: _Reader, d: dict[str, Any], path: str, links: dict[str, LinkSpec]) 
         zero=_frozen(zero, (3,)),
         length=length,
         radius=radius,
-        pads_around=r.integer(d, "pads_around", f"{path}.pads_around"),
-        pads_along=r.integer(d, "pads_along", f"{path}.pads_along"),
+        pads_around=r.integer(d, "pads_around", path),
+        pads_along=r.integer(d, "pads_along", path),
         role=role,
     )
 
@@ -381,19 +296,19 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
     Raises:
         RobotDescriptionError: naming the field and what is wrong.
     """
-    r = _Reader(source)
-    name = r.string(data, "name", "name")
-    description = r.string(data, "description", "description", default="")
+    r = FieldReader(source, RobotDescriptionError)
+    name = r.string(data, "name", "")
+    description = r.string(data, "description", "", default="")
 
-    base_d = r.table(data, "base", "base")
+    base_d = r.table(data, "base", "", required=True)
     base = LinkSpec(
-        name=r.string(base_d, "name", "base.name"),
+        name=r.string(base_d, "name", "base"),
         mass=0.0,
         capsules=_capsules(r, base_d, "base", np.zeros(3)),
         T_base_link_ref=_frozen(np.eye(4), (4, 4)),
     )
 
-    raw_joints = r.get(data, "joints", "joints")
+    raw_joints = r.get(data, "joints", "")
     if not isinstance(raw_joints, list) or not raw_joints:
         raise r.fail("joints", "expected a non-empty array of [[joints]] tables")
     joints: list[JointSpec] = []
@@ -403,19 +318,19 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
         p = f"joints[{i}]"
         if not isinstance(jd, dict):
             raise r.fail(p, "expected a table")
-        jname = r.string(jd, "name", f"{p}.name")
+        jname = r.string(jd, "name", p)
         if any(j.name == jname for j in joints):
             raise r.fail(f"{p}.name", f"duplicate joint name {jname!r}")
-        axis = r.unit(jd, "axis", f"{p}.axis")
-        point = r.vector(jd, "point", f"{p}.point")
-        lower = r.number(jd, "lower", f"{p}.lower")
-        upper = r.number(jd, "upper", f"{p}.upper")
+        axis = r.unit(jd, "axis", p)
+        point = r.vector(jd, "point", p)
+        lower = r.number(jd, "lower", p)
+        upper = r.number(jd, "upper", p)
         if not lower < upper:
             raise r.fail(f"{p}.upper", f"upper limit {upper} must exceed lower limit {lower}")
         if lower < -2 * math.pi or upper > 2 * math.pi:
             raise r.fail(f"{p}.lower", "limits must lie within [-2π, 2π] rad")
-        ld = r.table(jd, "link", f"{p}.link")
-        lname = r.string(ld, "name", f"{p}.link.name")
+        ld = r.table(jd, "link", p, required=True)
+        lname = r.string(ld, "name", f"{p}.link")
         if lname in seen_links:
             raise r.fail(f"{p}.link.name", f"duplicate link name {lname!r}")
         seen_links.add(lname)
@@ -426,22 +341,22 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
                 point=_frozen(point, (3,)),
                 lower=lower,
                 upper=upper,
-                velocity=r.number(jd, "velocity", f"{p}.velocity", positive=True),
-                acceleration=r.number(jd, "acceleration", f"{p}.acceleration", positive=True),
+                velocity=r.number(jd, "velocity", p, positive=True),
+                acceleration=r.number(jd, "acceleration", p, positive=True),
                 link=lname,
             )
         )
         links.append(
             LinkSpec(
                 name=lname,
-                mass=r.number(ld, "mass", f"{p}.link.mass", positive=True),
+                mass=r.number(ld, "mass", f"{p}.link", positive=True),
                 capsules=_capsules(r, ld, f"{p}.link", point),
                 T_base_link_ref=_translation(point),
             )
         )
 
-    arm_d = r.table(data, "arm", "arm")
-    prefix = r.names(arm_d, "prefix", "arm.prefix") if "prefix" in arm_d else []
+    arm_d = r.table(data, "arm", "", required=True)
+    prefix = r.names(arm_d, "prefix", "arm", "joint names") if "prefix" in arm_d else []
     srs, closed_form = arm_joint_names(r, arm_d)
     order = [j.name for j in joints]
     for nm in (*prefix, *srs):
@@ -455,15 +370,17 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
     arm_joints = joints[len(prefix) :]
     shoulder, elbow, wrist = (srs_points if closed_form else general_points)(r, arm_joints)
 
-    tool_d = r.table(data, "tool", "tool")
-    tool_name = r.string(tool_d, "name", "tool.name")
+    tool_d = r.table(data, "tool", "", required=True)
+    tool_name = r.string(tool_d, "name", "tool")
     T_tool = np.eye(4)
-    T_tool[:3, 3] = r.vector(tool_d, "position", "tool.position")
+    T_tool[:3, 3] = r.vector(tool_d, "position", "tool")
     if "rotation" in tool_d:
-        rot = r.get(tool_d, "rotation", "tool.rotation")
+        rot = r.get(tool_d, "rotation", "tool")
         if not (isinstance(rot, list) and len(rot) == 3):
             raise r.fail("tool.rotation", "expected a 3×3 list of rows")
-        rows = [r.vector({"row": row}, "row", f"tool.rotation[{k}]") for k, row in enumerate(rot)]
+        rows = [
+            r.vector({f"rotation[{k}]": row}, f"rotation[{k}]", "tool") for k, row in enumerate(rot)
+        ]
         R = np.array(rows)
         if not is_rotation(R, tol=1e-9):
             raise r.fail("tool.rotation", "not a rotation matrix (orthonormal, det +1)")
@@ -490,7 +407,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
     lengths_d = data.get("lengths", {})
     if not isinstance(lengths_d, dict):
         raise r.fail("lengths", "expected a table of named lengths")
-    lengths = {k: r.number(lengths_d, k, f"lengths.{k}") for k in lengths_d}
+    lengths = {k: r.number(lengths_d, k, "lengths") for k in lengths_d}
     known = {"name", "description", "base", "joints", "arm", "tool", "cuffs", "lengths"}
     extra = sorted(set(data) - known)
     if extra:

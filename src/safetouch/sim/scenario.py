@@ -10,7 +10,6 @@ overlapping the arm at the start, and a target out of reach. Every problem is on
 
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field, fields, replace
@@ -19,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from safetouch.errors import ScenarioError
+from safetouch.fields import FieldReader, did_you_mean, kind_of
 
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot
@@ -214,125 +214,7 @@ def __getattr__(name: str) -> frozenset[str]:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _kind(v: Any) -> str:
-    names = {bool: "a boolean", int: "an integer", float: "a float", str: "a string"}
-    names |= {list: "a list", dict: "a table"}
-    return names.get(type(v), f"a {type(v).__name__}")
-
-
-def _suggest(word: str, allowed: Any) -> str:
-    close = difflib.get_close_matches(word, sorted(allowed), n=1, cutoff=0.6)
-    return f", did you mean {close[0]!r}?" if close else ""
-
-
-def _join(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
-
-
-class _Reader:
-    """Typed access to the fields of one scenario file; every failure names the field."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, field_: str, problem: str) -> ScenarioError:
-        return ScenarioError(self.source, field_, problem)
-
-    def keys(self, d: dict[str, Any], allowed: Any, where: str, what: str = "field") -> None:
-        for key in d:
-            if key not in allowed:
-                raise self.fail(
-                    _join(where, key),
-                    f"unknown {what}{_suggest(key, allowed)} (allowed: {', '.join(allowed)})",
-                )
-
-    def table(self, d: dict[str, Any], key: str, where: str, hint: str) -> dict[str, Any]:
-        v = d.get(key, {})
-        if not isinstance(v, dict):
-            raise self.fail(_join(where, key), f"expected a table {hint}, got {v!r} ({_kind(v)})")
-        return v
-
-    def string(self, d: dict[str, Any], key: str, where: str, default: str | None = None) -> str:
-        if key not in d:
-            if default is None:
-                raise self.fail(_join(where, key), "missing: expected a non-empty string")
-            return default
-        v = d[key]
-        if not isinstance(v, str):
-            raise self.fail(_join(where, key), f"expected a string, got {v!r} ({_kind(v)})")
-        if not v and default is None:
-            raise self.fail(_join(where, key), "expected a non-empty string")
-        return v
-
-    def boolean(self, d: dict[str, Any], key: str, where: str, default: bool) -> bool:
-        v = d.get(key, default)
-        if not isinstance(v, bool):
-            raise self.fail(_join(where, key), f"expected true or false, got {v!r} ({_kind(v)})")
-        return v
-
-    def number(
-        self,
-        d: dict[str, Any],
-        key: str,
-        where: str,
-        default: float | None = None,
-        lo: float = -math.inf,
-        hi: float = math.inf,
-        unit: str = "",
-        positive: bool = False,
-    ) -> float:
-        """A finite number in [lo, hi] (in (0, hi] with ``positive``), ``unit`` for messages."""
-        f = _join(where, key)
-        if key not in d:
-            if default is None:
-                raise self.fail(f, f"missing: expected a number{f' ({unit})' if unit else ''}")
-            return default
-        v = d[key]
-        if not _is_number(v):
-            raise self.fail(
-                f, f"expected a number{f' ({unit})' if unit else ''}, got {v!r} ({_kind(v)})"
-            )
-        if not math.isfinite(v):
-            raise self.fail(f, f"expected a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise self.fail(f, f"{v} is outside (0, {hi:g}] {unit}: must be positive".rstrip())
-        if not lo <= v <= hi:
-            raise self.fail(f, f"{v} is outside [{lo:g}, {hi:g}] {unit}".rstrip())
-        return float(v)
-
-    def numbers(
-        self, d: dict[str, Any], key: str, where: str, n: int | None = 3, what: str = "x, y, z in m"
-    ) -> tuple[float, ...]:
-        """A list of finite numbers: ``n`` of them, or (None) at least one."""
-        f = _join(where, key)
-        v = d.get(key)
-        count = f"{n} " if n else ""
-        if not isinstance(v, list):
-            got = "nothing" if key not in d else f"{v!r} ({_kind(v)})"
-            raise self.fail(f, f"expected a list of {count}numbers ({what}), got {got}")
-        if (n is not None and len(v) != n) or not v:
-            want = f"{n} numbers" if n else "at least one number"
-            raise self.fail(f, f"expected {want} ({what}), got {len(v)}: {v!r}")
-        for i, x in enumerate(v):
-            if not _is_number(x):
-                raise self.fail(f"{f}[{i}]", f"expected a number, got {x!r} ({_kind(x)})")
-            if not math.isfinite(x):
-                raise self.fail(f"{f}[{i}]", f"expected a finite number, got {x!r}")
-        return tuple(float(x) for x in v)
-
-    def point(
-        self, d: dict[str, Any], key: str, where: str, what: str = "x, y, z in m"
-    ) -> tuple[float, float, float]:
-        """Three finite numbers (a point or a direction)."""
-        x, y, z = self.numbers(d, key, where, 3, what)
-        return x, y, z
-
-
-def _obstacles(r: _Reader, data: dict[str, Any]) -> tuple[ObstacleSpec, ...]:
+def _obstacles(r: FieldReader, data: dict[str, Any]) -> tuple[ObstacleSpec, ...]:
     raw = data.get("obstacles", [])
     if not isinstance(raw, list) or not all(isinstance(o, dict) for o in raw):
         raise r.fail("obstacles", f"expected an array of tables [[obstacles]], got {raw!r}")
@@ -366,7 +248,7 @@ def _obstacles(r: _Reader, data: dict[str, Any]) -> tuple[ObstacleSpec, ...]:
     return tuple(out)
 
 
-def _human(r: _Reader, data: dict[str, Any]) -> HumanSpec | None:
+def _human(r: FieldReader, data: dict[str, Any]) -> HumanSpec | None:
     if "human" not in data:
         return None
     w = "human"
@@ -413,7 +295,7 @@ def _human(r: _Reader, data: dict[str, Any]) -> HumanSpec | None:
 
 
 def _checks(
-    r: _Reader, data: dict[str, Any], obstacles: tuple[ObstacleSpec, ...]
+    r: FieldReader, data: dict[str, Any], obstacles: tuple[ObstacleSpec, ...]
 ) -> dict[str, Any]:
     from safetouch.sim.metrics import CHECK_METRICS
 
@@ -424,7 +306,7 @@ def _checks(
         per_body = name.startswith(BODY_PEAK[0]) and name.endswith(BODY_PEAK[1])
         if name not in allowed and not per_body:
             raise r.fail(
-                w, f"unknown metric{_suggest(name, allowed)} (checkable: {', '.join(allowed)})"
+                w, f"unknown metric{did_you_mean(name, allowed)} (checkable: {', '.join(allowed)})"
             )
         if isinstance(rule, bool):
             continue
@@ -437,21 +319,21 @@ def _checks(
     return dict(raw)
 
 
-def _pending(r: _Reader, data: dict[str, Any], checks: dict[str, Any]) -> tuple[str, ...]:
+def _pending(r: FieldReader, data: dict[str, Any], checks: dict[str, Any]) -> tuple[str, ...]:
     raw = data.get("pending", [])
     if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
-        raise r.fail("pending", f"expected a list of check names, got {raw!r} ({_kind(raw)})")
+        raise r.fail("pending", f"expected a list of check names, got {raw!r} ({kind_of(raw)})")
     for i, name in enumerate(raw):
         if name not in checks:
             raise r.fail(
                 f"pending[{i}]",
-                f"{name!r} is not one of the [checks]{_suggest(name, checks)} "
+                f"{name!r} is not one of the [checks]{did_you_mean(name, checks)} "
                 f"(checks: {', '.join(checks) or 'none'})",
             )
     return tuple(raw)
 
 
-def _config(r: _Reader, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+def _config(r: FieldReader, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     from safetouch.control.config import ControllerConfig
 
     raw = r.table(data, "config", "", "of [config.SECTION] tables")
@@ -462,7 +344,7 @@ def _config(r: _Reader, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
         w = f"config.{sec}"
         if sec not in sections:
             raise r.fail(
-                w, f"unknown section{_suggest(sec, sections)} (allowed: {', '.join(sections)})"
+                w, f"unknown section{did_you_mean(sec, sections)} (allowed: {', '.join(sections)})"
             )
         table = r.table(raw, sec, "config", f"[config.{sec}]")
         if sec != "regions":  # the regions' keys are cuff names, checked against the robot
@@ -492,9 +374,9 @@ def parse_scenario(
     """
     from safetouch.sim.scenario_checks import check_scenario, check_timing, parse_skin
 
-    r = _Reader(source)
+    r = FieldReader(source, ScenarioError)
     if not isinstance(data, dict):
-        raise r.fail("", f"expected a table of fields, got {_kind(data)}")
+        raise r.fail("", f"expected a table of fields, got {kind_of(data)}")
     r.keys(data, _FIELDS, "")
     name = r.string(data, "name", "")
     if "/" in name or "\\" in name or name.startswith("."):

@@ -14,8 +14,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from safetouch.errors import ConfigError, SafetouchError, ScenarioError
+from safetouch.fields import FieldReader, did_you_mean, kind_of
 from safetouch.model.lie import FloatArray
-from safetouch.sim.scenario import HumanSpec, Scenario, SkinSpec, _kind, _Reader, _suggest
+from safetouch.sim.scenario import HumanSpec, Scenario, SkinSpec
 
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot
@@ -44,7 +45,7 @@ def _controller_config(scenario: Scenario, robot: Robot) -> None:
     """The controller configuration with the scenario's overrides must be valid."""
     from safetouch.control.config import ControllerConfig, parse_config, to_dict
 
-    r = _Reader(scenario.source)
+    r = FieldReader(scenario.source, ScenarioError)
     data = to_dict(ControllerConfig())
     for section, changes in scenario.config.items():
         data.setdefault(section, {}).update(changes)
@@ -66,7 +67,7 @@ def _controller_config(scenario: Scenario, robot: Robot) -> None:
         )
 
 
-def check_timing(r: _Reader, sc: Scenario) -> None:
+def check_timing(r: FieldReader, sc: Scenario) -> None:
     """The control period is a whole number of physics steps; the target and the press
     come before the end; a press starts after the hand's approach."""
     steps = 1.0 / sc.control_rate / sc.physics_dt
@@ -95,7 +96,7 @@ def check_timing(r: _Reader, sc: Scenario) -> None:
         )
 
 
-def parse_skin(r: _Reader, data: dict[str, Any]) -> SkinSpec:
+def parse_skin(r: FieldReader, data: dict[str, Any]) -> SkinSpec:
     """The ``[skin]`` table: ``seed`` (an integer ≥ 0) and ``[[skin.faults]]`` (``t`` s,
     ``pad``, ``fault`` as :meth:`~safetouch.skin.pad_model.PadFault.parse` reads it)."""
     from safetouch.errors import SkinError
@@ -105,7 +106,7 @@ def parse_skin(r: _Reader, data: dict[str, Any]) -> SkinSpec:
     r.keys(t, ("seed", "faults"), "skin")
     seed = t.get("seed")
     if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
-        raise r.fail("skin.seed", f"expected an integer ≥ 0, got {seed!r} ({_kind(seed)})")
+        raise r.fail("skin.seed", f"expected an integer ≥ 0, got {seed!r} ({kind_of(seed)})")
     raw = t.get("faults", [])
     if not isinstance(raw, list) or not all(isinstance(f, dict) for f in raw):
         raise r.fail("skin.faults", f"expected an array of tables [[skin.faults]], got {raw!r}")
@@ -115,7 +116,7 @@ def parse_skin(r: _Reader, data: dict[str, Any]) -> SkinSpec:
         r.keys(f, ("t", "pad", "fault"), w)
         pad = f.get("pad")
         if not isinstance(pad, int) or isinstance(pad, bool) or pad < 0:
-            raise r.fail(f"{w}.pad", f"expected a pad index ≥ 0, got {pad!r} ({_kind(pad)})")
+            raise r.fail(f"{w}.pad", f"expected a pad index ≥ 0, got {pad!r} ({kind_of(pad)})")
         text = r.string(f, "fault", w)
         try:
             PadFault.parse(text)
@@ -125,7 +126,7 @@ def parse_skin(r: _Reader, data: dict[str, Any]) -> SkinSpec:
     return SkinSpec(seed=seed, faults=tuple(faults))
 
 
-def _check_start(r: _Reader, scenario: Scenario, robot: Robot) -> FloatArray:
+def _check_start(r: FieldReader, scenario: Scenario, robot: Robot) -> FloatArray:
     q = np.asarray(scenario.start, float)
     if q.shape != (robot.dof,):
         raise r.fail(
@@ -144,14 +145,14 @@ def _check_start(r: _Reader, scenario: Scenario, robot: Robot) -> FloatArray:
     return q
 
 
-def _check_human(r: _Reader, h: HumanSpec, robot: Robot, frames: FloatArray) -> None:
+def _check_human(r: FieldReader, h: HumanSpec, robot: Robot, frames: FloatArray) -> None:
     cuffs = {c.name: c for c in robot.description.cuffs}
     if not h.scripted_press and not h.cuff:
         return
     if h.cuff not in cuffs:
         raise r.fail(
             "human.cuff",
-            f"no cuff named {h.cuff!r} on {robot.name}{_suggest(h.cuff, cuffs)} "
+            f"no cuff named {h.cuff!r} on {robot.name}{did_you_mean(h.cuff, cuffs)} "
             f"(cuffs: {', '.join(cuffs)})",
         )
     if not h.scripted_press:
@@ -196,7 +197,7 @@ def _robot_geometry(robot: Robot, frames: FloatArray) -> list[tuple[str, Any, An
     return out
 
 
-def _check_obstacles(r: _Reader, scenario: Scenario, robot: Robot, frames: FloatArray) -> None:
+def _check_obstacles(r: FieldReader, scenario: Scenario, robot: Robot, frames: FloatArray) -> None:
     from safetouch.model.geometry import segment_distance
 
     geometry = _robot_geometry(robot, frames)
@@ -215,7 +216,7 @@ def _check_obstacles(r: _Reader, scenario: Scenario, robot: Robot, frames: Float
             )
 
 
-def _check_target(r: _Reader, scenario: Scenario, robot: Robot, q: FloatArray) -> None:
+def _check_target(r: FieldReader, scenario: Scenario, robot: Robot, q: FloatArray) -> None:
     from safetouch.errors import SingularPoseError, UnreachableError
 
     target = np.asarray(scenario.target, float)
@@ -279,7 +280,7 @@ def check_scenario(scenario: Scenario, robot: Robot | None = None) -> None:
     Raises:
         ScenarioError: naming ``scenario.source``, the field and the problem.
     """
-    r = _Reader(scenario.source)
+    r = FieldReader(scenario.source, ScenarioError)
     robot = robot if robot is not None else _robot(scenario)
     _controller_config(scenario, robot)
     q = _check_start(r, scenario, robot)
