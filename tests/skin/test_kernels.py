@@ -188,7 +188,7 @@ def test_flattened_kernel_entries_list_the_namedtuple_fields_in_order() -> None:
     from safetouch.skin import pad_model_kernels as pk
     from safetouch.skin import touch_kernels as tk
     from safetouch.skin.calibration import StackedCalibration
-    from safetouch.skin.pad_model import BoardConstants, PadConstants, SkinState
+    from safetouch.skin.kernel_records import BoardConstants, PadConstants, SkinState
     from safetouch.skin.touch import TouchParams, TouchState
 
     def tail(fn: object, n: int) -> list[str]:

@@ -78,9 +78,7 @@ def _div(a: float, b: float) -> float:
 @_jit
 def _perpendicular(v0: float, v1: float, v2: float) -> tuple[float, float, float]:
     """A deterministic unit vector ⟂ v: v × e_k, k = argmin |vᵢ| (numpy's argmin)."""
-    a0 = abs(v0)
-    a1 = abs(v1)
-    a2 = abs(v2)
+    a0, a1, a2 = abs(v0), abs(v1), abs(v2)
     # np.argmin: the first minimum, and the first NaN if there is one.
     k = 0
     if not math.isnan(a0):
@@ -93,12 +91,8 @@ def _perpendicular(v0: float, v1: float, v2: float) -> tuple[float, float, float
                 m = a1
             if math.isnan(a2) or a2 < m:
                 k = 2
-    e0 = 1.0 if k == 0 else 0.0
-    e1 = 1.0 if k == 1 else 0.0
-    e2 = 1.0 if k == 2 else 0.0
-    p0 = v1 * e2 - v2 * e1
-    p1 = v2 * e0 - v0 * e2
-    p2 = v0 * e1 - v1 * e0
+    e0, e1, e2 = 1.0 if k == 0 else 0.0, 1.0 if k == 1 else 0.0, 1.0 if k == 2 else 0.0
+    p0, p1, p2 = v1 * e2 - v2 * e1, v2 * e0 - v0 * e2, v0 * e1 - v1 * e0
     n = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
     return _div(p0, n), _div(p1, n), _div(p2, n)
 
@@ -109,9 +103,7 @@ def _towards(
 ) -> tuple[float, float, float, float]:
     """|b − a| and the unit vector from a to b (zeros where |b − a| ≤ eps; NaN stays
     NaN)."""
-    d0 = b0 - a0
-    d1 = b1 - a1
-    d2 = b2 - a2
+    d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
     dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     if dist <= eps:
         return dist, 0.0, 0.0, 0.0
@@ -123,12 +115,8 @@ def _closest(
     obstacles: FloatArray, i: int, x0: float, x1: float, x2: float
 ) -> tuple[float, float, float, float]:
     """Closest point of obstacle i's core (segment a–b) to x, and its radius."""
-    a0 = obstacles[i, 0]
-    a1 = obstacles[i, 1]
-    a2 = obstacles[i, 2]
-    ab0 = obstacles[i, 3] - a0
-    ab1 = obstacles[i, 4] - a1
-    ab2 = obstacles[i, 5] - a2
+    a0, a1, a2 = obstacles[i, 0], obstacles[i, 1], obstacles[i, 2]
+    ab0, ab1, ab2 = obstacles[i, 3] - a0, obstacles[i, 4] - a1, obstacles[i, 5] - a2
     radius = obstacles[i, 6]
     L2 = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
     if L2 == 0.0:  # a sphere (or a degenerate capsule): its centre
@@ -152,22 +140,16 @@ def _heading_rate(
     p: AttractorParams,
 ) -> tuple[float, float, float]:
     """ḣ of the heading dynamics (see ``attractor.heading_rate``)."""
-    r0 = 0.0
-    r1 = 0.0
-    r2 = 0.0
+    r0, r1, r2 = 0.0, 0.0, 0.0
     dist, u0, u1, u2 = _towards(x0, x1, x2, t0, t1, t2, 1e-12)
     if dist > 1e-12:
         uh = u0 * h0 + u1 * h1 + u2 * h2
         if uh < -1.0 + 1e-9:  # exactly away from the target: pick a side
             g0, g1, g2 = _perpendicular(h0, h1, h2)
         else:
-            g0 = u0 - uh * h0
-            g1 = u1 - uh * h1
-            g2 = u2 - uh * h2
+            g0, g1, g2 = u0 - uh * h0, u1 - uh * h1, u2 - uh * h2
         lt = p.lambda_target
-        r0 = lt * g0
-        r1 = lt * g1
-        r2 = lt * g2
+        r0, r1, r2 = lt * g0, lt * g1, lt * g2
     tan_half = p.tan_half
     beta1 = p.beta1
     beta2 = p.beta2
@@ -181,9 +163,7 @@ def _heading_rate(
         lam = beta1 * math.exp(-d / beta2)
         sigma = math.atan(tan_half + hand_r / (hand_r + d))
         cos_b = ui0 * h0 + ui1 * h1 + ui2 * h2
-        w0 = -(ui0 - cos_b * h0)
-        w1 = -(ui1 - cos_b * h1)
-        w2 = -(ui2 - cos_b * h2)
+        w0, w1, w2 = -(ui0 - cos_b * h0), -(ui1 - cos_b * h1), -(ui2 - cos_b * h2)
         n_away = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
         beta = math.atan2(n_away, cos_b)
         if n_away < 1e-9:
@@ -225,9 +205,7 @@ def _barrier(
             vn = v0 * n0 + v1 * n1 + v2 * n2
             if vn < floor:
                 push = floor - vn
-                v0 = v0 + push * n0
-                v1 = v1 + push * n1
-                v2 = v2 + push * n2
+                v0, v1, v2 = v0 + push * n0, v1 + push * n1, v2 + push * n2
     return v0, v1, v2
 
 
@@ -280,9 +258,7 @@ def _log_near_pi(M: FloatArray) -> tuple[float, float, float]:
             sym = sym - cos_t
         a[j] = _div(_div(sym, one_minus), root)
     na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    a0 = _div(a[0], na)
-    a1 = _div(a[1], na)
-    a2 = _div(a[2], na)
+    a0, a1, a2 = _div(a[0], na), _div(a[1], na), _div(a[2], na)
     sign = -1.0 if a0 * sx + a1 * sy + a2 * sz < 0.0 else 1.0
     st = sign * theta
     return a0 * st, a1 * st, a2 * st
@@ -422,28 +398,16 @@ def hand_step_into(
         raise PoseInputError("rotations must be (3, 3)")
     if target_rotation.shape[1] != 3:
         raise PoseInputError("rotations must be (3, 3)")
-    x0 = x[0]
-    x1 = x[1]
-    x2 = x[2]
-    t0 = target_position[0]
-    t1 = target_position[1]
-    t2 = target_position[2]
-    d0 = t0 - x0
-    d1 = t1 - x1
-    d2 = t2 - x2
+    x0, x1, x2 = x[0], x[1], x[2]
+    t0, t1, t2 = target_position[0], target_position[1], target_position[2]
+    d0, d1, d2 = t0 - x0, t1 - x1, t2 - x2
     dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     # Heading: one Euler step of ḣ, back onto the unit sphere.
-    h0 = heading[0]
-    h1 = heading[1]
-    h2 = heading[2]
+    h0, h1, h2 = heading[0], heading[1], heading[2]
     r0, r1, r2 = _heading_rate(x0, x1, x2, h0, h1, h2, t0, t1, t2, obstacles, p)
-    h0 = h0 + dt * r0
-    h1 = h1 + dt * r1
-    h2 = h2 + dt * r2
+    h0, h1, h2 = h0 + dt * r0, h1 + dt * r1, h2 + dt * r2
     nh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-    h0 = _div(h0, nh)
-    h1 = _div(h1, nh)
-    h2 = _div(h2, nh)
+    h0, h1, h2 = _div(h0, nh), _div(h1, nh), _div(h2, nh)
     # Speed: relaxes to min(s_max, k·d), its change limited to accel_max·dt.
     accel_max = p.accel_max
     s_des = min(p.speed_max, p.speed_gain * dist)
@@ -451,27 +415,17 @@ def hand_step_into(
     s = speed + max(-accel_max * dt, min(accel_max * dt, ds))
     if dist <= p.arrive_tolerance:
         # Arrived: the last step lands on the target exactly, unless a barrier objects.
-        v0 = _div(d0, dt)
-        v1 = _div(d1, dt)
-        v2 = _div(d2, dt)
+        v0, v1, v2 = _div(d0, dt), _div(d1, dt), _div(d2, dt)
         s = 0.0
     else:
-        v0 = s * h0
-        v1 = s * h1
-        v2 = s * h2
+        v0, v1, v2 = s * h0, s * h1, s * h2
         # The executed velocity changes by at most accel_max·dt per step (turns too).
-        p0 = velocity[0]
-        p1 = velocity[1]
-        p2 = velocity[2]
-        e0 = v0 - p0
-        e1 = v1 - p1
-        e2 = v2 - p2
+        p0, p1, p2 = velocity[0], velocity[1], velocity[2]
+        e0, e1, e2 = v0 - p0, v1 - p1, v2 - p2
         n_dv = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         if n_dv > accel_max * dt:
             f = accel_max * dt / n_dv
-            v0 = p0 + e0 * f
-            v1 = p1 + e1 * f
-            v2 = p2 + e2 * f
+            v0, v1, v2 = p0 + e0 * f, p1 + e1 * f, p2 + e2 * f
     v0, v1, v2 = _barrier(
         x0, x1, x2, v0, v1, v2, obstacles, p.margin, p.barrier_gain, dt, accel_max
     )
@@ -487,16 +441,12 @@ def hand_step_into(
                 + R[2, i] * target_rotation[2, j]
             )
     l0, l1, l2 = _log_so3(M)
-    w0 = k * l0
-    w1 = k * l1
-    w2 = k * l2
+    w0, w1, w2 = k * l0, k * l1, k * l2
     wn = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     w_max = p.rotation_speed_max
     if wn > w_max:
         f = w_max / wn
-        w0 = w0 * f
-        w1 = w1 * f
-        w2 = w2 * f
+        w0, w1, w2 = w0 * f, w1 * f, w2 * f
     _exp_so3_into(M, w0 * dt, w1 * dt, w2 * dt)
     for i in range(3):
         for j in range(3):

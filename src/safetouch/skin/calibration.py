@@ -31,12 +31,8 @@ import numpy.typing as npt
 
 from safetouch import jit
 from safetouch.errors import CalibrationError
-from safetouch.skin.pad_model import (
-    N_CHANNELS,
-    ElectricalParameters,
-    SimulatedSkin,
-    float_fields,
-)
+from safetouch.skin.kernel_records import float_fields
+from safetouch.skin.pad_model import N_CHANNELS, ElectricalParameters, SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
 FILE_FORMAT = "safetouch-skin-calibration"

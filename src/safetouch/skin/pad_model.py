@@ -49,15 +49,23 @@ value), ``saturated`` (a channel at full scale).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, NamedTuple, TypeVar
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from safetouch import jit
 from safetouch.errors import SkinError
+from safetouch.skin.kernel_records import (
+    NOISE_BLOCK_VALUES,
+    BoardConstants,
+    NoiseStream,
+    PadConstants,
+    SkinState,
+    float_fields,
+)
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -268,8 +276,6 @@ class PadFault:
         return PadFault(kind, channel=target or None)
 
 
-NOISE_BLOCK_VALUES = 1 << 15
-"""Gaussian noise values :meth:`SimulatedSkin.step` draws at a time (P·6 per sample)."""
 _BAD_FORCE = 1  # pad_model_kernels.BAD_FORCE
 _F64 = np.dtype(np.float64)
 
@@ -287,93 +293,9 @@ def _per_pad(x: npt.ArrayLike, p: int) -> FloatArray:
     return np.array(np.broadcast_to(np.asarray(x, dtype=np.float64), (p,)))
 
 
-class PadConstants(NamedTuple):
-    """Per-pad constants of a :class:`SimulatedSkin` for the kernel, arrays (P,) unless
-    noted: the part-to-part truth and the quantities derived from it once.
-
-    Attributes:
-        r_c: contact resistance at 1 N (Ω).
-        r_x, r_y, r_lead: plate and lead resistances (Ω).
-        a_x, a_y: layer non-uniformity.
-        leak_phase: phase of the leakage drift (rad).
-        ix0, iy0: drive-current counts ``4096·r_shunt/(r_shunt + 2·r_lead + r_x)`` (y alike).
-        i_short: drive-current counts with the layer shorted, ``4096·r_shunt/(r_shunt + 2·r_lead)``.
-        offset_phase, offset_period: (P, 6) phase (rad) and period (s) of each channel's
-            ADC offset drift.
-    """
-
-    r_c: FloatArray
-    r_x: FloatArray
-    r_y: FloatArray
-    r_lead: FloatArray
-    a_x: FloatArray
-    a_y: FloatArray
-    leak_phase: FloatArray
-    ix0: FloatArray
-    iy0: FloatArray
-    i_short: FloatArray
-    offset_phase: FloatArray
-    offset_period: FloatArray
-
-
-class BoardConstants(NamedTuple):
-    """The board's foam and electrical constants for the kernel (fields and units of
-    :class:`FoamParameters` and ``ElectricalParameters.r_in``)."""
-
-    hysteresis: float
-    creep: float
-    creep_tau: float
-    r_series: float
-    beta: float
-    g_leak: float
-    leak_drift: float
-    drift_period: float
-    offset_drift_lsb: float
-    r_in: float
-
-
-_T = TypeVar("_T")
-
-
-def float_fields(cls: type[_T], *sources: object, **given: object) -> _T:
-    """A kernel-parameter NamedTuple ``cls`` whose every field not ``given`` is read, as a
-    float, from the first of ``sources`` that has an attribute of that name (the config
-    dataclasses the fields are named after)."""
-    values = dict(given)
-    for name in cls.__dict__["_fields"]:
-        if name not in values:
-            src = next(s for s in sources if hasattr(s, name))
-            values[name] = float(getattr(src, name))
-    return cls(**values)
-
-
 def board_constants(foam: FoamParameters, electrical: ElectricalParameters) -> BoardConstants:
     """The :class:`BoardConstants` of a foam and a board (``r_in`` from the board)."""
     return float_fields(BoardConstants, foam, electrical)
-
-
-class SkinState(NamedTuple):
-    """Per-pad mutable state of the simulator (arrays (P,), ``(P, 6)`` where noted),
-    changed in place by the kernel and by the fault methods.
-
-    Attributes:
-        f_hyst: the play operator's output F_h (N).
-        t_load: time under load (s).
-        stuck_value: (P, 6) the value a stuck channel keeps, NaN where not stuck.
-        saturated: (P, 6) channels forced to full scale.
-        open_x, open_y, short_x, short_y: electrode faults.
-        last: (P, 6) the last counts (a channel that gets stuck keeps them).
-    """
-
-    f_hyst: FloatArray
-    t_load: FloatArray
-    stuck_value: FloatArray
-    saturated: BoolArray
-    open_x: BoolArray
-    open_y: BoolArray
-    short_x: BoolArray
-    short_y: BoolArray
-    last: FloatArray
 
 
 def new_skin_state(pad_count: int) -> SkinState:
@@ -390,28 +312,6 @@ def new_skin_state(pad_count: int) -> SkinState:
         short_y=np.zeros(p, dtype=bool),
         last=np.zeros((p, N_CHANNELS)),
     )
-
-
-class NoiseStream:
-    """Noise blocks for a sample loop: ``draw()`` gives (rows, P, width) values at a time,
-    and each noisy sample reads the next row (one RNG call per block, not per sample)."""
-
-    def __init__(self, draw: Callable[[], FloatArray], rows: int) -> None:
-        self._draw, self.rows = draw, rows
-        self.block: FloatArray = np.zeros((1, 1, 1))
-        self.row = rows  # the first noisy sample draws a block
-
-    def take(self, noise: bool) -> tuple[FloatArray, int]:
-        """The block and the row of this sample (a new block when ``noise`` and it is used up)."""
-        if noise and self.row >= self.rows:
-            self.block = self._draw()
-            self.row = 0
-        return self.block, self.row
-
-    def used(self, noise: bool) -> None:
-        """The sample read its row (only a noisy one does)."""
-        if noise:
-            self.row += 1
 
 
 class SimulatedSkin:
@@ -568,30 +468,42 @@ class SimulatedSkin:
         Returns:
             (P, 6) uint16 ADC counts, channel order :data:`CHANNELS`.
         """
+        return self._frame(u, v, force, self._noise)
+
+    def _frame(
+        self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike, stream: NoiseStream
+    ) -> np.ndarray:
+        """One frame of the board's compiled sample (:meth:`_sample`), its noise from
+        ``stream``: the inputs as (P,) arrays, the (P, 6) uint16 output, the kernel's
+        status as an error or a warning, then the clock."""
         uu, vv, ff = self._frame_inputs(u, v, force)
         noise = bool(self.noise)
-        block, row = self._noise.take(noise)
+        block, row = stream.take(noise)
         out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
-        status = jit.kernels(_KERNELS).step(
-            uu,
-            vv,
-            ff,
-            block,
-            row,
-            noise,
-            self.t,
-            self.dt,
-            out,
-            *self._packed,
-        )
+        status = self._sample(uu, vv, ff, block, row, noise, out)
         if status:
             if status == _BAD_FORCE:
                 raise SkinError("force contains NaN or inf")
             # a NaN position on a touched pad: numpy's cast to uint16 warns and gives 0
-            warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=2)
-        self._noise.used(noise)
+            warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=3)
+        stream.used(noise)
         self.t += self.dt
         return out
+
+    def _sample(
+        self,
+        u: FloatArray,
+        v: FloatArray,
+        force: FloatArray,
+        block: np.ndarray,
+        row: int,
+        noise: bool,
+        out: np.ndarray,
+    ) -> int:
+        """The compiled sample (:func:`~safetouch.skin.pad_model_kernels.step`) into
+        ``out``; returns its status."""
+        k = jit.kernels(_KERNELS)
+        return int(k.step(u, v, force, block, row, noise, self.t, self.dt, out, *self._packed))
 
     def step_touches(self, touches: Sequence[Touch | None]) -> np.ndarray:
         """Sample every pad once, one :class:`Touch` (or None = untouched) per pad.

@@ -30,14 +30,8 @@ from typing import Any
 import numpy as np
 
 from safetouch.jit import kernel, warm_up_hook
-from safetouch.skin.pad_model import (
-    ADC_MAX,
-    ADC_SCALE,
-    N_CHANNELS,
-    BoardConstants,
-    PadConstants,
-    SkinState,
-)
+from safetouch.skin.kernel_records import BoardConstants, PadConstants, SkinState
+from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, N_CHANNELS
 
 OK = 0
 """Status: the sample was taken."""
@@ -94,6 +88,23 @@ def all_finite(x: np.ndarray) -> bool:
         if not math.isfinite(x[i]):
             return False
     return True
+
+
+@kernel(inline="always")
+def frame_state(
+    pad_fields: tuple[Any, ...],
+    board_fields: tuple[Any, ...],
+    state_fields: tuple[Any, ...],
+    force: np.ndarray,
+) -> tuple[PadConstants, BoardConstants, SkinState, bool]:
+    """A frame kernel's start: :class:`PadConstants`, :class:`BoardConstants` and
+    :class:`SkinState` rebuilt from their plain tuples, and whether ``force`` is finite."""
+    return (
+        PadConstants(*pad_fields),
+        BoardConstants(*board_fields),
+        SkinState(*state_fields),
+        all_finite(force),
+    )
 
 
 @kernel(inline="always")
@@ -245,10 +256,8 @@ def step(
     tuples of the fields of :class:`PadConstants`, :class:`BoardConstants` and
     :class:`SkinState` (the state's arrays are updated in place).
     """
-    pad = PadConstants(*pad_fields)
-    board = BoardConstants(*board_fields)
-    state = SkinState(*state_fields)
-    if not all_finite(force):
+    pad, board, state, finite = frame_state(pad_fields, board_fields, state_fields, force)
+    if not finite:
         return BAD_FORCE
     p_count = u.shape[0]
     r_in = board.r_in

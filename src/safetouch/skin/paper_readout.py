@@ -65,18 +65,17 @@ from safetouch import jit
 from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration
 from safetouch.skin.fitting import fit_calibration, simulate_reference_samples
+from safetouch.skin.kernel_records import float_fields
 from safetouch.skin.pad_model import (
     ADC_SCALE,
     N_CHANNELS,
     ElectricalParameters,
     FoamParameters,
     SimulatedSkin,
-    float_fields,
 )
 
 FloatArray = npt.NDArray[np.float64]
 _KERNELS = "safetouch.skin.paper_readout_kernels"
-_BAD_FORCE = 1  # paper_readout_kernels.BAD_FORCE (= pad_model_kernels.BAD_FORCE)
 
 READOUTS: tuple[str, ...] = ("four_wire", "paper")
 """The board read-outs: the 4-wire TSC2046 scheme (:class:`SimulatedSkin`) and the
@@ -282,28 +281,22 @@ class PaperSkin(SimulatedSkin):
         Returns:
             (P, 6) uint16 channels, order :data:`~safetouch.skin.pad_model.CHANNELS`.
         """
-        uu, vv, ff = self._frame_inputs(u, v, force)
-        noise = bool(self.noise)
-        block, row = self._paper_noise.take(noise)
-        out = np.empty((self.pad_count, N_CHANNELS), dtype=np.uint16)
-        status = jit.kernels(_KERNELS).sample(
-            uu,
-            vv,
-            ff,
-            *self._packed_paper,
-            block,
-            row,
-            noise,
-            self.t,
-            self.dt,
-            self._reads,
-            out,
-        )
-        if status == _BAD_FORCE:
-            raise SkinError("force contains NaN or inf")
-        self._paper_noise.used(noise)
-        self.t += self.dt
-        return out
+        return self._frame(u, v, force, self._paper_noise)
+
+    def _sample(
+        self,
+        u: FloatArray,
+        v: FloatArray,
+        force: FloatArray,
+        block: np.ndarray,
+        row: int,
+        noise: bool,
+        out: np.ndarray,
+    ) -> int:
+        """The compiled sweep (:func:`~safetouch.skin.paper_readout_kernels.sample`)."""
+        k = jit.kernels(_KERNELS)
+        p = self._packed_paper
+        return int(k.sample(u, v, force, *p, block, row, noise, self.t, self.dt, self._reads, out))
 
     def node_voltages(
         self, pad: int, u: float, v: float, force: float, d_minus: float, d_plus: float

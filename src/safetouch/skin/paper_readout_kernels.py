@@ -17,21 +17,15 @@ from typing import Any
 import numpy as np
 
 from safetouch.jit import kernel, warm_up_hook
-from safetouch.skin.pad_model import (
-    ADC_MAX,
-    ADC_SCALE,
-    N_CHANNELS,
-    BoardConstants,
-    PadConstants,
-    SkinState,
-)
+from safetouch.skin.kernel_records import BoardConstants
+from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, N_CHANNELS
 from safetouch.skin.pad_model_kernels import (
     BAD_FORCE,
     OK,
     _contact_resistance,
-    all_finite,
     final_count,
     foam_drive,
+    frame_state,
     warm_up_arguments,
 )
 from safetouch.skin.paper_readout import PIN_N_MINUS, PIN_N_PLUS, PIN_X_PLUS, SweepConstants
@@ -275,12 +269,10 @@ def sample(
     or ``BAD_FORCE`` (nothing changed). ``PadConstants``, ``BoardConstants``, ``SkinState``
     and ``SweepConstants`` come as plain tuples of their fields (see
     :mod:`~safetouch.skin.pad_model_kernels`: numba types a plain tuple on its fast path)."""
-    pad = PadConstants(*pad_fields)
-    board = BoardConstants(*board_fields)
-    state = SkinState(*state_fields)
-    sweep = SweepConstants(*sweep_fields)
-    if not all_finite(force):
+    pad, board, state, finite = frame_state(pad_fields, board_fields, state_fields, force)
+    if not finite:
         return BAD_FORCE
+    sweep = SweepConstants(*sweep_fields)
     p_count = u.shape[0]
     levels = sweep.levels
     k_count = levels.shape[0]
