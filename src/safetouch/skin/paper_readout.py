@@ -283,17 +283,11 @@ class PaperSkin(SimulatedSkin):
         """
         return self._frame(u, v, force, self._paper_noise)
 
-    def _sample(
-        self,
-        u: FloatArray,
-        v: FloatArray,
-        force: FloatArray,
-        block: np.ndarray,
-        row: int,
-        noise: bool,
-        out: np.ndarray,
-    ) -> int:
-        """The compiled sweep (:func:`~safetouch.skin.paper_readout_kernels.sample`)."""
+    def _sample(self, *frame: Any) -> int:
+        """The compiled sweep (:func:`~safetouch.skin.paper_readout_kernels.sample`) of the
+        ``frame`` that :meth:`SimulatedSkin._sample` takes (u, v, force, the noise block and
+        row, noise on, out)."""
+        u, v, force, block, row, noise, out = frame
         k = jit.kernels(_KERNELS)
         p = self._packed_paper
         return int(k.sample(u, v, force, *p, block, row, noise, self.t, self.dt, self._reads, out))
