@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 
@@ -39,8 +38,8 @@ def _drive(args: argparse.Namespace) -> int:
     from safetouch.report.files import write_report
     from safetouch.report.table import print_summary
     from safetouch.sim.drive import drive_scenario
-    from safetouch.sim.metrics import compute_metrics
-    from safetouch.sim.runner import run_scenario
+    from safetouch.sim.metrics import measure
+    from safetouch.sim.runner import reference_run
     from safetouch.sim.scenario import load_scenario
 
     console = _console()
@@ -51,9 +50,7 @@ def _drive(args: argparse.Namespace) -> int:
         raise ScenarioError(
             scenario.source, "robot", f"{robot.name!r} has {robot.dof} joints; a Franka has 7"
         )
-    reference = None
-    if scenario.target is not None:  # the undisturbed path, simulated (as `safetouch run`)
-        reference = run_scenario(scenario.reference(), seed=args.seed, robot=robot)
+    reference = reference_run(scenario, args.seed, robot)  # simulated, as `safetouch run`
     franka = FrankaRobot(robot, host, realtime=not args.no_realtime)
     console.print(f"connecting to the Franka at [bold]{host}[/bold] …")
     franka.connect()
@@ -74,9 +71,7 @@ def _drive(args: argparse.Namespace) -> int:
         return 130
     finally:
         franka.close()
-    if reference is not None:
-        rec = dataclasses.replace(rec, reference_hand=reference.hand)
-    metrics = compute_metrics(rec, scenario, reference)
+    rec, metrics = measure(rec, scenario, reference)
     folder = Path(args.out) / scenario.name
     rec.save(folder)
     write_report(

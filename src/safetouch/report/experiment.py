@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -47,8 +46,8 @@ def run_and_report(
     from safetouch.model.robot import load_robot
     from safetouch.report.files import write_report
     from safetouch.report.table import print_summary
-    from safetouch.sim.metrics import compute_metrics
-    from safetouch.sim.runner import run_scenario
+    from safetouch.sim.metrics import measure
+    from safetouch.sim.runner import reference_run, run_scenario
     from safetouch.sim.scenario import load_scenario
 
     console = console or Console()
@@ -60,21 +59,15 @@ def run_and_report(
 
     reference = None
     if scenario.target is not None:
-        reference = run_scenario(
-            scenario.reference(),
-            seed=seed,
-            robot=robot,
-            progress=bar(f"{scenario.name}: reference run (no touch)"),
-        )
+        label = f"{scenario.name}: reference run (no touch)"
+        reference = reference_run(scenario, seed, robot, progress=bar(label))
     rec = run_scenario(
         scenario,
         seed=seed,
         robot=robot,
         progress=bar(f"{scenario.name}: simulating {scenario.duration:g} s"),
     )
-    if reference is not None:
-        rec = dataclasses.replace(rec, reference_hand=reference.hand)
-    metrics = compute_metrics(rec, scenario, reference)
+    rec, metrics = measure(rec, scenario, reference)
     folder = out / scenario.name
     rec.save(folder)
     written = write_report(

@@ -443,3 +443,14 @@ def evaluate_checks(
                 source, f"checks.{name}", f"expected a bool or {{min, max}}, got {rule!r}"
             )
     return out
+
+
+def measure(
+    rec: Recording, scenario: Scenario, reference: Recording | None
+) -> tuple[Recording, RunMetrics]:
+    """A run's recording with the reference path in it (``rec.reference_hand``, saved with
+    the recording; ``metrics.json`` holds metrics only) and its metrics; ``reference`` as
+    :func:`~safetouch.sim.runner.reference_run` gives it."""
+    if reference is not None:
+        rec = dataclasses.replace(rec, reference_hand=reference.hand)
+    return rec, compute_metrics(rec, scenario, reference)

@@ -518,3 +518,19 @@ def run_scenario(
     if progress is not None:
         progress(1.0)
     return samples.recording(sim, wall, dict(sim.wall), snapshots)
+
+
+def reference_run(
+    scenario: Scenario,
+    seed: int = 0,
+    robot: Robot | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Recording | None:
+    """The undisturbed run of a scenario with a target (:meth:`Scenario.reference`: no
+    touch, no unseen obstacle), the path ``ee_deviation_max_m`` is measured from; None
+    for a scenario without a target. Every way of running a scenario (``safetouch run``,
+    a sweep case, ``safetouch drive``) simulates it first, with the same arguments as
+    :func:`run_scenario`."""
+    if scenario.target is None:
+        return None
+    return run_scenario(scenario.reference(), seed=seed, robot=robot, progress=progress)

@@ -73,18 +73,11 @@ def time_limit(seconds: float | None) -> Iterator[None]:
 def simulate(scenario: Scenario, seed: int, robot: Robot) -> tuple[Recording, RunMetrics]:
     """The run and metrics ``safetouch run`` computes: the reference run (no touch, no
     unseen obstacle) first when there is a target, then the scenario."""
-    import dataclasses
+    from safetouch.sim.metrics import measure
+    from safetouch.sim.runner import reference_run, run_scenario
 
-    from safetouch.sim.metrics import compute_metrics
-    from safetouch.sim.runner import run_scenario
-
-    reference = None
-    if scenario.target is not None:
-        reference = run_scenario(scenario.reference(), seed=seed, robot=robot)
-    rec = run_scenario(scenario, seed=seed, robot=robot)
-    if reference is not None:
-        rec = dataclasses.replace(rec, reference_hand=reference.hand)
-    return rec, compute_metrics(rec, scenario, reference)
+    reference = reference_run(scenario, seed, robot)
+    return measure(run_scenario(scenario, seed=seed, robot=robot), scenario, reference)
 
 
 def joint_limit_metrics(rec: Recording, robot: Robot) -> dict[str, float]:
