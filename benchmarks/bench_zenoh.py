@@ -2,17 +2,28 @@
 against the same chain as a plain in-process call.
 
     python benchmarks/bench_zenoh.py [--quick] [--seconds S] [--rate HZ] [--mode peer]
+                                     [--realtime [PRIORITY]] [--up] [--trace DIR]
 
-This process plays the robot and its skin board at ``--rate`` (500 Hz): each period it
-publishes the board's bytes (two 1 kHz frames of the simulated board) on ``/skin/board``
-and the joint state on ``/joint_states``, in rmw_zenoh's wire format, to a skin node and
-a controller node (``python -m safetouch.ros.nodes``, real child processes) through a
-Zenoh router in this process (``--mode peer``: the sessions are peers the router
-introduces, and the samples go directly between them). The latency of a period is the
-time from publishing its board bytes to receiving the ``/joint_command`` stamped with
-its state; a period whose command never arrives is lost. The baseline does the same
-work as one in-process call per period: frame decoding, touch decoding, contacts,
-``HapticController.step``.
+**The driver (default).** This process plays the robot and its skin board at ``--rate``
+(500 Hz), a light stand-in for the sim node that runs no physics (so the physics does not
+take the cores the chain runs on): each period it publishes the board's bytes (two 1 kHz
+frames of the simulated board, made before the clock starts) on ``/skin/board`` and the
+joint state on ``/joint_states``, in rmw_zenoh's wire format, to a skin node and a
+controller node (``python -m safetouch.ros.nodes``, real child processes) through a Zenoh
+router in this process (``--mode peer``: the sessions are peers the router introduces,
+and the samples go directly between them). The latency of a period is the time from
+publishing its board bytes to receiving the ``/joint_command`` stamped with its state; a
+period whose command has not arrived 0.2 s after the last period is lost.
+
+**``--up``.** The whole live session instead, ``safetouch up fig6 --no-bag`` (sim node
+with physics, person and board; skin node; controller node; the router): the same two
+instants, taken by the sim node.
+
+Every node traces its hops (``SAFETOUCH_TRACE``; :class:`~safetouch.ros.nodes.base.Trace`)
+and the table below the row gives each hop's median and p99. ``--realtime`` runs the
+nodes, the router and the driver under ``SCHED_FIFO`` (``safetouch up --realtime``).
+The baseline does the same work as one in-process call per period: frame decoding, touch
+decoding, contacts, ``HapticController.step``.
 
 Targets (issue 12): median ≤ 1 ms, p99 ≤ 5 ms at 500 Hz, 0 lost in 60 s (``--quick``:
 5 s). On a shared 2-core machine the figures depend on the load: the table prints it.
@@ -21,10 +32,12 @@ Targets (issue 12): median ≤ 1 ms, p99 ≤ 5 ms at 500 Hz, 0 lost in 60 s (``-
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -33,10 +46,11 @@ import numpy as np
 from safetouch.control import HapticController
 from safetouch.control.types import JointCommand, JointState, SkinInput
 from safetouch.model.robot import load_robot
-from safetouch.ros import cdr, rmw_zenoh
+from safetouch.ros import rmw_zenoh
 from safetouch.ros.live_session import start_node, stop_nodes
-from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import NodeOptions
+from safetouch.ros.nodes import controller_node as ctl_node
+from safetouch.ros.nodes import sim_node, skin_node, wire
+from safetouch.ros.nodes.base import TRACE_ENV, NodeOptions, Trace, set_realtime
 from safetouch.ros.nodes.skin_node import SkinHost
 from safetouch.sim.runner import controller_config
 from safetouch.sim.scenario import load_scenario
@@ -44,6 +58,8 @@ from safetouch.skin import SimulatedSkin, SkinLayout, encode_frame
 
 SCENARIO = "fig6"
 MEDIAN_MS, P99_MS = 1.0, 5.0
+#: Wall-clock seconds after the last period in which a command still counts.
+GRACE = 0.2
 
 
 def _free_endpoint() -> str:
@@ -99,44 +115,83 @@ def _baseline(periods: int, rate: float) -> np.ndarray:
     return out
 
 
-def _live(
-    seconds: float, rate: float, mode: str = "client"
-) -> tuple[np.ndarray, int, list[float], list[str]]:
-    """Latencies (s) of the received periods, the periods sent, the stamps (s) of those
-    lost, and the nodes' lines."""
+#: The hops of one period, in order: (process, event) as the nodes' traces name them
+#: ("driver": this process, or the sim node with ``--up``).
+HOPS = (
+    ("driver", "board put"),
+    ("skin", "received"),
+    ("skin", "taken"),
+    ("skin", "decoded"),
+    ("skin", "sent"),
+    ("controller", "skin"),
+    ("controller", "skin ready"),
+    ("controller", "stepped"),
+    ("controller", "sent"),
+    ("driver", "command"),
+)
+#: Hops off the chain's critical path (the joint state's), also printed.
+SIDE_HOPS = (
+    (("driver", "board put"), ("controller", "state")),
+    (("controller", "state"), ("controller", "taken")),
+)
+
+
+def _hops(folder: str, driver: dict[str, dict[float, float]]) -> None:
+    """Print the median and p99 of each hop of the chain from the nodes' traces."""
+    at = {("driver", ev): marks for ev, marks in driver.items()}
+    for proc, events in (("skin", skin_node.TRACE_EVENTS), ("controller", ctl_node.TRACE_EVENTS)):
+        for ev, marks in Trace.read(folder, proc, events).items():
+            at[(proc, ev)] = marks
+    print(f"{'hop':44s} {'median ms':>10s} {'p99 ms':>8s}")
+    for a, b in [*itertools.pairwise(HOPS), *SIDE_HOPS]:
+        d = [at[b][t] - w for t, w in at[a].items() if t in at[b]]
+        if d:
+            v = np.array(d) * 1e3
+            name = f"{a[0]} {a[1]} → {b[0]} {b[1]}"
+            print(f"{name:44s} {np.median(v):10.3f} {np.percentile(v, 99):8.3f}")
+
+
+class _Run:
+    """One live run: per period stamp (s, rounded to 1 µs), when its board bytes went out
+    and when its command came back (``perf_counter`` s), and the nodes' lines."""
+
+    def __init__(self) -> None:
+        self.sent: dict[float, float] = {}
+        self.arrived: dict[float, float] = {}
+        self.lines: list[str] = []
+
+    def collect(self, proc: subprocess.Popen[str]) -> None:
+        """Gather ``proc``'s output lines on a thread."""
+        out = proc.stdout
+        assert out is not None
+        threading.Thread(target=lambda: self.lines.extend(out), daemon=True).start()
+
+
+def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) -> _Run:
+    """The driver run: this process plays the robot and the board (module docstring)."""
     sc = load_scenario(SCENARIO)
     robot = load_robot(sc.robot)
-    endpoint = _free_endpoint()
+    endpoint = opts.connect[0]
     router = rmw_zenoh.start_router(endpoint)
-    opts = NodeOptions(SCENARIO, connect=(endpoint,), rate=rate, mode=mode)
-    procs = {
-        k: start_node(k, opts, stdout=subprocess.PIPE, env=dict(os.environ))
-        for k in ("skin", "controller")
-    }
-    lines: list[str] = []
-    for p in procs.values():
-        threading.Thread(target=lambda p=p: lines.extend(p.stdout), daemon=True).start()
-    session = rmw_zenoh.open_session([endpoint], mode)
+    run = _Run()
+    procs = {}
+    for kind in ("skin", "controller"):
+        procs[kind] = start_node(kind, opts, stdout=subprocess.PIPE, env=env)
+        run.collect(procs[kind])
+    if opts.realtime:  # the router's threads and this one (the nodes are started)
+        print(f"driver and router: {set_realtime(opts.realtime)}")
+    session = rmw_zenoh.open_session([endpoint], opts.mode)
     node = rmw_zenoh.Node(session, "bench_robot")
-    arrived: dict[float, float] = {}
     latest: list[JointCommand | None] = [None]
 
-    def on_cmd(cdr: bytes, _att: object) -> None:
+    def on_cmd(data: bytes, _att: object) -> None:
         now = time.perf_counter()
-        cmd = wire.command_of(cdr)
-        arrived.setdefault(round(cmd.t, 6), now)
+        cmd = wire.command_of(data)
+        run.arrived.setdefault(round(cmd.t, 6), now)
         latest[0] = cmd
-
-    skin_at: dict[float, float] = {}  # the skin node's contacts, by board stamp
-
-    def on_skin(data: bytes, _att: object) -> None:
-        now = time.perf_counter()
-        skin_at.setdefault(round(cdr.read_float64_multi_array(data)[2][0], 6), now)
 
     hj = wire.type_hash(wire.JOINT_STATE)
     node.subscription(wire.COMMAND_TOPIC, wire.JOINT_STATE, hj, on_cmd)
-    hf = wire.type_hash(wire.FLOAT64_ARRAY)
-    node.subscription(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY, hf, on_skin)
     h8 = wire.type_hash(wire.UINT8_ARRAY)
     board_pub = node.publisher(wire.BOARD_TOPIC, wire.UINT8_ARRAY, h8)
     state_pub = node.publisher(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, hj)
@@ -163,12 +218,11 @@ def _live(
     # the board's bytes do not depend on the arm: made before the clock starts, so that
     # this process's own work in a period is only the joint state and two puts
     boards = [wire.board_cdr(board.period(k * dt)) for k in range(periods)]
-    sent: dict[float, float] = {}
     wall0 = time.perf_counter()
     for k in range(periods):
         t = k * dt
         js = wire.joint_state_cdr(t, names, q, qd)
-        sent[round(t, 6)] = time.perf_counter()
+        run.sent[round(t, 6)] = time.perf_counter()
         board_pub.put(boards[k])
         state_pub.put(js)
         cmd = latest[0]
@@ -177,19 +231,40 @@ def _live(
         lag = wall0 + (k + 1) * dt - time.perf_counter()
         if lag > 0:
             time.sleep(lag)
-    time.sleep(0.2)
-    lat = np.array([arrived[t] - s for t, s in sent.items() if t in arrived])
-    skin = [skin_at[t] - s for t, s in sent.items() if t in skin_at]
-    if skin:
-        print(
-            f"of which board → the skin node's contacts here: median {np.median(skin) * 1e3:.3f} ms"
-        )
-    lost = [t for t in sent if t not in arrived]
+    time.sleep(GRACE)
+    run.arrived = dict(run.arrived)  # a copy: later arrivals do not count
     node.close()
     session.close()
     stop_nodes(procs)
     router.close()
-    return lat, periods, lost, lines
+    return run
+
+
+def _up(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) -> _Run:
+    """The ``safetouch up`` run: the whole session; the sim node's trace has the instants."""
+    cmd = [sys.executable, "-m", "safetouch.cli", "up", SCENARIO, "--no-bag"]
+    cmd += ["--listen", opts.connect[0], "--duration", repr(seconds), "--rate", repr(rate)]
+    cmd += ["--mode", opts.mode]
+    if opts.realtime:
+        cmd += ["--realtime", str(opts.realtime)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, env=env)
+    run = _Run()
+    run.collect(proc)
+    proc.wait()
+    time.sleep(0.2)  # the last lines
+    marks = Trace.read(env[TRACE_ENV], "sim", sim_node.TRACE_EVENTS)
+    run.sent = marks["board put"]
+    last = max(run.sent.values(), default=0.0) + GRACE
+    run.arrived = {t: w for t, w in marks["command"].items() if w <= last}
+    return run
+
+
+def _row(name: str, ms: np.ndarray, lost: str) -> str:
+    if not ms.size:
+        return f"{name:34s} {'-':>10s} {'-':>8s} {'-':>8s} {lost:>10s}"
+    return (
+        f"{name:34s} {np.median(ms):10.3f} {np.percentile(ms, 99):8.3f} {ms.max():8.3f} {lost:>10s}"
+    )
 
 
 def main() -> int:
@@ -203,39 +278,57 @@ def main() -> int:
         default="client",
         help="the sessions' mode: client (through the router, the default) or peer",
     )
+    ap.add_argument(
+        "--realtime",
+        type=int,
+        nargs="?",
+        const=50,
+        default=0,
+        metavar="PRIORITY",
+        help="nodes, router and driver under SCHED_FIFO (default priority 50)",
+    )
+    ap.add_argument("--up", action="store_true", help="the whole `safetouch up` session")
+    ap.add_argument("--trace", metavar="DIR", help="keep the nodes' traces in DIR")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the in-process call")
     a = ap.parse_args()
     seconds = a.seconds or (5.0 if a.quick else 60.0)
     load = os.getloadavg()[0]
-    base = _baseline(min(2000, round(seconds * a.rate)), a.rate) * 1e3
-    lat, periods, lost_at, lines = _live(seconds, a.rate, a.mode)
-    lost = len(lost_at)
-    lat_ms = lat * 1e3
-    print(
-        f"skin frame in → joint command out, {a.rate:g} Hz, {seconds:g} s, {a.mode} sessions, "
-        f"load {load:.1f} (at the end {os.getloadavg()[0]:.1f})"
+    folder = a.trace or tempfile.mkdtemp(prefix="bench_zenoh_")
+    env = {**os.environ, TRACE_ENV: folder}
+    opts = NodeOptions(
+        SCENARIO, connect=(_free_endpoint(),), rate=a.rate, mode=a.mode, realtime=a.realtime
     )
-    print(f"{'path':34s} {'median ms':>10s} {'p99 ms':>8s} {'max ms':>8s} {'lost':>8s}")
+    base = None if a.no_baseline else _baseline(min(2000, round(seconds * a.rate)), a.rate) * 1e3
+    run = (_up if a.up else _drive)(seconds, a.rate, opts, env)
+    what = "safetouch up (sim node)" if a.up else "driver → skin + controller nodes"
+    rt = f", SCHED_FIFO {a.realtime}" if a.realtime else ""
     print(
-        f"{'in-process call (baseline)':34s} {np.median(base):10.3f} "
-        f"{np.percentile(base, 99):8.3f} {base.max():8.3f} {'-':>8s}"
+        f"skin frame in → joint command out, {a.rate:g} Hz, {seconds:g} s, {a.mode} "
+        f"sessions{rt}, load {load:.1f} (at the end {os.getloadavg()[0]:.1f})"
     )
-    if lat_ms.size:
-        med, p99 = float(np.median(lat_ms)), float(np.percentile(lat_ms, 99))
-        print(
-            f"{'Zenoh: skin node + controller node':34s} {med:10.3f} {p99:8.3f} "
-            f"{lat_ms.max():8.3f} {lost:>4d}/{periods}"
-        )
-        print(f"ratio live / in-process (median): {med / float(np.median(base)):.1f}×")
-    else:
-        med = p99 = float("inf")
-        print("no command arrived")
-    stops = [ln.strip() for ln in lines if " stop at " in ln]
+    lat_ms = np.array([run.arrived[t] - s for t, s in run.sent.items() if t in run.arrived]) * 1e3
+    lost_at = sorted(t for t in run.sent if t not in run.arrived)
+    lost = f"{len(lost_at)}/{len(run.sent)}"
+    print(f"{'path':34s} {'median ms':>10s} {'p99 ms':>8s} {'max ms':>8s} {'lost':>10s}")
+    if base is not None:
+        print(_row("in-process call (baseline)", base, "-"))
+    print(_row(what, lat_ms, lost))
+    driver = {"board put": run.sent, "command": run.arrived}
+    _hops(folder, driver)
+    for ln in run.lines:
+        if " done at " in ln or "real-time" in ln:
+            print(ln.strip())
+    end = max(run.sent, default=0.0)
+    stops = [ln.strip() for ln in run.lines if " stop at t=" in ln]
+    stops = [ln for ln in stops if float(ln.split("t=")[1].split(":")[0]) < end]
     if stops:
         print(f"controller stops during the run: {len(stops)} (first: {stops[0]})")
         t_stop = float(stops[0].split("t=")[1].split(":")[0])
         after = sum(1 for t in lost_at if t >= t_stop)
-        print(f"lost before the first stop: {lost - after}, after it: {after}")
-    ok = med <= MEDIAN_MS and p99 <= P99_MS and lost == 0
+        print(f"lost before the first stop: {len(lost_at) - after}, after it: {after}")
+    med = float(np.median(lat_ms)) if lat_ms.size else float("inf")
+    p99 = float(np.percentile(lat_ms, 99)) if lat_ms.size else float("inf")
+    ok = med <= MEDIAN_MS and p99 <= P99_MS and not lost_at
     print(
         f"targets median ≤ {MEDIAN_MS} ms, p99 ≤ {P99_MS} ms, 0 lost: {'met' if ok else 'NOT met'}"
     )

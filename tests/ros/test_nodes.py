@@ -433,3 +433,49 @@ def test_the_sims_ground_truth_topics_and_messages() -> None:
         (f"/sim/contact_force/{topic_name('box 1')}", wire.FLOAT64),
         (wire.SIM_HAND_TOPIC, wire.POINT_STAMPED),
     ]
+
+
+def test_realtime_goes_from_the_command_line_to_every_nodes_scheduler() -> None:
+    from safetouch.ros.nodes.__main__ import parse
+    from safetouch.ros.nodes.base import REALTIME_PRIORITY
+
+    _kind, opts = parse(["controller", "--scenario", "fig6", "--realtime"])
+    assert opts.realtime == REALTIME_PRIORITY and parse(["sim", *opts.argv()])[1] == opts
+    assert parse(["sim", "--scenario", "fig6"])[1].realtime == 0  # off unless asked
+    with pytest.raises(SafetouchError, match="realtime priority 100: expected 1-99"):
+        NodeOptions("fig6", realtime=100)
+    # in a child process (this one keeps its scheduler): SCHED_FIFO, or why not
+    code = (
+        "import os; from safetouch.ros.nodes.base import set_realtime; "
+        "print(set_realtime(3)); "
+        "print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"
+    )
+    said, policy = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    if said == "real-time priority: SCHED_FIFO 3":
+        assert policy == f"{os.SCHED_FIFO} 3"
+    else:
+        assert said.startswith("real-time priority refused") and policy == f"{os.SCHED_OTHER} 0"
+
+
+def test_a_trace_is_off_unless_asked_and_reads_back_by_stamp(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from safetouch.ros.nodes.base import TRACE_ENV, Trace
+
+    monkeypatch.delenv(TRACE_ENV, raising=False)
+    off = Trace("off", ("a",))
+    off.mark("a", 1.0)
+    off.save()
+    assert not off.on and not list(tmp_path.iterdir())
+    monkeypatch.setenv(TRACE_ENV, str(tmp_path))
+    trace = Trace("node", ("sent", "got"))
+    trace.mark("sent", 0.0020000001, at=5.0)
+    trace.mark("got", 0.002, at=6.0)
+    trace.mark("got", 0.002, at=7.0)  # a second mark of a stamp: the first counts
+    trace.save()
+    assert Trace.read(str(tmp_path), "node", trace.events) == {
+        "sent": {0.002: 5.0},
+        "got": {0.002: 6.0},
+    }

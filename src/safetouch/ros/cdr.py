@@ -278,9 +278,17 @@ def float64_multi_array(
 ) -> bytes:
     """The CDR of a ``std_msgs/msg/Float64MultiArray``: its layout (``dims`` as
     (label, size, stride), ``data_offset``) and the flattened ``data``."""
+    w = _Writer(_layout_head(tuple(dims), data_offset))
+    w.f64s(np.ascontiguousarray(data, np.float64).ravel())
+    return bytes(w.buf)
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_head(dims: tuple[Dimension, ...], data_offset: int) -> bytes:
+    """The encapsulation header and a ``MultiArrayLayout``: the same for every message of
+    one shape (the skin node's contacts: one per contact count), so written once."""
     w = _Writer()
     w.layout(dims, data_offset)
-    w.f64s(np.ascontiguousarray(data, np.float64).ravel())
     return bytes(w.buf)
 
 

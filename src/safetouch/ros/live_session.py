@@ -25,7 +25,7 @@ from types import FrameType
 import zenoh
 
 from safetouch.ros import rmw_zenoh
-from safetouch.ros.nodes.base import NodeOptions
+from safetouch.ros.nodes.base import NodeOptions, set_realtime
 
 #: Start order: the consumers first, the sim (the clock) last.
 NODE_KINDS = ("recorder", "skin", "controller", "sim")
@@ -113,6 +113,8 @@ def run_live(
         for kind in NODE_KINDS:
             if kind != "recorder" or opts.out is not None:
                 procs[kind] = start_node(kind, opts, env=dict(os.environ))
+        if router is not None and opts.realtime:  # the router's threads (nodes started)
+            log(f"router: {set_realtime(opts.realtime)}")
         while not stopping:
             done = {k: p.returncode for k, p in procs.items() if p.poll() is not None}
             if "sim" in done:

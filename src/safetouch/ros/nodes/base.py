@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from types import FrameType
 from typing import Any
 
+from safetouch.errors import RosLinkError
 from safetouch.ros import rmw_zenoh
 from safetouch.ros.nodes import wire
 
@@ -44,6 +47,9 @@ class NodeOptions:
             router: taking it down cuts every link) or ``"peer"`` (rmw_zenoh's own: the
             router introduces the nodes, which then talk directly — one hop less a
             message, but a router that goes down no longer cuts them apart).
+        realtime: the nodes' real-time priority (Linux ``SCHED_FIFO``, 1–99, as
+            ros2_control's controller manager runs; :func:`set_realtime`) once they
+            have warmed up; 0: the normal scheduler.
     """
 
     scenario: str
@@ -57,6 +63,11 @@ class NodeOptions:
     state_timeout_periods: float = 3.0
     out: str | None = None
     mode: str = "client"
+    realtime: int = 0
+
+    def __post_init__(self) -> None:
+        if self.realtime and not 1 <= self.realtime <= 99:
+            raise RosLinkError(f"realtime priority {self.realtime}: expected 1-99 (SCHED_FIFO)")
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, **fields: Any) -> NodeOptions:
@@ -64,7 +75,14 @@ class NodeOptions:
         ``scenario``); ``fields`` set the others."""
         a = args
         opts = cls(a.scenario, domain=a.domain, seed=a.seed, rate=a.rate, duration=a.duration)
-        return replace(opts, robot=a.robot, velocity_topic=a.velocity_topic, mode=a.mode, **fields)
+        return replace(
+            opts,
+            robot=a.robot,
+            velocity_topic=a.velocity_topic,
+            mode=a.mode,
+            realtime=a.realtime,
+            **fields,
+        )
 
     def argv(self) -> list[str]:
         """These options as command-line arguments of ``python -m safetouch.ros.nodes``."""
@@ -79,13 +97,38 @@ class NodeOptions:
         out += ["--state-timeout-periods", repr(self.state_timeout_periods), "--mode", self.mode]
         if self.out is not None:
             out += ["--out", self.out]
+        if self.realtime:
+            out += ["--realtime", str(self.realtime)]
         return out
+
+
+#: The ``SCHED_FIFO`` priority of ``--realtime`` (ros2_control's controller manager: 50).
+REALTIME_PRIORITY = 50
+
+
+def set_realtime(priority: int) -> str:
+    """Put every thread of this process under Linux's ``SCHED_FIFO`` at ``priority``
+    (1–99); the threads and processes they start later inherit it (so a process starts
+    its children first). A node that blocks between messages then runs the
+    moment its message arrives instead of waiting for a time slice behind the machine's
+    other work; the kernel still leaves the others 5 % of the CPU
+    (``sched_rt_runtime_us``). Returns what was done, for the log (a process without the
+    right, or on another OS, keeps the normal scheduler: the words say why)."""
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:  # a thread that has ended since
+                continue
+    except (OSError, AttributeError) as err:
+        return f"real-time priority refused ({err}): the normal scheduler"
+    return f"real-time priority: SCHED_FIFO {priority}"
 
 
 def add_session_arguments(p: argparse.ArgumentParser) -> None:
     """Add the options every node of a session shares (``safetouch up`` and
     ``python -m safetouch.ros.nodes``): ``--domain --seed --rate --duration --robot
-    --velocity-topic --mode``."""
+    --velocity-topic --mode --realtime``."""
     p.add_argument("--domain", type=int, default=0, help="ROS domain id (default 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the skin board's noise")
     p.add_argument("--rate", type=float, help="control rate in Hz (default: the scenario's)")
@@ -108,6 +151,17 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
         help="client: every sample through the router (default); peer: rmw_zenoh's mode, "
         "the nodes talk directly once the router has introduced them (faster; a router "
         "that goes down no longer cuts them apart)",
+    )
+    p.add_argument(
+        "--realtime",
+        type=int,
+        nargs="?",
+        const=REALTIME_PRIORITY,
+        default=0,
+        metavar="PRIORITY",
+        help="run the nodes (and the router this process starts) at real-time priority "
+        f"(SCHED_FIFO, default {REALTIME_PRIORITY}) once warm: on a loaded machine the "
+        "scheduler then wakes them at once (needs root or CAP_SYS_NICE; else a warning)",
     )
 
 
@@ -144,6 +198,57 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+#: Environment variable naming a folder: every node then records :class:`Trace` marks
+#: and writes them there as ``<node>.npy`` when it stops (off by default).
+TRACE_ENV = "SAFETOUCH_TRACE"
+
+
+class Trace:
+    """Timestamps of a node's hot path, for the benchmark's per-hop breakdown.
+
+    Each :meth:`mark` keeps (event, message stamp (s), ``time.perf_counter()`` (s)) —
+    the monotonic clock, the same in every process of the machine — in memory;
+    :meth:`save` writes them as an (n, 3) float array ``<folder>/<name>.npy``. Off (every
+    mark a no-op) unless ``SAFETOUCH_TRACE`` names a folder.
+
+    Args:
+        name: the file's name (the node's).
+        events: the event names (saved as their index here).
+    """
+
+    def __init__(self, name: str, events: tuple[str, ...]) -> None:
+        self.name, self.events = name, events
+        self.folder = os.environ.get(TRACE_ENV) or None
+        self.on = self.folder is not None
+        self._index = {ev: i for i, ev in enumerate(events)}
+        self._rows: list[tuple[int, float, float]] = []
+
+    def mark(self, event: str, stamp: float, at: float | None = None) -> None:
+        """Record ``event`` (one of ``events``) of the message stamped ``stamp`` (s), now
+        or ``at`` (a ``perf_counter`` time)."""
+        if self.on:
+            now = time.perf_counter() if at is None else at
+            self._rows.append((self._index[event], stamp, now))
+
+    def save(self) -> None:
+        """Write the marks (when on)."""
+        if self.folder is not None:
+            import numpy as np
+
+            np.save(os.path.join(self.folder, f"{self.name}.npy"), np.array(self._rows, float))
+
+    @staticmethod
+    def read(folder: str, name: str, events: tuple[str, ...]) -> dict[str, dict[float, float]]:
+        """The marks a node saved: event → {stamp rounded to 1 µs: its first time (s)}."""
+        import numpy as np
+
+        rows = np.load(os.path.join(folder, f"{name}.npy")).reshape(-1, 3)
+        out: dict[str, dict[float, float]] = {ev: {} for ev in events}
+        for i, stamp, at in rows.tolist():
+            out[events[int(i)]].setdefault(round(stamp, 6), at)
+        return out
+
+
 class LiveNode:
     """A node's session, ROS node, stop event and log. Made once the node has warmed up:
     it freezes the heap built so far (:func:`freeze_heap`).
@@ -160,6 +265,8 @@ class LiveNode:
         freeze_heap()
         self.session = rmw_zenoh.open_session(options.connect, options.mode)
         self.node = rmw_zenoh.Node(self.session, name, options.domain)
+        if options.realtime:  # Zenoh's threads are running now: they go too
+            self.log(set_realtime(options.realtime))
 
     def install_signals(self) -> None:
         """SIGINT / SIGTERM set the stop event (main thread only)."""

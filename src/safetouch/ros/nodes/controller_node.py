@@ -50,7 +50,7 @@ from safetouch.control import ControllerConfig, HapticController
 from safetouch.control.types import JointCommand, JointState, SkinInput
 from safetouch.model.robot import Robot, load_robot
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
+from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions, Trace
 from safetouch.sim.runner import controller_config, known_obstacles
 from safetouch.sim.scenario import load_scenario
 from safetouch.skin import SkinContact
@@ -67,6 +67,10 @@ STATE_QUEUE = 10
 FIRST_INPUT_TIMEOUT = 2.0
 #: Cycles of the throwaway controller run before the node declares itself.
 WARM_UP_STEPS = 30
+
+
+#: The events of the node's :class:`~safetouch.ros.nodes.base.Trace` (``SAFETOUCH_TRACE``).
+TRACE_EVENTS = ("state", "skin", "taken", "skin ready", "stepped", "sent")
 
 
 class StateInputs(Mailbox):
@@ -218,16 +222,20 @@ def run(options: NodeOptions) -> int:
         level = 1 if ctl.safety.stopped else 0
         status_pub.put(wire.status_cdr(t, ctl.mode, ctl.arm_angle, text, level))
 
-    node.subscription(
-        wire.CONTACTS_TOPIC,
-        wire.FLOAT64_ARRAY,
-        lambda cdr, _a: inputs.put(skin=wire.skin_input_of(cdr, cuffs)),
-    )
-    node.subscription(
-        wire.JOINT_STATES_TOPIC,
-        wire.JOINT_STATE,
-        lambda cdr, _a: inputs.add_state(wire.joint_state_of(cdr)),
-    )
+    trace = Trace("controller", TRACE_EVENTS)
+
+    def on_skin(cdr: bytes, _a: object) -> None:
+        skin = wire.skin_input_of(cdr, cuffs)
+        inputs.put(skin=skin)
+        trace.mark("skin", skin.stamp)
+
+    def on_state(cdr: bytes, _a: object) -> None:
+        state = wire.joint_state_of(cdr)
+        inputs.add_state(state)
+        trace.mark("state", state.t)
+
+    node.subscription(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY, on_skin)
+    node.subscription(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, on_state)
     node.subscription(wire.RESUME_TOPIC, wire.EMPTY, lambda cdr, _a: inputs.put(resume=True))
 
     def log_events(logged: int) -> int:
@@ -258,6 +266,7 @@ def run(options: NodeOptions) -> int:
                 continue
             state, gap = got
             t = state.t
+            trace.mark("taken", t)
             if first_wall is None:
                 first_wall = time.monotonic()
             if gap > timeout and not ctl.safety.stopped:
@@ -272,12 +281,15 @@ def run(options: NodeOptions) -> int:
                 last = JointCommand(t, state.q.copy(), np.zeros_like(state.q))
             else:
                 inputs.wait_skin(t - 0.5 * dt, timeout)
+                trace.mark("skin ready", t)
                 skin = inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
                 if t >= target_time and target is not None:
                     ctl.set_target(target)
                     target = None
                 last = ctl.step(state, skin, t)
+            trace.mark("stepped", t)
             send(last)
+            trace.mark("sent", t)
             inputs.answered()
             last_t = t
             seen += 1
@@ -290,5 +302,6 @@ def run(options: NodeOptions) -> int:
             send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
             time.sleep(0.01)
         node.close()
+        trace.save()
     node.log("stopped")
     return 0

@@ -35,7 +35,7 @@ from safetouch.model.robot import load_robot
 from safetouch.ros import rmw_zenoh
 from safetouch.ros.bag import urdf_tree
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
+from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions, Trace
 from safetouch.sim.contact_scan import ContactScan, press_window
 from safetouch.sim.human import HumanScript
 from safetouch.sim.robot import MujocoRobot
@@ -49,6 +49,10 @@ GRAPH_TIMEOUT = 120.0
 #: kernels and are slow) (s), and for how many cycles.
 FIRST_COMMAND_TIMEOUT = 10.0
 WARM_CYCLES = 25
+
+
+#: The events of the node's :class:`~safetouch.ros.nodes.base.Trace` (``SAFETOUCH_TRACE``).
+TRACE_EVENTS = ("board put", "command")
 
 
 class _Commands(Mailbox):
@@ -106,9 +110,12 @@ def run(options: NodeOptions) -> int:
     last_state: list[JointState] = [arm.read_state()]
 
     resume = threading.Event()
+    trace = Trace("sim", TRACE_EVENTS)
 
     def on_command(cdr: bytes, _att: object) -> None:
-        commands.put(latest=wire.command_of(cdr))
+        cmd = wire.command_of(cdr)
+        commands.put(latest=cmd)
+        trace.mark("command", cmd.t)
 
     def on_velocity(cdr: bytes, _att: object) -> None:
         # a velocity interface: track the velocity from the position measured now
@@ -142,7 +149,9 @@ def run(options: NodeOptions) -> int:
         while not node.stop.is_set() and d.time < duration - 1e-9:
             state = arm.read_state()
             last_state[0] = state
-            board_pub.put(wire.board_cdr(board.take_bytes()))
+            raw = wire.board_cdr(board.take_bytes())
+            trace.mark("board put", state.t)
+            board_pub.put(raw)
             state_pub.put(wire.joint_state_cdr(state.t, names, state.q, state.qd, state.tau))
             wait = (
                 FIRST_COMMAND_TIMEOUT if k < WARM_CYCLES else timeout if held is None else 0.5 * dt
@@ -181,4 +190,5 @@ def run(options: NodeOptions) -> int:
         node.log(f"done at t={d.time:.3f} s, wall {time.perf_counter() - wall0:.3f} s")
     finally:
         node.close()
+        trace.save()
     return 0

@@ -19,11 +19,13 @@ subscription appears only once a message costs what every later one does.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from safetouch.model.robot import load_robot
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions
+from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions, Trace
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import board_calibration
 from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder, encode_frame
@@ -34,6 +36,10 @@ WARM_UP_FRAMES = 40
 
 #: How long the loop waits for a board message before it looks at its stop event (s).
 POLL = 0.1
+
+
+#: The events of the node's :class:`~safetouch.ros.nodes.base.Trace` (``SAFETOUCH_TRACE``).
+TRACE_EVENTS = ("received", "taken", "decoded", "sent")
 
 
 class BoardQueue(Mailbox):
@@ -113,17 +119,31 @@ def run(options: NodeOptions) -> int:
     pub = node.publisher(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY)
 
     queue = BoardQueue()
-    node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, lambda cdr, _a: queue.add(cdr))
+    trace = Trace("skin", TRACE_EVENTS)
+    arrived = [0.0]
+
+    def on_board(cdr: bytes, _att: object) -> None:
+        arrived[0] = time.perf_counter()
+        queue.add(cdr)
+
+    node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, on_board)
     node.log("ready")
     try:
         while not node.stop.is_set():
             messages = queue.take(POLL)
             if not messages:
                 continue
+            taken, last = time.perf_counter(), arrived[0]
             frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
             if frame is not None:
+                decoded = time.perf_counter()
                 pub.put(wire.contacts_cdr(frame, index))
+                if trace.on:
+                    for event, at in zip(TRACE_EVENTS, (last, taken, decoded), strict=False):
+                        trace.mark(event, frame.stamp, at)
+                    trace.mark("sent", frame.stamp)
     finally:
         node.close()
+        trace.save()
     node.log("stopped")
     return 0
