@@ -2,7 +2,7 @@
 against the same chain as a plain in-process call.
 
     python benchmarks/bench_zenoh.py [--quick] [--seconds S] [--rate HZ] [--mode peer]
-                                     [--realtime [PRIORITY]] [--up] [--trace DIR]
+                                     [--realtime [PRIORITY]] [--up [--bag]] [--trace DIR]
 
 **The driver (default).** This process plays the robot and its skin board at ``--rate``
 (500 Hz), a light stand-in for the sim node that runs no physics (so the physics does not
@@ -16,8 +16,8 @@ publishing its board bytes to receiving the ``/joint_command`` stamped with its 
 period whose command has not arrived 0.2 s after the last period is lost.
 
 **``--up``.** The whole live session instead, ``safetouch up fig6 --no-bag`` (sim node
-with physics, person and board; skin node; controller node; the router): the same two
-instants, taken by the sim node.
+with physics, person and board; skin node; controller node; the router; ``--bag``: and
+the recorder node): the same two instants, taken by the sim node.
 
 Every node traces its hops (``SAFETOUCH_TRACE``; :class:`~safetouch.ros.nodes.base.Trace`)
 and the table below the row gives each hop's median and p99. ``--realtime`` runs the
@@ -240,9 +240,13 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
     return run
 
 
-def _up(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) -> _Run:
-    """The ``safetouch up`` run: the whole session; the sim node's trace has the instants."""
-    cmd = [sys.executable, "-m", "safetouch.cli", "up", SCENARIO, "--no-bag"]
+def _up(
+    seconds: float, rate: float, opts: NodeOptions, env: dict[str, str], bag: bool = False
+) -> _Run:
+    """The ``safetouch up`` run: the whole session (with the recorder node if ``bag``);
+    the sim node's trace has the instants."""
+    out = ["--out", env[TRACE_ENV]] if bag else ["--no-bag"]
+    cmd = [sys.executable, "-m", "safetouch.cli", "up", SCENARIO, *out]
     cmd += ["--listen", opts.connect[0], "--duration", repr(seconds), "--rate", repr(rate)]
     cmd += ["--mode", opts.mode]
     if opts.realtime:
@@ -288,6 +292,7 @@ def main() -> int:
         help="nodes, router and driver under SCHED_FIFO (default priority 50)",
     )
     ap.add_argument("--up", action="store_true", help="the whole `safetouch up` session")
+    ap.add_argument("--bag", action="store_true", help="--up with the recorder node")
     ap.add_argument("--trace", metavar="DIR", help="keep the nodes' traces in DIR")
     ap.add_argument("--no-baseline", action="store_true", help="skip the in-process call")
     a = ap.parse_args()
@@ -299,8 +304,13 @@ def main() -> int:
         SCENARIO, connect=(_free_endpoint(),), rate=a.rate, mode=a.mode, realtime=a.realtime
     )
     base = None if a.no_baseline else _baseline(min(2000, round(seconds * a.rate)), a.rate) * 1e3
-    run = (_up if a.up else _drive)(seconds, a.rate, opts, env)
-    what = "safetouch up (sim node)" if a.up else "driver → skin + controller nodes"
+    if a.up:
+        run = _up(seconds, a.rate, opts, env, a.bag)
+    else:
+        run = _drive(seconds, a.rate, opts, env)
+    what = "driver → skin + controller nodes"
+    if a.up:
+        what = "safetouch up, recorder" if a.bag else "safetouch up --no-bag"
     rt = f", SCHED_FIFO {a.realtime}" if a.realtime else ""
     print(
         f"skin frame in → joint command out, {a.rate:g} Hz, {seconds:g} s, {a.mode} "
