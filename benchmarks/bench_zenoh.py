@@ -32,6 +32,7 @@ Targets (issue 12): median ≤ 1 ms, p99 ≤ 5 ms at 500 Hz, 0 lost in 60 s (``-
 from __future__ import annotations
 
 import argparse
+import gc
 import itertools
 import os
 import socket
@@ -50,7 +51,7 @@ from safetouch.ros import rmw_zenoh
 from safetouch.ros.live_session import start_node, stop_nodes
 from safetouch.ros.nodes import controller_node as ctl_node
 from safetouch.ros.nodes import sim_node, skin_node, wire
-from safetouch.ros.nodes.base import TRACE_ENV, NodeOptions, Trace, set_realtime
+from safetouch.ros.nodes.base import TRACE_ENV, NodeOptions, Trace, freeze_heap, set_realtime
 from safetouch.ros.nodes.skin_node import SkinHost
 from safetouch.sim.runner import controller_config
 from safetouch.sim.scenario import load_scenario
@@ -218,6 +219,10 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
     # the board's bytes do not depend on the arm: made before the clock starts, so that
     # this process's own work in a period is only the joint state and two puts
     boards = [wire.board_cdr(board.period(k * dt)) for k in range(periods)]
+    # the driver is the harness, not the chain: no collector pass over its growing
+    # dicts in the timed loop (the nodes freeze their start-up heap likewise)
+    freeze_heap()
+    gc.disable()
     wall0 = time.perf_counter()
     for k in range(periods):
         t = k * dt
@@ -232,6 +237,7 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
         if lag > 0:
             time.sleep(lag)
     time.sleep(GRACE)
+    gc.enable()
     run.arrived = dict(run.arrived)  # a copy: later arrivals do not count
     node.close()
     session.close()
@@ -323,6 +329,8 @@ def main() -> int:
     if base is not None:
         print(_row("in-process call (baseline)", base, "-"))
     print(_row(what, lat_ms, lost))
+    if lost_at:
+        print(f"lost periods at t = {', '.join(f'{t:.3f}' for t in lost_at[:8])} s …")
     driver = {"board put": run.sent, "command": run.arrived}
     _hops(folder, driver)
     for ln in run.lines:
