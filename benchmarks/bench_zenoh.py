@@ -51,7 +51,14 @@ from safetouch.ros import rmw_zenoh
 from safetouch.ros.live_session import start_node, stop_nodes
 from safetouch.ros.nodes import controller_node as ctl_node
 from safetouch.ros.nodes import sim_node, skin_node, wire
-from safetouch.ros.nodes.base import TRACE_ENV, NodeOptions, Trace, freeze_heap, set_realtime
+from safetouch.ros.nodes.base import (
+    REALTIME_PRIORITY,
+    TRACE_ENV,
+    NodeOptions,
+    Trace,
+    freeze_heap,
+    set_realtime,
+)
 from safetouch.ros.nodes.skin_node import SkinHost
 from safetouch.sim.runner import controller_config
 from safetouch.sim.scenario import load_scenario
@@ -292,10 +299,10 @@ def main() -> int:
         "--realtime",
         type=int,
         nargs="?",
-        const=50,
+        const=REALTIME_PRIORITY,
         default=0,
         metavar="PRIORITY",
-        help="nodes, router and driver under SCHED_FIFO (default priority 50)",
+        help=f"nodes, router and driver under SCHED_FIFO (default {REALTIME_PRIORITY})",
     )
     ap.add_argument("--up", action="store_true", help="the whole `safetouch up` session")
     ap.add_argument("--bag", action="store_true", help="--up with the recorder node")
