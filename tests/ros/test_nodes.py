@@ -10,6 +10,7 @@ router down → the controller stops (joint states missing) and the robot holds.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import socket
@@ -196,6 +197,9 @@ def test_a_skin_stream_that_never_starts_stops_the_arm(
     """The controller alone, joint states from this test, no skin node: it holds (the
     watchdog arms on the first skin message) and then stops — never runs blind."""
     opts, procs, endpoint = live
+    # This test process plays the joint-state stream; a joint-state timeout of 1 s keeps
+    # its own scheduling delays on a loaded machine from stopping the arm first.
+    opts = dataclasses.replace(opts, state_timeout_periods=500.0)
     ctl = _start("controller", opts, procs)
     watch = _Watcher(endpoint)
     robot = load_robot(load_scenario(SCENARIO).robot)
