@@ -9,8 +9,8 @@ The touch: a drag on a cuff presses it where the pointer grabbed it; the vector 
 grab point to the pointer (on the camera-aligned plane through the grab point) is the
 push — the direction it first takes picks the side of the cuff the hand pushes on and
 stays for the drag, the pointer's lead over the grabbed point along it sets the force
-(:data:`~safetouch.live.hand.FORCE_PER_M`): the arm follows the pointer and stops under
-it; mouse-up lets go. The target's gizmo moves
+(:data:`~safetouch.live.hand.FORCE_PER_M`, re-measured on every physics step as the arm
+moves): the arm follows the pointer and stops under it; mouse-up lets go. The target's gizmo moves
 the goal; each obstacle has a gizmo and a known/unseen switch. **Record** keeps every
 cycle until it is pressed again, then writes the run's report and bag into a new folder
 under ``out`` (:mod:`safetouch.live.record`).
@@ -31,7 +31,6 @@ import viser
 import viser.uplot
 
 from safetouch.errors import LiveError
-from safetouch.live.hand import FORCE_MAX, FORCE_PER_M
 from safetouch.live.loop import KEEP_UP, Frame, LiveLoop
 from safetouch.live.scene import RobotScene
 from safetouch.model.geometry import Capsule, Sphere
@@ -123,7 +122,9 @@ class LiveApp:
         """A drag on ``cuff``: ``start`` is where the grabbed point is now (it moves with
         the arm), ``end`` the pointer. The push keeps the direction the drag first took
         (:attr:`drag_direction`); its force is the pointer's lead over the grabbed point
-        along it, so the arm follows the pointer and comes to rest under it. Turning the
+        along it, measured by the hand on every physics step (the browser sends the
+        pointer only when it moves), so the arm follows the pointer and comes to rest
+        under it. Turning the
         push with the arm instead would move the person's hand round (or through) the
         cuff whenever the arm caught up with the pointer."""
         if phase == "end":
@@ -137,8 +138,7 @@ class LiveApp:
             if length < MIN_DRAG_M:
                 return
             self.drag_direction = push / length
-        lead = max(float(push @ self.drag_direction), 0.0)
-        self.loop.press(cuff, p_link, self.drag_direction, min(FORCE_PER_M * lead, FORCE_MAX))
+        self.loop.press(cuff, p_link, self.drag_direction, end)
 
     # --- the panel ------------------------------------------------------------------
 

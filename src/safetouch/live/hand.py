@@ -4,9 +4,16 @@
 the same mocap wrist, the hand on its spring-damper slides, the force motor along the
 push) with the script replaced by the pointer: :meth:`MouseHand.press` puts the hand on
 the grabbed spot of a cuff, on the side the drag pushes against, and pushes with the
-drag's force; :meth:`MouseHand.release` lets go and parks the hand out of the way. The
-force follows the drag through a slew limit (:data:`FORCE_SLEW`) so that a jerk of the
-mouse is a quick press, not a collision-like force step.
+drag's force; :meth:`MouseHand.release` lets go and parks the hand out of the way.
+
+The drag's force is the pointer's lead over the grabbed point along the push,
+:data:`FORCE_PER_M` per metre, re-measured on every physics step from where the grabbed
+point is *now* (it moves with the arm): a browser sends the pointer only when it moves,
+and a force fixed at the last pointer move would keep the arm going after it has
+caught up with a pointer held still (and never let a long drag's force build up
+while the arm runs ahead of it). The force follows that goal through a slew limit
+(:data:`FORCE_SLEW`) so that a jerk of the mouse is a quick press, not a collision-like
+force step.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 
+from safetouch.model.description import CuffSpec
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 from safetouch.sim.human import HumanScript
@@ -70,23 +78,35 @@ class MouseHand(HumanScript):
         self._last_t = 0.0
         self._zero_since = -math.inf
         self.touching = False  # the fingertip touches the robot
+        self._grab = np.zeros(3)  # the grabbed point, cuff link frame (m)
+        self._pointer: FloatArray | None = None  # the pointer, world frame (m)
+        self._unit = np.array([1.0, 0.0, 0.0])  # the push's direction, world frame
 
-    def press(self, cuff: str, along: float, direction: FloatArray, force: float, t: float) -> None:
-        """Press ``cuff`` at ``along`` (0…1 of its length) pushing along ``direction``
-        (world frame, any length; its part across the cuff axis picks the side) with
-        ``force`` N (clipped to 0…:data:`FORCE_MAX`), starting at sim time ``t`` s."""
+    def press(
+        self, cuff: str, grab: FloatArray, direction: FloatArray, pointer: FloatArray, t: float
+    ) -> None:
+        """Press ``cuff`` where the pointer grabbed it, ``grab`` (3,) m in the cuff link's
+        frame, pushing along ``direction`` (world frame, unit; its part across the cuff
+        axis picks the side) towards the pointer at ``pointer`` (3,) m, world frame,
+        from sim time ``t`` s. The force is :func:`drag_force` of the pointer's lead
+        over the grabbed point where it is at each physics step."""
+        c = next(c for c in self.robot.description.cuffs if c.name == cuff)
+        u = np.asarray(direction, float)
         spec = replace(
             self.spec,
             cuff=cuff,
-            direction=(float(direction[0]), float(direction[1]), float(direction[2])),
-            along=min(max(along, 0.0), 1.0),
+            direction=(float(u[0]), float(u[1]), float(u[2])),
+            along=grab_along(c, grab),
             press_start=t,
             follow=True,
         )
         colliding = self._colliding
         super().__init__(spec, self.robot, self.world)
         self._colliding = colliding
-        self.goal = min(max(force, 0.0), FORCE_MAX)
+        self._grab = np.asarray(grab, float).copy()
+        self._pointer = np.asarray(pointer, float).copy()
+        self._unit = u / float(np.linalg.norm(u))
+        self.goal = 0.0  # set from the lead at the next physics step
         if not self.pressing:
             self.force = 0.0
             self._last_t = t
@@ -94,7 +114,17 @@ class MouseHand(HumanScript):
 
     def release(self) -> None:
         """Let go: the force slews to zero, then the hand leaves the cuff."""
+        self._pointer = None
         self.goal = 0.0
+
+    def lead(self, data: mujoco.MjData) -> float:
+        """The pointer's lead over the grabbed point along the push (m; 0 when not
+        dragging): where the grabbed point is in ``data``, not where it was grabbed."""
+        if self._pointer is None:
+            return 0.0
+        R = data.xmat[self._body].reshape(3, 3)
+        grabbed = data.xpos[self._body] + R @ self._grab
+        return float((self._pointer - grabbed) @ self._unit)
 
     def force_at(self, t: float) -> float:
         """The force the hand pushes with at sim time ``t`` (N): the drag's force,
@@ -109,6 +139,8 @@ class MouseHand(HumanScript):
     def apply(self, data: mujoco.MjData) -> None:
         """Place the hand and set its push for the next physics step."""
         t = float(data.time)
+        if self._pointer is not None:
+            self.goal = drag_force(self.lead(data))
         tip = self.world.human_geom
         self.touching = any(tip in pair for pair in data.contact.geom.tolist())
         if self.pressing and self.goal == 0.0 and self.force == 0.0:
@@ -133,8 +165,13 @@ class MouseHand(HumanScript):
         self._last_t = t
 
 
-def grab_along(robot: Robot, cuff: str, p_link: FloatArray) -> float:
+def drag_force(lead: float) -> float:
+    """The force a drag asks for (N): :data:`FORCE_PER_M` per metre of the pointer's
+    ``lead`` (m) over the grabbed point, 0…:data:`FORCE_MAX`."""
+    return min(max(FORCE_PER_M * lead, 0.0), FORCE_MAX)
+
+
+def grab_along(cuff: CuffSpec, p_link: FloatArray) -> float:
     """Where along ``cuff`` (0 = its start, 1 = its end) the link-frame point lies."""
-    c = next(c for c in robot.description.cuffs if c.name == cuff)
-    s = float(np.dot(np.asarray(p_link, float) - c.origin, c.axis)) / c.length
+    s = float(np.dot(np.asarray(p_link, float) - cuff.origin, cuff.axis)) / cuff.length
     return min(max(s, 0.0), 1.0)

@@ -279,18 +279,19 @@ class LiveLoop:
 
     # --- what the app asks for (each runs in the loop's thread) ---------------------
 
-    def press(self, cuff: str, p_link: FloatArray, direction: FloatArray, force: float) -> None:
-        """Press ``cuff`` at the link-frame point ``p_link`` (m) pushing along the world
-        direction ``direction`` with ``force`` N (the mouse's hand; see
-        :class:`~safetouch.live.hand.MouseHand`)."""
-        from safetouch.live.hand import grab_along
+    def press(
+        self, cuff: str, p_link: FloatArray, direction: FloatArray, pointer: FloatArray
+    ) -> None:
+        """Press ``cuff`` where the pointer grabbed it, the link-frame point ``p_link``
+        (m), pushing along the world direction ``direction`` (unit) towards the pointer
+        at ``pointer`` (m, world): the force is the pointer's lead over the grabbed
+        point (see :class:`~safetouch.live.hand.MouseHand`)."""
 
         def run() -> None:
             t = float(self.sim.data.time)
             if not self.hand.pressing:
                 self.sim.press = (t, math.inf)
-            along = grab_along(self.robot, cuff, p_link)
-            self.hand.press(cuff, along, direction, force, t)
+            self.hand.press(cuff, p_link, direction, pointer, t)
 
         self.submit(run)
 
