@@ -1,10 +1,8 @@
 """A live app and a headless Chromium on it, once per module (see test_live_app.py).
 
-The browser test is still opt-in (``SAFETOUCH_BROWSER_TESTS=1``): on an idle 2-core
-machine it takes about 8 min and its hard-drag step does not yet pass (issue 13), which
-neither ``make test`` nor CI can carry. With the switch on it runs where Chromium
-(``chromium`` on the PATH) and Playwright for Python are; without them it skips and says
-how to get them — or fails, when ``SAFETOUCH_REQUIRE_BROWSER=1`` (which also turns it on).
+The browser test runs wherever Chromium (``chromium`` on the PATH) and Playwright for
+Python are; without them it skips and says how to get them — or fails, when
+``SAFETOUCH_REQUIRE_BROWSER=1`` (as ``.ci/run`` sets it).
 """
 
 from __future__ import annotations
@@ -56,11 +54,6 @@ def chromium_path() -> str | None:
     """The Chromium executable; skips without it or Playwright (:data:`HOW_TO`), fails
     instead when ``SAFETOUCH_REQUIRE_BROWSER=1``."""
     required = os.environ.get("SAFETOUCH_REQUIRE_BROWSER") == "1"
-    if os.environ.get("SAFETOUCH_BROWSER_TESTS") != "1" and not required:
-        pytest.skip(
-            "the live-app browser test is opt-in (about 8 min; issue 13): "
-            "SAFETOUCH_BROWSER_TESTS=1 runs it"
-        )
     path = shutil.which("chromium") or shutil.which("chromium-browser")
     try:
         import playwright.sync_api  # noqa: F401

@@ -29,9 +29,11 @@ import pytest
 SCENARIO = "fig7"  # no target: the hand holds still unless pushed
 #: The page's size: the screenshot's, or smaller (fewer pixels for software WebGL to draw).
 VIEW = {"width": 1100, "height": 680}
-VIEW_TEST = {"width": 960, "height": 600}
+VIEW_TEST = {"width": 800, "height": 520}
 #: How far the camera stands from the pad it aims at (m): the whole arm in view.
 CAMERA_M = 1.2
+#: The screenshot's camera: this far (m) from the arm's middle.
+SHOT_M = 1.6
 #: The pushes of the tests (world directions).
 FOREARM_PUSH = np.array([-0.45, 0.89, 0.0])
 #: fig6's push on the upper arm (`safetouch run fig6`); a push straight along the elbow
@@ -116,10 +118,13 @@ class Live:
         out = -inward @ R.T
         return self.frame.xpos[b] + pts @ R.T + PAD_LIFT * out, out
 
-    def views(self, cuff: str, push: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, int]]:
-        """Camera (position, pad centre, pad) triples, best first, from which a pad of ``cuff``
-        faces the camera, nothing of the world (a MuJoCo ray from the pad to the camera)
-        nor the target's gizmo is in the way, and ``push`` lies across the view."""
+    def view(self, cuff: str, push: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """The camera (position, pad centre, pad) that looks straight at a pad of ``cuff``
+        down its outward normal from :data:`CAMERA_M` away, so the pad is at the screen's
+        centre: of the pads whose normal lies across ``push`` (the drag then runs across
+        the view) and looks a little up (the camera above the table), the best whose
+        line of sight no geom (a MuJoCo ray from the pad) nor the target's gizmo crosses.
+        Geometry only: no view is tried in the browser."""
         sim = self.app.loop.sim
         m = sim.model
         d = mujoco.MjData(m)
@@ -127,76 +132,59 @@ class Live:
         d.geom_xmat[:] = self.frame.geom_xmat
         centres, out = self.pads(cuff)
         p = push / np.linalg.norm(push)
-        n = 800  # directions spread evenly over the sphere
-        i = np.arange(n) + 0.5
-        z = 1.0 - 2.0 * i / n
-        phi = math.pi * (1.0 + 5**0.5) * i
-        dirs = np.stack([np.sqrt(1 - z**2) * np.cos(phi), np.sqrt(1 - z**2) * np.sin(phi), z], 1)
-        facing = dirs @ out.T  # (n, pads)
-        best = facing.argmax(axis=1)
-        across = 1.0 - np.abs(dirs @ p)
-        # the pad faces the camera, the push is mostly across the view, the camera looks
-        # down a little (the person stands, the table stays below)
-        score = facing[np.arange(n), best] + across - np.abs(dirs[:, 2] - 0.35)
-        ok = (facing[np.arange(n), best] > 0.75) & (across > 0.5) & (dirs[:, 2] > 0.0)
+        score = -np.abs(out @ p) - np.abs(out[:, 2] - 0.35)
         target = np.asarray(self.app.target.position, float)
         geom = np.array([-1], np.int32)
-        for j in np.argsort(-score):
-            if not ok[j]:
-                continue
-            v, c = dirs[j], centres[best[j]]
+        for k in np.argsort(-score):
+            v, c = out[k], centres[k]
+            if abs(v @ p) > 0.5 or v[2] < 0.0:
+                break  # the rest are worse still
             hit = mujoco.mj_ray(m, d, c + 0.004 * v, v, None, 1, -1, geom)
             if 0.0 <= hit < CAMERA_M:
                 continue  # a geom is in the way
             s = np.clip((target - c) @ v, 0.0, CAMERA_M)
             if np.linalg.norm(c + s * v - target) < 0.2:
                 continue  # the target's gizmo is in the way
-            yield c + CAMERA_M * v, c, int(best[j])
+            return c + CAMERA_M * v, c, int(k)
+        pytest.fail(f"no pad of {cuff} faces a free line of sight across {push}")
 
     def aim(self, cuff: str, push: np.ndarray) -> np.ndarray:
-        """Point the camera at a pad of ``cuff`` that is in sight (see :meth:`views`) and
-        that the browser draws there; return that pad's centre (m).
+        """Point the camera at a pad of ``cuff`` (:meth:`view`) and return that pad's
+        centre (m) once the browser draws the new view.
 
-        The check: the pad is painted :data:`MARK` for a moment and the pixel at its
-        centre must turn that colour — a colour test alone would take the table's brown
-        for a pad's orange, and the mouse would then grab the table (and orbit)."""
+        The check that it does: the pad is painted :data:`MARK` for a moment and the
+        pixel at its centre must turn that colour (one check of the one view)."""
         from safetouch.live.scene import PAD_IDLE
 
         if self.aimed is not None and self.aimed[0] == cuff:
             # the camera is still on a pad of this cuff: if the arm has not moved since,
-            # it is still where it was seen (seeing it again costs seconds of drawing)
+            # it is still where it was seen
             k, seen = self.aimed[1], self.aimed[2]
             now = self.pads(cuff)[0][k]
             if float(np.linalg.norm(now - seen)) < 0.003:
                 return now
         self.aimed = None
-        layout = self.app.loop.sim.skin.layout
-        scene = self.app.scene
         began = time.monotonic()
-        for tried, (position, centre, k) in enumerate(self.views(cuff, push)):
-            if tried >= 8:
-                break
-            self.client.camera.position = position
-            self.client.camera.look_at = centre
-            board = layout.board_pad(cuff, k)
-            node = scene._pads[board]
-            node.color = MARK
-            try:
-                end = time.monotonic() + 20.0  # the browser draws the new view
-                rgb = np.zeros(3)
-                while time.monotonic() < end:
-                    time.sleep(0.2)
-                    rgb = self.pixel(centre)
-                    if self.is_mark(rgb):
-                        took = time.monotonic() - began
-                        print(f"live app: aimed at {cuff} pad {k} in {took:.1f} s", flush=True)
-                        self.aimed = (cuff, k, centre)
-                        return centre
-                print(f"live app: {cuff} pad {k} not seen from {position} ({rgb})", flush=True)
-            finally:
-                node.color = PAD_IDLE
-                scene._pad_colour[board] = PAD_IDLE
-        pytest.fail(f"no view shows a pad of {cuff}")
+        position, centre, k = self.view(cuff, push)
+        self.client.camera.position = position
+        self.client.camera.look_at = centre
+        board = self.app.loop.sim.skin.layout.board_pad(cuff, k)
+        node = self.app.scene._pads[board]
+        node.color = MARK
+        seen = [np.zeros(3)]
+
+        def marked() -> bool:
+            seen[0] = self.pixel(centre)
+            return self.is_mark(seen[0])
+
+        try:
+            self.wait(marked, 120, lambda: f"{cuff} pad {k} on screen (pixel {seen[0]})")
+        finally:
+            node.color = PAD_IDLE
+            self.app.scene._pad_colour[board] = PAD_IDLE
+        print(f"live app: aimed at {cuff} pad {k} in {time.monotonic() - began:.1f} s", flush=True)
+        self.aimed = (cuff, k, centre)
+        return centre
 
     @staticmethod
     def is_mark(rgb: np.ndarray) -> bool:
@@ -219,11 +207,12 @@ class Live:
         r, g, b = self.pixel(p)
         return bool(r > b + 60 and g > b + 20)
 
-    def wait(self, ok: Callable[[], bool], timeout: float, what: str) -> None:
+    def wait(self, ok: Callable[[], bool], timeout: float, what: str | Callable[[], str]) -> None:
         end = time.monotonic() + timeout
         while not ok():
             if time.monotonic() > end:
-                pytest.fail(f"timed out after {timeout} s waiting for {what}")
+                said = what if isinstance(what, str) else what()
+                pytest.fail(f"timed out after {timeout} s waiting for {said}")
             time.sleep(0.05)
 
     def wait_sim(self, dt: float, timeout: float = 240.0) -> None:
@@ -327,7 +316,9 @@ def live(browser: Any) -> Iterator[Live]:
         client = next(iter(app.server.get_clients().values()))
         live = Live(app, page, client)
         live.wait(lambda: client.camera._state.update_timestamp != 0.0, 300, "the camera")
-        page.wait_for_function("document.body.innerText.includes('sim time')")
+        # polled from here: wait_for_function polls on animation frames, which the page
+        # draws only BROWSER_FPS times a second (and late on a loaded machine)
+        live.wait(lambda: "sim time" in live.text(), 120, "the panel")
         live.wait(lambda: live.canvas()["width"] > 500, 120, "the 3-D view")
         # Chromium's "software WebGL" notice would cover part of the view (and the README
         # screenshot): hide the page's notifications
@@ -339,6 +330,12 @@ def live(browser: Any) -> Iterator[Live]:
 
 
 def draws_robot_and_keeps_updating(live: Live) -> None:
+    # the panel adds an obstacle (unseen: red), 15 cm beside the hand, out of the pushes' way
+    added = live.app.loop.added
+    t0 = time.monotonic()
+    live.page.get_by_text("Add obstacle").click()
+    live.wait(lambda: live.app.loop.added == added + 1, 30, "the added obstacle")
+    print(f"live app: added an obstacle in {time.monotonic() - t0:.1f} s", flush=True)
     # the scene holds the robot's geoms and the cuffs' pads
     names = set(live.app.server.scene._handle_from_node_name)
     assert sum("/pad" in n for n in names) == live.app.loop.sim.skin.pad_count
@@ -347,7 +344,9 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
     # pads' colour (aim fails if no view shows it)
     pad = live.aim("forearm_cuff", FOREARM_PUSH)
     # and back in its own colour (orange: red above green above blue)
-    live.wait(lambda: live.pad_under(pad), 60, f"the pad's orange, not {live.pixel(pad)}")
+    t0 = time.monotonic()
+    live.wait(lambda: live.pad_under(pad), 60, lambda: f"the pad's orange, not {live.pixel(pad)}")
+    print(f"live app: the pad's own colour back in {time.monotonic() - t0:.1f} s", flush=True)
     n0, t0 = live.app.scene_updates, time.monotonic()
     time.sleep(2.0)
     rate = (live.app.scene_updates - n0) / (time.monotonic() - t0)
@@ -356,11 +355,18 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
 
 
 def screenshot(live: Live, path: str) -> None:
-    """The app, paused, from its opening camera, to ``path``; then it goes on."""
+    """The app, paused, the whole arm in view, to ``path``; then it goes on."""
     loop, cam = live.app.loop, live.client.camera
     position, look_at = np.array(cam.position), np.array(cam.look_at)
-    cam.position = live.app.server.initial_camera.position
-    cam.look_at = live.app.server.initial_camera.look_at
+    # from the side the test looks at the pressed pad from, further back and higher
+    qpos = loop.sim.data.qpos[loop.sim.world.robot_qpos]
+    middle = 0.5 * (loop.robot.shoulder_centre(qpos) + live.frame.hand)
+    back = position - look_at
+    back = back / np.linalg.norm(back) + np.array([0.0, 0.0, 0.4])
+    cam.position = middle + SHOT_M * back / np.linalg.norm(back)
+    cam.look_at = middle
+    # the panel from its top (the status line, the press)
+    live.page.evaluate("document.querySelectorAll('*').forEach(e => { e.scrollTop = 0; })")
     time.sleep(3.0)  # the browser draws the view
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     live.page.screenshot(path=path)

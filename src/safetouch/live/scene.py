@@ -101,7 +101,7 @@ class RobotScene:
         self._obstacles.clear()
         self._sent_pose: dict[int, FloatArray] = {}
         self._sent_trail = np.zeros(3)
-        self._arrows_shown = True
+        self._arrows_shown = self._trail_shown = False
         scene = self.server.scene
         sim = self.loop.sim
         m, world = sim.model, sim.world
@@ -145,11 +145,22 @@ class RobotScene:
                     self._pad_colour.append(PAD_IDLE)
                 self._pads[board] = node
                 self._nodes.append(node)
-        self.trail = scene.add_line_segments(
-            f"{self.ROOT}/trail", np.zeros((1, 2, 3)), colors=(40, 120, 220), thickness=3.0
-        )
-        self.arrows = scene.add_line_segments(
-            f"{self.ROOT}/arrows", np.zeros((1, 2, 3)), colors=(220, 30, 200), thickness=5.0
+        # hidden until there is something to draw (see show_lines); thickness in pixels:
+        # viser's default unit is the metre, and 3 m and 5 m thick lines were the blue
+        # disc and the magenta background of the browser test's screenshot
+        self.trail, self.arrows = (
+            scene.add_line_segments(
+                f"{self.ROOT}/{name}",
+                _PLACEHOLDER,
+                colors=colour,
+                thickness=px,
+                thickness_units="screen",
+                visible=False,
+            )
+            for name, colour, px in (
+                ("trail", (40, 120, 220), 3.0),
+                ("arrows", (220, 30, 200), 5.0),
+            )
         )
         self._nodes += [self.trail, self.arrows]
 
@@ -246,16 +257,34 @@ class RobotScene:
             trail = frame.trail
             if len(trail) >= 2 and not np.array_equal(trail[-1], self._sent_trail):
                 self._sent_trail = trail[-1].copy()
-                self.trail.points = np.stack([trail[:-1], trail[1:]], axis=1).astype(np.float32)
+                segments = np.stack([trail[:-1], trail[1:]], axis=1)
+                self._trail_shown = show_lines(self.trail, segments, self._trail_shown)
                 sent += 1
             arrows = frame.arrows
             if len(arrows) or self._arrows_shown:
-                self._arrows_shown = bool(len(arrows))
-                self.arrows.points = (
-                    arrows.astype(np.float32) if len(arrows) else np.zeros((1, 2, 3), np.float32)
-                )
+                self._arrows_shown = show_lines(self.arrows, arrows, self._arrows_shown)
                 sent += 1
         return sent
+
+
+#: Line segments shorter than this (m) are not drawn (see :func:`show_lines`).
+MIN_SEGMENT_M = 1e-4
+#: The points of a hidden line node: one segment of some length, never drawn.
+_PLACEHOLDER = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.01]]], np.float32)
+
+
+def show_lines(node: Any, segments: FloatArray, shown: bool) -> bool:
+    """Draw the line ``segments`` (k, 2, 3) m with ``node``, leaving out the shorter than
+    :data:`MIN_SEGMENT_M` (a hand at rest), and hide the node when none is left (rather
+    than sending a placeholder segment); ``shown``: whether it is visible now. Returns
+    whether it is visible after."""
+    seg = np.asarray(segments, float).reshape(-1, 2, 3)
+    keep = seg[np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1) >= MIN_SEGMENT_M]
+    if len(keep):
+        node.points = keep.astype(np.float32)
+    if bool(len(keep)) != shown:
+        node.visible = bool(len(keep))
+    return bool(len(keep))
 
 
 def _quat_matrix(wxyz: FloatArray) -> FloatArray:
