@@ -12,6 +12,7 @@ made so: ``SAFETOUCH_SCREENSHOT=docs/img/live.png``).
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import re
@@ -53,6 +54,10 @@ READ_PIXELS_JS = """([x, y]) => {
   for (let i = 0; i < 25; i++) for (let k = 0; k < 3; k++) m[k] += buf[4 * i + k] / 25;
   return m;
 }"""
+#: Buttons are clicked by dispatching the click event to them: Playwright's ``click()``
+#: first waits for the button to be "stable" over animation frames, which the page draws
+#: only BROWSER_FPS times a second — 20–80 s per click on a loaded machine.
+CLICK_NOTE = "dispatch_event('click')"
 #: The colour :meth:`Live.aim` paints a pad with to find it on the screen (cyan).
 MARK = (0, 230, 230)
 
@@ -118,13 +123,13 @@ class Live:
         out = -inward @ R.T
         return self.frame.xpos[b] + pts @ R.T + PAD_LIFT * out, out
 
-    def view(self, cuff: str, push: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    def views(self, cuff: str, push: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, int]]:
         """The camera (position, pad centre, pad) that looks straight at a pad of ``cuff``
         down its outward normal from :data:`CAMERA_M` away, so the pad is at the screen's
         centre: of the pads whose normal lies across ``push`` (the drag then runs across
-        the view) and looks a little up (the camera above the table), the best whose
+        the view) and looks a little up (the camera above the table), those whose
         line of sight no geom (a MuJoCo ray from the pad) nor the target's gizmo crosses.
-        Geometry only: no view is tried in the browser."""
+        Geometry only, best first; the browser sees the first (:meth:`aim`)."""
         sim = self.app.loop.sim
         m = sim.model
         d = mujoco.MjData(m)
@@ -145,17 +150,11 @@ class Live:
             s = np.clip((target - c) @ v, 0.0, CAMERA_M)
             if np.linalg.norm(c + s * v - target) < 0.2:
                 continue  # the target's gizmo is in the way
-            return c + CAMERA_M * v, c, int(k)
-        pytest.fail(f"no pad of {cuff} faces a free line of sight across {push}")
+            yield c + CAMERA_M * v, c, int(k)
 
     def aim(self, cuff: str, push: np.ndarray) -> np.ndarray:
-        """Point the camera at a pad of ``cuff`` (:meth:`view`) and return that pad's
-        centre (m) once the browser draws the new view.
-
-        The check that it does: the pad is painted :data:`MARK` for a moment and the
-        pixel at its centre must turn that colour (one check of the one view)."""
-        from safetouch.live.scene import PAD_IDLE
-
+        """Point the camera at a pad of ``cuff`` (the first of :meth:`views` the browser
+        shows, :meth:`sees`) and return that pad's centre (m)."""
         if self.aimed is not None and self.aimed[0] == cuff:
             # the camera is still on a pad of this cuff: if the arm has not moved since,
             # it is still where it was seen
@@ -165,26 +164,38 @@ class Live:
                 return now
         self.aimed = None
         began = time.monotonic()
-        position, centre, k = self.view(cuff, push)
+        for position, centre, k in itertools.islice(self.views(cuff, push), 3):
+            if self.sees(cuff, k, position, centre):
+                took = time.monotonic() - began
+                print(f"live app: aimed at {cuff} pad {k} in {took:.1f} s", flush=True)
+                self.aimed = (cuff, k, centre)
+                return centre
+        pytest.fail(f"the browser shows no pad of {cuff} where the camera looks")
+
+    def sees(self, cuff: str, k: int, position: np.ndarray, centre: np.ndarray) -> bool:
+        """Put the camera at ``position`` looking at ``centre``, the centre of pad ``k``
+        of ``cuff``: whether the browser then draws that pad there (painted
+        :data:`MARK` for the check)."""
+        from safetouch.live.scene import PAD_IDLE
+
         self.client.camera.position = position
         self.client.camera.look_at = centre
         board = self.app.loop.sim.skin.layout.board_pad(cuff, k)
         node = self.app.scene._pads[board]
         node.color = MARK
-        seen = [np.zeros(3)]
-
-        def marked() -> bool:
-            seen[0] = self.pixel(centre)
-            return self.is_mark(seen[0])
-
+        rgb = np.zeros(3)
         try:
-            self.wait(marked, 120, lambda: f"{cuff} pad {k} on screen (pixel {seen[0]})")
+            end = time.monotonic() + 45.0  # the first view of a page draws slowly
+            while time.monotonic() < end:
+                rgb = self.pixel(centre)
+                if self.is_mark(rgb):
+                    return True
+                time.sleep(0.1)
         finally:
             node.color = PAD_IDLE
             self.app.scene._pad_colour[board] = PAD_IDLE
-        print(f"live app: aimed at {cuff} pad {k} in {time.monotonic() - began:.1f} s", flush=True)
-        self.aimed = (cuff, k, centre)
-        return centre
+        print(f"live app: {cuff} pad {k} not seen from {position} (pixel {rgb})", flush=True)
+        return False
 
     @staticmethod
     def is_mark(rgb: np.ndarray) -> bool:
@@ -231,12 +242,13 @@ class Live:
     ) -> np.ndarray:
         """Press the mouse on ``cuff``, drag ``length`` m along ``push`` (its part across
         the view; the last 80 % in ``steps`` pointer moves), hold until ``until()`` or
-        ``hold_sim`` s of sim time, let go (:attr:`released_at`: ``perf_counter()`` just
-        before the mouse-up). Returns the drag's direction (world, unit).
+        ``hold_sim`` s of sim time after the last pointer move, let go
+        (:attr:`released_at`: ``perf_counter()`` just before the mouse-up). Returns the
+        drag's direction (world, unit).
 
-        The force is set by the pointer's lead at each pointer move, and a loaded
-        browser takes seconds per move, in which the arm catches up: a hard press is
-        one long move (``steps=1``)."""
+        The force is the pointer's lead over the grabbed point (the hand re-measures it
+        as the arm moves), and a loaded browser takes seconds per move, in which the
+        arm catches up: a hard press is one long move (``steps=1``)."""
         a = self.aim(cuff, push)
         look = self.look()
         d = push - np.dot(push, look) * look
@@ -251,9 +263,10 @@ class Live:
         # software WebGL has the machine busy); the first sets the push's direction
         mouse.move(x0 + 0.2 * (x1 - x0), y0 + 0.2 * (y1 - y0), steps=2)
         mouse.move(x1, y1, steps=steps)
+        t1 = self.frame.t  # the hold counts from the last pointer move, which can be late
         try:
             self.wait(
-                lambda: until() or self.frame.t > t0 + hold_sim, 300.0, f"the press on {cuff}"
+                lambda: until() or self.frame.t > t1 + hold_sim, 300.0, f"the press on {cuff}"
             )
             took, sim = time.monotonic() - w0, self.frame.t - t0
             print(f"live app: pressed {cuff} {sim:.2f} s sim in {took:.1f} s", flush=True)
@@ -333,7 +346,7 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
     # the panel adds an obstacle (unseen: red), 15 cm beside the hand, out of the pushes' way
     added = live.app.loop.added
     t0 = time.monotonic()
-    live.page.get_by_text("Add obstacle").click()
+    live.page.get_by_text("Add obstacle").dispatch_event("click")  # see CLICK_NOTE
     live.wait(lambda: live.app.loop.added == added + 1, 30, "the added obstacle")
     print(f"live app: added an obstacle in {time.monotonic() - t0:.1f} s", flush=True)
     # the scene holds the robot's geoms and the cuffs' pads
@@ -435,7 +448,7 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
     live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 60, "the event")
     live.wait(lambda: live.frame.press is None, 60, "the release")
     live.wait_sim(0.3)  # at standstill
-    live.page.get_by_text("Resume after stop").click()
+    live.page.get_by_text("Resume after stop").dispatch_event("click")  # see CLICK_NOTE
     live.wait(lambda: live.frame.mode not in ("stopped", "stopping"), 120, "the resume")
     assert any(k == "resume" for _, k, _ in live.frame.events), live.frame.events
 
