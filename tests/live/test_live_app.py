@@ -19,7 +19,7 @@ import re
 import socket
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ VIEW_TEST = {"width": 800, "height": 520}
 #: How far the camera stands from the pad it aims at (m): the whole arm in view.
 CAMERA_M = 1.2
 #: The screenshot's camera: this far (m) from the arm's middle.
-SHOT_M = 1.6
+SHOT_M = 1.0
 #: The pushes of the tests (world directions).
 FOREARM_PUSH = np.array([-0.45, 0.89, 0.0])
 #: fig6's push on the upper arm (`safetouch run fig6`); a push straight along the elbow
@@ -75,6 +75,8 @@ class Live:
     client: Any
     released_at: float = 0.0
     aimed: tuple[str, int, np.ndarray] | None = None  # the last aim: cuff, pad, its centre
+    #: the camera position the browser last reported (m)
+    reported: list[np.ndarray] = field(default_factory=lambda: [np.zeros(3)])
 
     @property
     def frame(self) -> Any:
@@ -180,12 +182,17 @@ class Live:
 
         self.client.camera.position = position
         self.client.camera.look_at = centre
+        # the browser has the view once it reports that camera back (its first view of
+        # a fresh page can take a minute to come, under load)
+        end = time.monotonic() + 120.0
+        while np.linalg.norm(self.reported[0] - position) > 1e-3 and time.monotonic() < end:
+            time.sleep(0.05)
         board = self.app.loop.sim.skin.layout.board_pad(cuff, k)
         node = self.app.scene._pads[board]
         node.color = MARK
         rgb = np.zeros(3)
         try:
-            end = time.monotonic() + 45.0  # the first view of a page draws slowly
+            end = time.monotonic() + 30.0
             while time.monotonic() < end:
                 rgb = self.pixel(centre)
                 if self.is_mark(rgb):
@@ -277,7 +284,8 @@ class Live:
             mouse.up()
         loop = self.app.loop
         self.wait(lambda: loop.released_at > self.released_at, 30, "the release in the loop")
-        CLICKS_MS.append(1e3 * (loop.released_at - self.released_at))
+        if before_release is None:  # (the screenshot's pause and redraw are not a click's)
+            CLICKS_MS.append(1e3 * (loop.released_at - self.released_at))
         return d
 
     def settle(self, timeout: float = 120.0) -> None:
@@ -328,6 +336,11 @@ def live(browser: Any) -> Iterator[Live]:
             time.sleep(0.1)
         client = next(iter(app.server.get_clients().values()))
         live = Live(app, page, client)
+
+        @client.camera.on_update
+        def _(camera: Any) -> None:
+            live.reported[0] = np.array(camera.position, float)
+
         live.wait(lambda: client.camera._state.update_timestamp != 0.0, 300, "the camera")
         # polled from here: wait_for_function polls on animation frames, which the page
         # draws only BROWSER_FPS times a second (and late on a loaded machine)
