@@ -32,7 +32,7 @@ HOW_TO = (
 BROWSER_FPS = 10
 #: Throttles the page's drawing to :data:`BROWSER_FPS` and keeps the WebGL drawing buffer
 #: after each frame, so the tests read pixels from the canvas (gl.readPixels) instead of
-#: waiting for a screenshot.
+#: waiting for a screenshot; notes when the page handled the last mouse-up.
 THROTTLE_JS = f"""
 (() => {{
   const getContext = HTMLCanvasElement.prototype.getContext;
@@ -41,6 +41,10 @@ THROTTLE_JS = f"""
       attrs = Object.assign({{}}, attrs, {{ preserveDrawingBuffer: true }});
     return getContext.call(this, kind, attrs);
   }};
+  // when the page handled the last mouse-up (ms since the epoch; see test_live_app)
+  window.addEventListener("pointerup", () => {{
+    window.__safetouchUp = performance.timeOrigin + performance.now();
+  }}, true);
   const raf = window.requestAnimationFrame.bind(window);
   let last = 0;
   window.requestAnimationFrame = (cb) => raf(function tick(ts) {{
