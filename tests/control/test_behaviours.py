@@ -7,6 +7,7 @@ import reference_redundancy
 from control_helpers import CORA_Q0, forearm_push, make, run, touch
 
 import safetouch
+from safetouch.control import ControllerConfig
 from safetouch.model.lie import log_so3
 
 
@@ -60,6 +61,26 @@ def test_upper_arm_push_moves_the_elbow_not_the_hand(cora: safetouch.Robot) -> N
     assert not ctl.events
 
 
+def test_preferred_shift_moves_the_elbow_to_the_new_posture_hand_held(
+    cora: safetouch.Robot,
+) -> None:
+    """``elbow.preferred_shift``: α relaxes from the start's α to α + shift by itself
+    (a scripted self-motion), the hand stays; 0 keeps the start posture exactly."""
+    cfg = ControllerConfig().with_changes(elbow={"preferred_shift": -0.3})
+    ctl, kin = make(cora, CORA_Q0, cfg)
+    T0 = cora.fk(CORA_Q0)
+    a0 = ctl.arm_angle
+    cmds, _ = run(cora, ctl, kin, 2.0)
+    Q = np.array([c.q for c in cmds])
+    assert cora.arm_angle(Q[200]) < a0 - 0.01  # moving within 0.2 s
+    assert abs(cora.arm_angle(Q[-1]) - (a0 - 0.3)) < 0.01
+    assert np.linalg.norm(cora.fk(Q)[:, :3, 3] - T0[:3, 3], axis=-1).max() <= 1e-4
+    assert not ctl.events
+    still, kin0 = make(cora, CORA_Q0)
+    cmds0, _ = run(cora, still, kin0, 0.2)
+    assert np.abs(cmds0[-1].q - CORA_Q0).max() < 1e-12
+
+
 def test_push_against_the_tangent_reverses_the_elbow(cora: safetouch.Robot) -> None:
     ctl, kin = make(cora, CORA_Q0)
     a0 = ctl.arm_angle
@@ -103,7 +124,7 @@ def test_forearm_push_guides_the_hand_along_the_force(cora: safetouch.Robot) -> 
 
 
 def test_guiding_then_resume_returns_to_the_task(cora: safetouch.Robot) -> None:
-    cfg = safetouch.control.ControllerConfig().with_changes(guiding={"resume_task": True})
+    cfg = ControllerConfig().with_changes(guiding={"resume_task": True})
     ctl, kin = make(cora, CORA_Q0, cfg)
     goal = cora.fk(CORA_Q0)[:3, 3] + np.array([0.05, -0.05, 0.0])
     ctl.set_target(goal)

@@ -1,5 +1,5 @@
 """Whole-arm contact (issue 11): the spring-mounted person, per-body contact forces, the
-unplanned-contact metrics, and the pinch scenarios' baseline (no collision monitor)."""
+unplanned-contact metrics, and the pinch scenarios with and without the collision monitor."""
 
 from __future__ import annotations
 
@@ -220,7 +220,7 @@ def test_person_defaults_and_kinds() -> None:
     press = load_scenario("fig6").human
     assert press is not None and press.scripted_press and press.arm_damping == 30.0
     assert load_scenario("impact-stiff").human.stiffness == 75000.0  # type: ignore[union-attr]
-    assert load_scenario("pinch").pending  # the targets waiting for the monitor
+    assert not load_scenario("pinch").pending  # the monitor meets every target
 
 
 def _short(name: str, duration: float, monitor: bool = True) -> tuple[Any, RunMetrics, Recording]:
@@ -287,13 +287,31 @@ def test_pinch_iiwa14_is_caught_by_the_collision_monitor() -> None:
     assert not sc.pending
 
 
-def test_pinch_cora_touches_the_arm_unplanned() -> None:
-    _, m, _ = _short("pinch", 1.6)
-    d = m.as_dict()
-    assert m.unplanned_contact and m.first_unplanned_contact_s is not None
-    assert d["peak_contact_force_human_n"] > 1.0
-    for key in ("collision_detected_s", "detection_delay_s", "clamp_released_s"):
-        assert key in d
+def test_pinch_cora_elbow_self_motion_catches_the_finger_without_a_monitor() -> None:
+    """The baseline: the elbow swings in towards CORA's torso along its circle (the hand
+    held) and squeezes the finger against the torso, off the skin, far above 280 N."""
+    _, m, rec = _short("pinch", 1.2, monitor=False)
+    assert m.first_unplanned_contact_s is not None and 0.7 < m.first_unplanned_contact_s < 1.0
+    assert m.peak_contact_force_n > 280.0
+    assert m.peak_skin_force_n < 1.0  # nowhere near a cuff
+    assert m.arm_angle_range_rad > 0.2
+    # the hand stayed where it was: elbow self-motion, not a reach
+    assert np.linalg.norm(rec.hand - rec.hand[0], axis=1).max() < 0.01
+
+
+def test_pinch_cora_is_caught_by_the_collision_monitor() -> None:
+    """With the joint-torque monitor the squeezed finger is detected off the skin, stopped
+    and released within 0.5 s, ≤ 280 N at the peak and ≤ 140 N after (issue 11)."""
+    sc, m, _ = _short("pinch", 1.5)
+    assert m.collision_detected_s is not None and m.first_unplanned_contact_s is not None
+    assert m.collision_detected_s - m.first_unplanned_contact_s < 0.1
+    assert m.peak_skin_force_n < 1.0
+    assert m.release_delay_s is not None and m.release_delay_s <= 0.5, m.release_delay_s
+    assert m.contact_force_after_release_n is not None
+    assert m.contact_force_after_release_n <= 140.0
+    assert m.peak_contact_force_n <= 280.0
+    assert all(m.checks.values()), m.checks
+    assert not sc.pending
 
 
 def test_rotation_deviation_against_axis_angle() -> None:

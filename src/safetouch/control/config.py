@@ -98,6 +98,9 @@ class ElbowConfig:
     boundary_margin: float = _f(0.03, 0.0, 0.5, "rad", "α stays this far inside its interval")
     interval_period: float = _f(0.02, 0.0, 1.0, "s", "period of recomputing feasible α")
     obstacle_margin: float = _f(0.05, 0.0, 0.5, "m", "arm clearance from known obstacles")
+    preferred_shift: float = _f(
+        0.0, -math.pi, math.pi, "rad", "preferred α at start: the start's α plus this"
+    )
 
 
 TRUNK_IN_REACH = ("orthogonal", "toward", "hold")

@@ -207,6 +207,9 @@ class HapticController:
             if unreachable is not None:
                 s.target = None
         self.resolver.sync(s, q, np.zeros(r.dof))
+        if self.config.elbow.preferred_shift:
+            # A scripted elbow self-motion: α relaxes to the shifted posture, hand held.
+            s.alpha_pref = s.alpha + self.config.elbow.preferred_shift
         s.restart_behaviours()
         self.collision.reset()
         # Compile (once per checkout) or load every kernel of the cycle now, not in the
