@@ -112,6 +112,15 @@ def compensate_skin(
     return k
 
 
+@kernel
+def any_above(residual: FloatArray, th: FloatArray) -> bool:
+    """Whether some |r_i| / th_i > 1 (the collision monitor's detection; (n,) N·m)."""
+    for i in range(residual.shape[0]):
+        if abs(residual[i]) / th[i] > 1.0:
+            return True
+    return False
+
+
 @warm_up_hook
 def _warm_up() -> None:
     # pinocchio hands out its matrices as Fortran-ordered views, its vectors C-ordered.
@@ -126,3 +135,4 @@ def _warm_up() -> None:
     compensate_skin(
         z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, z.copy(), z.copy()
     )
+    any_above(z, np.ones(2))

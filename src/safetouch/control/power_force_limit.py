@@ -30,7 +30,7 @@ warn that most ISO/TS 15066 limits are preliminary. The quasi-static forces equa
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from safetouch.errors import ConfigError
-from safetouch.jit import kernels, warm_up
+from safetouch.jit import entry_point, kernels, warm_up
 from safetouch.model.dynamics import RigidBodyDynamics
 from safetouch.model.lie import FloatArray
 
@@ -311,6 +311,8 @@ class LinkSpeedLimiter:
         self.caps = np.full(k, np.inf)
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
+        self._refresh: Callable[..., None] | None = None  # entry points, from the 1st update
+        self._speed_scale: Callable[..., float] = self._k.speed_scale
 
     def update(
         self,
@@ -340,7 +342,14 @@ class LinkSpeedLimiter:
         else:
             start, count = self._next, self._per_call
             self._next = (self._next + self._per_call) % k
-        self._k.refresh_caps(frames, M, qd, start, count, self.params, self.jacobians, self.caps)
+        args = (frames, M, qd, start, count, self.params, self.jacobians, self.caps)
+        if self._refresh is None:  # the first call (the refresh is idempotent)
+            # Every later call has these types (C-ordered float64, Python ints): the
+            # compiled entry point skips numba's dispatch (~10 µs for the NamedTuple).
+            self._refresh = entry_point(self._k.refresh_caps, *args)
+            self._speed_scale = entry_point(self._k.speed_scale, self.jacobians, self.caps, qd)
+        else:
+            self._refresh(*args)
 
     def scale(self, qd: FloatArray) -> float:
         """Largest s ≤ 1 with s·|J_k q̇| ≤ v_max,k for every point (1 if none binds).
@@ -348,4 +357,4 @@ class LinkSpeedLimiter:
         ``qd`` (n,) C-contiguous float64 rad/s."""
         if not len(self.points):
             return 1.0
-        return float(self._k.speed_scale(self.jacobians, self.caps, qd))
+        return float(self._speed_scale(self.jacobians, self.caps, qd))

@@ -70,7 +70,7 @@ from safetouch.control.safety import SafetySupervisor
 from safetouch.control.state import ControllerState
 from safetouch.control.types import JointCommand, SafetyEvent
 from safetouch.errors import ConfigError
-from safetouch.jit import kernels, warm_up
+from safetouch.jit import entry_point, kernels, warm_up
 from safetouch.model.dynamics import RigidBodyDynamics
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
@@ -124,6 +124,7 @@ class CollisionMonitor:
         self.observer = MomentumObserver(dynamics, c.observer_gain, config.cycle.dt)
         self._link_index = {name: i for i, name in enumerate(robot.link_names)}
         self._started = False
+        self._pinned = False  # the observer calls its kernel's entry point
         self.contact_point: FloatArray | None = None
         """Where the handled contact acts, link frame (m): the skin's point after a skin
         impact; None after a joint-torque detection (the link's centre of mass is
@@ -143,7 +144,15 @@ class CollisionMonitor:
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
         warm_up(_JACOBIAN_KERNELS)
         self._jt = kernels(_JACOBIAN_KERNELS)
-        self._kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
+        kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
+        # The cycle hands these two kernels the same types every time (its own (n,)
+        # float64 arrays): their compiled entry points skip numba's dispatch.
+        z = np.zeros(robot.dof)
+        self._compensate = entry_point(
+            kc.compensate_skin, z, self._ring.copy(), 0, z, z, z, z.copy(), z.copy(), z,
+            0.5, 0.5, True, z.copy(), z.copy(),
+        )  # fmt: skip
+        self._above = entry_point(kc.any_above, z, self._th_eff)
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
@@ -217,6 +226,9 @@ class CollisionMonitor:
             self._started = True
             col.residual[:] = 0.0
             return None
+        if not self._pinned:  # the observer's entry point, for the cycle's array types
+            self.observer.pin_types(cycle.q, cycle.qd, cycle.tau)
+            self._pinned = True
         r = self.observer.update(cycle.q, cycle.qd, cycle.tau)
         M = self.observer.mass_matrix
         if M is not None:  # M(q) once per cycle: the speed limiter takes it from here
@@ -230,7 +242,7 @@ class CollisionMonitor:
             touched = bool(cycle.contacts)
             tau_skin = self.skin_torque(cycle) if touched else self._skin_tau
             tangential = self.skin_tangential if touched else self._skin_tau
-            self._ring_k = self._kc.compensate_skin(
+            self._ring_k = self._compensate(
                 r,
                 self._ring,
                 self._ring_k,
@@ -251,9 +263,9 @@ class CollisionMonitor:
             col.residual[:] = r
         if col.phase != "none":
             return None
-        ratio = np.abs(col.residual) / th
-        if not np.any(ratio > 1.0):
+        if not self._above(col.residual, th):
             return None
+        ratio = np.abs(col.residual) / th
         above = np.flatnonzero(ratio > 1.0)
         link = int(above[-1])
         k = int(np.argmax(ratio))
