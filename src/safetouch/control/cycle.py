@@ -112,6 +112,12 @@ class Sensing:
         self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
         safetouch.jit.warm_up(_KERNELS)
         self._k = safetouch.jit.kernels(_KERNELS)
+        # Its arguments always have these types (the frames of ``fk_and_frames``, a
+        # ``BaseContact``'s computed point, the checked q̇): the compiled entry point.
+        n = robot.dof
+        self._point_speed = safetouch.jit.entry_point(
+            self._k.point_speed, np.zeros((n, 4, 4)), self._axes, 0, np.zeros(3), np.zeros(n)
+        )
 
     def cycle(
         self, state: JointState, skin: SkinInput, t: float, hand: HandState, alpha: float
@@ -140,7 +146,7 @@ class Sensing:
         speeds: list[float] = []
         if not contacts:
             return out, speeds
-        speed = self._k.point_speed
+        speed = self._point_speed
         for c in contacts:
             i = self._link_index.get(c.link)
             if i is None:

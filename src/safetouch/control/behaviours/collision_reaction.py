@@ -153,6 +153,10 @@ class CollisionMonitor:
             0.5, 0.5, True, z.copy(), z.copy(),
         )  # fmt: skip
         self._above = entry_point(kc.any_above, z, self._th_eff)
+        self._torque_add = entry_point(
+            self._jt.joint_torque_add, np.zeros((robot.dof, 4, 4)), self._axes, 0,
+            np.zeros(3), np.zeros(3), 1.0, z.copy(), z.copy(),
+        )  # fmt: skip
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
@@ -179,7 +183,7 @@ class CollisionMonitor:
         tangential[:] = 0.0
         if not cycle.contacts:
             return out
-        add = self._jt.joint_torque_add
+        add = self._torque_add
         for b in cycle.contacts:
             # Column j of the point Jacobian is v_j + ω_j × p; τ_j = (v_j + ω_j × p)·f.
             i = self._link_index[b.contact.link]
