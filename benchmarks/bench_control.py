@@ -9,7 +9,10 @@ is p99 ≤ 500 µs on one core, the collision monitor's momentum observer includ
 11): the kinematic robot's torque sensor reads what the nominal model needs for the
 commanded motion under the skin's forces, τ = M q̈ + C q̇ + g − Σ J_cᵀ f (outside the
 timed cycle; the controller's own model is off by ``collision.model_error`` as in the
-simulation), so the observer runs every cycle. For comparison, the same cycle's two
+simulation), so the observer runs every cycle. It also reports where the tail comes
+from: the CPU median per touch phase and how many of the slowest 1 % of cycles had both
+cuffs touched (guiding, the elbow drive and the skin's torque all run) or a garbage
+collection. For comparison, the same cycle's two
 closed-form parts that a user would otherwise run through a numerical solver: one rtb
 ``ik_LM`` call per cycle.
 
@@ -19,6 +22,7 @@ closed-form parts that a user would otherwise run through a numerical solver: on
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import time
 import warnings
@@ -81,6 +85,10 @@ def main() -> None:
         kin.send(ctl.step(sensor.read([]), [], k * ctl.dt))
     times = np.empty(n)
     cpu = np.empty(n)
+    phases = np.empty(n, dtype=int)
+    collected = np.zeros(n, dtype=bool)
+    gcs: list[int] = []  # garbage collections so far (where the tail may come from)
+    gc.callbacks.append(lambda phase, info: gcs.append(1) if phase == "start" else None)
     t = 200 * ctl.dt
     for k in range(n):
         if k % 3000 == 0:
@@ -96,11 +104,14 @@ def main() -> None:
             for c in (contacts if phase == 0 else contacts[:1] if phase == 1 else [])
         ]
         s = sensor.read(skin)
+        g0 = len(gcs)
         c0 = time.thread_time_ns()
         t0 = time.perf_counter()
         cmd = ctl.step(s, skin, t)
         times[k] = time.perf_counter() - t0
         cpu[k] = time.thread_time_ns() - c0
+        phases[k] = phase
+        collected[k] = len(gcs) > g0
         kin.send(cmd)
         t += ctl.dt
     us = times * 1e6
@@ -154,6 +165,19 @@ def main() -> None:
         "CPU time per cycle: median, p99",
         f"{np.median(cpu_us):.1f} µs, {np.percentile(cpu_us, 99):.1f} µs",
         f"load {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else "",
+    )
+    # Where the tail comes from: the touch phases and the garbage collector.
+    by_phase = [np.median(cpu_us[m]) for m in (phases == 0, phases == 1, phases >= 2)]
+    table.add_row(
+        "CPU median: both cuffs, upper arm, untouched",
+        ", ".join(f"{v:.0f} µs" for v in by_phase),
+        "",
+    )
+    top = cpu_us >= np.percentile(cpu_us, 99)
+    table.add_row(
+        "slowest 1 % (CPU): both cuffs touched, with a GC",
+        f"{int((top & (phases == 0)).sum())} of {int(top.sum())}, {int((top & collected).sum())}",
+        f"GC in {int(collected.sum())} cycles in all",
     )
     table.add_row("cycles over 1 ms", f"{int((us > 1000).sum())}", "")
     table.add_row("safety events", f"{len(ctl.events)}", "")
