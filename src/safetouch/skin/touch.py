@@ -64,7 +64,6 @@ FAULT_REASONS: tuple[str | None, ...] = (
 _MAX_BATCH = 64  # frames per update_batch call in update_frames
 _BATCH_FIELDS = ("touched", "u", "v", "force", "fault", "ready")
 _U8 = np.dtype(np.uint8)
-_U16 = np.dtype(np.uint16)
 _NO_STATUS = np.zeros((1, 1), dtype=np.uint8)  # pad_status=None: never read
 
 
@@ -472,12 +471,12 @@ class TouchDecoder:
             raise SkinError("update_batch: no frames (channels has k = 0)")
         cfg = self.config
         step = 1.0 / self.rate_hz if dt is None else float(dt)
-        # (the kernel is compiled for writable C arrays: decoded frames are read-only views)
-        if ch.dtype is _U16:  # frames from the board: one array serves both
-            ch_f = ch_i = ch if ch.flags.c_contiguous and ch.flags.writeable else np.array(ch)
-        else:  # as raw_features (float64) and the fault checks (int64) read them
-            ch_f = np.array(ch, dtype=np.float64, order="C")
-            ch_i = ch.astype(np.int64, order="C")
+        # The kernel is compiled once, for writable C arrays of the counts as raw_features
+        # (float64) and the fault checks (int64) read them; board frames (uint16, often
+        # read-only views) convert exactly. A second variant for uint16 would double the
+        # decoder's compile (~9 s of CPU at a fresh checkout) to save ~1 µs a call.
+        ch_f = np.array(ch, dtype=np.float64, order="C")
+        ch_i = ch.astype(np.int64, order="C")
         if pad_status is None:
             ps = _NO_STATUS
             has_status = False

@@ -198,8 +198,8 @@ def decode(
     into plain arguments in order (:func:`pack_decode_args`).
 
     Args:
-        ch_f: (k, P, 6) channels as read for the features (any numeric dtype).
-        ch_i: (k, P, 6) the same channels as integers for the fault checks.
+        ch_f: (k, P, 6) float64 channels as read for the features.
+        ch_i: (k, P, 6) int64, the same channels as integers for the fault checks.
         pad_status: (k, P) uint8 board pad status, read if ``has_status``.
         j0: frames at the start of the batch that belong to the start baseline.
         n_start: frames in the start baseline after this batch's share.
@@ -413,36 +413,35 @@ def decode(
 @warm_up_hook
 def _warm_up() -> None:
     """Compile (or load from the cache) the kernels for the argument types the public code
-    passes: :func:`decode` for frames from the board (uint16 counts, uint8 status) and for
-    float counts, :func:`features` and :func:`piecewise_linear` (float64)."""
+    passes: :func:`decode` (float64 and int64 counts, uint8 status; ``TouchDecoder``
+    converts board frames, so one variant serves both), :func:`features` and
+    :func:`piecewise_linear` (float64)."""
     from safetouch.skin.pad_model import ElectricalParameters
     from safetouch.skin.touch import TouchConfig, new_touch_state, touch_params
 
     m = np.array([[0.0, 1.0]])
     cal = StackedCalibration(m, m, m, m, m, m, np.ones(1), np.ones(1))
     params = touch_params(TouchConfig(), ElectricalParameters(), 0.1, 0.5)
-    u16 = np.zeros((1, 1, N_CHANNELS), dtype=np.uint16)
-    for ch_f, ch_i in ((u16, u16), (np.zeros((1, 1, N_CHANNELS)), u16.astype(np.int64))):
-        out = np.empty((1, 1))
-        decode(
-            ch_f,
-            ch_i,
-            np.zeros((1, 1), dtype=np.uint8),
-            True,
-            0,
-            0,
-            False,
-            True,
-            0.5,
-            0.5,
-            np.empty((1, 1), dtype=np.bool_),
-            out,
-            out.copy(),
-            out.copy(),
-            np.empty((1, 1), dtype=np.int64),
-            np.empty(1, dtype=np.bool_),
-            *pack_decode_args(cal, params, new_touch_state(np.zeros(1))),
-        )
+    out = np.empty((1, 1))
+    decode(
+        np.zeros((1, 1, N_CHANNELS)),
+        np.zeros((1, 1, N_CHANNELS), dtype=np.int64),
+        np.zeros((1, 1), dtype=np.uint8),
+        True,
+        0,
+        0,
+        False,
+        True,
+        0.5,
+        0.5,
+        np.empty((1, 1), dtype=np.bool_),
+        out,
+        out.copy(),
+        out.copy(),
+        np.empty((1, 1), dtype=np.int64),
+        np.empty(1, dtype=np.bool_),
+        *pack_decode_args(cal, params, new_touch_state(np.zeros(1))),
+    )
     f = np.zeros(1)
     el = FeatureParams(params.r_lead, params.r_x, params.r_y, params.r_in)
     features(np.zeros((1, N_CHANNELS)), el, f, f.copy(), f.copy())
