@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 # MuJoCo picks its OpenGL backend when first imported; offscreen rendering needs EGL
 # (or OSMesa) on a machine without a display. `make test` exports the same default.
@@ -142,6 +142,32 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     test waits itself, once it has built and installed the wheel)."""
     if item.get_closest_marker("packaging") is None:
         wait_for_warm_up()
+
+
+_CPU_LOG = "SAFETOUCH_TEST_CPU_LOG"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item) -> Iterator[None]:
+    """With ``SAFETOUCH_TEST_CPU_LOG=FILE``, append each test's wall time and CPU time (this
+    process and the child processes it waited for) to FILE, one tab-separated line a test:
+    which slow tests compute and which wait (a sleep, a paced run, a subprocess's I/O)."""
+    path = os.environ.get(_CPU_LOG)
+    if not path:
+        yield
+        return
+    import resource
+    import time
+
+    def cpu() -> float:
+        c = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return time.process_time() + c.ru_utime + c.ru_stime
+
+    wall0, cpu0 = time.perf_counter(), cpu()
+    yield
+    wall, used = time.perf_counter() - wall0, cpu() - cpu0
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(f"{wall:.2f}\t{used:.2f}\t{os.getpid()}\t{item.nodeid}\n")
 
 
 @pytest.fixture

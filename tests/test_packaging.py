@@ -12,8 +12,8 @@ byte-identical (numba keys its cache by the source file's hash and the function'
 bytecode, so an entry for other code is never used). ``SAFETOUCH_PACKAGING_COMPILE=1``
 skips the copy, to time what a user's first run costs. ``SAFETOUCH_SKIP_PACKAGING=1``
 skips the test locally (CI runs it as part of ``make test``). Downloaded wheels are kept
-in ``~/.cache/safetouch-wheelhouse`` (or ``SAFETOUCH_WHEELHOUSE``) so a second run does
-not fetch them again.
+in ``~/.cache/safetouch-wheelhouse`` (or ``SAFETOUCH_WHEELHOUSE``); a run installs from
+there without asking the registry, and downloads only when a wheel is missing.
 """
 
 from __future__ import annotations
@@ -142,23 +142,24 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
     wheelhouse = Path(
         os.environ.get("SAFETOUCH_WHEELHOUSE", Path.home() / ".cache" / "safetouch-wheelhouse")
     )
-    _run([*pip, "download", "-d", str(wheelhouse), "-r", str(RUNTIME_LOCK)], tmp_path, env, 900)
-    _run(
-        [
-            *pip,
-            "install",
-            "--no-compile",
-            "--no-index",
-            "--find-links",
-            str(wheelhouse),
-            "-c",
-            str(RUNTIME_LOCK),
-            str(wheel),
-        ],
-        tmp_path,
-        env,
-        900,
-    )
+    install = [
+        *pip,
+        "install",
+        "--no-compile",
+        "--no-index",
+        "--find-links",
+        str(wheelhouse),
+        "-c",
+        str(RUNTIME_LOCK),
+        str(wheel),
+    ]
+    # From the wheelhouse alone first: a `pip download` resolves the whole lock against
+    # the registry again (seconds of CPU) even when every wheel is there. Only when a
+    # wheel is missing (a first run, a changed lock) does it fetch them.
+    offline = subprocess.run(install, cwd=tmp_path, env=env, capture_output=True, timeout=900)
+    if offline.returncode != 0:
+        _run([*pip, "download", "-d", str(wheelhouse), "-r", str(RUNTIME_LOCK)], tmp_path, env, 900)
+        _run(install, tmp_path, env, 900)
     work = tmp_path / "elsewhere"  # outside the source tree
     work.mkdir()
     where = _run([str(py), "-c", "import safetouch; print(safetouch.__file__)"], work, env, 60)
