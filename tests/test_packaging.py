@@ -78,6 +78,19 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
     return proc.stdout
 
 
+def _uv() -> str | None:
+    """The uv executable (``uv`` of the dev lock, or ``SAFETOUCH_UV``), or None."""
+    path = os.environ.get("SAFETOUCH_UV")
+    if path:
+        return path
+    try:
+        import uv  # type: ignore[import-not-found,unused-ignore]
+
+        return str(uv.find_uv_bin())
+    except (ImportError, FileNotFoundError):
+        return None
+
+
 def _seed_kernel_cache(installed: Path) -> int:
     """Copy the checkout's numba cache files of every kernel module whose installed source
     (under the package folder ``installed``) is byte-identical to the checkout's; the
@@ -142,10 +155,16 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
     wheelhouse = Path(
         os.environ.get("SAFETOUCH_WHEELHOUSE", Path.home() / ".cache" / "safetouch-wheelhouse")
     )
+    # uv (the dev lock's) installs the same wheels in under a second once its cache
+    # (~/.cache/uv) holds them, pip in ~40 s of CPU; pip where uv is not installed.
+    uv = _uv()
+    # (neither compiles the installed modules to bytecode)
+    installer = (
+        [uv, "pip", "install", "--python", str(py)] if uv else [*pip, "install", "--no-compile"]
+    )
     install = [
-        *pip,
-        "install",
-        "--no-compile",
+        *installer,
+        "--quiet",
         "--no-index",
         "--find-links",
         str(wheelhouse),
@@ -154,7 +173,7 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
         str(wheel),
     ]
     # From the wheelhouse alone first: a `pip download` resolves the whole lock against
-    # the registry again (seconds of CPU) even when every wheel is there. Only when a
+    # the registry again (~28 s of CPU) even when every wheel is there. Only when a
     # wheel is missing (a first run, a changed lock) does it fetch them.
     offline = subprocess.run(install, cwd=tmp_path, env=env, capture_output=True, timeout=900)
     if offline.returncode != 0:
