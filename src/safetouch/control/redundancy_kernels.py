@@ -143,8 +143,11 @@ def alpha_step(
         qa = np.empty((1, n))
         qb = np.empty((1, n))
         h = p.caps_step
-        if ik_one(T_des, alpha, prefix, 0, q_ik, arm, True, qa)[0] == 1:
-            if ik_one(T_des, alpha + h, prefix, 0, qa[0], arm, True, qb)[0] == 1:
+        # typed, not literal, 0 and True: a literal argument would compile a second
+        # ik_one (~7 s of CPU) instead of loading the one ik_kernels' warm-up cached
+        given, within = np.int64(0), np.bool_(True)
+        if ik_one(T_des, alpha, prefix, given, q_ik, arm, within, qa)[0] == 1:
+            if ik_one(T_des, alpha + h, prefix, given, qa[0], arm, within, qb)[0] == 1:
                 for j in range(n):
                     dq = abs(qb[0, j] - qa[0, j]) / h + 1e-9
                     c_rate = share * p.velocity_limit[j] / dq

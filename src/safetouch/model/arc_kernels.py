@@ -353,7 +353,9 @@ def feasible_one(
     ns, nc = spheres.shape[0], capsules.shape[0]
     nmax = 4 + 2 * ns + (CAPSULE_SAMPLES + 2) * nc
     F = np.empty((nmax, 2))
-    nf = 0
+    # counters start typed (np.int64), not as literals: numba compiles a callee once
+    # more for each literal argument it first sees (``_roots``, ``_add_sector``)
+    nf = np.int64(0)
     if wrist_rule:
         nf = _wrist_rule(P, g, T, F, nf)
     for i in range(ns):
@@ -362,7 +364,7 @@ def feasible_one(
         nf = _capsule(g, capsules[i], margin, CAPSULE_SAMPLES, F, nf)
     cand = np.empty(1 + 2 * 2 * 6 * 3 + 2 * nf + 1)
     cand[0] = -PI
-    nc_ = 1
+    nc_ = np.int64(1)
     e_lo = 0 if branch < 0 or (branch >> 1) & 1 == 0 else 1
     e_hi = 1 if branch < 0 or (branch >> 1) & 1 == 1 else 0
     K = g.K

@@ -62,6 +62,12 @@ def _crc_tables() -> np.ndarray:
 _TABLES = _crc_tables()
 
 
+# numpy ints for the kernels' own crc16 calls: a literal argument (2, the CRC_INIT
+# constant) would compile one more crc16 for each instead of the int64 one
+_TWO = np.int64(2)
+_CRC_INIT = np.int64(CRC_INIT)
+
+
 @kernel
 def crc16(buf: np.ndarray, start: int, stop: int, crc: int) -> int:
     """CRC-16/CCITT-FALSE of ``buf[start:stop]`` (uint8), starting from ``crc``.
@@ -130,7 +136,7 @@ def encode(
     for p in range(n):
         out[o] = pad_status[p]
         o += 1
-    crc = crc16(out, 2, o, CRC_INIT)
+    crc = crc16(out, _TWO, o, _CRC_INIT)
     out[o] = crc & 0xFF
     out[o + 1] = crc >> 8
     return True
@@ -153,7 +159,7 @@ def _find_sync(buf: np.ndarray, start: int) -> int:
 
 @kernel
 def _crc_ok(buf: np.ndarray, i: int, end: int) -> bool:
-    return crc16(buf, i + 2, end - 2, CRC_INIT) == (buf[end - 2] | (int(buf[end - 1]) << 8))
+    return crc16(buf, i + 2, end - 2, _CRC_INIT) == (buf[end - 2] | (int(buf[end - 1]) << 8))
 
 
 @kernel
