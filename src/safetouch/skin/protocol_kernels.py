@@ -62,8 +62,8 @@ def _crc_tables() -> np.ndarray:
 _TABLES = _crc_tables()
 
 
-# numpy ints for the kernels' own crc16 calls: a literal argument (2, the CRC_INIT
-# constant) would compile one more crc16 for each instead of the int64 one
+# numpy ints for the kernels' own calls: a literal argument (2, the CRC_INIT constant, a
+# counter starting at a constant) would compile one more crc16 or _find_sync for each
 _TWO = np.int64(2)
 _CRC_INIT = np.int64(CRC_INIT)
 
@@ -124,7 +124,7 @@ def encode(
     out[9] = (stamp >> 24) & 0xFF
     out[10] = status & 0xFF
     out[11] = (status >> 8) & 0xFF
-    o = HEADER_SIZE
+    o = np.int64(HEADER_SIZE)  # typed, not a literal (see _TWO)
     for p in range(n):
         for c in range(N_CHANNELS):
             value = channels[p, c]
@@ -212,7 +212,7 @@ def scan(
     """
     counts = ScanCounters(skipped, crc_errors, bad_headers, bad_values, gaps, gap_events, last_seq)
     n_buf = buf.shape[0]
-    pos = 0
+    pos = np.int64(0)  # typed, not a literal: one _find_sync (see _TWO)
     m = 0
     while True:
         i = _find_sync(buf, pos)
