@@ -12,8 +12,8 @@ byte-identical (numba keys its cache by the source file's hash and the function'
 bytecode, so an entry for other code is never used). ``SAFETOUCH_PACKAGING_COMPILE=1``
 skips the copy, to time what a user's first run costs. ``SAFETOUCH_SKIP_PACKAGING=1``
 skips the test locally (CI runs it as part of ``make test``). Downloaded wheels are kept
-in ``~/.cache/safetouch-wheelhouse`` (or ``SAFETOUCH_WHEELHOUSE``) so a second run does
-not fetch them again.
+in ``~/.cache/safetouch-wheelhouse`` (or ``SAFETOUCH_WHEELHOUSE``); a run installs from
+there without asking the registry, and downloads only when a wheel is missing.
 """
 
 from __future__ import annotations
@@ -76,6 +76,19 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> str:
     )
     assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout}\n{proc.stderr}"
     return proc.stdout
+
+
+def _uv() -> str | None:
+    """The uv executable (``uv`` of the dev lock, or ``SAFETOUCH_UV``), or None."""
+    path = os.environ.get("SAFETOUCH_UV")
+    if path:
+        return path
+    try:
+        import uv  # type: ignore[import-not-found,unused-ignore]
+
+        return str(uv.find_uv_bin())
+    except (ImportError, FileNotFoundError):
+        return None
 
 
 def _seed_kernel_cache(installed: Path) -> int:
@@ -142,23 +155,30 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
     wheelhouse = Path(
         os.environ.get("SAFETOUCH_WHEELHOUSE", Path.home() / ".cache" / "safetouch-wheelhouse")
     )
-    _run([*pip, "download", "-d", str(wheelhouse), "-r", str(RUNTIME_LOCK)], tmp_path, env, 900)
-    _run(
-        [
-            *pip,
-            "install",
-            "--no-compile",
-            "--no-index",
-            "--find-links",
-            str(wheelhouse),
-            "-c",
-            str(RUNTIME_LOCK),
-            str(wheel),
-        ],
-        tmp_path,
-        env,
-        900,
+    # uv (the dev lock's) installs the same wheels in under a second once its cache
+    # (~/.cache/uv) holds them, pip in ~40 s of CPU; pip where uv is not installed.
+    uv = _uv()
+    # (neither compiles the installed modules to bytecode)
+    installer = (
+        [uv, "pip", "install", "--python", str(py)] if uv else [*pip, "install", "--no-compile"]
     )
+    install = [
+        *installer,
+        "--quiet",
+        "--no-index",
+        "--find-links",
+        str(wheelhouse),
+        "-c",
+        str(RUNTIME_LOCK),
+        str(wheel),
+    ]
+    # From the wheelhouse alone first: a `pip download` resolves the whole lock against
+    # the registry again (~28 s of CPU) even when every wheel is there. Only when a
+    # wheel is missing (a first run, a changed lock) does it fetch them.
+    offline = subprocess.run(install, cwd=tmp_path, env=env, capture_output=True, timeout=900)
+    if offline.returncode != 0:
+        _run([*pip, "download", "-d", str(wheelhouse), "-r", str(RUNTIME_LOCK)], tmp_path, env, 900)
+        _run(install, tmp_path, env, 900)
     work = tmp_path / "elsewhere"  # outside the source tree
     work.mkdir()
     where = _run([str(py), "-c", "import safetouch; print(safetouch.__file__)"], work, env, 60)

@@ -62,6 +62,12 @@ def _crc_tables() -> np.ndarray:
 _TABLES = _crc_tables()
 
 
+# numpy ints for the kernels' own calls: a literal argument (2, the CRC_INIT constant, a
+# counter starting at a constant) would compile one more crc16 or _find_sync for each
+_TWO = np.int64(2)
+_CRC_INIT = np.int64(CRC_INIT)
+
+
 @kernel
 def crc16(buf: np.ndarray, start: int, stop: int, crc: int) -> int:
     """CRC-16/CCITT-FALSE of ``buf[start:stop]`` (uint8), starting from ``crc``.
@@ -118,7 +124,7 @@ def encode(
     out[9] = (stamp >> 24) & 0xFF
     out[10] = status & 0xFF
     out[11] = (status >> 8) & 0xFF
-    o = HEADER_SIZE
+    o = np.int64(HEADER_SIZE)  # typed, not a literal (see _TWO)
     for p in range(n):
         for c in range(N_CHANNELS):
             value = channels[p, c]
@@ -130,7 +136,7 @@ def encode(
     for p in range(n):
         out[o] = pad_status[p]
         o += 1
-    crc = crc16(out, 2, o, CRC_INIT)
+    crc = crc16(out, _TWO, o, _CRC_INIT)
     out[o] = crc & 0xFF
     out[o + 1] = crc >> 8
     return True
@@ -153,7 +159,7 @@ def _find_sync(buf: np.ndarray, start: int) -> int:
 
 @kernel
 def _crc_ok(buf: np.ndarray, i: int, end: int) -> bool:
-    return crc16(buf, i + 2, end - 2, CRC_INIT) == (buf[end - 2] | (int(buf[end - 1]) << 8))
+    return crc16(buf, i + 2, end - 2, _CRC_INIT) == (buf[end - 2] | (int(buf[end - 1]) << 8))
 
 
 @kernel
@@ -206,7 +212,7 @@ def scan(
     """
     counts = ScanCounters(skipped, crc_errors, bad_headers, bad_values, gaps, gap_events, last_seq)
     n_buf = buf.shape[0]
-    pos = 0
+    pos = np.int64(0)  # typed, not a literal: one _find_sync (see _TWO)
     m = 0
     while True:
         i = _find_sync(buf, pos)
