@@ -228,8 +228,15 @@ def test_ctrl_c_stops_the_controller_and_brakes_the_robot(
         seen["ctl"] = ctl
         threading.Timer(0.5, _thread.interrupt_main).start()  # what Ctrl-C does
 
-    with pytest.raises(KeyboardInterrupt):
-        drive_scenario(load_scenario("panda-guide"), franka, robot=panda, on_ready=ready)
+    # Python's own Ctrl-C handler, as `safetouch drive` has it: interrupt_main() does
+    # nothing where a library imported earlier in this test process (xdist worker) left
+    # SIGINT ignored or handled otherwise.
+    old_handler = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            drive_scenario(load_scenario("panda-guide"), franka, robot=panda, on_ready=ready)
+    finally:
+        signal.signal(signal.SIGINT, old_handler)
     ctl = seen["ctl"]
     assert ctl.safety.stopped and ctl.events[-1].reason == "operator: Ctrl-C"
     # The robot braked to a zero command and ended the motion (motion_finished): a new
