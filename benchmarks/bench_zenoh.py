@@ -52,6 +52,7 @@ from safetouch.ros.live_session import start_node, stop_nodes
 from safetouch.ros.nodes import controller_node as ctl_node
 from safetouch.ros.nodes import sim_node, skin_node, wire
 from safetouch.ros.nodes.base import (
+    REALTIME_OPTION,
     REALTIME_PRIORITY,
     TRACE_ENV,
     NodeOptions,
@@ -297,11 +298,7 @@ def main() -> int:
     )
     ap.add_argument(
         "--realtime",
-        type=int,
-        nargs="?",
-        const=REALTIME_PRIORITY,
-        default=0,
-        metavar="PRIORITY",
+        **REALTIME_OPTION,
         help=f"nodes, router and driver under SCHED_FIFO (default {REALTIME_PRIORITY})",
     )
     ap.add_argument("--up", action="store_true", help="the whole `safetouch up` session")

@@ -269,6 +269,17 @@ def test_pinch_iiwa14_squeezes_the_finger_without_a_monitor() -> None:
     assert m.checks["unplanned_contact"]
 
 
+def _assert_released_within_the_limits(sc: Any, m: RunMetrics) -> None:
+    """Issue 11's pinch targets: released within 0.5 s of the detection, ≤ 140 N after,
+    ≤ 280 N at the peak; every check of the scenario passed, none pending."""
+    assert m.release_delay_s is not None and m.release_delay_s <= 0.5, m.release_delay_s
+    assert m.contact_force_after_release_n is not None
+    assert m.contact_force_after_release_n <= 140.0
+    assert m.peak_contact_force_n <= 280.0
+    assert all(m.checks.values()), m.checks
+    assert not sc.pending
+
+
 def test_pinch_iiwa14_is_caught_by_the_collision_monitor() -> None:
     """With the joint-torque monitor the caught finger is detected off the skin, the
     contact stays far below the baseline's > 140 N, and the stop and the reflex retreat
@@ -279,12 +290,7 @@ def test_pinch_iiwa14_is_caught_by_the_collision_monitor() -> None:
     assert m.first_unplanned_contact_s is not None
     assert m.collision_detected_s - m.first_unplanned_contact_s < 0.3
     assert d["peak_contact_force_human_n"] < 140.0
-    assert m.release_delay_s is not None and m.release_delay_s <= 0.5, m.release_delay_s
-    assert m.contact_force_after_release_n is not None
-    assert m.contact_force_after_release_n <= 140.0
-    assert m.peak_contact_force_n <= 280.0
-    assert all(m.checks.values()), m.checks
-    assert not sc.pending
+    _assert_released_within_the_limits(sc, m)
 
 
 def test_pinch_cora_elbow_self_motion_catches_the_finger_without_a_monitor() -> None:
@@ -306,12 +312,7 @@ def test_pinch_cora_is_caught_by_the_collision_monitor() -> None:
     assert m.collision_detected_s is not None and m.first_unplanned_contact_s is not None
     assert m.collision_detected_s - m.first_unplanned_contact_s < 0.1
     assert m.peak_skin_force_n < 1.0
-    assert m.release_delay_s is not None and m.release_delay_s <= 0.5, m.release_delay_s
-    assert m.contact_force_after_release_n is not None
-    assert m.contact_force_after_release_n <= 140.0
-    assert m.peak_contact_force_n <= 280.0
-    assert all(m.checks.values()), m.checks
-    assert not sc.pending
+    _assert_released_within_the_limits(sc, m)
 
 
 def test_rotation_deviation_against_axis_angle() -> None:

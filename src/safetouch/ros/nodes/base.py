@@ -104,6 +104,14 @@ class NodeOptions:
 
 #: The ``SCHED_FIFO`` priority of ``--realtime`` (ros2_control's controller manager: 50).
 REALTIME_PRIORITY = 50
+#: The argparse options of ``--realtime [PRIORITY]`` (off unless given; bare: the default).
+REALTIME_OPTION: dict[str, Any] = {
+    "type": int,
+    "nargs": "?",
+    "const": REALTIME_PRIORITY,
+    "default": 0,
+    "metavar": "PRIORITY",
+}
 
 
 def set_realtime(priority: int) -> str:
@@ -154,11 +162,7 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--realtime",
-        type=int,
-        nargs="?",
-        const=REALTIME_PRIORITY,
-        default=0,
-        metavar="PRIORITY",
+        **REALTIME_OPTION,
         help="run the nodes (and the router this process starts) at real-time priority "
         f"(SCHED_FIFO, default {REALTIME_PRIORITY}) once warm: on a loaded machine the "
         "scheduler then wakes them at once (needs root or CAP_SYS_NICE; else a warning)",
