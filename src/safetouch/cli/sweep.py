@@ -88,7 +88,7 @@ COMMANDS = (
         help="a validation campaign: N randomized cases of a family, with safety bounds",
         description="Samples N cases of FAMILY as scenario files (OUT/cases/ID.toml), runs "
         "them on a process pool or Ray, and writes results.parquet, summary.json (violation "
-        "rates with one-sided 95 %% Clopper-Pearson upper bounds) and report.md.",
+        "rates with one-sided 95 % Clopper-Pearson upper bounds) and report.md.",
         arguments=(
             arg("family", nargs="?", default="touches", help="a shipped family or a TOML file"),
             arg("--list", action="store_true", help="list the shipped families"),
