@@ -53,7 +53,7 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix $(PY_TREES)
 
 ## bench: speed against the libraries a user would pick instead (long; not in CI)
-bench: $(BENCH_STAMP)
+bench: $(BENCH_STAMP) $(FRANKY_STAMP)
 	$(BIN)/python benchmarks/run.py $(ARGS)
 
 clean:

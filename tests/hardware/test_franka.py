@@ -135,8 +135,11 @@ def test_both_scenarios_pass_on_franky_sim(
     assert metrics["elbow_travel_m"] >= 0.03 and metrics["ee_deviation_max_m"] <= 0.005
     assert (folder / "bag").is_dir() and (folder / "recording.npz").is_file()
     loop = json.loads((folder / "loop.json").read_text())
-    assert loop["cycles"] >= 1200  # the scenario's 1.2 s at 1 kHz, plus the move
+    assert loop["cycles"] >= 1200  # the scenario's 1.2 s at 1 kHz
     assert all(math.isfinite(v) and v > 0 for v in loop["period_ms"].values())
+    # Our share of a cycle (read → write) is part of the period between two reads.
+    assert all(math.isfinite(v) and v > 0 for v in loop["compute_ms"].values())
+    assert loop["compute_ms"]["p50"] <= loop["period_ms"]["p50"]
     assert loop["missed_cycles"] >= 0
     print(f"panda-elbow loop: {loop}")  # the loop's figures, in the -s output
     # … panda-guide through the library (the same run, without writing the report).

@@ -80,11 +80,12 @@ def _drive(args: argparse.Namespace) -> int:
     timing = franka.timing()
     (folder / "loop.json").write_text(json.dumps(timing.as_dict(), indent=2) + "\n")
     print_summary(metrics, console)
-    p = timing.period_ms
+    p, c = timing.period_ms, timing.compute_ms
     failed = ", ".join(k for k, ok in metrics.checks.items() if not ok)
     console.print(
         f"loop: {timing.cycles} cycles, period p50 {p['p50']:.2f} / p99 {p['p99']:.2f} / "
-        f"max {p['max']:.2f} ms, {timing.missed_cycles} missed; wrote [bold]{folder}[/bold]"
+        f"max {p['max']:.2f} ms, ours p50 {c['p50']:.2f} / p99 {c['p99']:.2f} ms, "
+        f"{timing.missed_cycles} missed; wrote [bold]{folder}[/bold]"
         + (f"; [red]checks failed:[/red] {failed}" if failed else "")
     )
     return 0
@@ -95,7 +96,7 @@ _DESCRIPTION = (
     "The controller drives the robot at HOST; the scenario's person presses a shadow of it "
     "through the simulated skin chain (or --skin reads a real board). Writes the same report "
     "and bag as `safetouch run` into OUT/SCENARIO, plus loop.json (the 1 kHz loop's period "
-    "percentiles and missed cycles)."
+    "percentiles, our compute share of each cycle, and missed cycles)."
 )
 
 

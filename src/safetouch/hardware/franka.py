@@ -17,8 +17,12 @@ connection or a control exception becomes a :class:`~safetouch.errors.RobotConne
 naming the host; :meth:`~FrankaRobot.stop` brakes at half the acceleration limits and
 ends the motion (``motion_finished``) — what Ctrl-C and the end of a run call.
 
-Each cycle's wall-clock period and the robot's own clock are kept: :meth:`timing`
-gives the period percentiles and the missed cycles (robot time steps beyond 1 ms).
+Each cycle's wall-clock period, our own share of it (from ``readOnce`` returning to
+``writeOnce``: the controller, the shadow world and the skin chain) and the robot's own
+clock are kept: :meth:`timing` gives the period and compute percentiles and the missed
+cycles (robot time steps beyond 1 ms). On a real arm the period is the robot's 1 ms and
+the compute must stay below it; against a simulator the period is the simulator's tick
+(``benchmarks/bench_franka.py`` measures both).
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ class LoopTiming:
     Attributes:
         cycles: cycles run.
         period_ms: wall-clock period percentiles {"p50", "p90", "p99", "max"} (ms).
+        compute_ms: percentiles of our share of a cycle, from a state read to its
+            command's write (ms; the same keys). A 1 kHz robot needs max < 1 ms.
         missed_cycles: robot cycles without a command of ours (the robot's clock advanced
             by more than one period between two reads).
         robot_time_s: robot time from the first to the last read (s).
@@ -64,6 +70,7 @@ class LoopTiming:
 
     cycles: int
     period_ms: dict[str, float]
+    compute_ms: dict[str, float]
     missed_cycles: int
     robot_time_s: float
 
@@ -72,6 +79,7 @@ class LoopTiming:
         return {
             "cycles": self.cycles,
             "period_ms": dict(self.period_ms),
+            "compute_ms": dict(self.compute_ms),
             "missed_cycles": self.missed_cycles,
             "robot_time_s": self.robot_time_s,
         }
@@ -125,6 +133,7 @@ class FrankaRobot:
         """(n,) the robot's last ``tau_ext_hat_filtered`` (N·m)."""
         self._t0: float | None = None
         self._walls: list[float] = []
+        self._computes: list[float] = []
         self._missed = 0
         self._robot_t = 0.0
 
@@ -225,6 +234,8 @@ class FrankaRobot:
         cmd = pf.JointVelocities([float(x) for x in qd])
         if finished:
             cmd.motion_finished = True
+        if self._fresh and self._walls:
+            self._computes.append(time.perf_counter() - self._walls[-1])
         try:
             self._ctrl.writeOnce(cmd)
         except (pf.FrankaException, RuntimeError) as e:
@@ -286,16 +297,32 @@ class FrankaRobot:
 
     # --- timing -------------------------------------------------------------------
 
+    def restart_timing(self) -> None:
+        """Start the timing figures afresh (``drive`` calls it once the arm is at the
+        scenario's start, so :meth:`timing` speaks of the scenario's cycles)."""
+        self._walls = self._walls[-1:]
+        self._computes = []
+        self._missed = 0
+
     def timing(self) -> LoopTiming:
-        """The loop's period percentiles and missed cycles so far."""
-        walls = np.diff(np.asarray(self._walls)) * 1e3
-        pct = (
-            {k: float(np.percentile(walls, p)) for k, p in (("p50", 50), ("p90", 90), ("p99", 99))}
-            if walls.size
-            else {k: math.nan for k in ("p50", "p90", "p99")}
+        """The loop's period and compute percentiles and missed cycles so far."""
+        periods = np.diff(np.asarray(self._walls)) * 1e3
+        computes = np.asarray(self._computes) * 1e3
+        return LoopTiming(
+            len(self._walls),
+            _percentiles(periods),
+            _percentiles(computes),
+            self._missed,
+            self._robot_t,
         )
-        pct["max"] = float(walls.max()) if walls.size else math.nan
-        return LoopTiming(len(self._walls), pct, self._missed, self._robot_t)
+
+
+def _percentiles(ms: FloatArray) -> dict[str, float]:
+    """{"p50", "p90", "p99", "max"} of ``ms`` (NaN where empty)."""
+    if not ms.size:
+        return {k: math.nan for k in ("p50", "p90", "p99", "max")}
+    p50, p90, p99 = np.percentile(ms, (50, 90, 99))
+    return {"p50": float(p50), "p90": float(p90), "p99": float(p99), "max": float(ms.max())}
 
 
 class ExternalTorqueObserver(MomentumObserver):

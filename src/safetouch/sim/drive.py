@@ -58,6 +58,10 @@ class Hardware(RobotInterface, Protocol):
         """Brake to standstill and end motion control."""
         ...
 
+    def restart_timing(self) -> None:
+        """Start the loop's timing figures afresh (called at the scenario's start)."""
+        ...
+
 
 class HardwareArm:
     """The shadow world's robot follows a hardware robot (the ``MujocoRobot`` protocol of
@@ -210,6 +214,7 @@ def drive_scenario(
     try:
         hardware.start()
         move_to(hardware, sim.robot, scenario.start)
+        hardware.restart_timing()  # the loop figures speak of the scenario's cycles
         state = hardware.read_state()
         d = sim.data
         arm = HardwareArm(sim.world, d, hardware, state)
