@@ -20,3 +20,39 @@ def test_a_board_decoded_elsewhere_fits_no_calibration() -> None:
     local = SkinBridge(robot, world, seed=seed)
     assert "touch" in vars(local) and "decoder" in vars(local)
     assert local.touch.calibration is board_calibration(local.pad_count, seed)
+
+
+def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
+    """The bridge computes its pending samples' frames in one call per read: the byte
+    stream equals a twin's that computes each frame at its physics step (the path of one
+    kernel call per sample), through a press and a fault injected mid-run."""
+    import numpy as np
+
+    from safetouch.sim.runner import Simulation
+    from safetouch.skin.pad_model import PadFault
+
+    sim = Simulation(load_scenario("fig8"), seed=3)
+    bridge = sim.skin
+    twin = SkinBridge(sim.robot, sim.world, seed=3, host=False)
+    sense, feed = bridge.sense, bridge.decoder.feed
+    got: list[bytes] = []
+
+    def both(data: object) -> None:
+        sense(data)  # type: ignore[arg-type]
+        twin.sense(data)  # type: ignore[arg-type]
+        twin.flush()
+
+    bridge.sense = both  # type: ignore[method-assign]
+    bridge.decoder.feed = lambda data: (got.append(bytes(data)), feed(data))[1]  # type: ignore[method-assign]
+    want: list[bytes] = []
+    touched = 0
+    for k in range(450):  # 0.9 s: the press starts at 0.6 s
+        if k == 400:
+            for b in (bridge, twin):
+                b.inject_fault(5, PadFault.parse("stuck:x"))
+        sim.cycle()
+        want.append(twin.take_bytes())
+        touched += bool(sim.contacts)
+    assert touched > 10
+    assert b"".join(got[1:]) == b"".join(want[:-1])  # read() decodes the previous cycle's
+    assert np.any(twin.skin._s.stuck_value[5] >= 0)

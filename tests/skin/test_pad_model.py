@@ -270,3 +270,32 @@ def test_nan_force_changes_nothing_and_nan_position_warns_like_numpy() -> None:
     assert out[0, 0] == 0  # what numpy's cast gave
     with pytest.raises(ValueError, match="broadcast"):
         skin.step(np.zeros(3), 0.5, 1.0)
+
+
+def test_step_many_is_k_steps() -> None:
+    """k samples in one call: the counts, clock, state and noise stream of k step calls,
+    across noise-block boundaries, with touches, a fault and without noise."""
+    rng = np.random.default_rng(3)
+    for noise in (True, False):
+        many, one = SimulatedSkin(8, seed=4, noise=noise), SimulatedSkin(8, seed=4, noise=noise)
+        k = many._noise.rows + 5
+        u, v = rng.uniform(0, 1, (k, 8)), rng.uniform(0, 1, (k, 8))
+        force = np.where(rng.uniform(0, 1, (k, 8)) < 0.3, rng.uniform(0, 9, (k, 8)), 0.0)
+        want = [one.step(u[j], v[j], force[j]) for j in range(3)]
+        got = [many.step_many(u[:3], v[:3], force[:3])]
+        for skin in (many, one):
+            skin.inject_fault(2, PadFault.parse("stuck:z1"))
+        want += [one.step(u[j], v[j], force[j]) for j in range(3, k)]
+        got.append(many.step_many(u[3:], v[3:], force[3:]))
+        np.testing.assert_array_equal(np.concatenate(got), want)
+        assert many.t == one.t
+        np.testing.assert_array_equal(many._s.f_hyst, one._s.f_hyst)
+        np.testing.assert_array_equal(many._s.t_load, one._s.t_load)
+    skin = SimulatedSkin(2, seed=1)
+    bad = np.ones((3, 2))
+    bad[1, 1] = np.nan
+    with pytest.raises(SkinError, match="NaN or inf"):
+        skin.step_many(bad, bad * 0.5, bad)
+    assert skin.t == skin.dt  # the sample before the bad one was taken
+    with pytest.raises(SkinError, match="shape"):
+        skin.step_many(np.zeros(2), np.zeros(2), np.zeros(2))

@@ -17,6 +17,7 @@ from safetouch.skin.protocol import (
     FrameDecoder,
     crc16_ccitt,
     encode_frame,
+    encode_frames,
     frame_size,
 )
 
@@ -415,3 +416,16 @@ def test_encoder_errors_keep_their_precedence() -> None:
     # any layout of the counts encodes the same bytes
     t = np.arange(18, dtype=np.int64).reshape(6, 3).T
     assert encode_frame(1, 2, t) == encode_frame(1, 2, np.ascontiguousarray(t))
+
+
+def test_encode_frames_is_the_frames_one_by_one() -> None:
+    rng = np.random.default_rng(2)
+    ch = rng.integers(0, 4096, (5, 3, 6)).astype(np.uint16)
+    stamps = np.array([2**32 - 2, 2**32 - 1, 2**32, 7, 2**40])
+    want = b"".join(encode_frame(65534 + j, int(stamps[j]), ch[j]) for j in range(5))
+    assert encode_frames(65534, stamps, ch) == want
+    ch[4, 2, 1] = 4096
+    with pytest.raises(SkinError, match="12-bit"):
+        encode_frames(0, stamps, ch)
+    with pytest.raises(SkinError, match="shape"):
+        encode_frames(0, stamps[:2], ch)

@@ -407,7 +407,7 @@ class Simulation:
             self.target_set = True
         while self._faults and self._faults[0][0] <= t:
             _, pad, fault = self._faults.pop(0)
-            skin.skin.inject_fault(pad, PadFault.parse(fault))
+            skin.inject_fault(pad, PadFault.parse(fault))
         c0 = clock()
         contacts, faults = skin.read()
         self.contacts = contacts

@@ -5,7 +5,13 @@ on the cuff geoms (``mj_contactForce``: normal force in the contact frame, first
 component), maps each contact point into its cuff's link frame and onto a pad
 (:func:`~safetouch.skin.surface_to_pad`), and samples the foam pad model
 (:class:`~safetouch.skin.SimulatedSkin`) with the force-weighted touch of every pad. The
-board frame is encoded (:func:`~safetouch.skin.encode_frame`) into a byte stream.
+board frame is encoded (:func:`~safetouch.skin.encode_frame`) into a byte stream. A
+sample's inputs are taken at its physics step; its pad model and frame are computed when
+the bytes are wanted (:meth:`SkinBridge.read`, :meth:`SkinBridge.take_bytes`, a fault
+injected, or :data:`PENDING_SAMPLES` samples pending), all pending samples in one
+compiled call (:meth:`~safetouch.skin.SimulatedSkin.step_many`,
+:func:`~safetouch.skin.encode_frames`): the same counts, noise and bytes as one sample
+and frame per step, without two Python→kernel round trips per physics step.
 :meth:`SkinBridge.read` is the host side: :class:`~safetouch.skin.FrameDecoder` →
 :class:`~safetouch.skin.TouchDecoder` (calibrated on this board) →
 :meth:`~safetouch.skin.SkinLayout.contacts` — exactly what runs against a real board.
@@ -23,18 +29,23 @@ from safetouch.sim.world import World
 from safetouch.skin import (
     FAULT_REASONS,
     FrameDecoder,
+    PadFault,
     SimulatedSkin,
     SkinCalibration,
     SkinContact,
     SkinLayout,
     TouchDecoder,
-    encode_frame,
+    encode_frames,
     fit_calibration,
     simulate_reference_samples,
     surface_to_pad,
 )
 
 _CAL_CACHE: dict[tuple[int, int], SkinCalibration] = {}
+
+PENDING_SAMPLES = 64
+"""Board samples whose inputs :meth:`SkinBridge.sense` holds at most before it computes
+their frames."""
 
 
 def board_calibration(pad_count: int, seed: int) -> SkinCalibration:
@@ -75,11 +86,16 @@ class SkinBridge:
         self._cuff_index = [-1] * world.model.ngeom
         for j, g in enumerate(world.cuff_geoms):
             self._cuff_index[g] = j
-        self._force = np.zeros(self.pad_count)  # per-step accumulators (N, N·u, N·v)
-        self._uf = np.zeros(self.pad_count)
-        self._vf = np.zeros(self.pad_count)
-        self._centre = np.full(self.pad_count, 0.5)  # inputs of an untouched sample
-        self._untouched = np.zeros(self.pad_count)
+        # the pending samples' inputs, one row each: per-pad accumulators (N, N·u, N·v)
+        # and the board time (µs); rows [0, _pending) are taken, every other row is zero
+        shape = (PENDING_SAMPLES, self.pad_count)
+        self._force = np.zeros(shape)
+        self._uf = np.zeros(shape)
+        self._vf = np.zeros(shape)
+        self._stamps = np.zeros(PENDING_SAMPLES, dtype=np.int64)
+        self._pending = 0
+        self._touched = False  # a pending row has a force
+        self._centre = np.full(shape, 0.5)  # u, v of untouched samples
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
@@ -96,22 +112,43 @@ class SkinBridge:
 
     def sense(self, data: mujoco.MjData) -> None:
         """One board sample from the current contacts (call after each physics step)."""
-        if data.ncon and self._accumulate(data):
-            force = self._force
-            touched = force > 0
-            u = np.divide(self._uf, force, out=np.full(self.pad_count, 0.5), where=touched)
-            v = np.divide(self._vf, force, out=np.full(self.pad_count, 0.5), where=touched)
-            channels = self.skin.step(u, v, force)
-            force[:] = 0.0
-            self._uf[:] = 0.0
-            self._vf[:] = 0.0
-        else:  # nobody touches (the common case): no per-pad arithmetic at all
-            channels = self.skin.step(self._centre, self._centre, self._untouched)
-        self._buffer += encode_frame(self._seq, round(data.time * 1e6), channels)
-        self._seq += 1
+        k = self._pending
+        if k == PENDING_SAMPLES:
+            self.flush()
+            k = 0
+        if data.ncon and self._accumulate(data, k):
+            self._touched = True
+        self._stamps[k] = round(data.time * 1e6)
+        self._pending = k + 1
 
-    def _accumulate(self, data: mujoco.MjData) -> bool:
-        """Add the normal force of each cuff contact to its pad (force-weighted u, v).
+    def flush(self) -> None:
+        """Compute the pending samples' pad counts and frames (into the byte stream)."""
+        k = self._pending
+        if not k:
+            return
+        if self._touched:
+            force = self._force[:k]
+            touched = force > 0
+            u = np.divide(self._uf[:k], force, out=np.full(force.shape, 0.5), where=touched)
+            v = np.divide(self._vf[:k], force, out=np.full(force.shape, 0.5), where=touched)
+            channels = self.skin.step_many(u, v, force)
+            for acc in (self._force, self._uf, self._vf):
+                acc[:k] = 0.0
+            self._touched = False
+        else:  # nobody touched (the common case): no per-pad arithmetic at all
+            channels = self.skin.step_many(self._centre[:k], self._centre[:k], self._force[:k])
+        self._buffer += encode_frames(self._seq, self._stamps[:k], channels)
+        self._seq += k
+        self._pending = 0
+
+    def inject_fault(self, pad: int, fault: PadFault) -> None:
+        """Start a fault on the board's ``pad`` from the next sample on."""
+        self.flush()  # the samples taken so far are without it
+        self.skin.inject_fault(pad, fault)
+
+    def _accumulate(self, data: mujoco.MjData, row: int) -> bool:
+        """Add the normal force of each cuff contact to its pad (force-weighted u, v) in
+        pending sample ``row``.
 
         Returns:
             Whether any pad got a force.
@@ -134,15 +171,16 @@ class SkinBridge:
             p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
             pad, u, v = surface_to_pad(cuff, p_link[None])
             k = self.layout.board_pad(cuff.name, int(pad[0]))
-            self._force[k] += fn
-            self._uf[k] += fn * float(u[0])
-            self._vf[k] += fn * float(v[0])
+            self._force[row, k] += fn
+            self._uf[row, k] += fn * float(u[0])
+            self._vf[row, k] += fn * float(v[0])
             hit = True
         return hit
 
     def take_bytes(self) -> bytes:
         """Every byte the board sent since the last call (what :meth:`read` decodes):
         for a host elsewhere, e.g. the live sim node's ``/skin/board``."""
+        self.flush()
         out = bytes(self._buffer)
         self._buffer.clear()
         return out
@@ -153,6 +191,7 @@ class SkinBridge:
         Returns:
             The newest contacts and the pads' faults (texts).
         """
+        self.flush()
         frames = self.decoder.feed(bytes(self._buffer))
         self._buffer.clear()
         if not frames:

@@ -48,6 +48,7 @@ from safetouch.skin.protocol import (
     FrameDecoder,
     crc16_ccitt,
     encode_frame,
+    encode_frames,
     frame_size,
 )
 from safetouch.skin.serial_link import (
@@ -100,6 +101,7 @@ __all__ = [
     "crc16_ccitt",
     "demo_script",
     "encode_frame",
+    "encode_frames",
     "fit_calibration",
     "fit_piecewise_linear",
     "force_for_resistance",

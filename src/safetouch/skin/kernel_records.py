@@ -118,7 +118,7 @@ class NoiseStream:
             self.row = 0
         return self.block, self.row
 
-    def used(self, noise: bool) -> None:
-        """The sample read its row (only a noisy one does)."""
+    def used(self, noise: bool, samples: int = 1) -> None:
+        """``samples`` samples read their rows (only noisy ones do)."""
         if noise:
-            self.row += 1
+            self.row += samples

@@ -293,6 +293,18 @@ def _per_pad(x: npt.ArrayLike, p: int) -> FloatArray:
     return np.array(np.broadcast_to(np.asarray(x, dtype=np.float64), (p,)))
 
 
+def _per_sample(x: npt.ArrayLike, p: int) -> FloatArray:
+    """(k, p) contiguous float64 rows from a (k, p) array (a copy only where needed).
+
+    Raises:
+        SkinError: another shape.
+    """
+    a = np.require(x, np.float64, ("C", "W"))  # the kernel is compiled for writable C
+    if a.ndim != 2 or a.shape[1] != p:
+        raise SkinError(f"step_many: inputs of shape (k, {p}) expected, got {a.shape}")
+    return a
+
+
 def board_constants(foam: FoamParameters, electrical: ElectricalParameters) -> BoardConstants:
     """The :class:`BoardConstants` of a foam and a board (``r_in`` from the board)."""
     return float_fields(BoardConstants, foam, electrical)
@@ -504,6 +516,52 @@ class SimulatedSkin:
         ``out``; returns its status."""
         k = jit.kernels(_KERNELS)
         return int(k.step(u, v, force, block, row, noise, self.t, self.dt, out, *self._packed))
+
+    def step_many(self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike) -> np.ndarray:
+        """Sample every pad k times in a row: row j of the inputs is :meth:`step`'s j-th
+        call, with the same counts, noise, clock and state as k calls (one kernel call per
+        block of noise instead of one per sample).
+
+        Args:
+            u, v: (k, P) touch positions, [0, 1].
+            force: (k, P) normal forces (N); 0 = untouched.
+
+        Returns:
+            (k, P, 6) uint16 ADC counts.
+
+        Raises:
+            SkinError: a force is NaN or inf (the samples before it are taken).
+        """
+        uu, vv, ff = (_per_sample(x, self.pad_count) for x in (u, v, force))
+        k = ff.shape[0]
+        if type(self)._sample is not SimulatedSkin._sample:  # another readout: its own step
+            return np.array([self.step(uu[j], vv[j], ff[j]) for j in range(k)], np.uint16)
+        out = np.empty((k, self.pad_count, N_CHANNELS), dtype=np.uint16)
+        kern = jit.kernels(_KERNELS)
+        stream, noise = self._noise, bool(self.noise)
+        j = 0
+        while j < k:
+            block, row = stream.take(noise)
+            n = min(k - j, stream.rows - row) if noise else k - j
+            done, status, self.t = kern.step_many(
+                uu[j : j + n],
+                vv[j : j + n],
+                ff[j : j + n],
+                block,
+                row,
+                noise,
+                self.t,
+                self.dt,
+                out[j : j + n],
+                *self._packed,
+            )
+            stream.used(noise, done)
+            if status == _BAD_FORCE:
+                raise SkinError("force contains NaN or inf")
+            if status:  # a NaN position on a touched pad, as in step
+                warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=2)
+            j += n
+        return out
 
     def step_touches(self, touches: Sequence[Touch | None]) -> np.ndarray:
         """Sample every pad once, one :class:`Touch` (or None = untouched) per pad.

@@ -321,6 +321,54 @@ def step(
     return status
 
 
+@kernel
+def step_many(
+    u: np.ndarray,
+    v: np.ndarray,
+    force: np.ndarray,
+    noise_block: np.ndarray,
+    noise_row: int,
+    noise: bool,
+    t: float,
+    dt: float,
+    out: np.ndarray,
+    pad_fields: Any,
+    board_fields: Any,
+    state_fields: Any,
+) -> tuple[int, int, float]:
+    """k consecutive samples (:func:`step` for each row of ``u``, ``v``, ``force`` (k, P)
+    into ``out`` (k, P, 6) uint16), the clock advancing by ``dt`` after each one as
+    ``SimulatedSkin.step`` advances it, sample j reading ``noise_block[noise_row + j]``.
+
+    Returns:
+        ``(done, status, t)``: the samples taken (fewer than k only when a force is NaN
+        or inf: status ``BAD_FORCE``, that sample changed nothing), the worst status
+        (``NAN_COUNT`` if any sample had one) and the clock after the last sample taken.
+    """
+    status = OK
+    for j in range(u.shape[0]):
+        s = step(
+            u[j],
+            v[j],
+            force[j],
+            noise_block,
+            noise_row + j,
+            noise,
+            t,
+            dt,
+            out[j],
+            pad_fields,
+            board_fields,
+            state_fields,
+        )
+        if s == BAD_FORCE:
+            return j, BAD_FORCE, t
+        if s != OK:
+            status = s
+        t += dt
+    return u.shape[0], status, t
+
+
 @kernel(inline="always")
 def final_count(
     raw: float,
@@ -375,6 +423,10 @@ def _warm_up() -> None:
     noise = np.zeros((1, 1, N_CHANNELS))
     out = np.empty((1, 6), np.uint16)
     step(z, z, o, noise, 0, True, 0.0, 0.001, out, tuple(pad), tuple(board), tuple(state))
+    z2 = np.zeros((1, 1))
+    out2 = np.empty((1, 1, 6), np.uint16)
+    fields = (tuple(pad), tuple(board), tuple(state))
+    step_many(z2, z2, z2 + 1.0, noise, 0, True, 0.0, 0.001, out2, *fields)
     effective_force(z, True, 0.001, np.empty(1), tuple(board), tuple(state))
     contact_resistance(o, 1.0, 1.0, 1.0, np.empty(1))
     ideal_channels(z, z, o, o, o, o, z, z, 1.0, 1.0, np.empty((1, N_CHANNELS)))

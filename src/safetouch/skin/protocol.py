@@ -237,6 +237,35 @@ def encode_frame(
     return out.tobytes()
 
 
+def encode_frames(seq: int, stamps_us: npt.ArrayLike, channels: npt.ArrayLike) -> bytes:
+    """Encode k consecutive frames at once: the bytes of :func:`encode_frame` for
+    ``(seq + j, stamps_us[j], channels[j])``, j = 0 … k−1, concatenated (frame status and
+    pad status 0).
+
+    Args:
+        seq: sequence number of the first frame (taken modulo 2¹⁶, as each one is).
+        stamps_us: (k,) board timestamps (µs), each taken modulo 2³².
+        channels: (k, n, 6) uint16 raw counts in [0, 4095], 1 ≤ n ≤ 64.
+
+    Raises:
+        SkinError: wrong shapes or dtype, values outside 12 bits, or too many pads.
+    """
+    ch = np.asarray(channels)
+    if ch.ndim != 3 or ch.shape[2] != N_CHANNELS or ch.dtype is not _U16:
+        raise SkinError(f"channels: expected uint16 of shape (k, n, {N_CHANNELS}), got {ch.shape}")
+    k, n = ch.shape[:2]
+    if not (1 <= n <= MAX_PADS):
+        raise SkinError(f"channels: {n} pads, a frame carries 1 … {MAX_PADS}")
+    stamps = np.require(stamps_us, np.int64, ("C", "W"))
+    if stamps.shape != (k,):
+        raise SkinError(f"stamps_us: expected shape ({k},), got {stamps.shape}")
+    ch = np.require(ch, None, ("C", "W"))  # the kernel is compiled for writable C arrays
+    out = np.empty(k * frame_size(n), dtype=np.uint8)
+    if k and not jit.kernels(_KERNELS).encode_many(int(seq), stamps, 0, ch, _NO_PAD_STATUS, out):
+        raise SkinError(_RANGE_MESSAGE)
+    return out.tobytes()
+
+
 class FrameDecoder:
     """Streaming frame decoder: bytes in any chunking → frames.
 

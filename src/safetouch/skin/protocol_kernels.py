@@ -143,6 +143,34 @@ def encode(
 
 
 @kernel
+def encode_many(
+    seq: int,
+    stamps: np.ndarray,
+    status: int,
+    channels: np.ndarray,
+    pad_status: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """k frames into ``out`` (uint8, k·(14 + 13·n)), one after the other: frame j is
+    :func:`encode` of ``channels[j]`` (k, n, 6) uint16 with sequence number ``seq + j``
+    and board time ``stamps[j]`` (k,) int64 µs, both reduced to their field widths here.
+    Returns False if a channel value exceeds 12 bits."""
+    size = out.shape[0] // channels.shape[0]
+    for j in range(channels.shape[0]):
+        ok = encode(
+            (seq + j) & 0xFFFF,
+            stamps[j] & 0xFFFFFFFF,
+            status,
+            channels[j],
+            pad_status,
+            out[j * size : (j + 1) * size],
+        )
+        if not ok:
+            return False
+    return True
+
+
+@kernel
 def _header_ok(buf: np.ndarray, i: int, fixed: int, max_pads: int) -> bool:
     n = buf[i + 3]
     return buf[i + 2] == VERSION and 0 < n <= max_pads and (fixed == 0 or n == fixed)
@@ -316,6 +344,9 @@ def _warm_up() -> None:
     module passes (read-only buffers in the decoder)."""
     out = np.empty(HEADER_SIZE + PAD_BYTES + CRC_SIZE, dtype=np.uint8)
     encode(0, 0, 0, np.zeros((1, 6), dtype=np.uint16), np.zeros(MAX_PADS, dtype=np.uint8), out)
+    stamps = np.zeros(1, dtype=np.int64)
+    channels = np.zeros((1, 1, 6), dtype=np.uint16)
+    encode_many(0, stamps, 0, channels, np.zeros(MAX_PADS, dtype=np.uint8), out)
     frame = np.frombuffer(out.tobytes(), dtype=np.uint8)  # read-only, as in the decoder
     crc16(frame, 0, frame.shape[0], CRC_INIT)
     starts = np.zeros(2, dtype=np.int64)
