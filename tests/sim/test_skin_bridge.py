@@ -34,7 +34,7 @@ def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
     sim = Simulation(load_scenario("fig8"), seed=3)
     bridge = sim.skin
     twin = SkinBridge(sim.robot, sim.world, seed=3, host=False)
-    sense, feed = bridge.sense, bridge.decoder.feed
+    sense, feed = bridge.sense, bridge.decoder.feed_batch
     got: list[bytes] = []
 
     def both(data: object) -> None:
@@ -43,7 +43,7 @@ def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
         twin.flush()
 
     bridge.sense = both  # type: ignore[method-assign]
-    bridge.decoder.feed = lambda data: (got.append(bytes(data)), feed(data))[1]  # type: ignore[method-assign]
+    bridge.decoder.feed_batch = lambda data: (got.append(bytes(data)), feed(data))[1]  # type: ignore[method-assign]
     want: list[bytes] = []
     touched = 0
     for k in range(450):  # 0.9 s: the press starts at 0.6 s

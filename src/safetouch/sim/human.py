@@ -38,7 +38,10 @@ _REACH_GAIN = 15.0  # 1/s, how the reach slows down with the gap: v = v_p + gain
 _REACH_SERVO = 30.0  # N·s/m, the velocity servo of the reaching hand (beside its damping)
 
 
-def _quat_z_to(d: FloatArray) -> FloatArray:
+Vec3 = tuple[float, float, float]
+
+
+def _quat_z_to(d: FloatArray | Vec3) -> FloatArray:
     """Quaternion (w, x, y, z) rotating +z onto the unit vector d (scalar arithmetic:
     this runs every physics step)."""
     dx, dy, c = float(d[0]), float(d[1]), float(d[2])
@@ -100,8 +103,8 @@ class HumanScript:
             return s.force
         return s.force * (t0 + 2 * r + h - t) / r
 
-    def _spot(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
-        """Spot on the cuff surface and the inward normal there, world frame."""
+    def _spot(self, data: mujoco.MjData) -> tuple[Vec3, Vec3]:
+        """Spot on the cuff surface and the inward normal there, world frame (m; unit)."""
         assert self.cuff is not None
         # scalar arithmetic: this runs every physics step, on 3-vectors
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = data.xmat[self._body].tolist()
@@ -120,19 +123,15 @@ class HumanScript:
         r = self.cuff.radius
         px, py, pz = cx - r * ix, cy - r * iy, cz - r * iz
         ox, oy, oz = data.xpos[self._body].tolist()
-        spot = np.array(
-            (
-                r00 * px + r01 * py + r02 * pz + ox,
-                r10 * px + r11 * py + r12 * pz + oy,
-                r20 * px + r21 * py + r22 * pz + oz,
-            )
+        spot = (
+            r00 * px + r01 * py + r02 * pz + ox,
+            r10 * px + r11 * py + r12 * pz + oy,
+            r20 * px + r21 * py + r22 * pz + oz,
         )
-        inward = np.array(
-            (
-                r00 * ix + r01 * iy + r02 * iz,
-                r10 * ix + r11 * iy + r12 * iz,
-                r20 * ix + r21 * iy + r22 * iz,
-            )
+        inward = (
+            r00 * ix + r01 * iy + r02 * iz,
+            r10 * ix + r11 * iy + r12 * iz,
+            r20 * ix + r21 * iy + r22 * iz,
         )
         return spot, inward
 
@@ -154,14 +153,22 @@ class HumanScript:
             self.world.model.geom_conaffinity[w.human_geom] = 1 if on else 0
             self._colliding = on
         if s.follow or t < s.press_start:
-            spot, inward = self._spot(data)
-            rest = spot - inward * (HUMAN_RADIUS + _STANDOFF)
+            # scalar arithmetic on 3-vectors (this runs every physics step)
+            (sx, sy, sz), inward = self._spot(data)
+            nx, ny, nz = inward
+            off = HUMAN_RADIUS + _STANDOFF
+            rest = (sx - nx * off, sy - ny * off, sz - nz * off)
             if t < s.approach:
                 # The person starts 40 cm off the spot and comes in along the normal, so
                 # the hand never passes through the arm.
-                far = spot - inward * 0.4
+                far = (sx - nx * 0.4, sy - ny * 0.4, sz - nz * 0.4)
                 a = t / s.approach
-                rest = (1 - a) * far + a * rest
+                b = 1 - a
+                rest = (
+                    b * far[0] + a * rest[0],
+                    b * far[1] + a * rest[1],
+                    b * far[2] + a * rest[2],
+                )
             data.mocap_pos[w.human_mocap] = rest
             data.mocap_quat[w.human_mocap] = _quat_z_to(inward)
         f = self.force_at(t)
@@ -186,7 +193,9 @@ class HumanScript:
                 return -3.0  # the press is over before the finger arrived
             else:
                 spot, inward = self._spot(data)
-                gap = float((spot - data.geom_xpos[tip]) @ inward) - HUMAN_RADIUS
+                gap = (
+                    float((np.array(spot) - data.geom_xpos[tip]) @ np.array(inward)) - HUMAN_RADIUS
+                )
                 v_goal = min(_REACH_SPEED, s.press_speed + _REACH_GAIN * max(gap, 0.0))
                 v = float(data.qvel[w.human_push_dof])
                 return s.arm_damping * v_goal + _REACH_SERVO * (v_goal - v)

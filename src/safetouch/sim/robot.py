@@ -78,6 +78,12 @@ class MujocoRobot:
         self._tau_count = 0
         self._tau_time = -np.inf
         self._tau_last = np.zeros(n)
+        # MjData's arrays, fetched once (each attribute read builds a numpy wrapper), and
+        # the scratch of apply
+        self._d_qpos, self._d_qvel, self._d_ctrl = data.qpos, data.qvel, data.ctrl
+        self._d_qfrc = (data.qfrc_actuator, data.qfrc_gravcomp)
+        self._err = np.zeros(n)
+        self._err_d = np.zeros(n)
 
     def _accumulate(self) -> None:
         """Add the torque of the physics step that ended at ``data.time`` (once).
@@ -86,12 +92,13 @@ class MujocoRobot:
         ``qfrc_gravcomp`` are the values computed at the start of that step: the torque
         that acted over it.
         """
-        d = self.data
-        if d.time > self._tau_time:
-            self._tau_sum += d.qfrc_actuator[self._dof]
-            self._tau_sum += d.qfrc_gravcomp[self._dof]
+        t = self.data.time
+        if t > self._tau_time:
+            actuator, gravcomp = self._d_qfrc
+            self._tau_sum += actuator[self._dof]
+            self._tau_sum += gravcomp[self._dof]
             self._tau_count += 1
-            self._tau_time = float(d.time)
+            self._tau_time = float(t)
 
     def read_state(self) -> JointState:
         """Measured joint positions, velocities now and the torques of the last period.
@@ -117,20 +124,32 @@ class MujocoRobot:
 
     def apply(self) -> None:
         """Set the motor torques for the next physics step (call before ``mj_step``)."""
-        d, m = self.data, self.world.model
+        d = self.data
         self._accumulate()
         if self._cmd is None:
-            d.ctrl[self._act] = 0.0
+            self._d_ctrl[self._act] = 0.0
             return
         c = self._cmd
-        q = d.qpos[self._qpos]
-        qd = d.qvel[self._dof]
-        q_ref = c.q + c.qd * (d.time - c.t)
+        q = self._d_qpos[self._qpos]
+        qd = self._d_qvel[self._dof]
+        # e = q_cmd + q̇_cmd·(t − t_cmd) − q, ė = q̇_cmd − q̇ (numpy's operations in place)
+        e, e_d = self._err, self._err_d
+        np.multiply(c.qd, d.time - c.t, out=e)
+        np.add(c.q, e, out=e)
+        np.subtract(e, q, out=e)
+        np.subtract(c.qd, qd, out=e_d)
+        np.multiply(e, self.kp, out=e)
+        np.multiply(e_d, self.kd, out=e_d)
+        np.add(self._acc, e, out=e)
+        np.add(e, e_d, out=e)
         # M[dof, dof] @ acc is (M @ a)[dof] for a = acc on the robot's dofs, 0 elsewhere.
-        self._acc_full[self._dof] = self._acc + self.kp * (q_ref - q) + self.kd * (c.qd - qd)
-        mujoco.mj_mulM(m, d, self._tau_full, self._acc_full)
+        self._acc_full[self._dof] = e
+        mujoco.mj_mulM(self.world.model, d, self._tau_full, self._acc_full)
         # saturate at the effort limit (np.minimum/np.maximum: several µs less than np.clip)
-        d.ctrl[self._act] = np.minimum(np.maximum(self._tau_full[self._dof], -EFFORT), EFFORT)
+        tau = self._tau_full[self._dof]
+        np.maximum(tau, -EFFORT, out=e)
+        np.minimum(e, EFFORT, out=e)
+        self._d_ctrl[self._act] = e
 
 
 def _as_index(ids: np.ndarray) -> slice | np.ndarray:

@@ -56,33 +56,45 @@ def known_obstacles(scenario: Scenario) -> list[Sphere | Capsule]:
 _PRUNE_SLACK_M = 1e-4
 
 
-def _clearances(world: World, data: mujoco.MjData, fromto: np.ndarray) -> np.ndarray:
+class Clearances:
     """Signed distance of the robot's geometry to each obstacle (m; at most 0.5, the
-    query's range).
+    query's range), :meth:`of` a state of ``world``.
 
     The robot's geoms are queried nearest bounding sphere first; one whose bounding
     spheres are further apart than the best distance so far cannot be nearer (its
-    distance is at least that gap), so the scan stops there.
+    distance is at least that gap), so the scan stops there. The world's constant parts
+    (geom ids, bounding radii, which geoms can be pruned) are fetched once.
     """
-    m = world.model
-    geoms = world.robot_geoms
-    rbound = m.geom_rbound[geoms]
-    prunable = rbound > 0.0  # 0: an unbounded geom (plane), always queried
-    centres = data.geom_xpos[geoms]
-    out = np.empty(len(world.obstacle_geoms))
-    for k, og in enumerate(world.obstacle_geoms):
-        d = centres - data.geom_xpos[og]
-        gap = np.sqrt((d * d).sum(axis=1)) - rbound - m.geom_rbound[og]
-        if m.geom_rbound[og] <= 0.0:
-            gap[:] = -math.inf
-        gap[~prunable] = -math.inf
-        best = math.inf
-        for i in np.argsort(gap, kind="stable").tolist():
-            if gap[i] > best + _PRUNE_SLACK_M:
-                break
-            best = min(best, mujoco.mj_geomDistance(m, data, int(geoms[i]), og, 0.5, fromto))
-        out[k] = best
-    return out
+
+    def __init__(self, world: World) -> None:
+        m = world.model
+        self.model = m
+        self.geoms = world.robot_geoms
+        self._geom_ids = [int(g) for g in world.robot_geoms]
+        self.rbound = m.geom_rbound[self.geoms]
+        self.unprunable = ~(self.rbound > 0.0)  # 0: an unbounded geom (plane), always queried
+        self.obstacles = [(int(og), float(m.geom_rbound[og])) for og in world.obstacle_geoms]
+        self._fromto = np.zeros(6)
+
+    def of(self, data: mujoco.MjData) -> np.ndarray:
+        """(obstacles,) clearances (m) in the state of ``data``."""
+        m, geoms, fromto = self.model, self._geom_ids, self._fromto
+        xpos = data.geom_xpos
+        centres = xpos[self.geoms]
+        out = np.empty(len(self.obstacles))
+        for k, (og, og_rbound) in enumerate(self.obstacles):
+            d = centres - xpos[og]
+            gap = np.sqrt((d * d).sum(axis=1)) - self.rbound - og_rbound
+            if og_rbound <= 0.0:
+                gap[:] = -math.inf
+            gap[self.unprunable] = -math.inf
+            best = math.inf
+            for i in np.argsort(gap, kind="stable").tolist():
+                if gap[i] > best + _PRUNE_SLACK_M:
+                    break
+                best = min(best, mujoco.mj_geomDistance(m, data, geoms[i], og, 0.5, fromto))
+            out[k] = best
+        return out
 
 
 def _array_or_none(value: object) -> FloatArray | None:
@@ -374,7 +386,8 @@ class Simulation:
         self.ctl = ctl = HapticController(robot, cfg, obstacles=known_obstacles(scenario))
         ctl.reset(arm.read_state())
         self.steps_per_cycle = max(1, round(cfg.cycle.dt / scenario.physics_dt))
-        self._fromto = np.zeros(6)
+        self.clearances = Clearances(world) if world.obstacle_geoms else None
+        self._target = None if scenario.target is None else np.asarray(scenario.target, float)
         self.target_set = scenario.target is None
         self.cuff_index = {c.name: i for i, c in enumerate(robot.description.cuffs)}
         self.press = press_window(scenario)
@@ -403,7 +416,7 @@ class Simulation:
         w_phys = w_board = w_host = w_ctl = w_drive = 0.0
         t = float(d.time)
         if not self.target_set and t >= scenario.target_time:
-            ctl.set_target(np.asarray(scenario.target, float))
+            ctl.set_target(np.asarray(scenario.target, float))  # a fresh array: the controller's
             self.target_set = True
         while self._faults and self._faults[0][0] <= t:
             _, pad, fault = self._faults.pop(0)
@@ -414,7 +427,7 @@ class Simulation:
         c1 = clock()
         cmd = ctl.step(self._state, SkinInput(t, tuple(contacts), faults), t)
         arm.send(cmd)
-        drive_gripper(world, d, np.asarray(scenario.target, float) if self.target_set else None)
+        drive_gripper(world, d, self._target if self.target_set else None)
         c2 = clock()
         w_host += c1 - c0
         w_ctl += c2 - c1
@@ -456,7 +469,7 @@ class Simulation:
             arm_angle=ctl.arm_angle,
             skin_force=per_cuff,
             contact_force=scan.peak,
-            clearance=_clearances(world, d, self._fromto) if world.obstacle_geoms else None,
+            clearance=None if self.clearances is None else self.clearances.of(d),
             human=human.position(d) if human else None,
             mode=ctl.mode,
             qpos=d.qpos,

@@ -192,13 +192,13 @@ class SkinBridge:
             The newest contacts and the pads' faults (texts).
         """
         self.flush()
-        frames = self.decoder.feed(bytes(self._buffer))
+        frames = self.decoder.feed_batch(self._buffer)  # one batch: the pad count is fixed
         self._buffer.clear()
         if not frames:
             return [], ()
-        batch = self.touch.update_frames(frames)
+        batch = self.touch.update_frame_batch(frames[0])
         row = batch.row(-1)
-        contacts = self.layout.contacts(row, frames[-1].stamp_us * 1e-6)
+        contacts = self.layout.contacts(row, int(frames[0].stamp_us[-1]) * 1e-6)
         faults = tuple(
             f"pad {k}: {FAULT_REASONS[int(row.fault[k])]}"
             for k in np.flatnonzero(row.fault).tolist()

@@ -32,7 +32,7 @@ from safetouch import jit
 from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration, feature_params
 from safetouch.skin.pad_model import CHANNELS, N_CHANNELS, ElectricalParameters
-from safetouch.skin.protocol import Frame
+from safetouch.skin.protocol import Frame, FrameBatch
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -63,6 +63,7 @@ FAULT_REASONS: tuple[str | None, ...] = (
 )
 _MAX_BATCH = 64  # frames per update_batch call in update_frames
 _BATCH_FIELDS = ("touched", "u", "v", "force", "fault", "ready")
+_FRAME_FIELDS = ("seq", "stamp_us", "status", "channels", "pad_status")  # FrameBatch
 _U8 = np.dtype(np.uint8)
 _NO_STATUS = np.zeros((1, 1), dtype=np.uint8)  # pad_status=None: never read
 
@@ -320,6 +321,11 @@ class PadBatch:
         )
 
 
+def _stacked(parts: list[PadBatch]) -> PadBatch:
+    """The readings of consecutive batches as one."""
+    return PadBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in _BATCH_FIELDS))
+
+
 class TouchDecoder:
     """Stateful decoder of touches for one board (see the module docstring).
 
@@ -395,10 +401,41 @@ class TouchDecoder:
                 self.update_frames(frames[i : i + _MAX_BATCH])
                 for i in range(0, len(frames), _MAX_BATCH)
             ]
-            return PadBatch(
-                *(np.concatenate([getattr(b, f) for b in parts]) for f in _BATCH_FIELDS)
-            )
-        stamps = [int(f.stamp_us) for f in frames]
+            return _stacked(parts)
+        dt = self._frame_step([int(f.stamp_us) for f in frames])
+        if len(frames) == 1:
+            f = frames[0]
+            return self.update_batch(f.channels[None], f.pad_status[None], dt)
+        try:  # np.array stacks equal shapes faster than np.stack
+            channels = np.array([f.channels for f in frames])
+            status = np.array([f.pad_status for f in frames])
+        except ValueError:  # frames of different pad counts: np.stack's own message
+            channels = np.stack([f.channels for f in frames])
+            status = np.stack([f.pad_status for f in frames])
+        return self.update_batch(channels, status, dt)
+
+    def update_frame_batch(self, batch: FrameBatch) -> PadBatch:
+        """Decode a :class:`~safetouch.skin.protocol.FrameBatch` (what
+        :meth:`~safetouch.skin.protocol.FrameDecoder.feed_batch` gives): the same readings
+        and state as :meth:`update_frames` of its frames, without a :class:`Frame` each."""
+        k = len(batch)
+        if not k:
+            raise SkinError("update_frame_batch: no frames")
+        if k > _MAX_BATCH:
+            parts = [
+                self.update_frame_batch(
+                    FrameBatch(*(getattr(batch, f)[i : i + _MAX_BATCH] for f in _FRAME_FIELDS))
+                )
+                for i in range(0, k, _MAX_BATCH)
+            ]
+            return _stacked(parts)
+        dt = self._frame_step(batch.stamp_us.tolist())
+        return self.update_batch(batch.channels, batch.pad_status, dt)
+
+    def _frame_step(self, stamps: list[int]) -> float:
+        """The time step (s) of frames with board times ``stamps`` (µs, oldest first): the
+        mean stamp difference (wrap-safe) since the last frame decoded, 1/rate_hz for one
+        frame without a previous stamp or an implausible mean; the last stamp is kept."""
         last = self._last_stamp
         self._last_stamp = stamps[-1]
         dt = 1.0 / self.rate_hz
@@ -412,16 +449,7 @@ class TouchDecoder:
             mean = total / n_steps
             if 0 < mean < 1_000_000:
                 dt = mean * 1e-6
-        if len(frames) == 1:
-            f = frames[0]
-            return self.update_batch(f.channels[None], f.pad_status[None], dt)
-        try:  # np.array stacks equal shapes faster than np.stack
-            channels = np.array([f.channels for f in frames])
-            status = np.array([f.pad_status for f in frames])
-        except ValueError:  # frames of different pad counts: np.stack's own message
-            channels = np.stack([f.channels for f in frames])
-            status = np.stack([f.pad_status for f in frames])
-        return self.update_batch(channels, status, dt)
+        return dt
 
     def update_arrays(
         self,
