@@ -299,7 +299,10 @@ def _per_sample(x: npt.ArrayLike, p: int) -> FloatArray:
     Raises:
         SkinError: another shape.
     """
-    a = np.require(x, np.float64, ("C", "W"))  # the kernel is compiled for writable C
+    if type(x) is np.ndarray and x.dtype is _F64 and x.flags.c_contiguous and x.flags.writeable:
+        a = x  # the common case, without np.require's cost
+    else:
+        a = np.require(x, np.float64, ("C", "W"))  # the kernel is compiled for writable C
     if a.ndim != 2 or a.shape[1] != p:
         raise SkinError(f"step_many: inputs of shape (k, {p}) expected, got {a.shape}")
     return a

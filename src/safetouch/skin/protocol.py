@@ -237,6 +237,13 @@ def encode_frame(
     return out.tobytes()
 
 
+def _writable_c(a: np.ndarray) -> np.ndarray:
+    """``a`` as the writable C-ordered array the kernels are compiled for (a copy only if
+    it is not one)."""
+    f = a.flags
+    return a if f.c_contiguous and f.writeable else np.array(a)
+
+
 def encode_frames(seq: int, stamps_us: npt.ArrayLike, channels: npt.ArrayLike) -> bytes:
     """Encode k consecutive frames at once: the bytes of :func:`encode_frame` for
     ``(seq + j, stamps_us[j], channels[j])``, j = 0 … k−1, concatenated (frame status and
@@ -256,10 +263,10 @@ def encode_frames(seq: int, stamps_us: npt.ArrayLike, channels: npt.ArrayLike) -
     k, n = ch.shape[:2]
     if not (1 <= n <= MAX_PADS):
         raise SkinError(f"channels: {n} pads, a frame carries 1 … {MAX_PADS}")
-    stamps = np.require(stamps_us, np.int64, ("C", "W"))
+    stamps = _writable_c(np.asarray(stamps_us, dtype=np.int64))
     if stamps.shape != (k,):
         raise SkinError(f"stamps_us: expected shape ({k},), got {stamps.shape}")
-    ch = np.require(ch, None, ("C", "W"))  # the kernel is compiled for writable C arrays
+    ch = _writable_c(ch)
     out = np.empty(k * frame_size(n), dtype=np.uint8)
     if k and not jit.kernels(_KERNELS).encode_many(int(seq), stamps, 0, ch, _NO_PAD_STATUS, out):
         raise SkinError(_RANGE_MESSAGE)
