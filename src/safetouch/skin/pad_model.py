@@ -515,10 +515,22 @@ class SimulatedSkin:
         noise: bool,
         out: np.ndarray,
     ) -> int:
-        """The compiled sample (:func:`~safetouch.skin.pad_model_kernels.step`) into
-        ``out``; returns its status."""
+        """The compiled sample (:func:`~safetouch.skin.pad_model_kernels.step` of one
+        sample) into ``out``; returns its status."""
         k = jit.kernels(_KERNELS)
-        return int(k.step(u, v, force, block, row, noise, self.t, self.dt, out, *self._packed))
+        _, status, _ = k.step(
+            u[None],
+            v[None],
+            force[None],
+            block,
+            row,
+            noise,
+            self.t,
+            self.dt,
+            out[None],
+            *self._packed,
+        )
+        return int(status)
 
     def step_many(self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike) -> np.ndarray:
         """Sample every pad k times in a row: row j of the inputs is :meth:`step`'s j-th
@@ -546,7 +558,7 @@ class SimulatedSkin:
         while j < k:
             block, row = stream.take(noise)
             n = min(k - j, stream.rows - row) if noise else k - j
-            done, status, self.t = kern.step_many(
+            done, status, self.t = kern.step(
                 uu[j : j + n],
                 vv[j : j + n],
                 ff[j : j + n],

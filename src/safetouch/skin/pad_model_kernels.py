@@ -1,4 +1,5 @@
-"""Compiled (numba) sample of every pad: :meth:`SimulatedSkin.step` as one loop over pads.
+"""Compiled (numba) samples of every pad: :meth:`SimulatedSkin.step` (and
+:meth:`~SimulatedSkin.step_many`, k samples in one call) as one loop over samples and pads.
 
 The arithmetic is that of :mod:`safetouch.skin.pad_model` (hysteresis and creep, the foam
 curve, leakage drift, the loaded dividers of :func:`~safetouch.skin.pad_model.ideal_channels`,
@@ -247,126 +248,95 @@ def step(
     pad_fields: Any,
     board_fields: Any,
     state_fields: Any,
-) -> int:
-    """One sample of P pads into ``out`` (P, 6) uint16; returns a status (``OK`` …).
-
-    ``u``, ``v``, ``force`` (P,) as given to ``SimulatedSkin.step`` (not clipped yet);
-    ``noise_block[noise_row]`` (P, 6) is the Gaussian noise in LSB (read only when
-    ``noise``); then the per-pad constants, the board's constants and the state as plain
-    tuples of the fields of :class:`PadConstants`, :class:`BoardConstants` and
-    :class:`SkinState` (the state's arrays are updated in place).
-    """
-    pad, board, state, finite = frame_state(pad_fields, board_fields, state_fields, force)
-    if not finite:
-        return BAD_FORCE
-    p_count = u.shape[0]
-    r_in = board.r_in
-    two_pi_t = 2.0 * np.pi * t
-    status = OK
-    raw = np.empty(N_CHANNELS)
-    for p in range(p_count):
-        f_eff, g_leak = foam_drive(force[p], p, pad, board, state, noise, dt, two_pi_t)
-        touched = f_eff > 0
-        if touched:
-            g = 1.0 / _contact_resistance(f_eff, board.r_series, pad.r_c[p], board.beta) + g_leak
-            uu = u[p]
-            if uu < 0.0:
-                uu = 0.0
-            elif uu > 1.0:
-                uu = 1.0
-            vv = v[p]
-            if vv < 0.0:
-                vv = 0.0
-            elif vv > 1.0:
-                vv = 1.0
-            fx = uu + pad.a_x[p] * math.sin(np.pi * uu)
-            fy = vv + pad.a_y[p] * math.sin(np.pi * vv)
-        else:  # the pad centre: sin(π/2) is exactly 1.0
-            g = 0.0 + g_leak
-            fx = 0.5 + pad.a_x[p] * _SIN_HALF_PI
-            fy = 0.5 + pad.a_y[p] * _SIN_HALF_PI
-        _dividers(fx, fy, g, pad.r_x[p], pad.r_y[p], pad.r_lead[p], r_in, raw)
-        raw[4] = pad.ix0[p]
-        raw[5] = pad.iy0[p]
-        # electrode faults, in this order
-        if state.open_x[p]:  # X+ disconnected: the X layer floats at X− (0 V); Z1 (at X+) → 0
-            raw[0] = 0.0
-            raw[2] = 0.0
-            raw[4] = 0.0
-        if state.open_y[p]:  # Y+ disconnected: no Y drive, no Z drive
-            raw[1] = 0.0
-            raw[2] = 0.0
-            raw[3] = 0.0
-            raw[5] = 0.0
-        # electrodes shorted together: the layer sits at mid-supply, the current rises
-        if state.short_x[p]:
-            raw[0] = ADC_SCALE / 2
-            raw[4] = pad.i_short[p]
-        if state.short_y[p]:
-            raw[1] = ADC_SCALE / 2
-            raw[5] = pad.i_short[p]
-        for c in range(N_CHANNELS):
-            r = raw[c]
-            if noise:
-                r = r + board.offset_drift_lsb * math.sin(
-                    two_pi_t / pad.offset_period[p, c] + pad.offset_phase[p, c]
-                )
-                r = r + noise_block[noise_row, p, c]
-            count = final_count(r, p, c, state.stuck_value, state.saturated, state.last)
-            if count == count:
-                out[p, c] = np.uint16(count)
-            else:
-                out[p, c] = 0
-                status = NAN_COUNT
-    return status
-
-
-@kernel
-def step_many(
-    u: np.ndarray,
-    v: np.ndarray,
-    force: np.ndarray,
-    noise_block: np.ndarray,
-    noise_row: int,
-    noise: bool,
-    t: float,
-    dt: float,
-    out: np.ndarray,
-    pad_fields: Any,
-    board_fields: Any,
-    state_fields: Any,
 ) -> tuple[int, int, float]:
-    """k consecutive samples (:func:`step` for each row of ``u``, ``v``, ``force`` (k, P)
-    into ``out`` (k, P, 6) uint16), the clock advancing by ``dt`` after each one as
-    ``SimulatedSkin.step`` advances it, sample j reading ``noise_block[noise_row + j]``.
+    """k consecutive samples of P pads into ``out`` (k, P, 6) uint16.
+
+    ``u``, ``v``, ``force`` (k, P), row j as given to the j-th ``SimulatedSkin.step``
+    (not clipped yet); sample j reads the Gaussian noise (LSB) ``noise_block[noise_row +
+    j]`` (P, 6) (only when ``noise``); the clock ``t`` advances by ``dt`` after each
+    sample, as ``SimulatedSkin.step`` advances it; then the per-pad constants, the
+    board's constants and the state as plain tuples of the fields of
+    :class:`PadConstants`, :class:`BoardConstants` and :class:`SkinState` (the state's
+    arrays are updated in place).
 
     Returns:
         ``(done, status, t)``: the samples taken (fewer than k only when a force is NaN
-        or inf: status ``BAD_FORCE``, that sample changed nothing), the worst status
-        (``NAN_COUNT`` if any sample had one) and the clock after the last sample taken.
+        or inf: status ``BAD_FORCE``, and that sample changed nothing), the status
+        (``NAN_COUNT`` if any sample had a NaN count, else ``OK``) and the clock after
+        the last sample taken.
     """
     status = OK
+    raw = np.empty(N_CHANNELS)
     for j in range(u.shape[0]):
-        s = step(
-            u[j],
-            v[j],
-            force[j],
-            noise_block,
-            noise_row + j,
-            noise,
-            t,
-            dt,
-            out[j],
-            pad_fields,
-            board_fields,
-            state_fields,
-        )
-        if s == BAD_FORCE:
+        pad, board, state, finite = frame_state(pad_fields, board_fields, state_fields, force[j])
+        if not finite:
             return j, BAD_FORCE, t
-        if s != OK:
-            status = s
+        r_in = board.r_in
+        two_pi_t = 2.0 * np.pi * t
+        for p in range(u.shape[1]):
+            f_eff, g_leak = foam_drive(force[j, p], p, pad, board, state, noise, dt, two_pi_t)
+            touched = f_eff > 0
+            if touched:
+                g = (
+                    1.0 / _contact_resistance(f_eff, board.r_series, pad.r_c[p], board.beta)
+                    + g_leak
+                )
+                uu = u[j, p]
+                if uu < 0.0:
+                    uu = 0.0
+                elif uu > 1.0:
+                    uu = 1.0
+                vv = v[j, p]
+                if vv < 0.0:
+                    vv = 0.0
+                elif vv > 1.0:
+                    vv = 1.0
+                fx = uu + pad.a_x[p] * math.sin(np.pi * uu)
+                fy = vv + pad.a_y[p] * math.sin(np.pi * vv)
+            else:  # the pad centre: sin(π/2) is exactly 1.0
+                g = 0.0 + g_leak
+                fx = 0.5 + pad.a_x[p] * _SIN_HALF_PI
+                fy = 0.5 + pad.a_y[p] * _SIN_HALF_PI
+            _dividers(fx, fy, g, pad.r_x[p], pad.r_y[p], pad.r_lead[p], r_in, raw)
+            raw[4] = pad.ix0[p]
+            raw[5] = pad.iy0[p]
+            _electrode_faults(p, pad, state, raw)
+            for c in range(N_CHANNELS):
+                r = raw[c]
+                if noise:
+                    r = r + board.offset_drift_lsb * math.sin(
+                        two_pi_t / pad.offset_period[p, c] + pad.offset_phase[p, c]
+                    )
+                    r = r + noise_block[noise_row + j, p, c]
+                count = final_count(r, p, c, state.stuck_value, state.saturated, state.last)
+                if count == count:
+                    out[j, p, c] = np.uint16(count)
+                else:
+                    out[j, p, c] = 0
+                    status = NAN_COUNT
         t += dt
     return u.shape[0], status, t
+
+
+@kernel(inline="always")
+def _electrode_faults(p: int, pad: PadConstants, state: SkinState, raw: np.ndarray) -> None:
+    """Pad p's electrode faults on its channels ``raw`` (6,), in this order."""
+    if state.open_x[p]:  # X+ disconnected: the X layer floats at X− (0 V); Z1 (at X+) → 0
+        raw[0] = 0.0
+        raw[2] = 0.0
+        raw[4] = 0.0
+    if state.open_y[p]:  # Y+ disconnected: no Y drive, no Z drive
+        raw[1] = 0.0
+        raw[2] = 0.0
+        raw[3] = 0.0
+        raw[5] = 0.0
+    # electrodes shorted together: the layer sits at mid-supply, the current rises
+    if state.short_x[p]:
+        raw[0] = ADC_SCALE / 2
+        raw[4] = pad.i_short[p]
+    if state.short_y[p]:
+        raw[1] = ADC_SCALE / 2
+        raw[5] = pad.i_short[p]
 
 
 @kernel(inline="always")
@@ -421,12 +391,10 @@ def _warm_up() -> None:
     z = np.zeros(1)
     o = np.ones(1)
     noise = np.zeros((1, 1, N_CHANNELS))
-    out = np.empty((1, 6), np.uint16)
-    step(z, z, o, noise, 0, True, 0.0, 0.001, out, tuple(pad), tuple(board), tuple(state))
     z2 = np.zeros((1, 1))
     out2 = np.empty((1, 1, 6), np.uint16)
     fields = (tuple(pad), tuple(board), tuple(state))
-    step_many(z2, z2, z2 + 1.0, noise, 0, True, 0.0, 0.001, out2, *fields)
+    step(z2, z2, z2 + 1.0, noise, 0, True, 0.0, 0.001, out2, *fields)
     effective_force(z, True, 0.001, np.empty(1), tuple(board), tuple(state))
     contact_resistance(o, 1.0, 1.0, 1.0, np.empty(1))
     ideal_channels(z, z, o, o, o, o, z, z, 1.0, 1.0, np.empty((1, N_CHANNELS)))
