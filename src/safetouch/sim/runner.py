@@ -17,6 +17,7 @@ from typing import NamedTuple, Protocol
 import mujoco
 import numpy as np
 
+from safetouch import jit
 from safetouch.control import ControllerConfig, HapticController, SkinInput
 from safetouch.errors import ScenarioError, SimulationWarning
 from safetouch.model.geometry import Capsule, Sphere
@@ -51,6 +52,8 @@ def known_obstacles(scenario: Scenario) -> list[Sphere | Capsule]:
     return out
 
 
+_CLEARANCE_KERNELS = "safetouch.sim.clearance_kernels"
+
 #: Bounding-sphere gaps this much above the best distance so far skip the exact query (m):
 #: far above MuJoCo's distance tolerance, so the pruning never changes a clearance.
 _PRUNE_SLACK_M = 1e-4
@@ -62,35 +65,38 @@ class Clearances:
 
     The robot's geoms are queried nearest bounding sphere first; one whose bounding
     spheres are further apart than the best distance so far cannot be nearer (its
-    distance is at least that gap), so the scan stops there. The world's constant parts
-    (geom ids, bounding radii, which geoms can be pruned) are fetched once.
+    distance is at least that gap), so the scan stops there. The gaps and their order
+    are compiled (:func:`~safetouch.sim.clearance_kernels.nearest_first`), the exact
+    distances are MuJoCo's (``mj_geomDistance``); the world's constant parts (geom ids,
+    bounding radii, which geoms can be pruned) are fetched once.
     """
 
     def __init__(self, world: World) -> None:
         m = world.model
         self.model = m
-        self.geoms = world.robot_geoms
-        self._geom_ids = [int(g) for g in world.robot_geoms]
-        self.rbound = m.geom_rbound[self.geoms]
+        self.geoms = np.ascontiguousarray(world.robot_geoms, dtype=np.int64)
+        self._geom_ids = self.geoms.tolist()
+        self.rbound = np.ascontiguousarray(m.geom_rbound[self.geoms], dtype=np.float64)
         self.unprunable = ~(self.rbound > 0.0)  # 0: an unbounded geom (plane), always queried
         self.obstacles = [(int(og), float(m.geom_rbound[og])) for og in world.obstacle_geoms]
+        self._gap = np.empty(len(self._geom_ids))
         self._fromto = np.zeros(6)
+        jit.warm_up(_CLEARANCE_KERNELS)
 
     def of(self, data: mujoco.MjData) -> np.ndarray:
         """(obstacles,) clearances (m) in the state of ``data``."""
-        m, geoms, fromto = self.model, self._geom_ids, self._fromto
+        m, geoms, fromto, gap = self.model, self._geom_ids, self._fromto, self._gap
+        nearest_first = jit.kernels(_CLEARANCE_KERNELS).nearest_first
         xpos = data.geom_xpos
-        centres = xpos[self.geoms]
         out = np.empty(len(self.obstacles))
         for k, (og, og_rbound) in enumerate(self.obstacles):
-            d = centres - xpos[og]
-            gap = np.sqrt((d * d).sum(axis=1)) - self.rbound - og_rbound
-            if og_rbound <= 0.0:
-                gap[:] = -math.inf
-            gap[self.unprunable] = -math.inf
+            order = nearest_first(
+                xpos, self.geoms, self.rbound, self.unprunable, og, og_rbound, gap
+            )
+            gaps = gap.tolist()
             best = math.inf
-            for i in np.argsort(gap, kind="stable").tolist():
-                if gap[i] > best + _PRUNE_SLACK_M:
+            for i in order.tolist():
+                if gaps[i] > best + _PRUNE_SLACK_M:
                     break
                 best = min(best, mujoco.mj_geomDistance(m, data, geoms[i], og, 0.5, fromto))
             out[k] = best
