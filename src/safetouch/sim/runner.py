@@ -452,7 +452,7 @@ class Simulation:
             w_phys += c2 - c1
             w_board += c3 - c2
             scan.step(d)
-        if np.any(d.warning.number):
+        if d.warning.number.any():
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
         per_cuff = np.zeros(len(self.cuff_index))

@@ -28,6 +28,7 @@ applies it to any recorded MJCF (a bare robot, an older recording).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -237,12 +238,14 @@ def _add_gripper(spec: mujoco.MjSpec, tool: str) -> None:
 def drive_gripper(world: World, data: mujoco.MjData, target: np.ndarray | None) -> None:
     """Close the gripper on the object once the tool is within ``GRASP_DISTANCE`` of
     ``target`` (m, base frame; None: no object given yet); once closed it stays closed."""
-    act = list(world.gripper_act)
-    if not act or target is None:
+    act = world.gripper_act
+    if not len(act) or target is None:
         return
-    near = np.linalg.norm(data.site_xpos[world.tool_site] - target) <= GRASP_DISTANCE
-    if near or data.ctrl[act[0]] > 0.0:
-        data.ctrl[act] = FINGER_TRAVEL
+    gap = data.site_xpos[world.tool_site] - target
+    near = math.sqrt(gap.dot(gap)) <= GRASP_DISTANCE  # np.linalg.norm's arithmetic, ~2 µs less
+    ctrl = data.ctrl
+    if near or ctrl[act[0]] > 0.0:
+        ctrl[list(act)] = FINGER_TRAVEL
 
 
 def _slide(
