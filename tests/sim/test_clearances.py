@@ -34,6 +34,17 @@ def test_gaps_and_order_equal_the_numpy_formulation() -> None:
             want_gap, want_order = nearest_first_numpy(*args)
             np.testing.assert_array_equal(gap, want_gap)
             np.testing.assert_array_equal(order, want_order)
+        # ties and NaN sort as numpy's stable sort has them
+        xpos = d.geom_xpos.copy()
+        xpos[query.geoms[::3]] = xpos[query.geoms[0]]
+        xpos[query.geoms[1::5]] = np.nan
+        gap = np.empty(query.geoms.size)
+        order = k.nearest_first(xpos, query.geoms, query.rbound * 0, query.unprunable, og, 1.0, gap)
+        want_gap, want_order = nearest_first_numpy(
+            xpos, query.geoms, query.rbound * 0, query.unprunable, og, 1.0
+        )
+        np.testing.assert_array_equal(gap, want_gap)
+        np.testing.assert_array_equal(order, want_order)
         # the clearance is the exact distance of the nearest geom, pruning or not
         exact = min(
             mujoco.mj_geomDistance(world.model, d, int(g), og, 0.5, np.zeros(6))

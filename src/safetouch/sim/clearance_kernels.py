@@ -43,7 +43,23 @@ def nearest_first(
         gap[i] = math.sqrt(dx * dx + dy * dy + dz * dz) - rbound[i] - obstacle_rbound
         if obstacle_rbound <= 0.0 or unprunable[i]:
             gap[i] = -math.inf
-    return np.argsort(gap, kind="mergesort")
+    # a stable insertion sort (a robot has a few tens of geoms; numba's mergesort would
+    # add seconds of compile), NaN last as numpy sorts it
+    order = np.arange(geoms.shape[0])
+    for i in range(1, order.shape[0]):
+        j = i
+        key = gap[order[i]]
+        while j > 0 and _after(gap[order[j - 1]], key):
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = i
+    return order
+
+
+@kernel(inline="always")
+def _after(a: float, b: float) -> bool:
+    """Whether ``a`` sorts strictly after ``b`` (NaN after every number)."""
+    return a > b or (a != a and b == b)
 
 
 @warm_up_hook
