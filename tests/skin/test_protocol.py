@@ -429,3 +429,24 @@ def test_encode_frames_is_the_frames_one_by_one() -> None:
         encode_frames(0, stamps, ch)
     with pytest.raises(SkinError, match="shape"):
         encode_frames(0, stamps[:2], ch)
+
+
+def test_a_frame_batch_decodes_like_its_frames() -> None:
+    from safetouch.skin import SimulatedSkin, TouchConfig, TouchDecoder, nominal_calibration
+
+    skin = SimulatedSkin(3, seed=1)
+    force = np.zeros((150, 3))
+    force[60:, 1] = 6.0
+    ch = skin.step_many(np.full((150, 3), 0.3), np.full((150, 3), 0.6), force)
+    stamps = np.arange(150) * 1000 + 2**32 - 50_000  # the board clock wraps
+    data = encode_frames(7, stamps, ch)
+    config = TouchConfig(baseline_frames=40)
+    by_frame, by_batch = (TouchDecoder(nominal_calibration(3), config) for _ in range(2))
+    for part in (slice(0, 2), slice(2, 3), slice(3, 150)):  # 147 frames: split in 64s
+        chunk = data[part.start * frame_size(3) : part.stop * frame_size(3)]
+        want = by_frame.update_frames(FrameDecoder(3).feed(chunk))
+        (batch,) = FrameDecoder(3).feed_batch(chunk)
+        got = by_batch.update_frame_batch(batch)
+        for field in ("touched", "u", "v", "force", "fault", "ready"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
+    assert by_batch.touched[1] and by_frame.frames == by_batch.frames == 150

@@ -63,7 +63,6 @@ FAULT_REASONS: tuple[str | None, ...] = (
 )
 _MAX_BATCH = 64  # frames per update_batch call in update_frames
 _BATCH_FIELDS = ("touched", "u", "v", "force", "fault", "ready")
-_FRAME_FIELDS = ("seq", "stamp_us", "status", "channels", "pad_status")  # FrameBatch
 _U8 = np.dtype(np.uint8)
 _NO_STATUS = np.zeros((1, 1), dtype=np.uint8)  # pad_status=None: never read
 
@@ -421,14 +420,8 @@ class TouchDecoder:
         k = len(batch)
         if not k:
             raise SkinError("update_frame_batch: no frames")
-        if k > _MAX_BATCH:
-            parts = [
-                self.update_frame_batch(
-                    FrameBatch(*(getattr(batch, f)[i : i + _MAX_BATCH] for f in _FRAME_FIELDS))
-                )
-                for i in range(0, k, _MAX_BATCH)
-            ]
-            return _stacked(parts)
+        if k > _MAX_BATCH:  # in batches of ≤ 64, as update_frames decodes them
+            return self.update_frames(batch.frames())
         dt = self._frame_step(batch.stamp_us.tolist())
         return self.update_batch(batch.channels, batch.pad_status, dt)
 
