@@ -204,34 +204,40 @@ def test_compiled_limiter_matches_the_numpy_oracle(name: str) -> None:
 
 
 def test_skin_torque_kernel_is_the_point_jacobian_transpose() -> None:
-    """The collision monitor's skin compensation Σ J_cᵀ F (compiled, from the measured
-    link frames) equals pinocchio's point Jacobians transposed times the forces."""
-    from types import SimpleNamespace
-
-    from safetouch.control import ControllerConfig
-    from safetouch.control.behaviours import CollisionMonitor
-    from safetouch.control.safety import SafetySupervisor
+    """The cycle's skin torque Σ J_cᵀ F (compiled with the sensing, from the measured
+    link frames; the collision monitor's skin compensation) equals pinocchio's point
+    Jacobians transposed times the forces, and each contact's point speed |J_c q̇|."""
+    from safetouch.control.cycle import Sensing
+    from safetouch.control.state import ControllerState
+    from safetouch.control.types import JointState, SkinInput
     from safetouch.skin.cuff import SkinContact
 
     dyn = _dyn("cora")
     robot = dyn.robot
-    cfg = ControllerConfig()
-    mon = CollisionMonitor(robot, cfg, SafetySupervisor(cfg), dyn)
+    sensing = Sensing(robot, release_force=0.5)
+    hand = ControllerState.empty(robot.dof, robot.description.n_prefix).hand
     rng = np.random.default_rng(2)
     names = robot.link_names
     for _ in range(5):
         q = robot.random_configuration(rng)
+        qd = rng.normal(size=robot.dof)
         frames = robot.joint_frames(q)
-        contacts, expected = [], np.zeros(robot.dof)
+        contacts, expected, speeds = [], np.zeros(robot.dof), []
         for i in rng.choice(robot.dof, size=3):
             local, normal = rng.normal(scale=0.1, size=3), rng.normal(size=3)
             normal /= np.linalg.norm(normal)
             c = SkinContact("cuff", names[int(i)], local, normal, float(rng.uniform(1, 30)), 0, 0)
             b = c.in_base(frames[int(i)])
-            contacts.append(b)
-            expected += dyn.point_jacobian(q, int(i), local).T @ b.force_vector
-        got = mon.skin_torque(SimpleNamespace(contacts=contacts, frames=frames))
-        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
+            contacts.append(c)
+            J = dyn.point_jacobian(q, int(i), local)
+            expected += J.T @ b.force_vector
+            speeds.append(np.linalg.norm(J @ qd))
+        skin = SkinInput(0.0, tuple(contacts))
+        cycle = sensing.cycle(JointState(0.0, q, qd), skin, 0.0, hand, 0.0, q)
+        np.testing.assert_allclose(cycle.skin_torque, expected, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(cycle.point_speeds, speeds, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(cycle.frames, frames)
+        assert cycle.tracking_error == 0.0
 
 
 def test_the_cycle_compiles_nothing_after_reset() -> None:
@@ -251,6 +257,8 @@ def test_the_cycle_compiles_nothing_after_reset() -> None:
         "safetouch.control.power_force_limit_kernels",
         "safetouch.control.collision_kernels",
         "safetouch.control.limits_kernels",
+        "safetouch.control.cycle_kernels",
+        "safetouch.control.attractor_kernels",
     ]
 
     def signatures() -> dict[str, int]:

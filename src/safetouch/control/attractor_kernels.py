@@ -463,6 +463,98 @@ def hand_step_into(
     return max(s, 0.0)
 
 
+class GuidingParams(NamedTuple):
+    """The guiding settings as :func:`guide_step_into` takes them (built by
+    ``HandGuiding`` from ``GuidingConfig`` and the attractor's barrier settings)."""
+
+    mass: float  # kg, virtual mass M
+    damping: float  # N·s/m, virtual damping D
+    deadband: float  # N, F₀
+    force_max: float  # N, F_max
+    speed_max: float  # m/s, v_max
+    margin: float  # m, obstacle_margin + tracking_allowance (the barrier's)
+    barrier_gain: float  # 1
+    dt: float  # s
+
+
+@_jit
+def guide_step_into(
+    force_vectors: FloatArray,
+    pushes: np.ndarray,
+    guiding: bool,
+    guide_v: FloatArray,
+    x: FloatArray,
+    obstacles: FloatArray,
+    p: GuidingParams,
+    guide_new: FloatArray,
+    v_new: FloatArray,
+) -> tuple[bool, float]:
+    """One cycle of hand guiding (see ``behaviours.guiding.HandGuiding.update``).
+
+    F = Σ ``force_vectors[pushes]`` (N, base frame); felt: some push and |F| > F₀.
+    While ``guiding`` or felt: ``guide_new`` (3,) ← one admittance step of ``guide_v``
+    under F, ``v_new`` (3,) ← the barrier's velocity at the hand position ``x`` (no
+    braking term). Returns (felt, |guide_new|) (0 when not stepped).
+    """
+    f0, f1, f2 = 0.0, 0.0, 0.0
+    for c in range(pushes.shape[0]):
+        r = pushes[c]
+        f0 += force_vectors[r, 0]
+        f1 += force_vectors[r, 1]
+        f2 += force_vectors[r, 2]
+    n = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    felt = pushes.shape[0] > 0 and n > p.deadband
+    if not (guiding or felt):
+        return felt, 0.0
+    # deadband and saturation: |F_eff| = min(|F| − F₀, F_max) along F
+    if n <= p.deadband:
+        e0, e1, e2 = 0.0, 0.0, 0.0
+    else:
+        ratio = min(n - p.deadband, p.force_max) / n
+        e0, e1, e2 = f0 * ratio, f1 * ratio, f2 * ratio
+    # forward Euler of M v̇ + D v = F_eff, then |v| ≤ v_max
+    a = p.dt / p.mass
+    w0 = guide_v[0] + a * (e0 - p.damping * guide_v[0])
+    w1 = guide_v[1] + a * (e1 - p.damping * guide_v[1])
+    w2 = guide_v[2] + a * (e2 - p.damping * guide_v[2])
+    nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    if nw > p.speed_max:
+        k = p.speed_max / nw
+        w0, w1, w2 = w0 * k, w1 * k, w2 * k
+        nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    _put3(guide_new, w0, w1, w2)
+    b0, b1, b2 = _barrier(
+        x[0], x[1], x[2], w0, w1, w2, obstacles, p.margin, p.barrier_gain, p.dt, math.inf
+    )
+    _put3(v_new, b0, b1, b2)
+    return felt, nw
+
+
+@_jit
+def scale_step_into(
+    x_prev: FloatArray,
+    R_prev: FloatArray,
+    x: FloatArray,
+    R: FloatArray,
+    k_s: float,
+    x_new: FloatArray,
+    R_new: FloatArray,
+) -> None:
+    """A share k_s of the hand step from (x_prev, R_prev) to (x, R) (see
+    ``joint_tracking.time_scale``): x_new (3,) ← x_prev + k_s (x − x_prev), R_new (3, 3)
+    ← R_prev exp(k_s log(R_prevᵀ R))."""
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = R_prev[0, i] * R[0, j] + R_prev[1, i] * R[1, j] + R_prev[2, i] * R[2, j]
+    l0, l1, l2 = _log_so3(M)
+    _exp_so3_into(M, k_s * l0, k_s * l1, k_s * l2)
+    for i in range(3):
+        for j in range(3):
+            R_new[i, j] = R_prev[i, 0] * M[0, j] + R_prev[i, 1] * M[1, j] + R_prev[i, 2] * M[2, j]
+        x_new[i] = x_prev[i] + k_s * (x[i] - x_prev[i])
+
+
 @warm_up_hook
 def warm_up() -> None:
     """Compile (or load) the kernels now, outside any control loop."""
@@ -477,3 +569,6 @@ def warm_up() -> None:
     hand_step_into(
         z, np.eye(3), o, 0.0, z, o, np.eye(3), obs, p, 1e-3, z.copy(), np.eye(3), z.copy(), out
     )
+    g = GuidingParams(*([0.5] * len(GuidingParams._fields)))
+    guide_step_into(np.ones((1, 3)), np.zeros(1, dtype=np.int64), True, z, z, obs, g, out, z.copy())
+    scale_step_into(z, np.eye(3), o, np.eye(3), 0.5, out, np.eye(3))

@@ -182,6 +182,7 @@ class HapticController:
         )
         self.joints = JointTracking(robot, self.config, self.resolver, _limiter(self))
         self._ready = False
+        self._dof = robot.dof
 
     # --- set-up --------------------------------------------------------------------
 
@@ -328,11 +329,11 @@ class HapticController:
             self.reset(state)
         s = self.state
         skin_in = SkinInput.coerce(skin, t)
-        reason = invalid_input(state, skin_in, t, self.robot.dof)
+        reason = invalid_input(state, skin_in, t, self._dof)
         if reason is not None:
             self.safety.trigger(t, reason)
             return self.stop.command(s, t)
-        cycle = self.sensing.cycle(state, skin_in, t, s.hand, s.alpha)
+        cycle = self.sensing.cycle(state, skin_in, t, s.hand, s.alpha, s.q)
         for monitor in self.monitors:
             why = monitor.check(cycle, s)
             if why is not None:

@@ -1,7 +1,7 @@
 """What one control cycle knows: the measured inputs, checked and in the base frame.
 
 :func:`invalid_input` refuses a cycle's inputs (NaN/inf, wrong shapes) before anything
-uses them; :func:`sense` then expresses the contacts in the base frame from the measured
+uses them; :class:`Sensing` then expresses the contacts in the base frame from the measured
 configuration and sorts them by their cuff's declared ``role`` (``robots/*.toml``,
 ``docs/robot-format.md``), so which cuff moves the elbow and which guides the hand is
 data, not code.
@@ -10,36 +10,51 @@ data, not code.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 import safetouch.jit
 from safetouch.control.attractor import HandState
 from safetouch.control.types import JointState, SkinInput
 from safetouch.errors import SkinError
-from safetouch.model import kinematics as kin
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
-from safetouch.skin.cuff import BaseContact, SkinContact
+from safetouch.skin.cuff import SkinContact
 
-_KERNELS = "safetouch.control.power_force_limit_kernels"  # point_speed
+_KERNELS = "safetouch.control.cycle_kernels"
+
+IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(eq=False)
 class Cycle:
     """The inputs of one cycle, as every unit of the cycle sees them.
 
+    The k skin contacts are arrays in the base frame, row c for ``contacts[c]``
+    (computed in one compiled call, :mod:`~safetouch.control.cycle_kernels`).
+
     Attributes:
         t: cycle time (s).
         q, qd: (n,) measured joint state (rad, rad/s), finite.
         skin: the skin input (stamp, contacts, faults).
         frames: (n, 4, 4) measured link frames T_base_link.
-        contacts: every contact in the base frame.
-        point_speeds: speed of the robot's surface at each contact (m/s).
-        touching: role → the contacts of that role's cuffs at or above
-            ``safety.release_force`` (roles: ``"elbow"``, ``"hand"``, ``"none"``).
+        contacts: the skin's contacts (link frame), ``skin.contacts``.
+        links: (k,) int64 link index of each contact.
+        points: (k, 3) contact points in the base frame (m).
+        normals: (k, 3) unit inward normals in the base frame.
+        force_vectors: (k, 3) contact forces ``force · normal`` in the base frame (N).
+        point_speeds: (k,) speed of the robot's surface at each contact (m/s).
+        touching: role → indices (int64) of the contacts of that role's cuffs at or
+            above ``safety.release_force`` (roles: ``"elbow"``, ``"hand"``, ``"none"``).
+        skin_torque: (n,) Σ J_cᵀ f over the contacts: the joint torque the skin
+            explains (N·m).
+        skin_tangential: (n,) Σ F |J_c,j ⊥ n|: the largest torque a force of each
+            contact's size across its normal (which the skin cannot read) would put on
+            each joint (N·m).
+        tracking_error: max_j |q_j − q_cmd,j| against the last command (rad).
         hand_prev, alpha_prev: the hand state and arm angle before this cycle's
             behaviours (what time scaling shrinks the step back towards).
         hand_driven: a hand behaviour has driven the hand this cycle; the ones after it
@@ -56,19 +71,37 @@ class Cycle:
     qd: FloatArray
     skin: SkinInput
     frames: FloatArray
-    contacts: list[BaseContact]
-    point_speeds: list[float]
-    touching: dict[str, list[BaseContact]]
+    contacts: tuple[SkinContact, ...]
+    links: IntArray
+    points: FloatArray
+    normals: FloatArray
+    force_vectors: FloatArray
+    point_speeds: FloatArray
+    touching: dict[str, IntArray]
+    skin_torque: FloatArray
+    skin_tangential: FloatArray
+    tracking_error: float
     hand_prev: HandState
     alpha_prev: float
     hand_driven: bool = field(default=False)
     tau: FloatArray | None = None
     mass_matrix: FloatArray | None = None
 
+    def pushes(self, role: str) -> IntArray:
+        """Indices of the contacts of ``role``'s cuffs at or above the release force."""
+        return self.touching.get(role, _NONE)
 
-_SUM = np.add.reduce
-"""A sum of finite numbers is finite; one NaN or ±inf is not (the cheapest finiteness
-test of a small array: one ufunc call, no temporary)."""
+
+_NONE = np.zeros(0, dtype=np.int64)  # writable, as every index array the kernels take
+_EMPTY = np.zeros(0)
+_EMPTY3 = np.zeros((0, 3))
+
+
+def _finite(a: FloatArray) -> bool:
+    """Whether every value of a 1-D array is finite: a sum of finite numbers is finite,
+    one NaN or ±inf is not (the cheapest test of a handful of values: the sum of a
+    Python list, no ufunc call)."""
+    return math.isfinite(sum(a.tolist()))
 
 
 def invalid_input(state: JointState, skin: SkinInput, t: float, dof: int) -> str | None:
@@ -77,21 +110,19 @@ def invalid_input(state: JointState, skin: SkinInput, t: float, dof: int) -> str
     qd = np.asarray(state.qd, dtype=float)
     if q.shape != (dof,) or qd.shape != (dof,):
         return f"measured state has shapes {q.shape}, {qd.shape}, not ({dof},)"
-    if not (math.isfinite(_SUM(q)) and math.isfinite(_SUM(qd))):
+    if not (_finite(q) and _finite(qd)):
         return "measured joint state contains NaN or inf"
     if state.tau is not None:
         tau = np.asarray(state.tau, dtype=float)
         if tau.shape != (dof,):
             return f"measured joint torques have shape {tau.shape}, not ({dof},)"
-        if not math.isfinite(_SUM(tau)):
+        if not _finite(tau):
             return "measured joint torques contain NaN or inf"
     if not math.isfinite(t) or not math.isfinite(skin.stamp):
         return "time or skin stamp is not finite"
     for c in skin.contacts:
         point, normal = np.asarray(c.point, float), np.asarray(c.normal, float)
-        if not (
-            math.isfinite(_SUM(point)) and math.isfinite(_SUM(normal)) and math.isfinite(c.force)
-        ):
+        if not (_finite(point.ravel()) and _finite(normal.ravel()) and math.isfinite(c.force)):
             return f"contact on {c.cuff} contains NaN or inf"
     return None
 
@@ -110,53 +141,91 @@ class Sensing:
         self._link_index = {name: i for i, name in enumerate(robot.link_names)}
         self.roles: Mapping[str, str] = {c.name: c.role for c in robot.description.cuffs}
         self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
+        self._dof = n = robot.dof
+        c = robot.chain
+        self._chain = (c.B_first, c.C_next_T, c.C_tool_T, c.C_link_T)
+        self._tool = np.empty((4, 4))
+        self._zero = np.zeros(n)
+        self._zero.flags.writeable = False  # τ_skin of an untouched cycle
         safetouch.jit.warm_up(_KERNELS)
-        self._k = safetouch.jit.kernels(_KERNELS)
-        # Its arguments always have these types (the frames of ``fk_and_frames``, a
-        # ``BaseContact``'s computed point, the checked q̇): the compiled entry point.
-        n = robot.dof
-        self._point_speed = safetouch.jit.entry_point(
-            self._k.point_speed, np.zeros((n, 4, 4)), self._axes, 0, np.zeros(3), np.zeros(n)
+        k = safetouch.jit.kernels(_KERNELS)
+        # Their arguments always have these types (the checked q, q̇ and the command as
+        # C-ordered float64, the chain's read-only constants, fresh arrays): the compiled
+        # entry points (``safetouch.jit.entry_point``) skip numba's dispatch.
+        z, e = np.zeros(n), np.zeros((1, 3))
+        self._frames = safetouch.jit.entry_point(
+            k.frames_into, z, z, *self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
         )
+        self._contacts = safetouch.jit.entry_point(
+            k.contacts_into, np.zeros((n, 4, 4)), self._axes, z, np.zeros(1, dtype=np.int64),
+            e, e.copy(), np.zeros(1), e.copy(), np.zeros(1), z.copy(), z.copy(),
+        )  # fmt: skip
 
     def cycle(
-        self, state: JointState, skin: SkinInput, t: float, hand: HandState, alpha: float
+        self,
+        state: JointState,
+        skin: SkinInput,
+        t: float,
+        hand: HandState,
+        alpha: float,
+        q_cmd: FloatArray,
     ) -> Cycle:
-        """The cycle's view of the inputs (already passed by :func:`invalid_input`).
+        """The cycle's view of the inputs (already passed by :func:`invalid_input`);
+        ``q_cmd`` (n,) C-ordered float64 is the last command (for the tracking error).
 
         ``q`` and ``qd`` become C-contiguous float64 (the one layout the cycle's kernels
-        are compiled for; a copy only if they were not)."""
+        are compiled for; a copy only if they were not). The link frames T_i of ``q``
+        (compiled), then the k contacts in the base frame, p = R_i p_link + o_i and
+        n = R_i n_link (one stacked matrix product, the same arithmetic as
+        ``SkinContact.in_base``), then in one compiled call
+        (:func:`~safetouch.control.cycle_kernels.contacts_into`) their force vectors,
+        the speed of the arm's surface under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's
+        spatial twist at the point — and the skin's joint torque Σ J_cᵀ f.
+
+        Raises:
+            SkinError: a contact on a link the robot does not have.
+        """
         q = np.ascontiguousarray(state.q, dtype=float)
         qd = np.ascontiguousarray(state.qd, dtype=float)
-        _, F = kin.fk_and_frames(self.robot.chain, q)
-        contacts, speeds = self._base_contacts(skin.contacts, F, qd)
-        touching: dict[str, list[BaseContact]] = {}
-        for b in contacts:
-            if b.contact.force >= self.release_force:
-                role = self.roles.get(b.contact.cuff, "none")
-                touching.setdefault(role, []).append(b)
+        F = np.empty((self._dof, 4, 4))
+        err = float(self._frames(q, q_cmd, *self._chain, self._tool, F))
         tau = None if state.tau is None else np.ascontiguousarray(state.tau, dtype=float)
-        return Cycle(t, q, qd, skin, F, contacts, speeds, touching, hand, alpha, tau=tau)
-
-    def _base_contacts(
-        self, contacts: Sequence[SkinContact], F: FloatArray, qd: FloatArray
-    ) -> tuple[list[BaseContact], list[float]]:
-        """Contacts in the base frame and their surface-point speeds (m/s)."""
-        out: list[BaseContact] = []
-        speeds: list[float] = []
-        if not contacts:
-            return out, speeds
-        speed = self._point_speed
-        for c in contacts:
+        contacts = skin.contacts
+        k = len(contacts)
+        if not k:
+            e, z = _EMPTY3, self._zero
+            return Cycle(
+                t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
+                alpha, tau=tau,
+            )  # fmt: skip
+        links = np.empty(k, dtype=np.int64)
+        forces = np.empty(k)
+        found: dict[str, list[int]] = {}
+        for m, c in enumerate(contacts):
             i = self._link_index.get(c.link)
             if i is None:
                 raise SkinError(
                     f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
                     f"(cuff {c.cuff!r})"
                 )
-            b = c.in_base(F[i])
-            # Velocity of the surface point: Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ = v_s + ω_s × p for the
-            # link's spatial twist (v_s, ω_s) = Σⱼ≤ᵢ ξ'ⱼ q̇ⱼ (compiled, from the frames).
-            out.append(b)
-            speeds.append(float(speed(F, self._axes, i, b.point, qd)))
-        return out, speeds
+            links[m] = i
+            forces[m] = c.force
+            if c.force >= self.release_force:
+                found.setdefault(self.roles.get(c.cuff, "none"), []).append(m)
+        touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
+        local = np.array([c.point for c in contacts], dtype=float).reshape(k, 3, 1)
+        local_n = np.array([c.normal for c in contacts], dtype=float).reshape(k, 3, 1)
+        Fk = F[links]
+        R = Fk[:, :3, :3]
+        points = np.matmul(R, local)[..., 0] + Fk[:, :3, 3]
+        normals = np.ascontiguousarray(np.matmul(R, local_n)[..., 0])
+        vectors, speeds = np.empty((k, 3)), np.empty(k)
+        tau_skin, tangential = np.empty(self._dof), np.empty(self._dof)
+        self._contacts(
+            F, self._axes, qd, links, points, normals, forces, vectors, speeds, tau_skin,
+            tangential,
+        )  # fmt: skip
+        return Cycle(
+            t, q, qd, skin, F, contacts, links, points, normals, vectors, speeds, touching,
+            tau_skin, tangential, err, hand, alpha, tau=tau,
+        )  # fmt: skip

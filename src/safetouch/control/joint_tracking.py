@@ -21,6 +21,7 @@ s ≤ min_k v_max,k / |J_k q̇_des|.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -34,7 +35,7 @@ from safetouch.control.state import ControllerState, intent_pose
 from safetouch.control.types import JointCommand
 from safetouch.jit import entry_point, kernels, warm_up
 from safetouch.model import kinematics as kin
-from safetouch.model.lie import FloatArray, exp_so3, log_so3, norm3
+from safetouch.model.lie import FloatArray, norm3
 from safetouch.model.robot import Robot
 
 RESYNC_DISTANCE = 0.02
@@ -100,7 +101,7 @@ class JointTracking:
         dt = self.dt
         T_des = intent_pose(s)
         lo, hi = self._lo, self._hi
-        hand_moves = bool(s.hand_v.any())
+        hand_moves = any(s.hand_v.tolist())  # (a list: cheaper than ndarray.any)
         share = float(self.config.cycle.joint_speed_share) if hand_moves else 1.0
         q_ik = self.resolver.solve(T_des, s)
         solved = q_ik is not None
@@ -145,20 +146,38 @@ def time_scale(s: ControllerState, cycle: Cycle, k_s: float) -> FloatArray:
     """Shrink (or stretch) this cycle's task-space step to a share k_s of it.
 
     The hand moves k_s of the way from ``cycle.hand_prev`` (orientation along the
-    geodesic) and α k_s of the way from ``cycle.alpha_prev``. Slowed down (k_s < 1): the
-    behaviours' velocities are what was executed. Carried on (k_s > 1, the joints cannot
-    brake as hard as asked): the step was longer, but the behaviours keep the velocities
-    they asked for, or they would compound. Returns the (4, 4) scaled pose.
+    geodesic, R = R_prev exp(k_s log(R_prevᵀ R)), compiled:
+    :func:`~safetouch.control.attractor_kernels.scale_step_into`) and α k_s of the way
+    from ``cycle.alpha_prev``. Slowed down (k_s < 1): the behaviours' velocities are
+    what was executed. Carried on (k_s > 1, the joints cannot brake as hard as asked):
+    the step was longer, but the behaviours keep the velocities they asked for, or they
+    would compound. Returns the (4, 4) scaled pose.
     """
     h, prev = s.hand, cycle.hand_prev
-    R = prev.rotation @ exp_so3(k_s * log_so3(prev.rotation.T @ h.rotation))
-    p = prev.position + k_s * (h.position - prev.position)
+    p, R = np.empty(3), np.empty((3, 3))
+    if not _SCALE:  # numba's dispatch costs more than the step (``jit.entry_point``)
+        _SCALE.append(entry_point(kernels(attractor.KERNELS).scale_step_into, *_example()))
+    _SCALE[0](prev.position, prev.rotation, h.position, h.rotation, float(k_s), p, R)
     k = min(k_s, 1.0)
     s.hand = attractor.HandState(p, R, h.heading, h.speed * k, h.velocity * k)
     s.hand_v = s.hand_v * k_s
     s.guide_v = s.guide_v * k
     s.alpha = cycle.alpha_prev + k_s * (s.alpha - cycle.alpha_prev)
     s.alpha_rate *= k
-    T = np.eye(4)
+    T = _EYE4.copy()
     T[:3, :3], T[:3, 3] = R, p
     return T
+
+
+def _example() -> tuple[object, ...]:
+    """Arguments of the types :func:`time_scale` passes (the hand states' C-ordered
+    float64 arrays, a float share, fresh outputs)."""
+    z, R = np.zeros(3), np.eye(3)
+    return z, R, z, R, 0.5, np.empty(3), np.empty((3, 3))
+
+
+_EYE4 = np.eye(4)
+_EYE4.flags.writeable = False
+
+_SCALE: list[Callable[..., None]] = []
+"""The compiled entry point of ``scale_step_into``, once built."""

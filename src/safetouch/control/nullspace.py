@@ -173,19 +173,13 @@ class NullspaceElbowMotion:
         self.robot = robot
         self.config = config
         self.resolver = resolver
-        self._link = {name: i for i, name in enumerate(robot.link_names)}
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """This cycle's null-space joint velocity q̇_n (rad/s), left in the resolver
         (compiled: :func:`~safetouch.control.nullspace_kernels.elbow_into`)."""
-        pushes = cycle.touching.get(self.role, [])
-        k = len(pushes)
-        links = np.empty(k, dtype=np.int64)
-        points, forces = np.empty((k, 3)), np.empty((k, 3))
-        for i, c in enumerate(pushes):
-            links[i] = self._link[c.contact.link]
-            points[i] = c.point
-            forces[i] = c.force_vector
+        pushes = cycle.pushes(self.role)
+        links = cycle.links[pushes]
+        points, forces = cycle.points[pushes], cycle.force_vectors[pushes]
         self.resolver.elbow_step(
             s.q_ik, cycle.frames, links, points, forces, self.resolver.params, self.resolver.null_qd
         )

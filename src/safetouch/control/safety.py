@@ -28,7 +28,8 @@ from collections.abc import Sequence
 
 from safetouch.control.config import ControllerConfig
 from safetouch.control.types import SafetyEvent, SkinInput
-from safetouch.skin.cuff import BaseContact
+from safetouch.model.lie import FloatArray
+from safetouch.skin.cuff import SkinContact
 
 
 class SafetySupervisor:
@@ -64,15 +65,15 @@ class SafetySupervisor:
         self,
         t: float,
         skin: SkinInput,
-        contacts: Sequence[BaseContact],
-        point_speeds: Sequence[float],
+        contacts: Sequence[SkinContact],
+        point_speeds: Sequence[float] | FloatArray,
     ) -> str | None:
         """The reason to stop now, or None. Updates the force-rise memory.
 
         Args:
             t: cycle time (s).
             skin: the skin input of this cycle (stamp, faults).
-            contacts: its contacts in the base frame.
+            contacts: its contacts.
             point_speeds: speed (m/s) of the robot's surface at each contact point.
         """
         s = self.config.safety
@@ -86,8 +87,8 @@ class SafetySupervisor:
         elif skin.faults:
             reason = f"skin fault: {skin.faults[0]}"
         per_cuff: dict[str, float] = {}
-        for b, v in zip(contacts, point_speeds, strict=True):
-            cuff, f = b.contact.cuff, b.contact.force
+        for c, v in zip(contacts, point_speeds, strict=True):
+            cuff, f = c.cuff, c.force
             per_cuff[cuff] = max(per_cuff.get(cuff, 0.0), f)
             limit = self.config.stop_force_for(cuff)
             if reason is None and f > limit:
@@ -116,12 +117,12 @@ class SafetySupervisor:
             self._last_stamp = skin.stamp
         return reason
 
-    def update_release(self, t: float, contacts: Sequence[BaseContact]) -> bool:
+    def update_release(self, t: float, contacts: Sequence[SkinContact]) -> bool:
         """While stopped: resume if released and asked (or held released). True if resumed."""
         if not self.stopped:
             return False
         s = self.config.safety
-        released = all(b.contact.force < s.release_force for b in contacts)
+        released = all(c.force < s.release_force for c in contacts)
         if not released:
             self._released_since = None
             return False

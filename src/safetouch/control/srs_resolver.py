@@ -41,6 +41,7 @@ class SRSResolver:
     def __init__(self, robot: Robot, config: ControllerConfig) -> None:
         self.robot = robot
         self.config = config
+        self._dof = robot.dof
 
     @cached_property
     def _ik(self) -> tuple[Callable[..., tuple[int, float, float]], srs.ArmParams]:
@@ -73,7 +74,7 @@ class SRSResolver:
         ``T`` (4, 4), ``prefix`` (p,) and ``near`` (n,): C-ordered float64 arrays (not
         checked: the cycle's own arrays)."""
         ik_one, params = self._ik
-        out = np.empty((1, self.robot.dof))
+        out = np.empty((1, self._dof))
         count, _, _ = ik_one(T, float(alpha), prefix, 0, near, params, True, out)
         return out[0] if count == 1 else None
 

@@ -134,6 +134,8 @@ class ControllerState:
 
 
 _pose_cache: list[tuple[HandState, FloatArray]] = []
+_EYE4 = np.eye(4)
+_EYE4.flags.writeable = False
 
 
 def intent_pose(s: ControllerState) -> FloatArray:
@@ -143,7 +145,7 @@ def intent_pose(s: ControllerState) -> FloatArray:
     """
     if _pose_cache and _pose_cache[0][0] is s.hand:
         return _pose_cache[0][1]
-    T = np.eye(4)
+    T = _EYE4.copy()
     T[:3, :3] = s.hand.rotation
     T[:3, 3] = s.hand.position
     _pose_cache[:] = [(s.hand, T)]

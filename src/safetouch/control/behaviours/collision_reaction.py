@@ -70,12 +70,11 @@ from safetouch.control.safety import SafetySupervisor
 from safetouch.control.state import ControllerState
 from safetouch.control.types import JointCommand, SafetyEvent
 from safetouch.errors import ConfigError
-from safetouch.jit import entry_point, kernels, warm_up
+from safetouch.jit import entry_point, kernels
 from safetouch.model.dynamics import RigidBodyDynamics
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
-_JACOBIAN_KERNELS = "safetouch.control.power_force_limit_kernels"  # J_pᵀ f
 _OBSERVER_KERNELS = "safetouch.control.collision_kernels"  # the skin compensation
 
 STANDSTILL_SPEED = 0.02
@@ -122,28 +121,21 @@ class CollisionMonitor:
         self.active = c.enabled and self.thresholds is not None
         self._th = np.zeros(robot.dof) if self.thresholds is None else self.thresholds.as_array()
         self.observer = MomentumObserver(dynamics, c.observer_gain, config.cycle.dt)
-        self._link_index = {name: i for i, name in enumerate(robot.link_names)}
         self._started = False
         self._pinned = False  # the observer calls its kernel's entry point
         self.contact_point: FloatArray | None = None
         """Where the handled contact acts, link frame (m): the skin's point after a skin
         impact; None after a joint-torque detection (the link's centre of mass is
         assumed)."""
-        self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
         self._M = np.zeros((robot.dof, robot.dof))
         # r_{k−L}: the last L + 1 residuals, a ring; s: the filtered skin torque
         self._lag = max(0, round(c.skin_latency / config.cycle.dt))
         self._ring = np.zeros((self._lag + 1, robot.dof))
         self._ring_k = 0
         self._skin_lp = np.zeros(robot.dof)
-        self._skin_tau = np.zeros(robot.dof)  # stays zero: τ_skin of an untouched cycle
         self._th_eff = np.zeros(robot.dof)
         self._skin_tan_lp = np.zeros(robot.dof)
-        self.skin_tangential = np.zeros(robot.dof)
-        """Σ F |J_c,j ⊥ n| of the last :meth:`skin_torque` (n,) N·m."""
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
-        warm_up(_JACOBIAN_KERNELS)
-        self._jt = kernels(_JACOBIAN_KERNELS)
         kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
         # The cycle hands these two kernels the same types every time (its own (n,)
         # float64 arrays): their compiled entry points skip numba's dispatch.
@@ -153,10 +145,6 @@ class CollisionMonitor:
             0.5, 0.5, True, z.copy(), z.copy(),
         )  # fmt: skip
         self._above = entry_point(kc.any_above, z, self._th_eff)
-        self._torque_add = entry_point(
-            self._jt.joint_torque_add, np.zeros((robot.dof, 4, 4)), self._axes, 0,
-            np.zeros(3), np.zeros(3), 1.0, z.copy(), z.copy(),
-        )  # fmt: skip
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
@@ -171,25 +159,6 @@ class CollisionMonitor:
         """The observer's residual r (n,) N·m of the last cycle, None while inactive (the
         runner records it beside :attr:`thresholds`)."""
         return self.observer.residual if self.active and self._started else None
-
-    def skin_torque(self, cycle: Cycle) -> FloatArray:
-        """Σ J_cᵀ F over the skin's contacts (n,) N·m: what the skin explains. Also sets
-        :attr:`skin_tangential`, Σ F |J_c,j ⊥ n| (n,) N·m: the largest torque a force
-        of each contact's size across its normal (which the skin cannot read) would
-        put on each joint."""
-        n = self.robot.dof
-        out = np.zeros(n)
-        tangential = self.skin_tangential
-        tangential[:] = 0.0
-        if not cycle.contacts:
-            return out
-        add = self._torque_add
-        for b in cycle.contacts:
-            # Column j of the point Jacobian is v_j + ω_j × p; τ_j = (v_j + ω_j × p)·f.
-            i = self._link_index[b.contact.link]
-            f = float(b.contact.force)
-            add(cycle.frames, self._axes, i, b.point, b.normal, f, out, tangential)
-        return out
 
     def skin_impact(self, cycle: Cycle, s: ControllerState) -> bool:
         """Hand a skin impact stop to the collision reaction; whether it did.
@@ -211,10 +180,10 @@ class CollisionMonitor:
         ):
             return False
         col = s.collision
-        main = max(cycle.contacts, key=lambda b: b.contact.force)
-        col.link = self._link_index[main.contact.link]
-        self.contact_point = np.asarray(main.contact.point, float).copy()
-        col.force = np.sum([b.force_vector for b in cycle.contacts], axis=0)
+        main = max(range(len(cycle.contacts)), key=lambda c: cycle.contacts[c].force)
+        col.link = int(cycle.links[main])
+        self.contact_point = np.asarray(cycle.contacts[main].point, float).copy()
+        col.force = cycle.force_vectors.sum(axis=0)
         col.phase = "detected"
         col.since = cycle.t
         return True
@@ -244,8 +213,9 @@ class CollisionMonitor:
             # of it the skin may misread and by the friction it cannot read (one kernel).
             c = self.config
             touched = bool(cycle.contacts)
-            tau_skin = self.skin_torque(cycle) if touched else self._skin_tau
-            tangential = self.skin_tangential if touched else self._skin_tau
+            # τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n|, computed by
+            # the cycle's sensing (zero when nothing touches)
+            tau_skin, tangential = cycle.skin_torque, cycle.skin_tangential
             self._ring_k = self._compensate(
                 r,
                 self._ring,

@@ -69,11 +69,8 @@ class ElbowMotion:
         arc = s.arc
         if arc is None or not (arc[0] <= s.alpha <= arc[1]):
             arc = s.arc = redundancy.containing_arc(s.intervals, s.alpha)
-        pushes = cycle.touching.get(self.role, ())
-        points, forces = np.empty((len(pushes), 3)), np.empty((len(pushes), 3))
-        for i, c in enumerate(pushes):
-            points[i] = c.point
-            forces[i] = c.force_vector
+        pushes = cycle.pushes(self.role)
+        points, forces = cycle.points[pushes], cycle.force_vectors[pushes]
         rate = 0.0
         if arc is None:
             # Outside every feasible arc (the constraints moved): head for the nearest.
@@ -81,7 +78,8 @@ class ElbowMotion:
             rate = 0.0 if near is None else math.copysign(cfg.rate_max, near - s.alpha)
             if near is not None and abs(near - s.alpha) < cfg.rate_max * dt:
                 rate = (near - s.alpha) / dt
-        share = 0.5 * (1.0 if not s.hand_v.any() else self.config.cycle.joint_speed_share)
+        moving = any(s.hand_v.tolist())  # (a list: cheaper than ndarray.any)
+        share = 0.5 * (self.config.cycle.joint_speed_share if moving else 1.0)
         redundancy.alpha_step(
             s, cycle.frames, (points, forces), arc, rate, T_des, self._arm, share, self._params
         )

@@ -12,8 +12,6 @@ NaN/inf in the inputs is refused before any monitor runs
 
 from __future__ import annotations
 
-import numpy as np
-
 from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
 from safetouch.control.safety import SafetySupervisor
@@ -28,7 +26,7 @@ class TrackingMonitor:
 
     def check(self, cycle: Cycle, s: ControllerState) -> str | None:
         """The reason to stop, or None."""
-        err = float(np.abs(cycle.q - s.q).max())
+        err = cycle.tracking_error  # max |q − s.q|, computed by the cycle's sensing
         if err > self.limit:
             return f"tracking error {err:.3f} rad > {self.limit:g} rad"
         return None
@@ -43,4 +41,5 @@ class SkinMonitor:
 
     def check(self, cycle: Cycle, s: ControllerState) -> str | None:
         """The reason to stop, or None."""
-        return self.supervisor.check(cycle.t, cycle.skin, cycle.contacts, cycle.point_speeds)
+        speeds = cycle.point_speeds.tolist()  # Python floats: the checks are scalar
+        return self.supervisor.check(cycle.t, cycle.skin, cycle.contacts, speeds)

@@ -1,4 +1,5 @@
-"""Hand guiding: forearm contacts move the hand along the measured force (admittance).
+"""The oracle of hand guiding's admittance (the Python form before it was compiled into
+``attractor_kernels.guide_step_into``): forearm contacts move the hand along the force.
 
     M v̇ + D v = F_eff,   F_eff = sat(deadband(F)),   |v| ≤ v_max
 

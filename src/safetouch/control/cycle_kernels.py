@@ -1,0 +1,103 @@
+"""Compiled (numba) sensing of one control cycle: link frames and every skin contact.
+
+:meth:`safetouch.control.cycle.Sensing.cycle` is the public wrapper and documents the
+equations. Two calls do what the cycle's Python did per contact (a point-speed kernel
+call and a skin-torque kernel call, each with its own dispatch and temporaries):
+:func:`frames_into`, the forward kinematics of the measured q and the tracking error;
+:func:`contacts_into`, for all k contacts at once, their force vectors, the speed of the
+arm's surface under each, and the skin's joint torque Σ J_cᵀ f with its tangential bound.
+
+Not tracked by numba's cache: ``fk_one`` (:mod:`safetouch.model.kinematics_kernels`),
+``point_speed`` and ``joint_torque_add``
+(:mod:`safetouch.control.power_force_limit_kernels`) are compiled into this kernel; touch
+this file after changing them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safetouch.control.power_force_limit_kernels import joint_torque_add, point_speed
+from safetouch.jit import kernel, warm_up_hook
+from safetouch.model.kinematics_kernels import fk_one
+from safetouch.model.lie import FloatArray
+
+
+@kernel
+def frames_into(
+    q: FloatArray,
+    q_cmd: FloatArray,
+    B_first: FloatArray,
+    C_next_T: FloatArray,
+    C_tool_T: FloatArray,
+    C_link_T: FloatArray,
+    tool: FloatArray,
+    frames: FloatArray,
+) -> float:
+    """``tool`` (4, 4) and ``frames`` (n, 4, 4) ← the tool pose and link frames at ``q``
+    (n,) (the chain's ``B_first``, ``C_next_T``, ``C_tool_T``, ``C_link_T``); returns
+    the tracking error max_j |q_j − q_cmd,j| (rad)."""
+    fk_one(q, B_first, C_next_T, C_tool_T, C_link_T, tool, frames, True)
+    err = 0.0
+    for j in range(q.shape[0]):
+        e = abs(q[j] - q_cmd[j])
+        if j == 0 or e > err:
+            err = e
+    return err
+
+
+@kernel
+def contacts_into(
+    frames: FloatArray,
+    axes: FloatArray,
+    qd: FloatArray,
+    links: np.ndarray,
+    points: FloatArray,
+    normals: FloatArray,
+    forces: FloatArray,
+    force_vectors: FloatArray,
+    speeds: FloatArray,
+    tau_skin: FloatArray,
+    tangential: FloatArray,
+) -> None:
+    """For each contact c on link ``links[c]`` at the base-frame point ``points[c]``
+    with normal ``normals[c]`` (3,) and force ``forces[c]`` (N): ``force_vectors[c]`` ←
+    force · normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s); and ``tau_skin`` (n,)
+    ← Σ_c J_cᵀ f_c, ``tangential`` (n,) ← Σ_c F_c |J_c,j ⊥ n_c| (N·m, see
+    ``power_force_limit_kernels.joint_torque_add``), at the link ``frames`` (n, 4, 4)
+    with ``axes`` (n, 3) the joint axes in their link frames."""
+    for j in range(tau_skin.shape[0]):
+        tau_skin[j] = 0.0
+        tangential[j] = 0.0
+    for c in range(links.shape[0]):
+        i = links[c]
+        p = points[c]
+        u = normals[c]
+        f = forces[c]
+        for ax in range(3):
+            force_vectors[c, ax] = f * u[ax]
+        speeds[c] = point_speed(frames, axes, i, p, qd)
+        joint_torque_add(frames, axes, i, p, u, f, tau_skin, tangential)
+
+
+@warm_up_hook
+def _warm_up() -> None:
+    """Compile ``frames_into`` and ``contacts_into`` for the types ``Sensing`` passes
+    (the chain's constants are read-only float64 arrays, the link indices int64)."""
+    n = 2
+    eye = np.eye(4)
+
+    def frozen(a: FloatArray) -> FloatArray:
+        a.flags.writeable = False
+        return a
+
+    B = frozen(eye.copy())
+    CN = frozen(np.broadcast_to(eye, (n - 1, 4, 4)).copy())
+    CL = frozen(np.broadcast_to(eye, (n, 4, 4)).copy())
+    axes = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    z, p, F = np.zeros(n), np.zeros((1, 3)), np.empty((n, 4, 4))
+    frames_into(z, z, B, CN, B, CL, np.empty((4, 4)), F)
+    contacts_into(
+        F, axes, z, np.ones(1, dtype=np.int64), p, p.copy(), np.ones(1), p.copy(),
+        np.empty(1), np.empty(n), np.empty(n),
+    )  # fmt: skip
