@@ -1,0 +1,107 @@
+"""The cycle's compiled steps against the Python they replaced (issue 11, the cycle time).
+
+- hand guiding (``attractor_kernels.guide_step_into``) against the admittance oracle
+  ``reference_guidance.py`` and the attractor's barrier;
+- time scaling (``attractor_kernels.scale_step_into``) against R_prev exp(k log(R_prevᵀ R))
+  of ``safetouch.model.lie``;
+- the cycle's contacts in the base frame (``Sensing``) against ``SkinContact.in_base``:
+  bit-identical, as the commands are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import reference_guidance as ref
+
+import safetouch
+from safetouch.control import ControllerConfig
+from safetouch.control import attractor as att
+from safetouch.control.attractor_kernels import guide_step_into, scale_step_into
+from safetouch.control.behaviours import HandGuiding
+from safetouch.control.cycle import Sensing
+from safetouch.control.state import ControllerState
+from safetouch.control.types import JointState, SkinInput
+from safetouch.model.lie import exp_so3, log_so3
+from safetouch.skin.cuff import SkinContact
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_guiding_step_matches_the_admittance_oracle(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    base = ControllerConfig()
+    cfg = dataclasses.replace(
+        base, guiding=dataclasses.replace(base.guiding, force_max=15.0, speed_max=0.1)
+    )
+    g, a = cfg.guiding, cfg.attractor
+    params = HandGuiding(cfg).params
+    margin = a.obstacle_margin + a.tracking_allowance
+    for trial in range(300):
+        k = int(rng.integers(0, 4))
+        vectors = rng.normal(scale=rng.choice([0.5, 5.0, 30.0]), size=(k, 3))
+        pushes = np.flatnonzero(rng.uniform(size=k) < 0.7).astype(np.int64)
+        guiding = bool(rng.uniform() < 0.5)
+        guide_v = rng.normal(scale=rng.choice([0.01, 0.2]), size=3)
+        x = rng.normal(scale=0.3, size=3)
+        obstacles = att.pack_obstacles(
+            [safetouch.Sphere(x + rng.normal(scale=0.1, size=3), 0.03)] if trial % 3 else []
+        )
+        guide_new, v_new = np.full(3, np.nan), np.full(3, np.nan)
+        felt, speed = guide_step_into(
+            vectors, pushes, guiding, guide_v, x, obstacles, params, guide_new, v_new
+        )
+        f = sum((vectors[i] for i in pushes), np.zeros(3))
+        assert felt == (len(pushes) > 0 and np.linalg.norm(f) > g.deadband)
+        if not (guiding or felt):
+            assert speed == 0.0 and np.isnan(guide_new).all()
+            continue
+        want = ref.admittance_step(guide_v, f, g, cfg.cycle.dt)
+        np.testing.assert_allclose(guide_new, want, rtol=0, atol=1e-15)
+        assert speed == pytest.approx(np.linalg.norm(want), rel=1e-12, abs=1e-15)
+        v = att.barrier(x, want, obstacles, margin, a.barrier_gain, cfg.cycle.dt)
+        np.testing.assert_allclose(v_new, v, rtol=0, atol=1e-14)
+
+
+def test_time_scaling_step_matches_the_geodesic() -> None:
+    rng = np.random.default_rng(3)
+    for trial in range(400):
+        R_prev = exp_so3(rng.normal(size=3))
+        angle = [1e-9, 1e-4, 0.01, 1.0, np.pi - 1e-4][trial % 5]
+        axis = rng.normal(size=3)
+        R = R_prev @ exp_so3(angle * axis / np.linalg.norm(axis))
+        x_prev, x = rng.normal(size=3), rng.normal(size=3)
+        k_s = float(rng.uniform(0.0, 2.0))
+        x_new, R_new = np.empty(3), np.empty((3, 3))
+        scale_step_into(x_prev, R_prev, x, R, k_s, x_new, R_new)
+        want = R_prev @ exp_so3(k_s * log_so3(R_prev.T @ R))
+        np.testing.assert_allclose(R_new, want, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(x_new, x_prev + k_s * (x - x_prev), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["cora", "panda"])
+def test_sensed_contacts_are_in_base_bit_for_bit(name: str) -> None:
+    robot = safetouch.load_robot(name)
+    sensing = Sensing(robot, release_force=1.0)
+    hand = ControllerState.empty(robot.dof, robot.description.n_prefix).hand
+    rng = np.random.default_rng(4)
+    names = list(robot.link_names)
+    for _ in range(50):
+        q = robot.random_configuration(rng)
+        contacts = []
+        for cuff in robot.description.cuffs:
+            point = cuff.origin + rng.uniform() * cuff.length * cuff.axis + cuff.radius * cuff.zero
+            force = float(rng.choice([0.5, 5.0]))
+            contacts.append(SkinContact(cuff.name, cuff.link, point, -cuff.zero, force, 0, 0.0))
+        skin = SkinInput(0.0, tuple(contacts))
+        cycle = sensing.cycle(JointState(0.0, q, np.zeros(robot.dof)), skin, 0.0, hand, 0.0, q)
+        for m, c in enumerate(contacts):
+            b = c.in_base(cycle.frames[names.index(c.link)])
+            np.testing.assert_array_equal(cycle.points[m], b.point)
+            np.testing.assert_array_equal(cycle.normals[m], b.normal)
+            np.testing.assert_array_equal(cycle.force_vectors[m], b.force_vector)
+        for role, idx in cycle.touching.items():
+            assert all(contacts[i].force >= 1.0 for i in idx)
+            assert all(sensing.roles[contacts[i].cuff] == role for i in idx)
+        assert sum(len(v) for v in cycle.touching.values()) == sum(c.force >= 1.0 for c in contacts)
