@@ -121,6 +121,44 @@ def any_above(residual: FloatArray, th: FloatArray) -> bool:
     return False
 
 
+@kernel
+def check_residual(
+    M: FloatArray,
+    M_out: FloatArray,
+    r: FloatArray,
+    ring: FloatArray,
+    k: int,
+    tau_skin: FloatArray,
+    tangential: FloatArray,
+    gain: FloatArray,
+    lp: FloatArray,
+    tan_lp: FloatArray,
+    th0: FloatArray,
+    u: float,
+    mu: float,
+    touched: bool,
+    compensate: bool,
+    residual: FloatArray,
+    th: FloatArray,
+) -> tuple[int, bool]:
+    """One cycle of the collision monitor after the observer: ``M_out`` (n, n) C-ordered
+    ← M(q); with ``compensate``, :func:`compensate_skin` (``residual``, ``th`` ← r_{k−L}
+    minus the filtered skin torque and the widened thresholds), else ``residual`` ← r
+    and th = ``th0``; returns (the next ring slot, whether some |residual_i| > th_i)."""
+    n = r.shape[0]
+    for i in range(n):
+        for j in range(n):
+            M_out[i, j] = M[j, i]
+    if compensate:
+        k = compensate_skin(
+            r, ring, k, tau_skin, tangential, gain, lp, tan_lp, th0, u, mu, touched, residual, th
+        )
+        return k, any_above(residual, th)
+    for i in range(n):
+        residual[i] = r[i]
+    return k, any_above(residual, th0)
+
+
 @warm_up_hook
 def _warm_up() -> None:
     # pinocchio hands out its matrices as Fortran-ordered views, its vectors C-ordered.
@@ -136,3 +174,7 @@ def _warm_up() -> None:
         z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, z.copy(), z.copy()
     )
     any_above(z, np.ones(2))
+    check_residual(
+        M, np.zeros((2, 2)), z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5,
+        True, True, z.copy(), z.copy(),
+    )  # fmt: skip

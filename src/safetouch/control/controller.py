@@ -201,6 +201,7 @@ class HapticController:
             raise JointInputError(f"state.q is outside the joint limits (joints {bad}): {q}")
         q = np.clip(q, r.lower, r.upper)
         if s.target is not None and np.isnan(s.target[:3, :3]).any():
+            s.target = s.target.copy()  # a new target (the behaviours cache per target)
             s.target[:3, :3] = r.fk(q)[:3, :3]
         unreachable = None
         if s.target is not None:

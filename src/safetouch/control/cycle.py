@@ -87,9 +87,23 @@ class Cycle:
     tau: FloatArray | None = None
     mass_matrix: FloatArray | None = None
 
+    _rows: dict[str, slice] = field(default_factory=dict, repr=False)
+    """role → the rows of ``touching[role]`` as a slice, where they are consecutive."""
+
     def pushes(self, role: str) -> IntArray:
         """Indices of the contacts of ``role``'s cuffs at or above the release force."""
         return self.touching.get(role, _NONE)
+
+    def push_arrays(self, role: str) -> tuple[FloatArray, FloatArray]:
+        """The base-frame points and force vectors (each (m, 3) C-ordered, m and N) of
+        :meth:`pushes` (views where the rows are consecutive; do not modify them)."""
+        rows = self._rows.get(role)
+        if rows is not None:
+            return self.points[rows], self.force_vectors[rows]
+        ix = self.touching.get(role)
+        if ix is None:
+            return _EMPTY3, _EMPTY3
+        return self.points[ix], self.force_vectors[ix]
 
 
 _NONE = np.zeros(0, dtype=np.int64)  # writable, as every index array the kernels take
@@ -145,8 +159,7 @@ class Sensing:
         c = robot.chain
         self._chain = (c.B_first, c.C_next_T, c.C_tool_T, c.C_link_T)
         self._tool = np.empty((4, 4))
-        self._zero = np.zeros(n)
-        self._zero.flags.writeable = False  # τ_skin of an untouched cycle
+        self._zero = np.zeros(n)  # τ_skin of an untouched cycle (writable: one kernel type)
         safetouch.jit.warm_up(_KERNELS)
         k = safetouch.jit.kernels(_KERNELS)
         # Their arguments always have these types (the checked q, q̇ and the command as
@@ -158,7 +171,8 @@ class Sensing:
         )
         self._contacts = safetouch.jit.entry_point(
             k.contacts_into, np.zeros((n, 4, 4)), self._axes, z, np.zeros(1, dtype=np.int64),
-            e, e.copy(), np.zeros(1), e.copy(), np.zeros(1), z.copy(), z.copy(),
+            e, e.copy(), np.zeros(1), e.copy(), e.copy(), e.copy(), np.zeros(1), z.copy(),
+            z.copy(),
         )  # fmt: skip
 
     def cycle(
@@ -175,12 +189,12 @@ class Sensing:
 
         ``q`` and ``qd`` become C-contiguous float64 (the one layout the cycle's kernels
         are compiled for; a copy only if they were not). The link frames T_i of ``q``
-        (compiled), then the k contacts in the base frame, p = R_i p_link + o_i and
-        n = R_i n_link (one stacked matrix product, the same arithmetic as
-        ``SkinContact.in_base``), then in one compiled call
-        (:func:`~safetouch.control.cycle_kernels.contacts_into`) their force vectors,
-        the speed of the arm's surface under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's
-        spatial twist at the point — and the skin's joint torque Σ J_cᵀ f.
+        (compiled), then in one compiled call
+        (:func:`~safetouch.control.cycle_kernels.contacts_into`) the k contacts in the
+        base frame, p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s
+        arithmetic, bit for bit), their force vectors, the speed of the arm's surface
+        under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's spatial twist at the point — and
+        the skin's joint torque Σ J_cᵀ f.
 
         Raises:
             SkinError: a contact on a link the robot does not have.
@@ -198,34 +212,37 @@ class Sensing:
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
                 alpha, tau=tau,
             )  # fmt: skip
-        links = np.empty(k, dtype=np.int64)
-        forces = np.empty(k)
+        index = self._link_index
+        try:
+            links = np.array([index[c.link] for c in contacts], dtype=np.int64)
+        except KeyError:
+            c = next(c for c in contacts if c.link not in index)
+            raise SkinError(
+                f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
+                f"(cuff {c.cuff!r})"
+            ) from None
+        force_list = [c.force for c in contacts]
+        forces = np.array(force_list, dtype=float)
         found: dict[str, list[int]] = {}
-        for m, c in enumerate(contacts):
-            i = self._link_index.get(c.link)
-            if i is None:
-                raise SkinError(
-                    f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
-                    f"(cuff {c.cuff!r})"
-                )
-            links[m] = i
-            forces[m] = c.force
-            if c.force >= self.release_force:
-                found.setdefault(self.roles.get(c.cuff, "none"), []).append(m)
+        release, roles = self.release_force, self.roles
+        for m, f in enumerate(force_list):
+            if f >= release:
+                found.setdefault(roles.get(contacts[m].cuff, "none"), []).append(m)
         touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
-        local = np.array([c.point for c in contacts], dtype=float).reshape(k, 3, 1)
-        local_n = np.array([c.normal for c in contacts], dtype=float).reshape(k, 3, 1)
-        Fk = F[links]
-        R = Fk[:, :3, :3]
-        points = np.matmul(R, local)[..., 0] + Fk[:, :3, 3]
-        normals = np.ascontiguousarray(np.matmul(R, local_n)[..., 0])
-        vectors, speeds = np.empty((k, 3)), np.empty(k)
-        tau_skin, tangential = np.empty(self._dof), np.empty(self._dof)
+        # a role's contacts are usually consecutive (one cuff's, or the only one): rows
+        # of the contact arrays as a view then, not a copy
+        rows = {r: slice(ix[0], ix[-1] + 1) for r, ix in found.items() if ix[-1] - ix[0] < len(ix)}
+        local = np.array([c.point for c in contacts], dtype=float).reshape(k, 3)
+        local_n = np.array([c.normal for c in contacts], dtype=float).reshape(k, 3)
+        points, normals, vectors = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+        speeds, tau_skin, tangential = np.empty(k), np.empty(self._dof), np.empty(self._dof)
         self._contacts(
-            F, self._axes, qd, links, points, normals, forces, vectors, speeds, tau_skin,
-            tangential,
+            F, self._axes, qd, links, local, local_n, forces, points, normals, vectors, speeds,
+            tau_skin, tangential,
         )  # fmt: skip
-        return Cycle(
+        cycle = Cycle(
             t, q, qd, skin, F, contacts, links, points, normals, vectors, speeds, touching,
             tau_skin, tangential, err, hand, alpha, tau=tau,
         )  # fmt: skip
+        cycle._rows = rows
+        return cycle

@@ -4,8 +4,9 @@
 equations. Two calls do what the cycle's Python did per contact (a point-speed kernel
 call and a skin-torque kernel call, each with its own dispatch and temporaries):
 :func:`frames_into`, the forward kinematics of the measured q and the tracking error;
-:func:`contacts_into`, for all k contacts at once, their force vectors, the speed of the
-arm's surface under each, and the skin's joint torque Σ J_cᵀ f with its tangential bound.
+:func:`contacts_into`, for all k contacts at once, their base-frame points, normals and
+force vectors, the speed of the arm's surface under each, and the skin's joint torque
+Σ J_cᵀ f with its tangential bound.
 
 Not tracked by numba's cache: ``fk_one`` (:mod:`safetouch.model.kinematics_kernels`),
 ``point_speed`` and ``joint_torque_add``
@@ -15,12 +16,40 @@ this file after changing them.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from safetouch.control.power_force_limit_kernels import joint_torque_add, point_speed
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.kinematics_kernels import fk_one
 from safetouch.model.lie import FloatArray
+
+
+@intrinsic
+def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    """a·b + c rounded once (LLVM's ``llvm.fma.f64``, exact on every platform)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        f64 = ir.DoubleType()
+        fnty = ir.FunctionType(f64, [f64, f64, f64])
+        fn = builder.module.declare_intrinsic("llvm.fma", [f64], fnty)
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@kernel(inline="always")
+def _row_times(R: FloatArray, r: int, x: FloatArray) -> float:
+    """(R x)_r for a 3 × 3 block R with the rounding of numpy's ``R @ x`` here
+    (OpenBLAS's small ``dgemv``: fma(r₂, x₂, fma(r₀, x₀, r₁ x₁))), so that the cycle's
+    contacts are ``SkinContact.in_base``'s bit for bit and the commands stay as they were
+    (``tests/control/test_command_replay.py``)."""
+    return _fma(R[r, 2], x[2], _fma(R[r, 0], x[0], R[r, 1] * x[1]))
 
 
 @kernel
@@ -52,29 +81,37 @@ def contacts_into(
     axes: FloatArray,
     qd: FloatArray,
     links: np.ndarray,
+    points_link: FloatArray,
+    normals_link: FloatArray,
+    forces: FloatArray,
     points: FloatArray,
     normals: FloatArray,
-    forces: FloatArray,
     force_vectors: FloatArray,
     speeds: FloatArray,
     tau_skin: FloatArray,
     tangential: FloatArray,
 ) -> None:
-    """For each contact c on link ``links[c]`` at the base-frame point ``points[c]``
-    with normal ``normals[c]`` (3,) and force ``forces[c]`` (N): ``force_vectors[c]`` ←
-    force · normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s); and ``tau_skin`` (n,)
-    ← Σ_c J_cᵀ f_c, ``tangential`` (n,) ← Σ_c F_c |J_c,j ⊥ n_c| (N·m, see
-    ``power_force_limit_kernels.joint_torque_add``), at the link ``frames`` (n, 4, 4)
-    with ``axes`` (n, 3) the joint axes in their link frames."""
+    """For each contact c on link i = ``links[c]`` with point and normal (3,) in that
+    link's frame and force ``forces[c]`` (N), at the link ``frames`` (n, 4, 4):
+    ``points[c]``, ``normals[c]`` ← R_i p + o_i, R_i n (base frame);
+    ``force_vectors[c]`` ← force · normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s);
+    and ``tau_skin`` (n,) ← Σ_c J_cᵀ f_c, ``tangential`` (n,) ← Σ_c F_c |J_c,j ⊥ n_c|
+    (N·m, see ``power_force_limit_kernels.joint_torque_add``), ``axes`` (n, 3) the joint
+    axes in their link frames."""
     for j in range(tau_skin.shape[0]):
         tau_skin[j] = 0.0
         tangential[j] = 0.0
     for c in range(links.shape[0]):
         i = links[c]
+        F = frames[i]
+        x = points_link[c]
+        d = normals_link[c]
         p = points[c]
         u = normals[c]
         f = forces[c]
         for ax in range(3):
+            p[ax] = _row_times(F, ax, x) + F[ax, 3]
+            u[ax] = _row_times(F, ax, d)
             force_vectors[c, ax] = f * u[ax]
         speeds[c] = point_speed(frames, axes, i, p, qd)
         joint_torque_add(frames, axes, i, p, u, f, tau_skin, tangential)
@@ -98,6 +135,6 @@ def _warm_up() -> None:
     z, p, F = np.zeros(n), np.zeros((1, 3)), np.empty((n, 4, 4))
     frames_into(z, z, B, CN, B, CL, np.empty((4, 4)), F)
     contacts_into(
-        F, axes, z, np.ones(1, dtype=np.int64), p, p.copy(), np.ones(1), p.copy(),
-        np.empty(1), np.empty(n), np.empty(n),
+        F, axes, z, np.ones(1, dtype=np.int64), p, p.copy(), np.ones(1), p.copy(), p.copy(),
+        p.copy(), np.empty(1), np.empty(n), np.empty(n),
     )  # fmt: skip

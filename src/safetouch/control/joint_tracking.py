@@ -70,7 +70,7 @@ class JointTracking:
         self.resolver = resolver
         self.dt = config.cycle.dt
         self.limiter = limiter
-        n = robot.dof
+        self._n = n = robot.dof
         self.limits = joint_limits(
             robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit
         )
@@ -93,8 +93,11 @@ class JointTracking:
             k.step_bounds_and_scale, z, z, z, self.dt, self.limits, 1.0, z, z.copy(), self._work
         )
         self._track = entry_point(
-            k.track_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy()
+            k.track_ik_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy(), z.copy()
         )
+        self._qd_full = self._work[0]  # (q_ik − q)/dt, written by ``step_bounds_and_scale``
+        self._v_ff = np.zeros(n)
+        self._share = float(config.cycle.joint_speed_share)
 
     def command(self, cycle: Cycle, s: ControllerState) -> JointCommand | None:
         """The joint command of this cycle, or None if it came out non-finite."""
@@ -102,7 +105,7 @@ class JointTracking:
         T_des = intent_pose(s)
         lo, hi = self._lo, self._hi
         hand_moves = any(s.hand_v.tolist())  # (a list: cheaper than ndarray.any)
-        share = float(self.config.cycle.joint_speed_share) if hand_moves else 1.0
+        share = self._share if hand_moves else 1.0
         q_ik = self.resolver.solve(T_des, s)
         solved = q_ik is not None
         if q_ik is not None:
@@ -114,7 +117,7 @@ class JointTracking:
                 scale = 1.0
             if self.limiter is not None:
                 self.limiter.update(cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix)
-                scale = min(scale, self.limiter.scale((q_ik - s.q) / dt))
+                scale = min(scale, self.limiter.scale(self._qd_full))
             if abs(scale - 1.0) > 1e-9:
                 T_des = time_scale(s, cycle, scale)
                 q_ik = self.resolver.solve(T_des, s)
@@ -127,10 +130,10 @@ class JointTracking:
             s.hand_v = np.zeros(3)
             s.guide_v = np.zeros(3)
             q_ik = s.q_ik
-        v_ff = (q_ik - s.q_ik) / dt
+        q_new, qd = np.empty(self._n), np.empty(self._n)
+        # v_ff = (q_ik − q_ik,prev)/dt fed forward, the rest closed within the limits
+        held_back = self._track(s.q, q_ik, s.q_ik, lo, hi, self.limits, dt, self._v_ff, q_new, qd)
         s.q_ik = q_ik
-        q_new, qd = np.empty_like(q_ik), np.empty_like(q_ik)
-        held_back = self._track(s.q, q_ik, v_ff, lo, hi, self.limits, dt, q_new, qd)
         if not math.isfinite(held_back):
             return None
         s.q, s.qd = q_new, qd

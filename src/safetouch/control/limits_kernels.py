@@ -89,6 +89,26 @@ def track_into(
 
 
 @kernel
+def track_ik_into(
+    q: FloatArray,
+    q_ik: FloatArray,
+    q_ik_prev: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    limits: JointLimits,
+    dt: float,
+    v_ff: FloatArray,
+    q_new: FloatArray,
+    qd_new: FloatArray,
+) -> float:
+    """:func:`track_into` with the IK target's own velocity fed forward: v_ff ←
+    (q_ik − q_ik_prev)/dt (the control cycle's tracking, one call; all (n,))."""
+    for i in range(q.shape[0]):
+        v_ff[i] = (q_ik[i] - q_ik_prev[i]) / dt
+    return track_into(q, q_ik, v_ff, lo, hi, limits, dt, q_new, qd_new)
+
+
+@kernel
 def feasible_scale_of(qd_full: FloatArray, lo: FloatArray, hi: FloatArray, s_max: float) -> float:
     """:func:`~safetouch.control.limits.feasible_scale` (all (n,))."""
     s_lo = 0.0
@@ -144,6 +164,7 @@ def warm_up() -> None:
     limits = JointLimits(-o, o.copy(), o.copy(), o.copy())
     velocity_bounds_into(z, z, 1e-3, limits, z.copy(), z.copy())
     track_into(z, z, z, -o, o, limits, 1e-3, z.copy(), z.copy())
+    track_ik_into(z, z, z, -o, o, limits, 1e-3, z.copy(), z.copy(), z.copy())
     step_bounds_and_scale(z, z, z, 1e-3, limits, 1.0, z.copy(), z.copy(), np.zeros((3, 1)))
     feasible_scale_of(o, -o, o, 2.0)
     braking_speed_one(1.0, 1.0, 1e-3)  # limits.braking_speed_scalar calls it directly

@@ -177,9 +177,8 @@ class NullspaceElbowMotion:
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """This cycle's null-space joint velocity q̇_n (rad/s), left in the resolver
         (compiled: :func:`~safetouch.control.nullspace_kernels.elbow_into`)."""
-        pushes = cycle.pushes(self.role)
-        links = cycle.links[pushes]
-        points, forces = cycle.points[pushes], cycle.force_vectors[pushes]
+        links = cycle.links[cycle.pushes(self.role)]
+        points, forces = cycle.push_arrays(self.role)
         self.resolver.elbow_step(
             s.q_ik, cycle.frames, links, points, forces, self.resolver.params, self.resolver.null_qd
         )

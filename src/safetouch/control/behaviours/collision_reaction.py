@@ -55,6 +55,7 @@ configured hold time).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -136,15 +137,10 @@ class CollisionMonitor:
         self._th_eff = np.zeros(robot.dof)
         self._skin_tan_lp = np.zeros(robot.dof)
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
-        kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
-        # The cycle hands these two kernels the same types every time (its own (n,)
-        # float64 arrays): their compiled entry points skip numba's dispatch.
-        z = np.zeros(robot.dof)
-        self._compensate = entry_point(
-            kc.compensate_skin, z, self._ring.copy(), 0, z, z, z, z.copy(), z.copy(), z,
-            0.5, 0.5, True, z.copy(), z.copy(),
-        )  # fmt: skip
-        self._above = entry_point(kc.any_above, z, self._th_eff)
+        # The cycle hands ``check_residual`` the same types every time (its own (n,)
+        # float64 arrays, pinocchio's M): its compiled entry point, from the first check,
+        # skips numba's dispatch (the kernels are warmed up by the observer).
+        self._check: Callable[..., tuple[int, bool]] | None = None
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
@@ -204,40 +200,26 @@ class CollisionMonitor:
             self._pinned = True
         r = self.observer.update(cycle.q, cycle.qd, cycle.tau)
         M = self.observer.mass_matrix
-        if M is not None:  # M(q) once per cycle: the speed limiter takes it from here
-            np.copyto(self._M, M.T)
-            cycle.mass_matrix = self._M
-        th = self._th
-        if self.config.skin_compensation:
-            # r_{k−L} minus the filtered skin torque; the threshold widened by the share
-            # of it the skin may misread and by the friction it cannot read (one kernel).
-            c = self.config
-            touched = bool(cycle.contacts)
-            # τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n|, computed by
-            # the cycle's sensing (zero when nothing touches)
-            tau_skin, tangential = cycle.skin_torque, cycle.skin_tangential
-            self._ring_k = self._compensate(
-                r,
-                self._ring,
-                self._ring_k,
-                tau_skin,
-                tangential,
-                self._lp_gain,
-                self._skin_lp,
-                self._skin_tan_lp,
-                self._th,
-                c.skin_uncertainty,
-                c.skin_friction,
-                touched,
-                col.residual,
-                self._th_eff,
-            )
-            th = self._th_eff
-        else:
-            col.residual[:] = r
-        if col.phase != "none":
-            return None
-        if not self._above(col.residual, th):
+        assert M is not None  # set by every update
+        # M(q) once per cycle, C-ordered (the speed limiter takes it from the cycle); with
+        # ``skin_compensation``, r_{k−L} minus the filtered skin torque and the threshold
+        # widened by the share of it the skin may misread and by the friction it cannot
+        # read (τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n| come from the
+        # cycle's sensing, zero when nothing touches); then the detection: one kernel.
+        c = self.config
+        args = (
+            M, self._M, r, self._ring, self._ring_k, cycle.skin_torque, cycle.skin_tangential,
+            self._lp_gain, self._skin_lp, self._skin_tan_lp, self._th, c.skin_uncertainty,
+            c.skin_friction, bool(cycle.contacts), c.skin_compensation, col.residual,
+            self._th_eff,
+        )  # fmt: skip
+        if self._check is None:  # the entry point for the cycle's types (M: pinocchio's)
+            scratch = tuple(a.copy(order="K") if isinstance(a, np.ndarray) else a for a in args)
+            self._check = entry_point(kernels(_OBSERVER_KERNELS).check_residual, *scratch)
+        self._ring_k, hit = self._check(*args)
+        cycle.mass_matrix = self._M
+        th = self._th_eff if c.skin_compensation else self._th
+        if col.phase != "none" or not hit:
             return None
         ratio = np.abs(col.residual) / th
         above = np.flatnonzero(ratio > 1.0)

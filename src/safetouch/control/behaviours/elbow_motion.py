@@ -69,8 +69,7 @@ class ElbowMotion:
         arc = s.arc
         if arc is None or not (arc[0] <= s.alpha <= arc[1]):
             arc = s.arc = redundancy.containing_arc(s.intervals, s.alpha)
-        pushes = cycle.pushes(self.role)
-        points, forces = cycle.points[pushes], cycle.force_vectors[pushes]
+        points, forces = cycle.push_arrays(self.role)
         rate = 0.0
         if arc is None:
             # Outside every feasible arc (the constraints moved): head for the nearest.

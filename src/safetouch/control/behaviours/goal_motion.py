@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,10 @@ from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
 from safetouch.control.state import ControllerState
 from safetouch.jit import entry_point, kernels
+from safetouch.model.lie import FloatArray
+
+if TYPE_CHECKING:
+    from safetouch.control.attractor_kernels import AttractorParams
 
 
 class GoalMotion:
@@ -25,6 +30,13 @@ class GoalMotion:
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
         self.dt = config.cycle.dt
+        self._target: FloatArray | None = None
+        self._goal: tuple[FloatArray, FloatArray] = (np.zeros(3), np.eye(3))
+
+    @cached_property
+    def _params(self) -> AttractorParams:
+        """The attractor settings as the kernel takes them."""
+        return attractor.attractor_params(self.config.attractor)
 
     @cached_property
     def _step(self) -> Callable[..., float]:
@@ -49,12 +61,13 @@ class GoalMotion:
             s.hand_v = np.zeros(3)
             return
         h, T = s.hand, s.target
+        if T is not self._target:  # its position and rotation, contiguous, once per target
+            self._target = T
+            self._goal = (np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]))
         x, R, heading, v = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3)
         speed = self._step(
-            h.position, h.rotation, h.heading, float(h.speed), h.velocity,
-            np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
-            s.packed_obstacles, attractor.attractor_params(self.config.attractor), self.dt,
-            x, R, heading, v,
+            h.position, h.rotation, h.heading, float(h.speed), h.velocity, *self._goal,
+            s.packed_obstacles, self._params, self.dt, x, R, heading, v,
         )  # fmt: skip
         s.hand, s.hand_v = attractor.HandState(x, R, heading, speed, v), v
         cycle.hand_driven = True
