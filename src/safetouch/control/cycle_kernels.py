@@ -16,7 +16,8 @@ this file after changing them.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 import numpy as np
 from llvmlite import ir
@@ -29,8 +30,7 @@ from safetouch.model.kinematics_kernels import fk_one
 from safetouch.model.lie import FloatArray
 
 
-@intrinsic
-def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+def _fma_typed(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
     """a·b + c rounded once (LLVM's ``llvm.fma.f64``, exact on every platform)."""
     sig = types.float64(types.float64, types.float64, types.float64)
 
@@ -41,6 +41,9 @@ def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
         return builder.call(fn, args)
 
     return sig, codegen
+
+
+_fma: Callable[[float, float, float], float] = cast(Any, intrinsic(_fma_typed))
 
 
 @kernel(inline="always")
