@@ -169,10 +169,10 @@ class Sensing:
         self._frames = safetouch.jit.entry_point(
             k.frames_into, z, z, *self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
         )
-        self._contacts = safetouch.jit.entry_point(
-            k.contacts_into, np.zeros((n, 4, 4)), self._axes, z, np.zeros(1, dtype=np.int64),
-            e, e.copy(), np.zeros(1), e.copy(), e.copy(), e.copy(), np.zeros(1), z.copy(),
-            z.copy(),
+        self._sense = safetouch.jit.entry_point(
+            k.sense_into, z, z, z, *self._chain, np.empty((4, 4)), np.empty((n, 4, 4)),
+            self._axes, np.zeros(1, dtype=np.int64), e, e.copy(), np.zeros(1), e.copy(),
+            e.copy(), e.copy(), np.zeros(1), z.copy(), z.copy(),
         )  # fmt: skip
 
     def cycle(
@@ -188,10 +188,9 @@ class Sensing:
         ``q_cmd`` (n,) C-ordered float64 is the last command (for the tracking error).
 
         ``q`` and ``qd`` become C-contiguous float64 (the one layout the cycle's kernels
-        are compiled for; a copy only if they were not). The link frames T_i of ``q``
-        (compiled), then in one compiled call
-        (:func:`~safetouch.control.cycle_kernels.contacts_into`) the k contacts in the
-        base frame, p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s
+        are compiled for; a copy only if they were not). In one compiled call
+        (:func:`~safetouch.control.cycle_kernels.sense_into`): the link frames T_i of
+        ``q``, the tracking error, and the k contacts in the base frame, p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s
         arithmetic, bit for bit), their force vectors, the speed of the arm's surface
         under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's spatial twist at the point — and
         the skin's joint torque Σ J_cᵀ f.
@@ -202,11 +201,11 @@ class Sensing:
         q = np.ascontiguousarray(state.q, dtype=float)
         qd = np.ascontiguousarray(state.qd, dtype=float)
         F = np.empty((self._dof, 4, 4))
-        err = float(self._frames(q, q_cmd, *self._chain, self._tool, F))
         tau = None if state.tau is None else np.ascontiguousarray(state.tau, dtype=float)
         contacts = skin.contacts
         k = len(contacts)
         if not k:
+            err = float(self._frames(q, q_cmd, *self._chain, self._tool, F))
             e, z = _EMPTY3, self._zero
             return Cycle(
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
@@ -236,13 +235,13 @@ class Sensing:
         local_n = np.array([c.normal for c in contacts], dtype=float).reshape(k, 3)
         points, normals, vectors = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
         speeds, tau_skin, tangential = np.empty(k), np.empty(self._dof), np.empty(self._dof)
-        self._contacts(
-            F, self._axes, qd, links, local, local_n, forces, points, normals, vectors, speeds,
-            tau_skin, tangential,
+        err = self._sense(
+            q, qd, q_cmd, *self._chain, self._tool, F, self._axes, links, local, local_n,
+            forces, points, normals, vectors, speeds, tau_skin, tangential,
         )  # fmt: skip
         cycle = Cycle(
             t, q, qd, skin, F, contacts, links, points, normals, vectors, speeds, touching,
-            tau_skin, tangential, err, hand, alpha, tau=tau,
+            tau_skin, tangential, float(err), hand, alpha, tau=tau,
         )  # fmt: skip
         cycle._rows = rows
         return cycle

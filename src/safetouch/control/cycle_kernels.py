@@ -1,8 +1,9 @@
 """Compiled (numba) sensing of one control cycle: link frames and every skin contact.
 
 :meth:`safetouch.control.cycle.Sensing.cycle` is the public wrapper and documents the
-equations. Two calls do what the cycle's Python did per contact (a point-speed kernel
-call and a skin-torque kernel call, each with its own dispatch and temporaries):
+equations. One call (:func:`sense_into`; :func:`frames_into` alone when nothing touches)
+does what the cycle's Python did per contact (a base-frame transform, a point-speed
+kernel call and a skin-torque kernel call, each with its own dispatch and temporaries):
 :func:`frames_into`, the forward kinematics of the measured q and the tracking error;
 :func:`contacts_into`, for all k contacts at once, their base-frame points, normals and
 force vectors, the speed of the arm's surface under each, and the skin's joint torque
@@ -120,9 +121,42 @@ def contacts_into(
         joint_torque_add(frames, axes, i, p, u, f, tau_skin, tangential)
 
 
+@kernel
+def sense_into(
+    q: FloatArray,
+    qd: FloatArray,
+    q_cmd: FloatArray,
+    B_first: FloatArray,
+    C_next_T: FloatArray,
+    C_tool_T: FloatArray,
+    C_link_T: FloatArray,
+    tool: FloatArray,
+    frames: FloatArray,
+    axes: FloatArray,
+    links: np.ndarray,
+    points_link: FloatArray,
+    normals_link: FloatArray,
+    forces: FloatArray,
+    points: FloatArray,
+    normals: FloatArray,
+    force_vectors: FloatArray,
+    speeds: FloatArray,
+    tau_skin: FloatArray,
+    tangential: FloatArray,
+) -> float:
+    """:func:`frames_into` then :func:`contacts_into` (a touched cycle's sensing in one
+    call); returns the tracking error (rad)."""
+    err = frames_into(q, q_cmd, B_first, C_next_T, C_tool_T, C_link_T, tool, frames)
+    contacts_into(
+        frames, axes, qd, links, points_link, normals_link, forces, points, normals,
+        force_vectors, speeds, tau_skin, tangential,
+    )  # fmt: skip
+    return err
+
+
 @warm_up_hook
 def _warm_up() -> None:
-    """Compile ``frames_into`` and ``contacts_into`` for the types ``Sensing`` passes
+    """Compile ``frames_into`` and ``sense_into`` for the types ``Sensing`` passes
     (the chain's constants are read-only float64 arrays, the link indices int64)."""
     n = 2
     eye = np.eye(4)
@@ -137,7 +171,8 @@ def _warm_up() -> None:
     axes = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
     z, p, F = np.zeros(n), np.zeros((1, 3)), np.empty((n, 4, 4))
     frames_into(z, z, B, CN, B, CL, np.empty((4, 4)), F)
-    contacts_into(
-        F, axes, z, np.ones(1, dtype=np.int64), p, p.copy(), np.ones(1), p.copy(), p.copy(),
-        p.copy(), np.empty(1), np.empty(n), np.empty(n),
+    sense_into(
+        z, z, z, B, CN, B, CL, np.empty((4, 4)), F, axes, np.ones(1, dtype=np.int64), p,
+        p.copy(), np.ones(1), p.copy(), p.copy(), p.copy(), np.empty(1), np.empty(n),
+        np.empty(n),
     )  # fmt: skip
