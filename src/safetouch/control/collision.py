@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from safetouch.errors import DynamicsError
-from safetouch.jit import entry_point, kernels, warm_up
+from safetouch.jit import kernels, warm_up
 from safetouch.model.dynamics import RigidBodyDynamics
 from safetouch.model.lie import FloatArray
 
@@ -109,7 +109,7 @@ class MomentumObserver:
         self._M: FloatArray | None = None
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
-        self._step = self._k.observer_step  # numba's dispatcher until :meth:`pin_types`
+        self._step = self._k.observer_step
 
     @property
     def residual(self) -> FloatArray:
@@ -134,7 +134,9 @@ class MomentumObserver:
         the joint torque applied over the period that just ended (motor torque plus any
         modelled friction; MuJoCo's ``qfrc_actuator + qfrc_passive`` after ``mj_step``).
         All (n,) C-contiguous float64 arrays, not validated (hot path; another layout
-        would make numba compile a new specialisation). Rectangle rule:
+        would make numba compile a new specialisation; the collision monitor runs the same
+        step fused with its own checks, ``collision_kernels.observe_and_check``).
+        Rectangle rule:
 
             I_k = I_{k−1} + Δt (τ_{k−1} − β_{k−1} + r_{k−1}),   β = g(q) − C(q, q̇)ᵀ q̇
             r_k = K_O (M(q_k) q̇_k − p(0) − I_k)
@@ -147,17 +149,6 @@ class MomentumObserver:
         self._step(M, C, g, qd, tau, self.params, s.p0, s.integral, s.beta, s.residual)
         self._M = M
         return self.state.residual
-
-    def pin_types(self, q: FloatArray, qd: FloatArray, tau: FloatArray) -> None:
-        """From now on :meth:`update` calls the kernel's compiled entry point for the
-        types of these arguments (``safetouch.jit.entry_point``: no numba dispatch, ~10 µs
-        a cycle for the ``NamedTuple`` of gains). Only for a caller whose every later
-        ``q``, ``qd``, ``tau`` has exactly these types (C-contiguous float64 (n,), as
-        :class:`~safetouch.control.cycle.Sensing` hands them out): there is no check. The
-        state is untouched (the entry point is built on scratch copies)."""
-        M, C, g = self.dynamics.observer_terms(q, qd)
-        scratch = [a.copy() for a in self.state]
-        self._step = entry_point(self._k.observer_step, M, C, g, qd, tau, self.params, *scratch)
 
     @property
     def mass_matrix(self) -> FloatArray | None:

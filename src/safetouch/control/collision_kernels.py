@@ -159,6 +159,44 @@ def check_residual(
     return k, any_above(residual, th0)
 
 
+@kernel
+def observe_and_check(
+    M: FloatArray,
+    C: FloatArray,
+    g: FloatArray,
+    qd: FloatArray,
+    tau: FloatArray,
+    params: ObserverParams,
+    p0: FloatArray,
+    integral: FloatArray,
+    beta: FloatArray,
+    r: FloatArray,
+    M_out: FloatArray,
+    ring: FloatArray,
+    k: int,
+    tau_skin: FloatArray,
+    tangential: FloatArray,
+    gain: FloatArray,
+    lp: FloatArray,
+    tan_lp: FloatArray,
+    th0: FloatArray,
+    u: float,
+    mu: float,
+    touched: bool,
+    compensate: bool,
+    residual: FloatArray,
+    th: FloatArray,
+) -> tuple[int, bool]:
+    """:func:`observer_step` (the observer's state ``p0``, ``integral``, ``beta``, ``r``)
+    then :func:`check_residual` of its residual ``r``: the collision monitor's cycle in
+    one call."""
+    observer_step(M, C, g, qd, tau, params, p0, integral, beta, r)
+    return check_residual(
+        M, M_out, r, ring, k, tau_skin, tangential, gain, lp, tan_lp, th0, u, mu, touched,
+        compensate, residual, th,
+    )  # fmt: skip
+
+
 @warm_up_hook
 def _warm_up() -> None:
     # pinocchio hands out its matrices as Fortran-ordered views, its vectors C-ordered.
@@ -174,7 +212,8 @@ def _warm_up() -> None:
         z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, z.copy(), z.copy()
     )
     any_above(z, np.ones(2))
-    check_residual(
-        M, np.zeros((2, 2)), z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5,
-        True, True, z.copy(), z.copy(),
+    observe_and_check(
+        M, C, g, qd, np.zeros(2), ObserverParams(np.ones(2), 1e-3), *state, np.zeros((2, 2)),
+        np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, True, z.copy(),
+        z.copy(),
     )  # fmt: skip

@@ -190,10 +190,11 @@ class Sensing:
         ``q`` and ``qd`` become C-contiguous float64 (the one layout the cycle's kernels
         are compiled for; a copy only if they were not). In one compiled call
         (:func:`~safetouch.control.cycle_kernels.sense_into`): the link frames T_i of
-        ``q``, the tracking error, and the k contacts in the base frame, p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s
-        arithmetic, bit for bit), their force vectors, the speed of the arm's surface
-        under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's spatial twist at the point — and
-        the skin's joint torque Σ J_cᵀ f.
+        ``q``, the tracking error, and the k contacts in the base frame,
+        p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s arithmetic,
+        bit for bit), their force vectors, the speed of the arm's surface under each —
+        Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's spatial twist at the point — and the skin's
+        joint torque Σ J_cᵀ f.
 
         Raises:
             SkinError: a contact on a link the robot does not have.

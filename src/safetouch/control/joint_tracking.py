@@ -116,8 +116,12 @@ class JointTracking:
                 # A longer step than the barrier allowed could enter a margin.
                 scale = 1.0
             if self.limiter is not None:
-                self.limiter.update(cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix)
-                scale = min(scale, self.limiter.scale(self._qd_full))
+                scale = min(
+                    scale,
+                    self.limiter.update_and_scale(
+                        cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix, self._qd_full
+                    ),
+                )
             if abs(scale - 1.0) > 1e-9:
                 T_des = time_scale(s, cycle, scale)
                 q_ik = self.resolver.solve(T_des, s)

@@ -312,6 +312,7 @@ class LinkSpeedLimiter:
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
         self._refresh: Callable[..., None] | None = None  # entry points, from the 1st update
+        self._refresh_scale: Callable[..., float] = self._k.refresh_and_scale
         self._speed_scale: Callable[..., float] = self._k.speed_scale
 
     def update(
@@ -327,9 +328,21 @@ class LinkSpeedLimiter:
         (``Cycle.frames``): C-contiguous float64, not validated (hot path).
         ``mass_matrix``: M(q) (n, n) C-ordered if the cycle has it already
         (``Cycle.mass_matrix``, from the momentum observer); else one ``crba`` here."""
+        self.update_and_scale(q, qd, frames, mass_matrix, None)
+
+    def update_and_scale(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        frames: FloatArray,
+        mass_matrix: FloatArray | None,
+        qd_des: FloatArray | None,
+    ) -> float:
+        """:meth:`update`, then :meth:`scale` of ``qd_des`` (n,) C-contiguous float64
+        rad/s in the same kernel call (1 for ``qd_des`` None or no points)."""
         k = len(self.points)
         if not k:
-            return
+            return 1.0
         M = mass_matrix
         if M is None:
             dyn = self.dynamics
@@ -345,11 +358,15 @@ class LinkSpeedLimiter:
         args = (frames, M, qd, start, count, self.params, self.jacobians, self.caps)
         if self._refresh is None:  # the first call (the refresh is idempotent)
             # Every later call has these types (C-ordered float64, Python ints): the
-            # compiled entry point skips numba's dispatch (~10 µs for the NamedTuple).
+            # compiled entry points skip numba's dispatch (~10 µs for the NamedTuple).
             self._refresh = entry_point(self._k.refresh_caps, *args)
             self._speed_scale = entry_point(self._k.speed_scale, self.jacobians, self.caps, qd)
+            self._refresh_scale = entry_point(self._k.refresh_and_scale, *args, qd)
+        elif qd_des is not None:
+            return float(self._refresh_scale(*args, qd_des))
         else:
             self._refresh(*args)
+        return 1.0 if qd_des is None else self.scale(qd_des)
 
     def scale(self, qd: FloatArray) -> float:
         """Largest s ≤ 1 with s·|J_k q̇| ≤ v_max,k for every point (1 if none binds).

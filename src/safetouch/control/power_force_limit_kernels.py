@@ -209,6 +209,24 @@ def speed_scale(jacobians: FloatArray, caps: FloatArray, qd: FloatArray) -> floa
 
 
 @kernel
+def refresh_and_scale(
+    frames: FloatArray,
+    M: FloatArray,
+    qd: FloatArray,
+    start: int,
+    count: int,
+    params: LimiterParams,
+    jacobians: FloatArray,
+    caps: FloatArray,
+    qd_des: FloatArray,
+) -> float:
+    """:func:`refresh_caps` then :func:`speed_scale` of ``qd_des`` (n,): the control
+    cycle's limiter in one call."""
+    refresh_caps(frames, M, qd, start, count, params, jacobians, caps)
+    return speed_scale(jacobians, caps, qd_des)
+
+
+@kernel
 def joint_torque_add(
     frames: FloatArray,
     axes: FloatArray,
@@ -272,5 +290,6 @@ def _warm_up() -> None:
     # pinocchio's crba returns M C-ordered (the limiter makes sure of it).
     refresh_caps(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps)
     speed_scale(jac, caps, np.zeros(n))
+    refresh_and_scale(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps, np.zeros(n))
     joint_torque_add(frames, axes, 1, np.zeros(3), np.zeros(3), 0.0, np.zeros(n), np.zeros(n))
     point_speed(frames, axes, 1, np.zeros(3), np.zeros(n))

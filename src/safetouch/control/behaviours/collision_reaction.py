@@ -123,7 +123,6 @@ class CollisionMonitor:
         self._th = np.zeros(robot.dof) if self.thresholds is None else self.thresholds.as_array()
         self.observer = MomentumObserver(dynamics, c.observer_gain, config.cycle.dt)
         self._started = False
-        self._pinned = False  # the observer calls its kernel's entry point
         self.contact_point: FloatArray | None = None
         """Where the handled contact acts, link frame (m): the skin's point after a skin
         impact; None after a joint-torque detection (the link's centre of mass is
@@ -137,7 +136,7 @@ class CollisionMonitor:
         self._th_eff = np.zeros(robot.dof)
         self._skin_tan_lp = np.zeros(robot.dof)
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
-        # The cycle hands ``check_residual`` the same types every time (its own (n,)
+        # The cycle hands ``observe_and_check`` the same types every time (its own (n,)
         # float64 arrays, pinocchio's M): its compiled entry point, from the first check,
         # skips numba's dispatch (the kernels are warmed up by the observer).
         self._check: Callable[..., tuple[int, bool]] | None = None
@@ -195,27 +194,23 @@ class CollisionMonitor:
             self._started = True
             col.residual[:] = 0.0
             return None
-        if not self._pinned:  # the observer's entry point, for the cycle's array types
-            self.observer.pin_types(cycle.q, cycle.qd, cycle.tau)
-            self._pinned = True
-        r = self.observer.update(cycle.q, cycle.qd, cycle.tau)
-        M = self.observer.mass_matrix
-        assert M is not None  # set by every update
-        # M(q) once per cycle, C-ordered (the speed limiter takes it from the cycle); with
+        # One kernel: the observer's step (M, C, g from pinocchio), M(q) once per cycle,
+        # C-ordered (the speed limiter takes it from the cycle); with
         # ``skin_compensation``, r_{k−L} minus the filtered skin torque and the threshold
         # widened by the share of it the skin may misread and by the friction it cannot
         # read (τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n| come from the
-        # cycle's sensing, zero when nothing touches); then the detection: one kernel.
-        c = self.config
+        # cycle's sensing, zero when nothing touches); then the detection.
+        obs, c = self.observer, self.config
+        M, C, g = self.dynamics.observer_terms(cycle.q, cycle.qd)
         args = (
-            M, self._M, r, self._ring, self._ring_k, cycle.skin_torque, cycle.skin_tangential,
-            self._lp_gain, self._skin_lp, self._skin_tan_lp, self._th, c.skin_uncertainty,
-            c.skin_friction, bool(cycle.contacts), c.skin_compensation, col.residual,
-            self._th_eff,
+            M, C, g, cycle.qd, cycle.tau, obs.params, *obs.state, self._M, self._ring,
+            self._ring_k, cycle.skin_torque, cycle.skin_tangential, self._lp_gain,
+            self._skin_lp, self._skin_tan_lp, self._th, c.skin_uncertainty, c.skin_friction,
+            bool(cycle.contacts), c.skin_compensation, col.residual, self._th_eff,
         )  # fmt: skip
-        if self._check is None:  # the entry point for the cycle's types (M: pinocchio's)
+        if self._check is None:  # the entry point for the cycle's types (M, C: pinocchio's)
             scratch = tuple(a.copy(order="K") if isinstance(a, np.ndarray) else a for a in args)
-            self._check = entry_point(kernels(_OBSERVER_KERNELS).check_residual, *scratch)
+            self._check = entry_point(kernels(_OBSERVER_KERNELS).observe_and_check, *scratch)
         self._ring_k, hit = self._check(*args)
         cycle.mass_matrix = self._M
         th = self._th_eff if c.skin_compensation else self._th
