@@ -26,6 +26,7 @@ translated to the joint's support point at the reference configuration,
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,22 +278,25 @@ KERNELS = "safetouch.model.kinematics_kernels"
 """The compiled FK kernels (loaded on first use by :func:`safetouch.jit.kernels`)."""
 
 
+_FK_ENTRY: dict[int, tuple[Chain, Callable[..., None]]] = {}
+"""id(chain) → (the chain, ``fk_one``'s compiled entry point for its constants' types)."""
+
+
 def _fk_one(chain: Chain, q: FloatArray, frames: bool) -> tuple[FloatArray, FloatArray]:
     tool = np.empty((4, 4))
     F = np.empty((chain.dof, 4, 4)) if frames else np.empty((1, 4, 4))
     qq = np.ascontiguousarray(q, dtype=np.float64)
     if not qq.flags.writeable:  # the one type the kernel is compiled (warmed up) for
         qq = qq.copy()
-    jit.kernels(KERNELS).fk_one(
-        qq,
-        chain.B_first,
-        chain.C_next_T,
-        chain.C_tool_T,
-        chain.C_link_T,
-        tool,
-        F,
-        frames,
-    )
+    args = (qq, chain.B_first, chain.C_next_T, chain.C_tool_T, chain.C_link_T, tool, F, frames)
+    entry = _FK_ENTRY.get(id(chain))
+    if entry is None or entry[0] is not chain:
+        # The arguments' types never change for a chain (its read-only constants, a
+        # writable C-ordered q, fresh outputs, a bool): call the compiled entry point,
+        # not numba's dispatch (``safetouch.jit.entry_point``; it runs the kernel once).
+        _FK_ENTRY[id(chain)] = (chain, jit.entry_point(jit.kernels(KERNELS).fk_one, *args))
+        return tool, F
+    entry[1](*args)
     return tool, F
 
 
