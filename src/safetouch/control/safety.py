@@ -43,6 +43,7 @@ class SafetySupervisor:
         self._released_since: float | None = None
         self._last_stamp: float | None = None
         self._history: deque[tuple[float, dict[str, float]]] = deque()
+        self._stop_force: dict[str, float] = {}  # cuff → its stop threshold (N), as met
 
     @property
     def stop_reason(self) -> str | None:
@@ -90,7 +91,9 @@ class SafetySupervisor:
         for c, v in zip(contacts, point_speeds, strict=True):
             cuff, f = c.cuff, c.force
             per_cuff[cuff] = max(per_cuff.get(cuff, 0.0), f)
-            limit = self.config.stop_force_for(cuff)
+            limit = self._stop_force.get(cuff)
+            if limit is None:
+                limit = self._stop_force[cuff] = self.config.stop_force_for(cuff)
             if reason is None and f > limit:
                 reason = f"force {f:.1f} N on {cuff} > {limit:g} N"
             if reason is None and f >= s.moving_touch_force and v > s.moving_link_speed:
