@@ -11,6 +11,7 @@ import numpy as np
 
 from safetouch.control.collision import ObserverParams, ObserverState
 from safetouch.jit import kernel, warm_up_hook
+from safetouch.model.dynamics import ObserverTerms
 from safetouch.model.lie import FloatArray
 
 
@@ -65,8 +66,22 @@ def observer_step(
 
 
 @kernel
-def compensate_skin(
-    r: FloatArray,
+def any_above(residual: FloatArray, th: FloatArray) -> bool:
+    """Whether some |r_i| / th_i > 1 (the collision monitor's detection; (n,) N·m)."""
+    for i in range(residual.shape[0]):
+        if abs(residual[i]) / th[i] > 1.0:
+            return True
+    return False
+
+
+@kernel
+def observe_and_check(
+    terms: ObserverTerms,
+    qd: FloatArray,
+    tau: FloatArray,
+    params: ObserverParams,
+    state: ObserverState,
+    M_out: FloatArray,
     ring: FloatArray,
     k: int,
     tau_skin: FloatArray,
@@ -78,17 +93,34 @@ def compensate_skin(
     u: float,
     mu: float,
     touched: bool,
+    compensate: bool,
     residual: FloatArray,
     th: FloatArray,
-) -> int:
-    """One cycle of the collision monitor's skin compensation (the equations are in
-    :mod:`safetouch.control.behaviours.collision_reaction`); returns the next ring slot.
+) -> tuple[int, bool]:
+    """The collision monitor's cycle in one call (the equations are in
+    :mod:`safetouch.control.behaviours.collision_reaction`); returns (the next ring
+    slot, whether some |residual_i| > th_i).
 
-    ring[k] ← r, then residual ← ring[k + 1] (r_{k−L}); while ``touched`` or the filtered
-    skin torque ``lp`` has not decayed: lp, tan_lp ← first-order filters (``gain`` K_O Δt)
-    of τ_skin and of the tangential bound t, residual −= lp and th = th0 + u max(|τ_skin|,
-    |lp|) + μ max(t, tan_lp); else th = th0 (all (n,); ring (L + 1, n))."""
+    :func:`observer_step` with pinocchio's ``terms`` M, C, g, updating the observer's
+    ``state`` (its residual r); ``M_out`` (n, n) C-ordered ← M(q). With ``compensate``,
+    the skin compensation: ring[k] ← r, then residual ← ring[k + 1] (r_{k−L}); while
+    ``touched`` or the filtered skin torque ``lp`` has not decayed: lp, tan_lp ←
+    first-order filters (``gain`` K_O Δt) of τ_skin and of the tangential bound t,
+    residual −= lp and
+    th = th0 + u max(|τ_skin|, |lp|) + μ max(t, tan_lp); else th = th0 (all (n,); ring
+    (L + 1, n)). Without: residual ← r, compared with ``th0``.
+    """
+    M, C, g = terms
+    r = state.residual
+    observer_step(M, C, g, qd, tau, params, state.p0, state.integral, state.beta, r)
     n = r.shape[0]
+    for i in range(n):
+        for j in range(n):
+            M_out[i, j] = M[j, i]
+    if not compensate:
+        for i in range(n):
+            residual[i] = r[i]
+        return k, any_above(residual, th0)
     ring[k, :] = r
     k = (k + 1) % ring.shape[0]
     active = touched
@@ -109,92 +141,7 @@ def compensate_skin(
             lp[i] = 0.0
             tan_lp[i] = 0.0
             th[i] = th0[i]
-    return k
-
-
-@kernel
-def any_above(residual: FloatArray, th: FloatArray) -> bool:
-    """Whether some |r_i| / th_i > 1 (the collision monitor's detection; (n,) N·m)."""
-    for i in range(residual.shape[0]):
-        if abs(residual[i]) / th[i] > 1.0:
-            return True
-    return False
-
-
-@kernel
-def check_residual(
-    M: FloatArray,
-    M_out: FloatArray,
-    r: FloatArray,
-    ring: FloatArray,
-    k: int,
-    tau_skin: FloatArray,
-    tangential: FloatArray,
-    gain: FloatArray,
-    lp: FloatArray,
-    tan_lp: FloatArray,
-    th0: FloatArray,
-    u: float,
-    mu: float,
-    touched: bool,
-    compensate: bool,
-    residual: FloatArray,
-    th: FloatArray,
-) -> tuple[int, bool]:
-    """One cycle of the collision monitor after the observer: ``M_out`` (n, n) C-ordered
-    ← M(q); with ``compensate``, :func:`compensate_skin` (``residual``, ``th`` ← r_{k−L}
-    minus the filtered skin torque and the widened thresholds), else ``residual`` ← r
-    and th = ``th0``; returns (the next ring slot, whether some |residual_i| > th_i)."""
-    n = r.shape[0]
-    for i in range(n):
-        for j in range(n):
-            M_out[i, j] = M[j, i]
-    if compensate:
-        k = compensate_skin(
-            r, ring, k, tau_skin, tangential, gain, lp, tan_lp, th0, u, mu, touched, residual, th
-        )
-        return k, any_above(residual, th)
-    for i in range(n):
-        residual[i] = r[i]
-    return k, any_above(residual, th0)
-
-
-@kernel
-def observe_and_check(
-    M: FloatArray,
-    C: FloatArray,
-    g: FloatArray,
-    qd: FloatArray,
-    tau: FloatArray,
-    params: ObserverParams,
-    p0: FloatArray,
-    integral: FloatArray,
-    beta: FloatArray,
-    r: FloatArray,
-    M_out: FloatArray,
-    ring: FloatArray,
-    k: int,
-    tau_skin: FloatArray,
-    tangential: FloatArray,
-    gain: FloatArray,
-    lp: FloatArray,
-    tan_lp: FloatArray,
-    th0: FloatArray,
-    u: float,
-    mu: float,
-    touched: bool,
-    compensate: bool,
-    residual: FloatArray,
-    th: FloatArray,
-) -> tuple[int, bool]:
-    """:func:`observer_step` (the observer's state ``p0``, ``integral``, ``beta``, ``r``)
-    then :func:`check_residual` of its residual ``r``: the collision monitor's cycle in
-    one call."""
-    observer_step(M, C, g, qd, tau, params, p0, integral, beta, r)
-    return check_residual(
-        M, M_out, r, ring, k, tau_skin, tangential, gain, lp, tan_lp, th0, u, mu, touched,
-        compensate, residual, th,
-    )  # fmt: skip
+    return k, any_above(residual, th)
 
 
 @warm_up_hook
@@ -208,12 +155,8 @@ def _warm_up() -> None:
     momentum_beta_into(M, C, g, qd, state.p0, state.beta)
     observer_step(M, C, g, qd, np.zeros(2), ObserverParams(np.ones(2), 1e-3), *state)
     z = np.zeros(2)
-    compensate_skin(
-        z, np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, z.copy(), z.copy()
-    )
-    any_above(z, np.ones(2))
     observe_and_check(
-        M, C, g, qd, np.zeros(2), ObserverParams(np.ones(2), 1e-3), *state, np.zeros((2, 2)),
-        np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True, True, z.copy(),
-        z.copy(),
+        ObserverTerms(M, C, g), qd, np.zeros(2), ObserverParams(np.ones(2), 1e-3), state,
+        np.zeros((2, 2)), np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True,
+        True, z.copy(), z.copy(),
     )  # fmt: skip

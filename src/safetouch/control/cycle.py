@@ -167,10 +167,10 @@ class Sensing:
         # entry points (``safetouch.jit.entry_point``) skip numba's dispatch.
         z, e = np.zeros(n), np.zeros((1, 3))
         self._frames = safetouch.jit.entry_point(
-            k.frames_into, z, z, *self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
+            k.frames_into, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
         )
         self._sense = safetouch.jit.entry_point(
-            k.sense_into, z, z, z, *self._chain, np.empty((4, 4)), np.empty((n, 4, 4)),
+            k.sense_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4)),
             self._axes, np.zeros(1, dtype=np.int64), e, e.copy(), np.zeros(1), e.copy(),
             e.copy(), e.copy(), np.zeros(1), z.copy(), z.copy(),
         )  # fmt: skip
@@ -206,7 +206,7 @@ class Sensing:
         contacts = skin.contacts
         k = len(contacts)
         if not k:
-            err = float(self._frames(q, q_cmd, *self._chain, self._tool, F))
+            err = float(self._frames(q, q_cmd, self._chain, self._tool, F))
             e, z = _EMPTY3, self._zero
             return Cycle(
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
@@ -237,7 +237,7 @@ class Sensing:
         points, normals, vectors = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
         speeds, tau_skin, tangential = np.empty(k), np.empty(self._dof), np.empty(self._dof)
         err = self._sense(
-            q, qd, q_cmd, *self._chain, self._tool, F, self._axes, links, local, local_n,
+            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, local, local_n,
             forces, points, normals, vectors, speeds, tau_skin, tangential,
         )  # fmt: skip
         cycle = Cycle(

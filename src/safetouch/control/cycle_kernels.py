@@ -1,13 +1,13 @@
 """Compiled (numba) sensing of one control cycle: link frames and every skin contact.
 
 :meth:`safetouch.control.cycle.Sensing.cycle` is the public wrapper and documents the
-equations. One call (:func:`sense_into`; :func:`frames_into` alone when nothing touches)
-does what the cycle's Python did per contact (a base-frame transform, a point-speed
-kernel call and a skin-torque kernel call, each with its own dispatch and temporaries):
-:func:`frames_into`, the forward kinematics of the measured q and the tracking error;
-:func:`contacts_into`, for all k contacts at once, their base-frame points, normals and
-force vectors, the speed of the arm's surface under each, and the skin's joint torque
-Σ J_cᵀ f with its tangential bound.
+equations. One call does what the cycle's Python did per contact (a base-frame
+transform, a point-speed kernel call and a skin-torque kernel call, each with its own
+dispatch and temporaries): :func:`frames_into` (alone when nothing touches), the forward
+kinematics of the measured q and the tracking error; :func:`sense_into`, that and for
+all k contacts at once their base-frame points, normals and force vectors, the speed of
+the arm's surface under each, and the skin's joint torque Σ J_cᵀ f with its tangential
+bound.
 
 Not tracked by numba's cache: ``fk_one`` (:mod:`safetouch.model.kinematics_kernels`),
 ``point_speed`` and ``joint_torque_add``
@@ -29,6 +29,9 @@ from safetouch.control.power_force_limit_kernels import joint_torque_add, point_
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.kinematics_kernels import fk_one
 from safetouch.model.lie import FloatArray
+
+ChainArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+"""A chain's FK constants ``(B_first, C_next_T, C_tool_T, C_link_T)`` (read-only)."""
 
 
 def _fma_typed(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
@@ -58,19 +61,12 @@ def _row_times(R: FloatArray, r: int, x: FloatArray) -> float:
 
 @kernel
 def frames_into(
-    q: FloatArray,
-    q_cmd: FloatArray,
-    B_first: FloatArray,
-    C_next_T: FloatArray,
-    C_tool_T: FloatArray,
-    C_link_T: FloatArray,
-    tool: FloatArray,
-    frames: FloatArray,
+    q: FloatArray, q_cmd: FloatArray, chain: ChainArrays, tool: FloatArray, frames: FloatArray
 ) -> float:
     """``tool`` (4, 4) and ``frames`` (n, 4, 4) ← the tool pose and link frames at ``q``
-    (n,) (the chain's ``B_first``, ``C_next_T``, ``C_tool_T``, ``C_link_T``); returns
-    the tracking error max_j |q_j − q_cmd,j| (rad)."""
-    fk_one(q, B_first, C_next_T, C_tool_T, C_link_T, tool, frames, True)
+    (n,) (``chain``: the chain's ``B_first``, ``C_next_T``, ``C_tool_T``, ``C_link_T``);
+    returns the tracking error max_j |q_j − q_cmd,j| (rad)."""
+    fk_one(q, chain[0], chain[1], chain[2], chain[3], tool, frames, True)
     err = 0.0
     for j in range(q.shape[0]):
         e = abs(q[j] - q_cmd[j])
@@ -80,10 +76,14 @@ def frames_into(
 
 
 @kernel
-def contacts_into(
+def sense_into(
+    q: FloatArray,
+    qd: FloatArray,
+    q_cmd: FloatArray,
+    chain: ChainArrays,
+    tool: FloatArray,
     frames: FloatArray,
     axes: FloatArray,
-    qd: FloatArray,
     links: np.ndarray,
     points_link: FloatArray,
     normals_link: FloatArray,
@@ -94,14 +94,15 @@ def contacts_into(
     speeds: FloatArray,
     tau_skin: FloatArray,
     tangential: FloatArray,
-) -> None:
-    """For each contact c on link i = ``links[c]`` with point and normal (3,) in that
-    link's frame and force ``forces[c]`` (N), at the link ``frames`` (n, 4, 4):
-    ``points[c]``, ``normals[c]`` ← R_i p + o_i, R_i n (base frame);
-    ``force_vectors[c]`` ← force · normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s);
-    and ``tau_skin`` (n,) ← Σ_c J_cᵀ f_c, ``tangential`` (n,) ← Σ_c F_c |J_c,j ⊥ n_c|
-    (N·m, see ``power_force_limit_kernels.joint_torque_add``), ``axes`` (n, 3) the joint
-    axes in their link frames."""
+) -> float:
+    """:func:`frames_into`, then for each contact c on link i = ``links[c]`` with point
+    and normal (3,) in that link's frame and force ``forces[c]`` (N): ``points[c]``,
+    ``normals[c]`` ← R_i p + o_i, R_i n (base frame); ``force_vectors[c]`` ← force ·
+    normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s); and ``tau_skin`` (n,) ← Σ_c J_cᵀ
+    f_c, ``tangential`` (n,) ← Σ_c F_c |J_c,j ⊥ n_c| (N·m, see
+    ``power_force_limit_kernels.joint_torque_add``), ``axes`` (n, 3) the joint axes in
+    their link frames. Returns the tracking error (rad)."""
+    err = frames_into(q, q_cmd, chain, tool, frames)
     for j in range(tau_skin.shape[0]):
         tau_skin[j] = 0.0
         tangential[j] = 0.0
@@ -119,38 +120,6 @@ def contacts_into(
             force_vectors[c, ax] = f * u[ax]
         speeds[c] = point_speed(frames, axes, i, p, qd)
         joint_torque_add(frames, axes, i, p, u, f, tau_skin, tangential)
-
-
-@kernel
-def sense_into(
-    q: FloatArray,
-    qd: FloatArray,
-    q_cmd: FloatArray,
-    B_first: FloatArray,
-    C_next_T: FloatArray,
-    C_tool_T: FloatArray,
-    C_link_T: FloatArray,
-    tool: FloatArray,
-    frames: FloatArray,
-    axes: FloatArray,
-    links: np.ndarray,
-    points_link: FloatArray,
-    normals_link: FloatArray,
-    forces: FloatArray,
-    points: FloatArray,
-    normals: FloatArray,
-    force_vectors: FloatArray,
-    speeds: FloatArray,
-    tau_skin: FloatArray,
-    tangential: FloatArray,
-) -> float:
-    """:func:`frames_into` then :func:`contacts_into` (a touched cycle's sensing in one
-    call); returns the tracking error (rad)."""
-    err = frames_into(q, q_cmd, B_first, C_next_T, C_tool_T, C_link_T, tool, frames)
-    contacts_into(
-        frames, axes, qd, links, points_link, normals_link, forces, points, normals,
-        force_vectors, speeds, tau_skin, tangential,
-    )  # fmt: skip
     return err
 
 
@@ -166,13 +135,16 @@ def _warm_up() -> None:
         return a
 
     B = frozen(eye.copy())
-    CN = frozen(np.broadcast_to(eye, (n - 1, 4, 4)).copy())
-    CL = frozen(np.broadcast_to(eye, (n, 4, 4)).copy())
+    chain = (
+        B,
+        frozen(np.broadcast_to(eye, (n - 1, 4, 4)).copy()),
+        frozen(eye.copy()),
+        frozen(np.broadcast_to(eye, (n, 4, 4)).copy()),
+    )
     axes = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
     z, p, F = np.zeros(n), np.zeros((1, 3)), np.empty((n, 4, 4))
-    frames_into(z, z, B, CN, B, CL, np.empty((4, 4)), F)
+    frames_into(z, z, chain, np.empty((4, 4)), F)
     sense_into(
-        z, z, z, B, CN, B, CL, np.empty((4, 4)), F, axes, np.ones(1, dtype=np.int64), p,
-        p.copy(), np.ones(1), p.copy(), p.copy(), p.copy(), np.empty(1), np.empty(n),
-        np.empty(n),
+        z, z, z, chain, np.empty((4, 4)), F, axes, np.ones(1, dtype=np.int64), p, p.copy(),
+        np.ones(1), p.copy(), p.copy(), p.copy(), np.empty(1), np.empty(n), np.empty(n),
     )  # fmt: skip

@@ -311,8 +311,7 @@ class LinkSpeedLimiter:
         self.caps = np.full(k, np.inf)
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
-        self._refresh: Callable[..., None] | None = None  # entry points, from the 1st update
-        self._refresh_scale: Callable[..., float] = self._k.refresh_and_scale
+        self._refresh: Callable[..., float] | None = None  # entry points, from the 1st update
         self._speed_scale: Callable[..., float] = self._k.speed_scale
 
     def update(
@@ -359,14 +358,10 @@ class LinkSpeedLimiter:
         if self._refresh is None:  # the first call (the refresh is idempotent)
             # Every later call has these types (C-ordered float64, Python ints): the
             # compiled entry points skip numba's dispatch (~10 µs for the NamedTuple).
-            self._refresh = entry_point(self._k.refresh_caps, *args)
+            self._refresh = entry_point(self._k.refresh_caps, *args, qd)
             self._speed_scale = entry_point(self._k.speed_scale, self.jacobians, self.caps, qd)
-            self._refresh_scale = entry_point(self._k.refresh_and_scale, *args, qd)
-        elif qd_des is not None:
-            return float(self._refresh_scale(*args, qd_des))
-        else:
-            self._refresh(*args)
-        return 1.0 if qd_des is None else self.scale(qd_des)
+        scale = float(self._refresh(*args, qd if qd_des is None else qd_des))
+        return 1.0 if qd_des is None else scale
 
     def scale(self, qd: FloatArray) -> float:
         """Largest s ≤ 1 with s·|J_k q̇| ≤ v_max,k for every point (1 if none binds).

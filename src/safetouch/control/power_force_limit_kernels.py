@@ -144,11 +144,14 @@ def refresh_caps(
     params: LimiterParams,
     jacobians: FloatArray,
     caps: FloatArray,
-) -> None:
+    qd_des: FloatArray,
+) -> float:
     """Points ``start``, ``start + 1``, … (``count`` of them, modulo k): their Jacobians
     into ``jacobians`` (k, 3, n) and their speed caps into ``caps`` (k,) m/s, at the
     link ``frames`` (n, 4, 4), mass matrix ``M`` (n, n, upper triangle read) and
-    joint velocity ``qd`` (n,). See :meth:`LinkSpeedLimiter.update`."""
+    joint velocity ``qd`` (n,). See :meth:`LinkSpeedLimiter.update`. Returns
+    :func:`speed_scale` of ``qd_des`` (n,) with the refreshed caps (the cycle's limiter
+    in one call)."""
     n = M.shape[0]
     k_all = caps.shape[0]
     L = np.empty((n, n))
@@ -191,6 +194,7 @@ def refresh_caps(
         else:
             mu = 1.0 / (1.0 / m_h + 1.0 / (1.0 / inv))
         caps[k] = params.force[k] / math.sqrt(mu * params.stiffness[k])
+    return speed_scale(jacobians, caps, qd_des)
 
 
 @kernel
@@ -206,24 +210,6 @@ def speed_scale(jacobians: FloatArray, caps: FloatArray, qd: FloatArray) -> floa
             if ratio > worst:
                 worst = ratio
     return 1.0 if worst <= 1.0 else 1.0 / worst
-
-
-@kernel
-def refresh_and_scale(
-    frames: FloatArray,
-    M: FloatArray,
-    qd: FloatArray,
-    start: int,
-    count: int,
-    params: LimiterParams,
-    jacobians: FloatArray,
-    caps: FloatArray,
-    qd_des: FloatArray,
-) -> float:
-    """:func:`refresh_caps` then :func:`speed_scale` of ``qd_des`` (n,): the control
-    cycle's limiter in one call."""
-    refresh_caps(frames, M, qd, start, count, params, jacobians, caps)
-    return speed_scale(jacobians, caps, qd_des)
 
 
 @kernel
@@ -288,8 +274,7 @@ def _warm_up() -> None:
     jac = np.zeros((1, 3, n))
     caps = np.zeros(1)
     # pinocchio's crba returns M C-ordered (the limiter makes sure of it).
-    refresh_caps(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps)
+    refresh_caps(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps, np.zeros(n))
     speed_scale(jac, caps, np.zeros(n))
-    refresh_and_scale(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps, np.zeros(n))
     joint_torque_add(frames, axes, 1, np.zeros(3), np.zeros(3), 0.0, np.zeros(n), np.zeros(n))
     point_speed(frames, axes, 1, np.zeros(3), np.zeros(n))

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -201,16 +202,17 @@ class CollisionMonitor:
         # read (τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n| come from the
         # cycle's sensing, zero when nothing touches); then the detection.
         obs, c = self.observer, self.config
-        M, C, g = self.dynamics.observer_terms(cycle.q, cycle.qd)
+        terms = self.dynamics.observer_terms(cycle.q, cycle.qd)
         args = (
-            M, C, g, cycle.qd, cycle.tau, obs.params, *obs.state, self._M, self._ring,
+            terms, cycle.qd, cycle.tau, obs.params, obs.state, self._M, self._ring,
             self._ring_k, cycle.skin_torque, cycle.skin_tangential, self._lp_gain,
             self._skin_lp, self._skin_tan_lp, self._th, c.skin_uncertainty, c.skin_friction,
             bool(cycle.contacts), c.skin_compensation, col.residual, self._th_eff,
         )  # fmt: skip
         if self._check is None:  # the entry point for the cycle's types (M, C: pinocchio's)
-            scratch = tuple(a.copy(order="K") if isinstance(a, np.ndarray) else a for a in args)
-            self._check = entry_point(kernels(_OBSERVER_KERNELS).observe_and_check, *scratch)
+            self._check = entry_point(
+                kernels(_OBSERVER_KERNELS).observe_and_check, *(_scratch(a) for a in args)
+            )
         self._ring_k, hit = self._check(*args)
         cycle.mass_matrix = self._M
         th = self._th_eff if c.skin_compensation else self._th
@@ -244,6 +246,18 @@ class CollisionMonitor:
     def above(self, residual: FloatArray, fraction: float = 1.0) -> bool:
         """Whether some |r_i| > fraction · th_i."""
         return bool(np.any(np.abs(residual) > fraction * self._th))
+
+
+def _scratch(a: object) -> object:
+    """A copy of an argument of the same numba type (arrays in their own order, the
+    arrays of a NamedTuple too), for building an entry point without side effects."""
+    if isinstance(a, np.ndarray):
+        return a.copy(order="K")
+    if isinstance(a, tuple):
+        items = [_scratch(x) for x in a]
+        make: Any = type(a)
+        return make(*items) if hasattr(a, "_fields") else tuple(items)
+    return a
 
 
 def _smooth(x: float) -> tuple[float, float]:
