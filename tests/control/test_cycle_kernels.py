@@ -5,7 +5,9 @@
 - time scaling (``attractor_kernels.scale_step_into``) against R_prev exp(k log(R_prevᵀ R))
   of ``safetouch.model.lie``;
 - the cycle's contacts in the base frame (``Sensing``) against ``SkinContact.in_base``:
-  bit-identical, as the commands are.
+  to 1e-15 (bit-identical where numpy's OpenBLAS rounds a 3 × 3 matrix-vector product
+  as the kernel does, fma(r₂, x₂, fma(r₀, x₀, r₁x₁)), which keeps the recorded commands
+  of ``test_command_replay.py``; another CPU's OpenBLAS kernel may round otherwise).
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def test_time_scaling_step_matches_the_geodesic() -> None:
 
 
 @pytest.mark.parametrize("name", ["cora", "panda"])
-def test_sensed_contacts_are_in_base_bit_for_bit(name: str) -> None:
+def test_sensed_contacts_are_in_base(name: str) -> None:
     robot = safetouch.load_robot(name)
     sensing = Sensing(robot, release_force=1.0)
     hand = ControllerState.empty(robot.dof, robot.description.n_prefix).hand
@@ -98,9 +100,9 @@ def test_sensed_contacts_are_in_base_bit_for_bit(name: str) -> None:
         cycle = sensing.cycle(JointState(0.0, q, np.zeros(robot.dof)), skin, 0.0, hand, 0.0, q)
         for m, c in enumerate(contacts):
             b = c.in_base(cycle.frames[names.index(c.link)])
-            np.testing.assert_array_equal(cycle.points[m], b.point)
-            np.testing.assert_array_equal(cycle.normals[m], b.normal)
-            np.testing.assert_array_equal(cycle.force_vectors[m], b.force_vector)
+            np.testing.assert_allclose(cycle.points[m], b.point, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(cycle.normals[m], b.normal, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(cycle.force_vectors[m], b.force_vector, rtol=0, atol=1e-14)
         for role, idx in cycle.touching.items():
             assert all(contacts[i].force >= 1.0 for i in idx)
             assert all(sensing.roles[contacts[i].cuff] == role for i in idx)

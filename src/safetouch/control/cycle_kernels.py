@@ -55,7 +55,8 @@ def _row_times(R: FloatArray, r: int, x: FloatArray) -> float:
     """(R x)_r for a 3 × 3 block R with the rounding of numpy's ``R @ x`` here
     (OpenBLAS's small ``dgemv``: fma(r₂, x₂, fma(r₀, x₀, r₁ x₁))), so that the cycle's
     contacts are ``SkinContact.in_base``'s bit for bit and the commands stay as they were
-    (``tests/control/test_command_replay.py``)."""
+    (``tests/control/test_command_replay.py``); where numpy's BLAS picks another kernel
+    the two differ by an ulp at most."""
     return _fma(R[r, 2], x[2], _fma(R[r, 0], x[0], R[r, 1] * x[1]))
 
 
