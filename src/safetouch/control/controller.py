@@ -182,6 +182,7 @@ class HapticController:
         )
         self.joints = JointTracking(robot, self.config, self.resolver, _limiter(self))
         self._ready = False
+        self._dof = robot.dof
 
     # --- set-up --------------------------------------------------------------------
 
@@ -200,6 +201,7 @@ class HapticController:
             raise JointInputError(f"state.q is outside the joint limits (joints {bad}): {q}")
         q = np.clip(q, r.lower, r.upper)
         if s.target is not None and np.isnan(s.target[:3, :3]).any():
+            s.target = s.target.copy()  # a new target (the behaviours cache per target)
             s.target[:3, :3] = r.fk(q)[:3, :3]
         unreachable = None
         if s.target is not None:
@@ -328,11 +330,11 @@ class HapticController:
             self.reset(state)
         s = self.state
         skin_in = SkinInput.coerce(skin, t)
-        reason = invalid_input(state, skin_in, t, self.robot.dof)
+        reason = invalid_input(state, skin_in, t, self._dof)
         if reason is not None:
             self.safety.trigger(t, reason)
             return self.stop.command(s, t)
-        cycle = self.sensing.cycle(state, skin_in, t, s.hand, s.alpha)
+        cycle = self.sensing.cycle(state, skin_in, t, s.hand, s.alpha, s.q)
         for monitor in self.monitors:
             why = monitor.check(cycle, s)
             if why is not None:

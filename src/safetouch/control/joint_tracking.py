@@ -21,6 +21,7 @@ s ≤ min_k v_max,k / |J_k q̇_des|.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -34,7 +35,7 @@ from safetouch.control.state import ControllerState, intent_pose
 from safetouch.control.types import JointCommand
 from safetouch.jit import entry_point, kernels, warm_up
 from safetouch.model import kinematics as kin
-from safetouch.model.lie import FloatArray, exp_so3, log_so3, norm3
+from safetouch.model.lie import FloatArray, norm3
 from safetouch.model.robot import Robot
 
 RESYNC_DISTANCE = 0.02
@@ -69,7 +70,7 @@ class JointTracking:
         self.resolver = resolver
         self.dt = config.cycle.dt
         self.limiter = limiter
-        n = robot.dof
+        self._n = n = robot.dof
         self.limits = joint_limits(
             robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit
         )
@@ -92,16 +93,19 @@ class JointTracking:
             k.step_bounds_and_scale, z, z, z, self.dt, self.limits, 1.0, z, z.copy(), self._work
         )
         self._track = entry_point(
-            k.track_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy()
+            k.track_ik_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy(), z.copy()
         )
+        self._qd_full = self._work[0]  # (q_ik − q)/dt, written by ``step_bounds_and_scale``
+        self._v_ff = np.zeros(n)
+        self._share = float(config.cycle.joint_speed_share)
 
     def command(self, cycle: Cycle, s: ControllerState) -> JointCommand | None:
         """The joint command of this cycle, or None if it came out non-finite."""
         dt = self.dt
         T_des = intent_pose(s)
         lo, hi = self._lo, self._hi
-        hand_moves = bool(s.hand_v.any())
-        share = float(self.config.cycle.joint_speed_share) if hand_moves else 1.0
+        hand_moves = any(s.hand_v.tolist())  # (a list: cheaper than ndarray.any)
+        share = self._share if hand_moves else 1.0
         q_ik = self.resolver.solve(T_des, s)
         solved = q_ik is not None
         if q_ik is not None:
@@ -112,8 +116,12 @@ class JointTracking:
                 # A longer step than the barrier allowed could enter a margin.
                 scale = 1.0
             if self.limiter is not None:
-                self.limiter.update(cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix)
-                scale = min(scale, self.limiter.scale((q_ik - s.q) / dt))
+                scale = min(
+                    scale,
+                    self.limiter.update_and_scale(
+                        cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix, self._qd_full
+                    ),
+                )
             if abs(scale - 1.0) > 1e-9:
                 T_des = time_scale(s, cycle, scale)
                 q_ik = self.resolver.solve(T_des, s)
@@ -126,10 +134,10 @@ class JointTracking:
             s.hand_v = np.zeros(3)
             s.guide_v = np.zeros(3)
             q_ik = s.q_ik
-        v_ff = (q_ik - s.q_ik) / dt
+        q_new, qd = np.empty(self._n), np.empty(self._n)
+        # v_ff = (q_ik − q_ik,prev)/dt fed forward, the rest closed within the limits
+        held_back = self._track(s.q, q_ik, s.q_ik, lo, hi, self.limits, dt, self._v_ff, q_new, qd)
         s.q_ik = q_ik
-        q_new, qd = np.empty_like(q_ik), np.empty_like(q_ik)
-        held_back = self._track(s.q, q_ik, v_ff, lo, hi, self.limits, dt, q_new, qd)
         if not math.isfinite(held_back):
             return None
         s.q, s.qd = q_new, qd
@@ -145,20 +153,38 @@ def time_scale(s: ControllerState, cycle: Cycle, k_s: float) -> FloatArray:
     """Shrink (or stretch) this cycle's task-space step to a share k_s of it.
 
     The hand moves k_s of the way from ``cycle.hand_prev`` (orientation along the
-    geodesic) and α k_s of the way from ``cycle.alpha_prev``. Slowed down (k_s < 1): the
-    behaviours' velocities are what was executed. Carried on (k_s > 1, the joints cannot
-    brake as hard as asked): the step was longer, but the behaviours keep the velocities
-    they asked for, or they would compound. Returns the (4, 4) scaled pose.
+    geodesic, R = R_prev exp(k_s log(R_prevᵀ R)), compiled:
+    :func:`~safetouch.control.attractor_kernels.scale_step_into`) and α k_s of the way
+    from ``cycle.alpha_prev``. Slowed down (k_s < 1): the behaviours' velocities are
+    what was executed. Carried on (k_s > 1, the joints cannot brake as hard as asked):
+    the step was longer, but the behaviours keep the velocities they asked for, or they
+    would compound. Returns the (4, 4) scaled pose.
     """
     h, prev = s.hand, cycle.hand_prev
-    R = prev.rotation @ exp_so3(k_s * log_so3(prev.rotation.T @ h.rotation))
-    p = prev.position + k_s * (h.position - prev.position)
+    p, R = np.empty(3), np.empty((3, 3))
+    if not _SCALE:  # numba's dispatch costs more than the step (``jit.entry_point``)
+        _SCALE.append(entry_point(kernels(attractor.KERNELS).scale_step_into, *_example()))
+    _SCALE[0](prev.position, prev.rotation, h.position, h.rotation, float(k_s), p, R)
     k = min(k_s, 1.0)
     s.hand = attractor.HandState(p, R, h.heading, h.speed * k, h.velocity * k)
     s.hand_v = s.hand_v * k_s
     s.guide_v = s.guide_v * k
     s.alpha = cycle.alpha_prev + k_s * (s.alpha - cycle.alpha_prev)
     s.alpha_rate *= k
-    T = np.eye(4)
+    T = _EYE4.copy()
     T[:3, :3], T[:3, 3] = R, p
     return T
+
+
+def _example() -> tuple[object, ...]:
+    """Arguments of the types :func:`time_scale` passes (the hand states' C-ordered
+    float64 arrays, a float share, fresh outputs)."""
+    z, R = np.zeros(3), np.eye(3)
+    return z, R, z, R, 0.5, np.empty(3), np.empty((3, 3))
+
+
+_EYE4 = np.eye(4)
+_EYE4.flags.writeable = False
+
+_SCALE: list[Callable[..., None]] = []
+"""The compiled entry point of ``scale_step_into``, once built."""

@@ -55,6 +55,8 @@ configured hold time).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -70,12 +72,11 @@ from safetouch.control.safety import SafetySupervisor
 from safetouch.control.state import ControllerState
 from safetouch.control.types import JointCommand, SafetyEvent
 from safetouch.errors import ConfigError
-from safetouch.jit import entry_point, kernels, warm_up
+from safetouch.jit import entry_point, kernels
 from safetouch.model.dynamics import RigidBodyDynamics
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
-_JACOBIAN_KERNELS = "safetouch.control.power_force_limit_kernels"  # J_pᵀ f
 _OBSERVER_KERNELS = "safetouch.control.collision_kernels"  # the skin compensation
 
 STANDSTILL_SPEED = 0.02
@@ -122,41 +123,24 @@ class CollisionMonitor:
         self.active = c.enabled and self.thresholds is not None
         self._th = np.zeros(robot.dof) if self.thresholds is None else self.thresholds.as_array()
         self.observer = MomentumObserver(dynamics, c.observer_gain, config.cycle.dt)
-        self._link_index = {name: i for i, name in enumerate(robot.link_names)}
         self._started = False
-        self._pinned = False  # the observer calls its kernel's entry point
         self.contact_point: FloatArray | None = None
         """Where the handled contact acts, link frame (m): the skin's point after a skin
         impact; None after a joint-torque detection (the link's centre of mass is
         assumed)."""
-        self._axes = np.array(robot.chain.axes, dtype=float)  # writable: one kernel type
         self._M = np.zeros((robot.dof, robot.dof))
         # r_{k−L}: the last L + 1 residuals, a ring; s: the filtered skin torque
         self._lag = max(0, round(c.skin_latency / config.cycle.dt))
         self._ring = np.zeros((self._lag + 1, robot.dof))
         self._ring_k = 0
         self._skin_lp = np.zeros(robot.dof)
-        self._skin_tau = np.zeros(robot.dof)  # stays zero: τ_skin of an untouched cycle
         self._th_eff = np.zeros(robot.dof)
         self._skin_tan_lp = np.zeros(robot.dof)
-        self.skin_tangential = np.zeros(robot.dof)
-        """Σ F |J_c,j ⊥ n| of the last :meth:`skin_torque` (n,) N·m."""
         self._lp_gain = np.minimum(self.observer.params.gain * config.cycle.dt, 1.0)
-        warm_up(_JACOBIAN_KERNELS)
-        self._jt = kernels(_JACOBIAN_KERNELS)
-        kc = kernels(_OBSERVER_KERNELS)  # warmed up by the observer
-        # The cycle hands these two kernels the same types every time (its own (n,)
-        # float64 arrays): their compiled entry points skip numba's dispatch.
-        z = np.zeros(robot.dof)
-        self._compensate = entry_point(
-            kc.compensate_skin, z, self._ring.copy(), 0, z, z, z, z.copy(), z.copy(), z,
-            0.5, 0.5, True, z.copy(), z.copy(),
-        )  # fmt: skip
-        self._above = entry_point(kc.any_above, z, self._th_eff)
-        self._torque_add = entry_point(
-            self._jt.joint_torque_add, np.zeros((robot.dof, 4, 4)), self._axes, 0,
-            np.zeros(3), np.zeros(3), 1.0, z.copy(), z.copy(),
-        )  # fmt: skip
+        # The cycle hands ``observe_and_check`` the same types every time (its own (n,)
+        # float64 arrays, pinocchio's M): its compiled entry point, from the first check,
+        # skips numba's dispatch (the kernels are warmed up by the observer).
+        self._check: Callable[..., tuple[int, bool]] | None = None
 
     def reset(self) -> None:
         """Restart the observer at the next cycle's state."""
@@ -171,25 +155,6 @@ class CollisionMonitor:
         """The observer's residual r (n,) N·m of the last cycle, None while inactive (the
         runner records it beside :attr:`thresholds`)."""
         return self.observer.residual if self.active and self._started else None
-
-    def skin_torque(self, cycle: Cycle) -> FloatArray:
-        """Σ J_cᵀ F over the skin's contacts (n,) N·m: what the skin explains. Also sets
-        :attr:`skin_tangential`, Σ F |J_c,j ⊥ n| (n,) N·m: the largest torque a force
-        of each contact's size across its normal (which the skin cannot read) would
-        put on each joint."""
-        n = self.robot.dof
-        out = np.zeros(n)
-        tangential = self.skin_tangential
-        tangential[:] = 0.0
-        if not cycle.contacts:
-            return out
-        add = self._torque_add
-        for b in cycle.contacts:
-            # Column j of the point Jacobian is v_j + ω_j × p; τ_j = (v_j + ω_j × p)·f.
-            i = self._link_index[b.contact.link]
-            f = float(b.contact.force)
-            add(cycle.frames, self._axes, i, b.point, b.normal, f, out, tangential)
-        return out
 
     def skin_impact(self, cycle: Cycle, s: ControllerState) -> bool:
         """Hand a skin impact stop to the collision reaction; whether it did.
@@ -211,10 +176,10 @@ class CollisionMonitor:
         ):
             return False
         col = s.collision
-        main = max(cycle.contacts, key=lambda b: b.contact.force)
-        col.link = self._link_index[main.contact.link]
-        self.contact_point = np.asarray(main.contact.point, float).copy()
-        col.force = np.sum([b.force_vector for b in cycle.contacts], axis=0)
+        main = max(range(len(cycle.contacts)), key=lambda c: cycle.contacts[c].force)
+        col.link = int(cycle.links[main])
+        self.contact_point = np.asarray(cycle.contacts[main].point, float).copy()
+        col.force = cycle.force_vectors.sum(axis=0)
         col.phase = "detected"
         col.since = cycle.t
         return True
@@ -230,44 +195,28 @@ class CollisionMonitor:
             self._started = True
             col.residual[:] = 0.0
             return None
-        if not self._pinned:  # the observer's entry point, for the cycle's array types
-            self.observer.pin_types(cycle.q, cycle.qd, cycle.tau)
-            self._pinned = True
-        r = self.observer.update(cycle.q, cycle.qd, cycle.tau)
-        M = self.observer.mass_matrix
-        if M is not None:  # M(q) once per cycle: the speed limiter takes it from here
-            np.copyto(self._M, M.T)
-            cycle.mass_matrix = self._M
-        th = self._th
-        if self.config.skin_compensation:
-            # r_{k−L} minus the filtered skin torque; the threshold widened by the share
-            # of it the skin may misread and by the friction it cannot read (one kernel).
-            c = self.config
-            touched = bool(cycle.contacts)
-            tau_skin = self.skin_torque(cycle) if touched else self._skin_tau
-            tangential = self.skin_tangential if touched else self._skin_tau
-            self._ring_k = self._compensate(
-                r,
-                self._ring,
-                self._ring_k,
-                tau_skin,
-                tangential,
-                self._lp_gain,
-                self._skin_lp,
-                self._skin_tan_lp,
-                self._th,
-                c.skin_uncertainty,
-                c.skin_friction,
-                touched,
-                col.residual,
-                self._th_eff,
+        # One kernel: the observer's step (M, C, g from pinocchio), M(q) once per cycle,
+        # C-ordered (the speed limiter takes it from the cycle); with
+        # ``skin_compensation``, r_{k−L} minus the filtered skin torque and the threshold
+        # widened by the share of it the skin may misread and by the friction it cannot
+        # read (τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n| come from the
+        # cycle's sensing, zero when nothing touches); then the detection.
+        obs, c = self.observer, self.config
+        terms = self.dynamics.observer_terms(cycle.q, cycle.qd)
+        args = (
+            terms, cycle.qd, cycle.tau, obs.params, obs.state, self._M, self._ring,
+            self._ring_k, cycle.skin_torque, cycle.skin_tangential, self._lp_gain,
+            self._skin_lp, self._skin_tan_lp, self._th, c.skin_uncertainty, c.skin_friction,
+            bool(cycle.contacts), c.skin_compensation, col.residual, self._th_eff,
+        )  # fmt: skip
+        if self._check is None:  # the entry point for the cycle's types (M, C: pinocchio's)
+            self._check = entry_point(
+                kernels(_OBSERVER_KERNELS).observe_and_check, *(_scratch(a) for a in args)
             )
-            th = self._th_eff
-        else:
-            col.residual[:] = r
-        if col.phase != "none":
-            return None
-        if not self._above(col.residual, th):
+        self._ring_k, hit = self._check(*args)
+        cycle.mass_matrix = self._M
+        th = self._th_eff if c.skin_compensation else self._th
+        if col.phase != "none" or not hit:
             return None
         ratio = np.abs(col.residual) / th
         above = np.flatnonzero(ratio > 1.0)
@@ -297,6 +246,18 @@ class CollisionMonitor:
     def above(self, residual: FloatArray, fraction: float = 1.0) -> bool:
         """Whether some |r_i| > fraction · th_i."""
         return bool(np.any(np.abs(residual) > fraction * self._th))
+
+
+def _scratch(a: object) -> object:
+    """A copy of an argument of the same numba type (arrays in their own order, the
+    arrays of a NamedTuple too), for building an entry point without side effects."""
+    if isinstance(a, np.ndarray):
+        return a.copy(order="K")
+    if isinstance(a, tuple):
+        items = [_scratch(x) for x in a]
+        make: Any = type(a)
+        return make(*items) if hasattr(a, "_fields") else tuple(items)
+    return a
 
 
 def _smooth(x: float) -> tuple[float, float]:
