@@ -139,6 +139,29 @@ def test_segment_distance_matches_dense_sampling(P: np.ndarray, point: str) -> N
     assert _seg_dist(*P.ravel()) == pytest.approx(d, abs=1e-12)
 
 
+@given(
+    arrays(
+        np.float64,
+        st.integers(0, 80),
+        elements=st.one_of(
+            st.floats(allow_nan=True, allow_infinity=True),
+            st.sampled_from([0.0, -0.0, math.pi, -math.pi, math.nan]),
+        ),
+    ),
+    st.integers(0, 5),
+)
+def test_candidate_sort_orders_as_np_sort(x: np.ndarray, cut: int) -> None:
+    """The arc kernel's hand-written sort of its candidate angles equals ``np.sort`` of
+    the first n values, NaNs last, duplicates and ±inf included (compared bit-blind
+    only for ±0.0, which compare equal and which ``np.sort`` leaves in no set order)."""
+    from safetouch.model.arc_kernels import _sorted
+
+    n = max(0, len(x) - cut)
+    got, want = _sorted(x, n), np.sort(x[:n])
+    assert got.shape == (n,)
+    np.testing.assert_array_equal(got, want)  # NaN equals NaN here, and at the same places
+
+
 @pytest.mark.parametrize("name", ["cora", "cora9", "iiwa14"])
 def test_wrist_rule_sector_is_the_wrist_joint_interval(name: str) -> None:
     """Eqs. (6)–(13): the forbidden sector κ ± δ equals the arm angles where the wrist

@@ -297,6 +297,37 @@ def _wrist_rule(
     return _add_sector(kappa, math.acos(xr), F, nf)
 
 
+@kernel
+def _sorted(x: FloatArray, n: int) -> FloatArray:  # pragma: no cover - compiled
+    """``np.sort(x[:n])`` (NaNs last, as numpy orders them), by Shell sort.
+
+    numba's ``np.sort`` is a generic quicksort that costs ~4 s of compile; ``n`` here is a
+    few dozen candidate angles, where this sorts as fast.
+    """
+    out = np.empty(n)
+    m = 0
+    tail = n
+    for i in range(n):  # the NaNs to the end, the numbers in front
+        v = x[i]
+        if v != v:
+            tail -= 1
+            out[tail] = v
+        else:
+            out[m] = v
+            m += 1
+    gap = m // 2
+    while gap > 0:
+        for i in range(gap, m):
+            v = out[i]
+            j = i
+            while j >= gap and out[j - gap] > v:
+                out[j] = out[j - gap]
+                j -= gap
+            out[j] = v
+        gap //= 2
+    return out
+
+
 # Tangent-type joints (arm joint, numerator quantity, sign, denominator, sign) and
 # cosine-type joints (arm joint, quantity, 0: φ_s / 1: φ_w).
 _TAN = np.array([[0, 1, 1, 2, -1], [2, 3, 1, 4, 1], [4, 6, 1, 7, -1], [6, 8, 1, 9, 1]])
@@ -392,7 +423,7 @@ def feasible_one(
         nc_ += 2
     for i in range(nc_):
         cand[i] = min(max(cand[i], -PI), PI)
-    cs = np.sort(cand[:nc_])
+    cs = _sorted(cand, nc_)
     edges = np.empty(nc_ + 1)
     ne = 0
     for i in range(nc_):
