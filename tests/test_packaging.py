@@ -1,12 +1,14 @@
 """The wheel is complete: built from this tree, installed into a clean venv and run there.
 
-The slow test builds the wheel (``python -m build --wheel``), installs it into a new venv
-without system site-packages (its dependencies from the registry, constrained by
-``requirements/runtime.txt``), and runs ``safetouch demo`` and ``safetouch run fig7`` from
-a folder outside the source tree — so the robot, controller and scenario files must come
-from the wheel's package data. Compiling every numba kernel afresh in the new venv costs
-about two minutes of CPU: the compile the test session's warm-up has just done for the
-checkout. So, once the warm-up is done, the test copies the checkout's kernel cache
+The slow test builds the wheel (``uv build --wheel``, or ``python -m build --wheel`` where
+uv is not installed), installs it into a new venv without system site-packages (its
+dependencies from the registry, constrained by ``requirements/runtime.txt``), and runs
+``safetouch demo`` and ``safetouch run fig7`` from a folder outside the source tree (both
+in one process, through the installed ``safetouch`` console-script entry point) — so the
+robot, controller and scenario files must come from the wheel's package data. Compiling
+every numba kernel afresh in the new venv costs about two minutes of CPU: the compile the
+test session's warm-up has just done for the checkout. So, once the warm-up is done, the
+test copies the checkout's kernel cache
 (``__pycache__/*_kernels.*.nbi|nbc``) beside each installed kernel module whose source is
 byte-identical (numba keys its cache by the source file's hash and the function's
 bytecode, so an entry for other code is never used). ``SAFETOUCH_PACKAGING_COMPILE=1``
@@ -109,6 +111,21 @@ def _seed_kernel_cache(installed: Path) -> int:
     return copied
 
 
+_DEMO_THEN_FIG7 = """
+import sys
+from importlib.metadata import entry_points
+
+import safetouch
+
+print("safetouch at", safetouch.__file__, flush=True)
+(command,) = entry_points(group="console_scripts", name="safetouch")
+main = command.load()
+assert main(["demo", "--out", "out"]) == 0, "safetouch demo failed"
+assert main(["run", "fig7", "--out", "out"]) == 0, "safetouch run fig7 failed"
+"""
+"""``safetouch demo`` then ``safetouch run fig7``, as the installed command runs them."""
+
+
 @pytest.mark.packaging
 @pytest.mark.skipif(bool(os.environ.get(SKIP_ENV)), reason=f"{SKIP_ENV} is set")
 def test_wheel_installs_into_a_clean_venv_and_runs(
@@ -128,8 +145,16 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
     }
     env["MUJOCO_GL"] = env.get("MUJOCO_GL", "egl")
     dist = tmp_path / "dist"
+    uv = _uv()
+    # The same isolated PEP 517 build either way; uv's keeps the build backend in its
+    # cache (2.5 s of CPU against 6 s for `build`, which pip-installs it every time).
+    builder = (
+        [uv, "build", "--wheel", "--out-dir"]
+        if uv
+        else [sys.executable, "-m", "build", "--wheel", "--outdir"]
+    )
     _run(
-        [sys.executable, "-m", "build", "--wheel", "--outdir", str(dist), str(ROOT)],
+        [*builder, str(dist), str(ROOT)],
         tmp_path,
         {**env, "PYTHONPATH": os.environ.get("PYTHONPATH", "")},
         600,
@@ -157,7 +182,6 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
     )
     # uv (the dev lock's) installs the same wheels in under a second once its cache
     # (~/.cache/uv) holds them, pip in ~40 s of CPU; pip where uv is not installed.
-    uv = _uv()
     # (neither compiles the installed modules to bytecode)
     installer = (
         [uv, "pip", "install", "--python", str(py)] if uv else [*pip, "install", "--no-compile"]
@@ -181,16 +205,20 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
         _run(install, tmp_path, env, 900)
     work = tmp_path / "elsewhere"  # outside the source tree
     work.mkdir()
-    where = _run([str(py), "-c", "import safetouch; print(safetouch.__file__)"], work, env, 60)
-    assert Path(where.strip()).is_relative_to(venv), f"safetouch imported from {where}"
+    (installed,) = venv.glob("lib/python*/site-packages/safetouch")
     if not os.environ.get("SAFETOUCH_PACKAGING_COMPILE"):
         warm_up_waiter()  # the checkout's kernels are compiled and cached by now
-        _seed_kernel_cache(Path(where.strip()).parent)
-
-    _run([str(cli), "demo", "--out", "out"], work, env, 600)
+        _seed_kernel_cache(installed)
+    assert cli.is_file(), "the wheel installs no `safetouch` command"
+    # `safetouch demo` and `safetouch run fig7` in ONE process, through the installed
+    # `safetouch` console-script entry point (the function the command runs): a second
+    # process would import (and, with PYTHONDONTWRITEBYTECODE, compile) numpy,
+    # matplotlib, MuJoCo... and load the kernels again, ~8 s of CPU.
+    out = _run([str(py), "-c", _DEMO_THEN_FIG7], work, env, 900)
+    where = out.split("safetouch at ", 1)[1].splitlines()[0]
+    assert Path(where).is_relative_to(installed), f"safetouch imported from {where}"
     for name in ("cora.urdf", "cora.xml", "cora.png"):
         assert (work / "out" / name).stat().st_size > 0, f"demo wrote no {name}"
-    _run([str(cli), "run", "fig7", "--out", "out"], work, env, 900)
     folder = work / "out" / "fig7"
     for name in (
         "metrics.json",
