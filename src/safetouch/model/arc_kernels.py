@@ -446,7 +446,7 @@ def feasible_one(
             for ei in range(e_lo, e_hi + 1):
                 if ok:
                     break
-                angles(P, g, ei, sa, ca, Q)
+                angles(g.K, g.th4, P.phi_s, P.phi_w, ei, sa, ca, Q)
                 for si in range(2):
                     for wi in range(2):
                         bb = 4 * si + 2 * ei + wi

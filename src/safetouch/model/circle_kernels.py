@@ -391,19 +391,29 @@ def _spherical_joint(
 
 @kernel
 def angles(
-    P: ArmParams, g: Geometry, ei: int, sa: float, ca: float, Q: FloatArray
+    K: FloatArray,
+    th4: float,
+    phi_s: float,
+    phi_w: float,
+    ei: int,
+    sa: float,
+    ca: float,
+    Q: FloatArray,
 ) -> None:  # pragma: no cover - compiled
-    """Arm joint angles of the 4 branches of elbow index ei at (sin α, cos α):
-    Q[0:3] shoulder σ = +1, Q[3:6] shoulder σ = −1, Q[6:9] wrist σ = +1, Q[9:12] wrist
-    σ = −1 (before any limit fitting), Q[12] the elbow θ₄ = ε arccos(cos θ₄); Q[13:23]
-    the 10 quantity values."""
-    K = g.K
+    """Arm joint angles of the 4 branches of elbow index ei at (sin α, cos α), from the
+    geometry's quantity coefficients ``K = g.K``, elbow angle ``th4 = g.th4`` and the
+    arm's offset angles ``phi_s = P.phi_s``, ``phi_w = P.phi_w``: Q[0:3] shoulder
+    σ = +1, Q[3:6] shoulder σ = −1, Q[6:9] wrist σ = +1, Q[9:12] wrist σ = −1 (before any
+    limit fitting), Q[12] the elbow θ₄ = ε arccos(cos θ₄); Q[13:23] the 10 quantity
+    values. (Plain numbers, not the ``ArmParams`` and ``Geometry`` records: numba
+    lowers a record argument field by field in every function that takes it, which
+    cost this small kernel ~5 s of compile.)"""
     v = Q[13:23]
     for j in range(10):
         v[j] = sa * K[ei, j, 0] + ca * K[ei, j, 1] + K[ei, j, 2]
-    _spherical_joint(v, 0, P.phi_s, Q, 0)
-    _spherical_joint(v, 5, P.phi_w, Q, 6)
-    Q[12] = g.th4 if ei == 0 else -g.th4
+    _spherical_joint(v, 0, phi_s, Q, 0)
+    _spherical_joint(v, 5, phi_w, Q, 6)
+    Q[12] = th4 if ei == 0 else -th4
 
 
 # --------------------------------------------------------------------------- public

@@ -141,7 +141,7 @@ def ik_one(
         t4s = np.empty(2)
         eok = np.empty(2, dtype=np.bool_)
         for ei in range(2):
-            angles(P, g, ei, sa, ca, Q)
+            angles(g.K, g.th4, P.phi_s, P.phi_w, ei, sa, ca, Q)
             t4 = Q[12]
             e_ok = lo4 - LIMIT_TOL <= t4 <= hi4 + LIMIT_TOL
             t4s[ei] = min(max(t4, lo4), hi4) if e_ok else t4
@@ -178,7 +178,7 @@ def ik_one(
             continue
         if within_limits:
             t4 = min(max(t4, lo4), hi4)
-        angles(P, g, ei, sa, ca, Q)
+        angles(g.K, g.th4, P.phi_s, P.phi_w, ei, sa, ca, Q)
         bc = math.inf
         s_found = False
         for si in range(2):
@@ -278,7 +278,7 @@ def ik_many(
         sa = math.sin(alpha[i])
         ca = math.cos(alpha[i])
         for ei in range(2):
-            angles(P, g, ei, sa, ca, Q)
+            angles(g.K, g.th4, P.phi_s, P.phi_w, ei, sa, ca, Q)
             # Fit (±2π where a limit reaches beyond ±π) and clamp (within LIMIT_TOL) each
             # of the 13 angles once (Q layout of ``angles``); then assemble the 4 branches.
             for k in range(13):
