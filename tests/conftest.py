@@ -29,16 +29,37 @@ def robot(request: pytest.FixtureRequest) -> safetouch.Robot:
     return safetouch.load_robot(request.param)
 
 
+#: The slowest tests after the marked ones (``--durations`` of a full run, 10–60 s each
+#: under ``make test``), longest first: node-id prefixes.
+SLOW_TESTS = (
+    "tests/sweep/test_sweep.py::test_sweep_end_to_end",
+    "tests/live/test_live_app.py::test_live_app_in_a_browser",
+    "tests/hardware/test_franka.py::test_both_scenarios_pass_on_franky_sim",
+    "tests/control/test_reaching.py::test_random_reaches_arrive_and_keep_clear",
+    "tests/control/test_safety.py::test_random_cycles_never_exceed_a_limit",
+    "tests/sweep/test_ray.py::test_ray_rows_equal_process_rows",
+    "tests/live/test_live_record.py::test_record_writes_the_report_and_a_bag_that_reads_back",
+    "tests/ros/test_nodes.py::test_every_fault_ends_in_a_protective_stop",
+    "tests/cli/test_skin.py::test_simulate_and_monitor_over_a_pty",
+    "tests/sim/test_scenarios.py::test_randomised_touches_keep_limits_and_raise_nothing",
+    "tests/model/test_arm_angles.py::test_intervals_agree_with_dense_sampling",
+)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The longest tests first, so that under pytest-xdist (`make test` runs ``-n auto``)
-    they overlap with the many short ones instead of ending the run alone."""
+    they overlap with the many short ones instead of ending the run alone: the marked
+    ones (the wheel test, the examples), then :data:`SLOW_TESTS`."""
     first = ("packaging", "examples")
 
     def rank(item: pytest.Item) -> int:
         for k, name in enumerate(first):
             if item.get_closest_marker(name) is not None:
                 return k
-        return len(first)
+        for k, prefix in enumerate(SLOW_TESTS):
+            if item.nodeid.startswith(prefix):
+                return len(first) + k
+        return len(first) + len(SLOW_TESTS)
 
     items.sort(key=rank)  # stable: the rest keep their order
 
