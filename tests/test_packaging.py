@@ -210,6 +210,8 @@ def test_wheel_installs_into_a_clean_venv_and_runs(
         warm_up_waiter()  # the checkout's kernels are compiled and cached by now
         _seed_kernel_cache(installed)
     assert cli.is_file(), "the wheel installs no `safetouch` command"
+    usage = _run([str(cli), "--help"], work, env, 300)  # the command itself starts
+    assert "demo" in usage and "run" in usage, usage
     # `safetouch demo` and `safetouch run fig7` in ONE process, through the installed
     # `safetouch` console-script entry point (the function the command runs): a second
     # process would import (and, with PYTHONDONTWRITEBYTECODE, compile) numpy,
