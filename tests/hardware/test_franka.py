@@ -251,3 +251,32 @@ def test_ctrl_c_stops_the_controller_and_brakes_the_robot(
 
     state = pylibfranka.Robot(franky, pylibfranka.RealtimeConfig.kIgnore).read_once()
     assert state.robot_mode != pylibfranka.RobotMode.Move
+
+
+def test_the_collision_monitor_detects_on_the_robots_own_estimate() -> None:
+    """Through the controller's cycle, not the observer alone: with the robot's
+    tau_ext_hat_filtered installed, the monitor's residual is that estimate minus its
+    value at the start (not a momentum residual of the measured torques, which here are
+    zero and would read gravity as an external torque), and a rise on one joint stops
+    the arm naming that joint."""
+    from safetouch.control import ControllerConfig, HapticController, JointState, KinematicRobot
+
+    cora = safetouch.load_robot("cora")
+    q0 = np.array([0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0])
+    cfg = ControllerConfig().with_changes(collision={"model_error": 0.0, "reaction": "stop"})
+    ctl = HapticController(cora, cfg)
+    franka = FrankaRobot(cora, "127.0.0.1", realtime=False)  # never connected
+    franka.tau_ext = np.full(cora.dof, 3.0)  # a bias: a payload, a model offset
+    install_external_torque(ctl, franka)
+    arm = KinematicRobot(cora, q0)
+    th = ctl.collision.thresholds.as_array()
+    t = 0.0
+    for k in range(120):
+        t += ctl.dt
+        if k == 60:
+            franka.tau_ext[4] += 1.5 * th[4]
+        s = arm.read_state()
+        arm.send(ctl.step(JointState(s.t, s.q, s.qd, np.zeros(cora.dof)), [], t))
+        expected = franka.tau_ext - 3.0
+        np.testing.assert_allclose(ctl.collision.observer.residual, expected, atol=1e-12)
+    assert ctl.events and ctl.events[0].reason.startswith("collision (joints): joint 4"), ctl.events

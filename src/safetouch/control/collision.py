@@ -89,6 +89,12 @@ class MomentumObserver:
         DynamicsError: a non-positive gain or period, or K_O Δt ≥ 1.
     """
 
+    integrates: bool = True
+    """The residual comes from integrating the momentum (:meth:`update`'s equations); a
+    subclass whose :meth:`update` supplies r otherwise (a robot's own external-torque
+    estimate) sets False, and the collision monitor then calls :meth:`update` and takes
+    ``state.residual`` as it is."""
+
     def __init__(
         self, dynamics: RigidBodyDynamics, gain: float | Sequence[float] = 100.0, dt: float = 1e-3
     ) -> None:

@@ -96,15 +96,18 @@ def observe_and_check(
     compensate: bool,
     residual: FloatArray,
     th: FloatArray,
+    integrate: bool,
 ) -> tuple[int, bool]:
     """The collision monitor's cycle in one call (the equations are in
     :mod:`safetouch.control.behaviours.collision_reaction`); returns (the next ring
     slot, whether some |residual_i| > th_i).
 
     :func:`observer_step` with pinocchio's ``terms`` M, C, g, updating the observer's
-    ``state`` (its residual r); ``M_out`` (n, n) C-ordered ← M(q). With ``compensate``,
-    the skin compensation: ring[k] ← r, then residual ← ring[k + 1] (r_{k−L}); while
-    ``touched`` or the filtered skin torque ``lp`` has not decayed: lp, tan_lp ←
+    ``state`` (its residual r) — unless not ``integrate``: then ``state.residual`` already
+    holds this cycle's r (an observer whose ``update`` supplies it, such as a robot's own
+    external-torque estimate) and is taken as it is; ``M_out`` (n, n) C-ordered ← M(q).
+    With ``compensate``, the skin compensation: ring[k] ← r, then residual ← ring[k + 1]
+    (r_{k−L}); while ``touched`` or the filtered skin torque ``lp`` has not decayed: lp, tan_lp ←
     first-order filters (``gain`` K_O Δt) of τ_skin and of the tangential bound t,
     residual −= lp and
     th = th0 + u max(|τ_skin|, |lp|) + μ max(t, tan_lp); else th = th0 (all (n,); ring
@@ -112,7 +115,8 @@ def observe_and_check(
     """
     M, C, g = terms
     r = state.residual
-    observer_step(M, C, g, qd, tau, params, state.p0, state.integral, state.beta, r)
+    if integrate:
+        observer_step(M, C, g, qd, tau, params, state.p0, state.integral, state.beta, r)
     n = r.shape[0]
     for i in range(n):
         for j in range(n):
@@ -158,5 +162,5 @@ def _warm_up() -> None:
     observe_and_check(
         ObserverTerms(M, C, g), qd, np.zeros(2), ObserverParams(np.ones(2), 1e-3), state,
         np.zeros((2, 2)), np.zeros((2, 2)), 0, z, z, z, z.copy(), z.copy(), z, 0.5, 0.5, True,
-        True, z.copy(), z.copy(),
+        True, z.copy(), z.copy(), True,
     )  # fmt: skip

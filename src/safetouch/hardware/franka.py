@@ -340,26 +340,22 @@ class ExternalTorqueObserver(MomentumObserver):
         estimate: returns the robot's current τ̂_ext (n,) N·m.
     """
 
+    integrates = False  # the robot did the work: the monitor takes r from update()
+
     def __init__(self, base: MomentumObserver, estimate: Callable[[], FloatArray]) -> None:
         vars(self).update(vars(base))
         self._estimate = estimate
         self._bias = np.zeros(base.dynamics.dof)
-        self._r = np.zeros(base.dynamics.dof)
-
-    @property
-    def residual(self) -> FloatArray:
-        """r at the last sample, (n,) N·m."""
-        return self._r
 
     def reset(self, q: ArrayLike, qd: ArrayLike) -> None:
         """Take the robot's estimate now as the zero."""
         self._bias = np.array(self._estimate(), dtype=float)
-        self._r[:] = 0.0
+        self.state.residual[:] = 0.0
 
     def update(self, q: FloatArray, qd: FloatArray, tau: FloatArray) -> FloatArray:
         """r = τ̂_ext − bias (``q``, ``qd``, ``tau`` unused: the robot did the work)."""
-        self._r[:] = self._estimate() - self._bias
-        return self._r
+        self.state.residual[:] = self._estimate() - self._bias
+        return self.state.residual
 
 
 def install_external_torque(controller: Any, franka: FrankaRobot) -> None:

@@ -202,12 +202,15 @@ class CollisionMonitor:
         # read (τ_skin = Σ J_cᵀ F and the tangential bound Σ F |J_c,j ⊥ n| come from the
         # cycle's sensing, zero when nothing touches); then the detection.
         obs, c = self.observer, self.config
+        if not obs.integrates:  # its update supplies r (e.g. the robot's own estimate)
+            obs.update(cycle.q, cycle.qd, cycle.tau)
         terms = self.dynamics.observer_terms(cycle.q, cycle.qd)
         args = (
             terms, cycle.qd, cycle.tau, obs.params, obs.state, self._M, self._ring,
             self._ring_k, cycle.skin_torque, cycle.skin_tangential, self._lp_gain,
             self._skin_lp, self._skin_tan_lp, self._th, c.skin_uncertainty, c.skin_friction,
             bool(cycle.contacts), c.skin_compensation, col.residual, self._th_eff,
+            obs.integrates,
         )  # fmt: skip
         if self._check is None:  # the entry point for the cycle's types (M, C: pinocchio's)
             self._check = entry_point(
