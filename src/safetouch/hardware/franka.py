@@ -259,19 +259,25 @@ class FrankaRobot:
     def stop(self) -> None:
         """Brake to standstill at half the acceleration limits and end the motion.
 
-        Safe to call at any time (nothing to do when control is not running)."""
+        Safe to call at any time (nothing to do when control is not running). The
+        braking cycles are left out of :meth:`timing`: it speaks of the controller's."""
         if self._ctrl is None:
             return
+        kept = len(self._walls), len(self._computes), self._missed, self._robot_t
         step = 0.5 * self.robot.acceleration_limit * PERIOD_S
         qd = self._qd_sent.copy()
-        for _ in range(STOP_CYCLES_MAX):
-            if not np.any(qd):
-                break
+        try:
+            for _ in range(STOP_CYCLES_MAX):
+                if not np.any(qd):
+                    break
+                self.read_state()
+                qd = np.sign(qd) * np.maximum(np.abs(qd) - step, 0.0)
+                self._write(qd)
             self.read_state()
-            qd = np.sign(qd) * np.maximum(np.abs(qd) - step, 0.0)
-            self._write(qd)
-        self.read_state()
-        self._write(np.zeros(self.robot.dof), finished=True)
+            self._write(np.zeros(self.robot.dof), finished=True)
+        finally:
+            del self._walls[kept[0] :], self._computes[kept[1] :]
+            self._missed, self._robot_t = kept[2], kept[3]
         self._ctrl = None
 
     def close(self) -> None:
