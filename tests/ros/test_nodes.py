@@ -37,9 +37,14 @@ from safetouch.sim.scenario import load_scenario
 from safetouch.skin import FAULT_REASONS, SkinContact
 
 SCENARIO = "fig6-no-human"
-#: Generous wall-clock input timeouts (periods): the suite runs on a loaded machine; the
-#: skin watchdog itself stays at 3 periods of simulated time.
-TIMEOUT_PERIODS = 25.0
+#: Generous wall-clock input timeouts (periods, 150 ms): the suite runs on a loaded
+#: machine — with 25 periods (50 ms) a CI run's sim node paused 51 ms behind the browser
+#: test and the controller stopped before the first fault. The skin watchdog itself stays
+#: at 3 periods of simulated time. The sim's hold needs the command this many periods
+#: late in simulated time, each period waiting this long on the wall clock: about
+#: TIMEOUT_PERIODS² · dt = 11 s after the router goes down (:data:`HOLD_WAIT`).
+TIMEOUT_PERIODS = 75.0
+HOLD_WAIT = 40.0
 
 
 def _free_endpoint() -> str:
@@ -183,7 +188,7 @@ def test_every_fault_ends_in_a_protective_stop_and_nothing_restarts_by_itself(
         # take the router down: every link is cut; both sides stop on their own
         procs["router"].kill()
         _until(lambda: ctl.has("joint states missing"), 10.0, "the controller's stop")
-        _until(lambda: sim.has("hold at"), 10.0, "the robot to hold")
+        _until(lambda: sim.has("hold at"), HOLD_WAIT, "the robot to hold")
     finally:
         watch.close()
         for name, lines in (("skin", skin), ("controller", ctl), ("sim", sim)):
