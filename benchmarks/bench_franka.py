@@ -11,13 +11,18 @@ measures, in one run on the same simulator process:
    velocities, nothing else) — the simulator's floor;
 2. **`safetouch drive` of a scenario** (default ``panda-elbow``; the controller, the shadow
    world, the scripted person and the whole skin chain every cycle) — through
-   :func:`~safetouch.sim.drive.drive_scenario`, timed by ``FrankaRobot.timing``.
+   :func:`~safetouch.sim.drive.drive_scenario`, timed by ``FrankaRobot.timing``;
+3. **the same `drive` on an in-process ideal robot** ticking at 1 kHz
+   (:class:`~safetouch.hardware.ideal.PacedRobot`): the very loop without a simulator
+   sharing the cores, so our share is measured without its jitter.
 
-It prints the period percentiles of both, the ratio, and safetouch's own share with the
-real robot's budget as the target: p99 ≤ 1 ms (a Panda's control period; libfranka
-aborts the motion after a missed deadline).
+It prints the period percentiles, the ratio of the two periods, and safetouch's own
+share of a cycle — from the read to the write (the target: p99 ≤ 1 ms, a Panda's control
+period; libfranka aborts the motion after missed deadlines) and all its work in a cycle
+(read → the next wait: busy, which must stay below 1 ms too). ``--skin-in-cycle``
+decodes the shadow's skin between read and write, as before ``SkinAhead``, for an A/B.
 
-    .venv/bin/python benchmarks/bench_franka.py [--quick] [--scenario NAME]
+    .venv/bin/python benchmarks/bench_franka.py [--quick] [--scenario NAME] [--skin-in-cycle]
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ from rich.table import Table
 
 import safetouch
 from safetouch.hardware.franka import FrankaRobot, install_external_torque
+from safetouch.hardware.ideal import PacedRobot
+from safetouch.hardware.timing import percentiles
 
 ROOT = Path(__file__).resolve().parents[1]
 FRANKY = ROOT / ".venv-franky" / "bin" / "franky-sim"
@@ -86,16 +93,15 @@ def bare_loop(cycles: int) -> dict[str, float]:
     return percentiles(np.diff(walls) * 1e3)
 
 
-def percentiles(ms: np.ndarray) -> dict[str, float]:
-    p50, p90, p99 = np.percentile(ms, (50, 90, 99))
-    return {"p50": p50, "p90": p90, "p99": p99, "max": float(ms.max())}
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="1000 bare cycles instead of 5000")
     ap.add_argument("--scenario", default="panda-elbow")
+    ap.add_argument(
+        "--skin-in-cycle", action="store_true", help="decode the skin between read and write"
+    )
     args = ap.parse_args()
+    ahead = not args.skin_in_cycle
     from safetouch.sim.drive import drive_scenario
     from safetouch.sim.scenario import load_scenario
 
@@ -106,12 +112,19 @@ def main() -> int:
         bare = bare_loop(1000 if args.quick else 5000)
         with FrankaRobot(panda, HOST, realtime=False) as franka:
             drive_scenario(
-                scenario, franka, robot=panda, on_ready=lambda c: install_external_torque(c, franka)
+                scenario,
+                franka,
+                robot=panda,
+                on_ready=lambda c: install_external_torque(c, franka),
+                skin_ahead=ahead,
             )
             timing = franka.timing()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
+    ideal = PacedRobot(panda, scenario.start)
+    drive_scenario(scenario, ideal, robot=panda, skin_ahead=ahead)
+    alone = ideal.timing()
 
     table = Table(title=f"1 kHz loop against franky-sim ({args.scenario}), ms")
     for col in ("loop", "p50", "p90", "p99", "max", "target"):
@@ -130,11 +143,15 @@ def main() -> int:
         timing.compute_ms,
         ("met" if ok else "FAIL") + " (p99 ≤ 1 ms)",
     )
+    row("drive: busy (read → next wait)", timing.busy_ms)
     table.add_row("drive: missed robot cycles", "", "", "", str(timing.missed_cycles), "")
+    row("ideal robot at 1 kHz: our share", alone.compute_ms, "in-process, no simulator")
+    row("ideal robot at 1 kHz: busy", alone.busy_ms)
+    table.add_row("ideal robot: missed ticks", "", "", "", str(alone.missed_cycles), "")
     if hasattr(os, "getloadavg"):
         table.caption = (
-            f"{timing.cycles} drive cycles; load average {os.getloadavg()[0]:.1f} "
-            f"on {os.cpu_count()} cores"
+            f"{timing.cycles} drive cycles; skin {'ahead' if ahead else 'in the cycle'}; "
+            f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
         )
     Console().print(table)
     return 0

@@ -27,10 +27,7 @@ the compute must stay below it; against a simulator the period is the simulator'
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,11 +36,12 @@ from numpy.typing import ArrayLike
 from safetouch.control.collision import MomentumObserver
 from safetouch.control.types import JointCommand, JointState
 from safetouch.errors import RobotConnectionError
+from safetouch.hardware.timing import PERIOD_S, LoopClock, LoopTiming
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
-PERIOD_S = 0.001
-"""libfranka's control period (s)."""
+__all__ = ["PERIOD_S", "ExternalTorqueObserver", "FrankaRobot", "LoopTiming"]
+
 TORQUE_REFLEX_NM = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
 """Joint-torque collision reflex thresholds set on the robot (N·m), libfranka's examples'."""
 FORCE_REFLEX = (20.0, 20.0, 20.0, 25.0, 25.0, 25.0)
@@ -52,37 +50,6 @@ POSITION_GAIN = 10.0
 """K_p of the position correction added to the commanded velocity (1/s)."""
 STOP_CYCLES_MAX = 3000
 """At most this many cycles (3 s) of braking in :meth:`FrankaRobot.stop`."""
-
-
-@dataclass(frozen=True)
-class LoopTiming:
-    """How the 1 kHz loop kept time.
-
-    Attributes:
-        cycles: cycles run.
-        period_ms: wall-clock period percentiles {"p50", "p90", "p99", "max"} (ms).
-        compute_ms: percentiles of our share of a cycle, from a state read to its
-            command's write (ms; the same keys). A 1 kHz robot needs max < 1 ms.
-        missed_cycles: robot cycles without a command of ours (the robot's clock advanced
-            by more than one period between two reads).
-        robot_time_s: robot time from the first to the last read (s).
-    """
-
-    cycles: int
-    period_ms: dict[str, float]
-    compute_ms: dict[str, float]
-    missed_cycles: int
-    robot_time_s: float
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        return {
-            "cycles": self.cycles,
-            "period_ms": dict(self.period_ms),
-            "compute_ms": dict(self.compute_ms),
-            "missed_cycles": self.missed_cycles,
-            "robot_time_s": self.robot_time_s,
-        }
 
 
 def _pylibfranka() -> Any:
@@ -131,11 +98,7 @@ class FrankaRobot:
         self._qd_sent = np.zeros(robot.dof)
         self.tau_ext = np.zeros(robot.dof)
         """(n,) the robot's last ``tau_ext_hat_filtered`` (N·m)."""
-        self._t0: float | None = None
-        self._walls: list[float] = []
-        self._computes: list[float] = []
-        self._missed = 0
-        self._robot_t = 0.0
+        self._clock = LoopClock(PERIOD_S)
 
     # --- connection ---------------------------------------------------------------
 
@@ -194,24 +157,18 @@ class FrankaRobot:
             return self._state
         if self._ctrl is None:
             raise RobotConnectionError(f"Franka at {self.host!r}: control is not started")
-        pf = self._pf
+        pf, clock = self._pf, self._clock
+        clock.waiting()
         try:
             s, _ = self._ctrl.readOnce()
         except (pf.FrankaException, RuntimeError) as e:
             self._ctrl = None
             self._recover()
             raise self._fail("connection lost or motion aborted", e) from e
-        wall = time.perf_counter()
-        t = float(s.time.to_sec())
-        if self._t0 is None:
-            self._t0 = t
-        elif self._state is not None:
-            self._missed += max(0, round((t - self._t0 - self._state.t) / PERIOD_S) - 1)
-        self._walls.append(wall)
-        self._robot_t = t - self._t0
+        clock.read(float(s.time.to_sec()))
         self.tau_ext = np.array(s.tau_ext_hat_filtered, dtype=float)
         self._state = JointState(
-            self._robot_t,
+            clock.robot_time,
             np.array(s.q, dtype=float),
             np.array(s.dq, dtype=float),
             np.array(s.tau_J, dtype=float),
@@ -234,8 +191,7 @@ class FrankaRobot:
         cmd = pf.JointVelocities([float(x) for x in qd])
         if finished:
             cmd.motion_finished = True
-        if self._fresh and self._walls:
-            self._computes.append(time.perf_counter() - self._walls[-1])
+        self._clock.write()
         try:
             self._ctrl.writeOnce(cmd)
         except (pf.FrankaException, RuntimeError) as e:
@@ -263,7 +219,7 @@ class FrankaRobot:
         braking cycles are left out of :meth:`timing`: it speaks of the controller's."""
         if self._ctrl is None:
             return
-        kept = len(self._walls), len(self._computes), self._missed, self._robot_t
+        kept = self._clock.mark()
         step = 0.5 * self.robot.acceleration_limit * PERIOD_S
         qd = self._qd_sent.copy()
         try:
@@ -276,8 +232,7 @@ class FrankaRobot:
             self.read_state()
             self._write(np.zeros(self.robot.dof), finished=True)
         finally:
-            del self._walls[kept[0] :], self._computes[kept[1] :]
-            self._missed, self._robot_t = kept[2], kept[3]
+            self._clock.rewind(kept)
         self._ctrl = None
 
     def close(self) -> None:
@@ -306,29 +261,12 @@ class FrankaRobot:
     def restart_timing(self) -> None:
         """Start the timing figures afresh (``drive`` calls it once the arm is at the
         scenario's start, so :meth:`timing` speaks of the scenario's cycles)."""
-        self._walls = self._walls[-1:]
-        self._computes = []
-        self._missed = 0
+        self._clock.restart()
 
     def timing(self) -> LoopTiming:
-        """The loop's period and compute percentiles and missed cycles so far."""
-        periods = np.diff(np.asarray(self._walls)) * 1e3
-        computes = np.asarray(self._computes) * 1e3
-        return LoopTiming(
-            len(self._walls),
-            _percentiles(periods),
-            _percentiles(computes),
-            self._missed,
-            self._robot_t,
-        )
-
-
-def _percentiles(ms: FloatArray) -> dict[str, float]:
-    """{"p50", "p90", "p99", "max"} of ``ms`` (NaN where empty)."""
-    if not ms.size:
-        return {k: math.nan for k in ("p50", "p90", "p99", "max")}
-    p50, p90, p99 = np.percentile(ms, (50, 90, 99))
-    return {"p50": float(p50), "p90": float(p90), "p99": float(p99), "max": float(ms.max())}
+        """The loop's period, compute and busy percentiles and missed cycles so far
+        (:class:`~safetouch.hardware.timing.LoopClock`)."""
+        return self._clock.timing()
 
 
 class ExternalTorqueObserver(MomentumObserver):

@@ -19,9 +19,10 @@ error or on Ctrl-C the controller is stopped and the robot brakes.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 from collections.abc import Callable, Sequence
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -36,8 +37,10 @@ from safetouch.sim.recording import Recording
 from safetouch.sim.robot import _as_index
 from safetouch.sim.runner import Simulation, run_scenario
 from safetouch.sim.scenario import Scenario
+from safetouch.sim.skin_bridge import SkinBridge
 from safetouch.sim.world import World
 from safetouch.skin.cuff import SkinContact
+from safetouch.skin.pad_model import PadFault
 
 MOVE_SPEED = 0.8
 """Peak joint speed of :func:`move_to` as a share of the speed limits."""
@@ -72,21 +75,32 @@ class HardwareArm:
         data: its ``MjData``.
         hardware: the robot.
         state: its last measured state.
+        before_wait: called in :meth:`read_state` before it blocks for the robot's next
+            cycle — the work that is ready by then and would otherwise sit between that
+            cycle's read and its write (``SkinAhead.decode``).
     """
 
     def __init__(
-        self, world: World, data: mujoco.MjData, hardware: RobotInterface, state: JointState
+        self,
+        world: World,
+        data: mujoco.MjData,
+        hardware: RobotInterface,
+        state: JointState,
+        before_wait: Callable[[], None] | None = None,
     ) -> None:
         self.world = world
         self.data = data
         self.hardware = hardware
         self.state = state
+        self.before_wait = before_wait
         self._qpos = _as_index(world.robot_qpos)
         self._dof = _as_index(world.robot_dof)
         self._act = _as_index(world.robot_act)
 
     def read_state(self) -> JointState:
         """The robot's next measured state (blocks until its next cycle)."""
+        if self.before_wait is not None:
+            self.before_wait()
         self.state = self.hardware.read_state()
         return self.state
 
@@ -100,6 +114,50 @@ class HardwareArm:
         d.qpos[self._qpos] = self.state.q
         d.qvel[self._dof] = self.state.qd
         d.ctrl[self._act] = 0.0
+
+
+class SkinAhead:
+    """The shadow's skin chain, decoded before the robot's next cycle is awaited.
+
+    In a :class:`~safetouch.sim.runner.Simulation` cycle the controller reads the contacts
+    the board sensed during the previous cycle's physics steps
+    (:meth:`~safetouch.sim.skin_bridge.SkinBridge.read`: the pad model and frames of the
+    pending samples, the frame decoder, the touch decoder, the cuffs). On a hardware robot
+    that cycle starts when the robot's state comes in, and everything until the command is
+    written is time the robot waits. The samples are all taken once the shadow has
+    stepped, so :meth:`decode` (the :class:`HardwareArm`'s ``before_wait``) runs that
+    whole chain then, while the robot's next cycle is still ahead, and :meth:`read` hands
+    its result over. The contacts, faults and bytes are the same: a fault injected in
+    between (:meth:`inject_fault`, at the start of the next cycle) finds no sample
+    pending either way (the bridge computes the pending samples before injecting one).
+
+    Args:
+        bridge: the shadow's simulated board and host (``sim.skin``).
+    """
+
+    def __init__(self, bridge: SkinBridge) -> None:
+        self.bridge = bridge
+        self._ahead: tuple[list[SkinContact], tuple[str, ...]] | None = None
+
+    def sense(self, data: mujoco.MjData) -> None:
+        """One board sample (after each physics step)."""
+        self.bridge.sense(data)
+
+    def inject_fault(self, pad: int, fault: PadFault) -> None:
+        """Start a fault on the board's ``pad`` from the next sample on."""
+        self.bridge.inject_fault(pad, fault)
+
+    def decode(self) -> None:
+        """Decode every sample taken so far (the contacts :meth:`read` returns next)."""
+        self._ahead = self.bridge.read()
+
+    def read(self) -> tuple[list[SkinContact], tuple[str, ...]]:
+        """The contacts and faults :meth:`decode` found (or, without one, decoded now)."""
+        out, self._ahead = self._ahead, None
+        return self.bridge.read() if out is None else out
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.bridge, name)  # layout, pad_count, ... of the bridge
 
 
 class SerialSkin:
@@ -180,6 +238,7 @@ def drive_scenario(
     skin_port: str | None = None,
     on_ready: Callable[[HapticController], None] | None = None,
     collision_thresholds: Sequence[float] | None = None,
+    skin_ahead: bool = True,
 ) -> Recording:
     """Run ``scenario`` with ``hardware`` as the robot and record it.
 
@@ -194,6 +253,10 @@ def drive_scenario(
         collision_thresholds: per-joint thresholds (N·m) of the whole-arm collision
             monitor for this robot; None: the configuration's (none for the Panda, whose
             thresholds must be calibrated on the arm, ``docs/hardware.md``).
+        skin_ahead: decode the simulated board's samples before waiting for the robot's
+            next cycle (:class:`SkinAhead`); False: in the cycle, between the robot's
+            read and write (the same contacts; a real board, ``skin_port``, is always
+            read in the cycle, for its freshest frames).
 
     Raises:
         RobotConnectionError: the robot cannot be reached, lost the connection or
@@ -207,17 +270,26 @@ def drive_scenario(
         scenario = dataclasses.replace(scenario, config={**scenario.config, "collision": section})
     sim = Simulation(scenario, seed, robot)
     skin = SerialSkin(sim.robot, skin_port) if skin_port is not None else None
+    ahead = SkinAhead(sim.skin) if skin is None and skin_ahead else None
     if skin is not None:
         sim.skin = skin  # type: ignore[assignment]
+    elif ahead is not None:
+        sim.skin = ahead  # type: ignore[assignment]
     if on_ready is not None:
         on_ready(sim.ctl)
+    # Everything built is long-lived: frozen, the collector never scans it again, so a
+    # collection inside the 1 kHz loop only sees the few objects the cycles leave.
+    frozen = gc.get_freeze_count() == 0  # not frozen by someone else already
+    if frozen:
+        gc.collect()
+        gc.freeze()
     try:
         hardware.start()
         move_to(hardware, sim.robot, scenario.start)
         hardware.restart_timing()  # the loop figures speak of the scenario's cycles
         state = hardware.read_state()
         d = sim.data
-        arm = HardwareArm(sim.world, d, hardware, state)
+        arm = HardwareArm(sim.world, d, hardware, state, ahead.decode if ahead else None)
         arm.apply()
         mujoco.mj_forward(sim.model, d)
         sim.arm = arm  # type: ignore[assignment]
@@ -229,6 +301,8 @@ def drive_scenario(
         sim.ctl.safety.trigger(float(sim.data.time), why)
         raise
     finally:
+        if frozen:
+            gc.unfreeze()
         try:
             hardware.stop()
         except RobotConnectionError:
