@@ -91,6 +91,7 @@ class NullspaceResolver(SRSResolver):
             + d.forearm_length
             + float(np.linalg.norm(tool - np.asarray(d.wrist_ref)))
         )
+        self._dof = robot.dof
         self.null_qd = np.zeros(robot.dof)
         c, e = robot.chain, config.elbow
         jit.warm_up(KERNELS)
@@ -137,7 +138,7 @@ class NullspaceResolver(SRSResolver):
         null-space motion (``null_qd``, plus the limit avoidance); None if the DLS does
         not get within ``MAX_ERROR`` (compiled: :func:`~safetouch.control.
         nullspace_kernels.solve_into`)."""
-        q = np.empty(self.robot.dof)
+        q = np.empty(self._dof)
         if not self._solve(s.q_ik, self.null_qd, T_des, self.params, q) <= MAX_ERROR:
             return None
         return q
@@ -177,11 +178,12 @@ class NullspaceElbowMotion:
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """This cycle's null-space joint velocity q̇_n (rad/s), left in the resolver
         (compiled: :func:`~safetouch.control.nullspace_kernels.elbow_into`)."""
-        links = cycle.links[cycle.pushes(self.role)]
+        r = self.resolver
+        pushes = cycle.pushes(self.role)
+        if not pushes.size and not r.null_qd.any():
+            return  # no push and at rest: the kernel would leave q̇_n at zero
         points, forces = cycle.push_arrays(self.role)
-        self.resolver.elbow_step(
-            s.q_ik, cycle.frames, links, points, forces, self.resolver.params, self.resolver.null_qd
-        )
+        r.elbow_step(s.q_ik, cycle.frames, cycle.links[pushes], points, forces, r.params, r.null_qd)
 
 
 def resolver_for(robot: Robot, config: ControllerConfig) -> SRSResolver:

@@ -96,6 +96,9 @@ class FrankaRobot:
         self._state: JointState | None = None
         self._fresh = False  # the last read has not been answered by a write yet
         self._qd_sent = np.zeros(robot.dof)
+        self._qd_next = np.zeros(robot.dof)  # send()'s buffer
+        self._qd_high = np.array(robot.velocity_limit, dtype=float)
+        self._qd_low = -self._qd_high
         self.tau_ext = np.zeros(robot.dof)
         """(n,) the robot's last ``tau_ext_hat_filtered`` (N·m)."""
         self._clock = LoopClock(PERIOD_S)
@@ -178,17 +181,18 @@ class FrankaRobot:
 
     def send(self, command: JointCommand) -> None:
         """Answer this cycle with the command's velocity plus the position correction."""
-        state = self._state
-        q = state.q if state is not None else np.asarray(command.q, float)
-        qd = np.asarray(command.qd, float) + POSITION_GAIN * (np.asarray(command.q, float) - q)
-        lim = self.robot.velocity_limit
-        self._write(np.clip(qd, -lim, lim))
+        state, qd = self._state, self._qd_next
+        np.subtract(command.q, command.q if state is None else state.q, out=qd)
+        qd *= POSITION_GAIN
+        qd += command.qd
+        np.clip(qd, self._qd_low, self._qd_high, out=qd)
+        self._write(qd)
 
     def _write(self, qd: FloatArray, finished: bool = False) -> None:
         pf = self._pf
         if self._ctrl is None:
             raise RobotConnectionError(f"Franka at {self.host!r}: control is not running")
-        cmd = pf.JointVelocities([float(x) for x in qd])
+        cmd = pf.JointVelocities(qd.tolist())
         if finished:
             cmd.motion_finished = True
         self._clock.write()
@@ -198,7 +202,7 @@ class FrankaRobot:
             self._ctrl = None
             self._recover()
             raise self._fail("command rejected", e) from e
-        self._qd_sent = np.array(qd, dtype=float)
+        self._qd_sent[:] = qd
         self._fresh = False
 
     def _recover(self) -> None:
