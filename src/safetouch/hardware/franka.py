@@ -18,11 +18,13 @@ naming the host; :meth:`~FrankaRobot.stop` brakes at half the acceleration limit
 ends the motion (``motion_finished``) — what Ctrl-C and the end of a run call.
 
 Each cycle's wall-clock period, our own share of it (from ``readOnce`` returning to
-``writeOnce``: the controller, the shadow world and the skin chain) and the robot's own
-clock are kept: :meth:`timing` gives the period and compute percentiles and the missed
-cycles (robot time steps beyond 1 ms). On a real arm the period is the robot's 1 ms and
-the compute must stay below it; against a simulator the period is the simulator's tick
-(``benchmarks/bench_franka.py`` measures both).
+``writeOnce``: the controller's step; ``drive`` steps the shadow world and decodes its
+skin after the write), all our work in a cycle (busy: from ``readOnce`` returning to the
+next ``readOnce``) and the robot's own clock are kept
+(:class:`~safetouch.hardware.timing.LoopClock`): :meth:`timing` gives their percentiles
+and the missed cycles (robot time steps beyond 1 ms). On a real arm the period is the
+robot's 1 ms and both shares must stay below it; against a simulator the period is the
+simulator's tick (``benchmarks/bench_franka.py`` measures both).
 """
 
 from __future__ import annotations

@@ -11,9 +11,13 @@ simulation (:func:`~safetouch.sim.runner.run_scenario`), so the report and bag a
 same.
 
 Order, so that nothing slow happens while the robot waits for commands: the world and
-the controller are built first, then control starts, :func:`move_to` brings the arm to
-the scenario's start on a smooth joint path, and the scenario runs; at its end, on an
-error or on Ctrl-C the controller is stopped and the robot brakes.
+the controller are built first (and frozen for the garbage collector), then control
+starts, :func:`move_to` brings the arm to the scenario's start on a smooth joint path,
+and the scenario runs; at its end, on an error or on Ctrl-C the controller is stopped and
+the robot brakes. Within a cycle, between the robot's state coming in and the command
+going out, only the record of the last cycle and the controller's step run: the shadow
+steps after the write, and its skin chain is decoded before the wait for the next state
+(:class:`SkinAhead`).
 """
 
 from __future__ import annotations
