@@ -140,6 +140,9 @@ def test_both_scenarios_pass_on_franky_sim(
     # Our share of a cycle (read → write) is part of the period between two reads.
     assert all(math.isfinite(v) and v > 0 for v in loop["compute_ms"].values())
     assert loop["compute_ms"]["p50"] <= loop["period_ms"]["p50"]
+    # All our work in a cycle (busy: read → next read) holds the share and the shadow's
+    # physics and skin chain after the write; it is part of the period too.
+    assert loop["compute_ms"]["p50"] < loop["busy_ms"]["p50"] <= loop["period_ms"]["p50"]
     assert loop["missed_cycles"] >= 0
     print(f"panda-elbow loop: {loop}")  # the loop's figures, in the -s output
     # … panda-guide through the library (the same run, without writing the report).
