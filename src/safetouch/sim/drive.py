@@ -43,6 +43,7 @@ from safetouch.sim.runner import Simulation, run_scenario
 from safetouch.sim.scenario import Scenario
 from safetouch.sim.skin_bridge import SkinBridge
 from safetouch.sim.world import World
+from safetouch.skin import FAULT_REASONS
 from safetouch.skin.cuff import SkinContact
 from safetouch.skin.pad_model import PadFault
 
@@ -187,14 +188,20 @@ class SerialSkin:
         """Nothing to simulate: the board measures the real cuffs."""
 
     def read(self) -> tuple[list[SkinContact], tuple[str, ...]]:
-        """The newest contacts of the frames the board sent since the last call."""
+        """The newest contacts of the frames the board sent since the last call, and its
+        pads' faults (texts, as the simulated board's host reports them: a fault stops
+        the arm)."""
         items = self.reader.get_all()
         if not items:
             return [], ()
         batch = self.decoder.update_frames([i.frame for i in items])
         row = batch.row(-1)
         contacts = self.layout.contacts(row, items[-1].frame.stamp_us * 1e-6)
-        return (contacts if row.ready else []), ()
+        faults = tuple(
+            f"pad {k}: {FAULT_REASONS[int(row.fault[k])]}"
+            for k in np.flatnonzero(row.fault).tolist()
+        )
+        return (contacts if row.ready else []), faults
 
     def close(self) -> None:
         """Close the port."""
