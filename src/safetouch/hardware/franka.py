@@ -42,7 +42,17 @@ from safetouch.hardware.timing import PERIOD_S, LoopClock, LoopTiming
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
-__all__ = ["PERIOD_S", "ExternalTorqueObserver", "FrankaRobot", "LoopTiming"]
+__all__ = [
+    "FORCE_REFLEX",
+    "PERIOD_S",
+    "POSITION_GAIN",
+    "STOP_CYCLES_MAX",
+    "TORQUE_REFLEX_NM",
+    "ExternalTorqueObserver",
+    "FrankaRobot",
+    "LoopTiming",
+    "install_external_torque",
+]
 
 TORQUE_REFLEX_NM = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
 """Joint-torque collision reflex thresholds set on the robot (N·m), libfranka's examples'."""
