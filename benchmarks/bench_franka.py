@@ -143,7 +143,7 @@ def main() -> int:
         timing.compute_ms,
         ("met" if ok else "FAIL") + " (p99 ≤ 1 ms)",
     )
-    row("drive: busy (read → next wait)", timing.busy_ms)
+    row("drive: busy (read → next wait)", timing.busy_ms, "below 1 ms to keep up")
     table.add_row("drive: missed robot cycles", "", "", "", str(timing.missed_cycles), "")
     row("ideal robot at 1 kHz: our share", alone.compute_ms, "in-process, no simulator")
     row("ideal robot at 1 kHz: busy", alone.busy_ms)
