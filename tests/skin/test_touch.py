@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import safetouch
 from safetouch.errors import SkinError
@@ -22,7 +24,7 @@ from safetouch.skin.cuff import pad_surface
 from safetouch.skin.pad_model import CHANNELS, PadFault, SimulatedSkin
 from safetouch.skin.protocol import Frame
 from safetouch.skin.serial_link import demo_script
-from safetouch.skin.touch import FAULT_REASONS, TouchConfig, TouchDecoder
+from safetouch.skin.touch import FAULT_REASONS, PadArrays, TouchConfig, TouchDecoder
 
 CUFF = safetouch.load_robot("cora").description.cuffs[0]  # the default cuff
 P = CUFF.pad_count
@@ -285,3 +287,12 @@ def test_update_frames_splits_long_backlogs() -> None:
     assert whole.touched.shape == (800, P)
     np.testing.assert_array_equal(whole.touched, [r.touched for r in rows])
     assert whole.touched[-1].all() and not whole.ready[0] and whole.ready[-1]
+
+
+@given(st.lists(st.integers(0, len(FAULT_REASONS) - 1), min_size=1, max_size=64))
+def test_fault_texts_name_every_faulty_pad_in_order(codes: list[int]) -> None:
+    fault = np.array(codes, dtype=np.int64)
+    z = np.zeros(len(codes))
+    row = PadArrays(z > 0, z, z, z, fault, True)
+    want = tuple(f"pad {k}: {FAULT_REASONS[c]}" for k, c in enumerate(codes) if c)
+    assert row.fault_texts() == want

@@ -43,7 +43,6 @@ from safetouch.sim.runner import Simulation, run_scenario
 from safetouch.sim.scenario import Scenario
 from safetouch.sim.skin_bridge import SkinBridge
 from safetouch.sim.world import World
-from safetouch.skin import FAULT_REASONS
 from safetouch.skin.cuff import SkinContact
 from safetouch.skin.pad_model import PadFault
 
@@ -197,11 +196,7 @@ class SerialSkin:
         batch = self.decoder.update_frames([i.frame for i in items])
         row = batch.row(-1)
         contacts = self.layout.contacts(row, items[-1].frame.stamp_us * 1e-6)
-        faults = tuple(
-            f"pad {k}: {FAULT_REASONS[int(row.fault[k])]}"
-            for k in np.flatnonzero(row.fault).tolist()
-        )
-        return (contacts if row.ready else []), faults
+        return (contacts if row.ready else []), row.fault_texts()
 
     def close(self) -> None:
         """Close the port."""

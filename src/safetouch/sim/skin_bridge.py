@@ -27,7 +27,6 @@ import numpy as np
 from safetouch.model.robot import Robot
 from safetouch.sim.world import World
 from safetouch.skin import (
-    FAULT_REASONS,
     FrameDecoder,
     PadFault,
     SimulatedSkin,
@@ -199,8 +198,4 @@ class SkinBridge:
         batch = self.touch.update_frame_batch(frames[0])
         row = batch.row(-1)
         contacts = self.layout.contacts(row, int(frames[0].stamp_us[-1]) * 1e-6)
-        faults = tuple(
-            f"pad {k}: {FAULT_REASONS[int(row.fault[k])]}"
-            for k in np.flatnonzero(row.fault).tolist()
-        )
-        return (contacts if row.ready else []), faults
+        return (contacts if row.ready else []), row.fault_texts()

@@ -300,6 +300,8 @@ class SkinLayout:
             raise SkinError(
                 f"readings for {readings.touched.shape[0]} pads, layout has {self.pad_count}"
             )
+        if not readings.touched.any():  # nobody touches (the common case): no kernel call
+            return []
         touched = _typed(readings.touched, _BOOL)
         fault = _typed(readings.fault, _I64)
         k = jit.kernels(_KERNELS)

@@ -14,8 +14,10 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-NOISE_BLOCK_VALUES = 1 << 15
-"""Gaussian noise values :meth:`SimulatedSkin.step` draws at a time (P·6 per sample)."""
+NOISE_BLOCK_VALUES = 1 << 12
+"""Gaussian noise values :meth:`SimulatedSkin.step` draws at a time (P·6 per sample): one
+RNG call per ~20 samples of a 32-pad board, ~0.1 ms each (2¹⁵ values took ~1 ms, a
+spike in a 1 kHz loop); the stream is the same for any block size."""
 
 
 class PadConstants(NamedTuple):

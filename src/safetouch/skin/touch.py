@@ -296,6 +296,14 @@ class PadArrays:
         t, u, v, f, c = (a.tolist() for a in (self.touched, self.u, self.v, self.force, self.fault))
         return [PadReading(i, t[i], u[i], v[i], f[i], FAULT_REASONS[c[i]]) for i in range(len(t))]
 
+    def fault_texts(self) -> tuple[str, ...]:
+        """The faulty pads as ``"pad K: reason"`` texts, in pad order (``()`` if none)."""
+        if not self.fault.any():
+            return ()
+        return tuple(
+            f"pad {k}: {FAULT_REASONS[self.fault[k]]}" for k in np.flatnonzero(self.fault).tolist()
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class PadBatch:
