@@ -31,9 +31,11 @@ sorted and disjoint; an arc across ±π is split in two.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
+from safetouch.errors import ModelInputError
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.circle_kernels import (
     PI,
@@ -47,6 +49,7 @@ from safetouch.model.circle_kernels import (
     setup,
     wrap,
 )
+from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.lie import FloatArray
 from safetouch.model.srs import OK, ArmParams
 
@@ -56,6 +59,34 @@ NO_SPHERES: FloatArray = np.zeros((0, 4))
 """An empty (m, 4) sphere table (centre, radius + margin)."""
 NO_CAPSULES: FloatArray = np.zeros((0, 7))
 """An empty (k, 7) capsule table (axis ends a, b and radius)."""
+
+
+def obstacle_tables(
+    obstacles: Sequence[Sphere | Capsule], margin: float
+) -> tuple[FloatArray, FloatArray]:
+    """The obstacles as :func:`feasible_one` takes them: the sphere table (m, 4), centre
+    and radius + ``margin`` (m), and the capsule table (k, 7), axis ends a, b and radius
+    (C-ordered float64; :data:`NO_SPHERES` / :data:`NO_CAPSULES` where there are none).
+    Build them once per obstacle set where the arcs are recomputed periodically.
+
+    Raises:
+        ModelInputError: an obstacle that is neither a Sphere nor a Capsule.
+    """
+    sph: list[list[float]] = []
+    cap: list[list[float]] = []
+    for ob in obstacles:
+        if isinstance(ob, Sphere):
+            c = ob.center
+            sph.append([c[0], c[1], c[2], ob.radius + margin])
+        elif isinstance(ob, Capsule):
+            a, b = ob.a, ob.b
+            cap.append([a[0], a[1], a[2], b[0], b[1], b[2], ob.radius])
+        else:
+            raise ModelInputError(f"obstacles must be Sphere or Capsule, got {type(ob).__name__}")
+    return (
+        np.array(sph, dtype=np.float64) if sph else NO_SPHERES,
+        np.array(cap, dtype=np.float64) if cap else NO_CAPSULES,
+    )
 
 
 @kernel

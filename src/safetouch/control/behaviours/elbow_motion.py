@@ -11,6 +11,7 @@ null-space motion: the hand does not move.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -21,14 +22,16 @@ from safetouch.control.config import ControllerConfig
 from safetouch.control.cycle import Cycle
 from safetouch.control.srs_resolver import SRSResolver
 from safetouch.control.state import ControllerState, intent_pose
-from safetouch.errors import SafetouchError
-from safetouch.jit import kernels
+from safetouch.jit import entry_point, kernels
 from safetouch.model import srs
+from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
 
 if TYPE_CHECKING:
     from safetouch.control.redundancy_kernels import ElbowParams
     from safetouch.model.srs import ArmParams
+
+_ARC_KERNELS = "safetouch.model.arc_kernels"
 
 ARM_ANGLE_STEP = 1e-4
 """The finite difference (rad) of α by which ∂q/∂α is taken for the joints' caps."""
@@ -53,12 +56,29 @@ class ElbowMotion:
             np.array(c.point_frame, dtype=np.int64), np.array(c.point_joint, dtype=np.int64),
             np.array(c.points_local, dtype=float), np.array(c.points_ref, dtype=float),
         )  # fmt: skip
+        self._obstacles: object = None  # the obstacle set ``_tables`` was built for
+        self._tables = (np.zeros((0, 4)), np.zeros((0, 7)))
 
     @cached_property
     def _arm(self) -> ArmParams:
         """The closed-form IK's constants of the arm (built on the first cycle, as the
         resolver's own)."""
         return srs.arm_params(self.robot.srs)
+
+    @cached_property
+    def _feasible(self) -> Callable[..., tuple[int, float, float, FloatArray]]:
+        """:meth:`Robot.feasible_arm_angles`' kernel
+        (:func:`~safetouch.model.arc_kernels.feasible_one`) through its entry point, built
+        on the first recompute (``HapticController.reset`` has loaded it by then): the
+        intent pose, the prefix and the obstacle tables are C-ordered float64 arrays, the
+        branch an int and the margin a float every time, so the public method's input
+        boundary (and the tables it packs on each call) would only repeat work."""
+        arc = kernels(_ARC_KERNELS)
+        p = self.robot.description.n_prefix
+        return entry_point(
+            arc.feasible_one, np.eye(4), np.zeros(p), 0, self._arm, 0, arc.NO_SPHERES,
+            arc.NO_CAPSULES, 0.0, True, True,
+        )  # fmt: skip
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """One step of α (and α̇) at this cycle's hand intent."""
@@ -84,19 +104,20 @@ class ElbowMotion:
         )
 
     def _update_arcs(self, t: float, T_des: np.ndarray, s: ControllerState) -> None:
-        """Recompute the feasible arm angles when they are due."""
+        """Recompute the feasible arm angles when they are due: ``Robot.feasible_arm_angles
+        (T_des, prefix=s.prefix, branch=s.branch, obstacles=s.obstacles,
+        margin=elbow.obstacle_margin)``, none where it would raise (the kernel returns
+        no intervals with an error status)."""
         if t < s.next_intervals:
             return
         cfg = self.config.elbow
-        try:
-            s.intervals = self.robot.feasible_arm_angles(
-                T_des,
-                prefix=s.prefix,
-                branch=s.branch,
-                obstacles=s.obstacles,
-                margin=cfg.obstacle_margin,
-            )
-        except (SafetouchError, ValueError):
-            s.intervals = np.zeros((0, 2))
+        if s.obstacles is not self._obstacles:  # the tables, once per obstacle set
+            self._obstacles = s.obstacles
+            self._tables = kernels(_ARC_KERNELS).obstacle_tables(s.obstacles, cfg.obstacle_margin)
+        spheres, capsules = self._tables
+        _, _, _, s.intervals = self._feasible(
+            T_des, s.prefix, 0, self._arm, int(s.branch), spheres, capsules,
+            float(cfg.obstacle_margin), True, True,
+        )  # fmt: skip
         s.next_intervals = t + cfg.interval_period
         s.arc = None
