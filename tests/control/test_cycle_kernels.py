@@ -21,7 +21,7 @@ import reference_guidance as ref
 import safetouch
 from safetouch.control import ControllerConfig
 from safetouch.control import attractor as att
-from safetouch.control.attractor_kernels import guide_step_into, scale_step_into
+from safetouch.control.attractor_kernels import guide_step_into, scale_intent_into, scale_step_into
 from safetouch.control.behaviours import HandGuiding
 from safetouch.control.cycle import Sensing
 from safetouch.control.state import ControllerState
@@ -80,6 +80,20 @@ def test_time_scaling_step_matches_the_geodesic() -> None:
         want = R_prev @ exp_so3(k_s * log_so3(R_prev.T @ R))
         np.testing.assert_allclose(R_new, want, rtol=0, atol=1e-12)
         np.testing.assert_allclose(x_new, x_prev + k_s * (x - x_prev), rtol=0, atol=1e-15)
+        # the cycle's one call: the same step, its pose and the scaled velocities
+        vel, hand_v, guide_v = rng.normal(size=(3, 3))
+        out = [np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)]
+        T = np.full((4, 4), np.nan)
+        scale_intent_into(x_prev, R_prev, x, R, vel, hand_v, guide_v, k_s, *out, T)
+        k = min(k_s, 1.0)
+        np.testing.assert_array_equal(out[0], x_new)
+        np.testing.assert_array_equal(out[1], R_new)
+        np.testing.assert_array_equal(T[:3, :3], R_new)
+        np.testing.assert_array_equal(T[:3, 3], x_new)
+        np.testing.assert_array_equal(T[3], [0.0, 0.0, 0.0, 1.0])
+        np.testing.assert_array_equal(out[2], vel * k)
+        np.testing.assert_array_equal(out[3], hand_v * k_s)
+        np.testing.assert_array_equal(out[4], guide_v * k)
 
 
 @pytest.mark.parametrize("name", ["cora", "panda"])

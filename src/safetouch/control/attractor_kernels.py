@@ -555,6 +555,40 @@ def scale_step_into(
         x_new[i] = x_prev[i] + k_s * (x[i] - x_prev[i])
 
 
+@_jit
+def scale_intent_into(
+    x_prev: FloatArray,
+    R_prev: FloatArray,
+    x: FloatArray,
+    R: FloatArray,
+    velocity: FloatArray,
+    hand_v: FloatArray,
+    guide_v: FloatArray,
+    k_s: float,
+    x_new: FloatArray,
+    R_new: FloatArray,
+    velocity_new: FloatArray,
+    hand_v_new: FloatArray,
+    guide_v_new: FloatArray,
+    T: FloatArray,
+) -> None:
+    """The time scaling of one cycle's intent in one call (``joint_tracking.time_scale``):
+    :func:`scale_step_into`, the scaled pose T (4, 4) ← [R_new x_new; 0 0 0 1], and the
+    behaviours' velocities (3,) — ``velocity_new`` ← k · ``velocity``, ``hand_v_new`` ←
+    k_s · ``hand_v``, ``guide_v_new`` ← k · ``guide_v``, k = min(k_s, 1)."""
+    scale_step_into(x_prev, R_prev, x, R, k_s, x_new, R_new)
+    k = min(k_s, 1.0)
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R_new[i, j]
+        T[i, 3] = x_new[i]
+        T[3, i] = 0.0
+        velocity_new[i] = velocity[i] * k
+        hand_v_new[i] = hand_v[i] * k_s
+        guide_v_new[i] = guide_v[i] * k
+    T[3, 3] = 1.0
+
+
 @warm_up_hook
 def warm_up() -> None:
     """Compile (or load) the kernels now, outside any control loop."""
@@ -572,3 +606,5 @@ def warm_up() -> None:
     g = GuidingParams(*([0.5] * len(GuidingParams._fields)))
     guide_step_into(np.ones((1, 3)), np.zeros(1, dtype=np.int64), True, z, z, obs, g, out, z.copy())
     scale_step_into(z, np.eye(3), o, np.eye(3), 0.5, out, np.eye(3))
+    v = (z.copy(), z.copy(), z.copy())
+    scale_intent_into(z, np.eye(3), o, np.eye(3), z, z, z, 0.5, out, np.eye(3), *v, np.eye(4))

@@ -180,6 +180,9 @@ class HapticController:
             GoalMotion(self.config),
             elbow_behaviour(robot, self.config, self.resolver),
         )
+        # The loop skips the behaviours this robot and configuration switch off for good
+        # (``active`` False from the start: no trunk, no shoulder elevation joint).
+        self._running = tuple(b for b in self.behaviours if getattr(b, "active", True))
         self.joints = JointTracking(robot, self.config, self.resolver, _limiter(self))
         self._ready = False
         self._dof = robot.dof
@@ -343,7 +346,7 @@ class HapticController:
             if self.reaction.engaged(s):
                 return self.reaction.hold(cycle, s)
             return self.stop.hold(cycle, s)
-        for behaviour in self.behaviours:
+        for behaviour in self._running:
             behaviour.update(cycle, s)
         cmd = self.joints.command(cycle, s)
         if cmd is None:

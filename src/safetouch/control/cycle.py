@@ -135,8 +135,10 @@ def invalid_input(state: JointState, skin: SkinInput, t: float, dof: int) -> str
     if not math.isfinite(t) or not math.isfinite(skin.stamp):
         return "time or skin stamp is not finite"
     for c in skin.contacts:
-        point, normal = np.asarray(c.point, float), np.asarray(c.normal, float)
-        if not (_finite(point.ravel()) and _finite(normal.ravel()) and math.isfinite(c.force)):
+        # one sum per contact: finite values sum to a finite number, a NaN or ±inf not
+        values = np.asarray(c.point, float).ravel().tolist()
+        values += np.asarray(c.normal, float).ravel().tolist()
+        if not math.isfinite(sum(values, c.force)):
             return f"contact on {c.cuff} contains NaN or inf"
     return None
 
@@ -212,32 +214,35 @@ class Sensing:
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
                 alpha, tau=tau,
             )  # fmt: skip
-        index = self._link_index
-        try:
-            links = np.array([index[c.link] for c in contacts], dtype=np.int64)
-        except KeyError:
-            c = next(c for c in contacts if c.link not in index)
-            raise SkinError(
-                f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
-                f"(cuff {c.cuff!r})"
-            ) from None
-        force_list = [c.force for c in contacts]
-        forces = np.array(force_list, dtype=float)
+        index, roles, release = self._link_index, self.roles, self.release_force
+        links = np.empty(k, dtype=np.int64)
+        forces = np.empty(k)
+        local = np.empty((2, k, 3))  # rows: the points, then the normals (link frames)
         found: dict[str, list[int]] = {}
-        release, roles = self.release_force, self.roles
-        for m, f in enumerate(force_list):
+        # one pass over the contacts (an element or row at a time: cheaper for a few
+        # contacts than building arrays from lists of arrays)
+        for m, c in enumerate(contacts):
+            i = index.get(c.link)
+            if i is None:
+                raise SkinError(
+                    f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
+                    f"(cuff {c.cuff!r})"
+                )
+            links[m] = i
+            f = c.force
+            forces[m] = f
+            local[0, m] = c.point
+            local[1, m] = c.normal
             if f >= release:
-                found.setdefault(roles.get(contacts[m].cuff, "none"), []).append(m)
+                found.setdefault(roles.get(c.cuff, "none"), []).append(m)
         touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
         # a role's contacts are usually consecutive (one cuff's, or the only one): rows
         # of the contact arrays as a view then, not a copy
         rows = {r: slice(ix[0], ix[-1] + 1) for r, ix in found.items() if ix[-1] - ix[0] < len(ix)}
-        local = np.array([c.point for c in contacts], dtype=float).reshape(k, 3)
-        local_n = np.array([c.normal for c in contacts], dtype=float).reshape(k, 3)
         points, normals, vectors = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
         speeds, tau_skin, tangential = np.empty(k), np.empty(self._dof), np.empty(self._dof)
         err = self._sense(
-            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, local, local_n,
+            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, local[0], local[1],
             forces, points, normals, vectors, speeds, tau_skin, tangential,
         )  # fmt: skip
         cycle = Cycle(

@@ -154,37 +154,37 @@ def time_scale(s: ControllerState, cycle: Cycle, k_s: float) -> FloatArray:
 
     The hand moves k_s of the way from ``cycle.hand_prev`` (orientation along the
     geodesic, R = R_prev exp(k_s log(R_prevᵀ R)), compiled:
-    :func:`~safetouch.control.attractor_kernels.scale_step_into`) and α k_s of the way
+    :func:`~safetouch.control.attractor_kernels.scale_intent_into`) and α k_s of the way
     from ``cycle.alpha_prev``. Slowed down (k_s < 1): the behaviours' velocities are
     what was executed. Carried on (k_s > 1, the joints cannot brake as hard as asked):
     the step was longer, but the behaviours keep the velocities they asked for, or they
     would compound. Returns the (4, 4) scaled pose.
     """
     h, prev = s.hand, cycle.hand_prev
-    p, R = np.empty(3), np.empty((3, 3))
-    if not _SCALE:  # numba's dispatch costs more than the step (``jit.entry_point``)
-        _SCALE.append(entry_point(kernels(attractor.KERNELS).scale_step_into, *_example()))
-    _SCALE[0](prev.position, prev.rotation, h.position, h.rotation, float(k_s), p, R)
+    k_s = float(k_s)
     k = min(k_s, 1.0)
-    s.hand = attractor.HandState(p, R, h.heading, h.speed * k, h.velocity * k)
-    s.hand_v = s.hand_v * k_s
-    s.guide_v = s.guide_v * k
+    p, R, v, T = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((4, 4))
+    hand_v, guide_v = np.empty(3), np.empty(3)
+    if not _SCALE:  # numba's dispatch costs more than the step (``jit.entry_point``)
+        _SCALE.append(entry_point(kernels(attractor.KERNELS).scale_intent_into, *_example()))
+    _SCALE[0](
+        prev.position, prev.rotation, h.position, h.rotation, h.velocity, s.hand_v, s.guide_v,
+        k_s, p, R, v, hand_v, guide_v, T,
+    )  # fmt: skip
+    s.hand = attractor.HandState(p, R, h.heading, h.speed * k, v)
+    s.hand_v, s.guide_v = hand_v, guide_v
     s.alpha = cycle.alpha_prev + k_s * (s.alpha - cycle.alpha_prev)
     s.alpha_rate *= k
-    T = _EYE4.copy()
-    T[:3, :3], T[:3, 3] = R, p
     return T
 
 
 def _example() -> tuple[object, ...]:
-    """Arguments of the types :func:`time_scale` passes (the hand states' C-ordered
-    float64 arrays, a float share, fresh outputs)."""
+    """Arguments of the types :func:`time_scale` passes (the hand states' and the
+    behaviours' C-ordered float64 arrays, a float share, fresh outputs)."""
     z, R = np.zeros(3), np.eye(3)
-    return z, R, z, R, 0.5, np.empty(3), np.empty((3, 3))
+    v = (np.empty(3), np.empty(3), np.empty(3))
+    return z, R, z, R, z, z, z, 0.5, np.empty(3), np.empty((3, 3)), *v, np.empty((4, 4))
 
-
-_EYE4 = np.eye(4)
-_EYE4.flags.writeable = False
 
 _SCALE: list[Callable[..., None]] = []
-"""The compiled entry point of ``scale_step_into``, once built."""
+"""The compiled entry point of ``scale_intent_into``, once built."""
