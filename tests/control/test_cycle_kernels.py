@@ -50,9 +50,9 @@ def test_guiding_step_matches_the_admittance_oracle(seed: int) -> None:
         obstacles = att.pack_obstacles(
             [safetouch.Sphere(x + rng.normal(scale=0.1, size=3), 0.03)] if trial % 3 else []
         )
-        guide_new, v_new = np.full(3, np.nan), np.full(3, np.nan)
+        guide_new, v_new, x_new = np.full(3, np.nan), np.full(3, np.nan), np.full(3, np.nan)
         felt, speed = guide_step_into(
-            vectors, pushes, guiding, guide_v, x, obstacles, params, guide_new, v_new
+            vectors, pushes, guiding, guide_v, x, obstacles, params, guide_new, v_new, x_new
         )
         f = sum((vectors[i] for i in pushes), np.zeros(3))
         assert felt == (len(pushes) > 0 and np.linalg.norm(f) > g.deadband)
@@ -64,6 +64,7 @@ def test_guiding_step_matches_the_admittance_oracle(seed: int) -> None:
         assert speed == pytest.approx(np.linalg.norm(want), rel=1e-12, abs=1e-15)
         v = att.barrier(x, want, obstacles, margin, a.barrier_gain, cfg.cycle.dt)
         np.testing.assert_allclose(v_new, v, rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(x_new, x + v_new * cfg.cycle.dt)  # numpy's rounding
 
 
 def test_time_scaling_step_matches_the_geodesic() -> None:

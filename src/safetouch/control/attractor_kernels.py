@@ -488,13 +488,15 @@ def guide_step_into(
     p: GuidingParams,
     guide_new: FloatArray,
     v_new: FloatArray,
+    x_new: FloatArray,
 ) -> tuple[bool, float]:
     """One cycle of hand guiding (see ``behaviours.guiding.HandGuiding.update``).
 
     F = Σ ``force_vectors[pushes]`` (N, base frame); felt: some push and |F| > F₀.
     While ``guiding`` or felt: ``guide_new`` (3,) ← one admittance step of ``guide_v``
     under F, ``v_new`` (3,) ← the barrier's velocity at the hand position ``x`` (no
-    braking term). Returns (felt, |guide_new|) (0 when not stepped).
+    braking term), ``x_new`` (3,) ← x + Δt · v_new (the guided hand's next position).
+    Returns (felt, |guide_new|) (0 when not stepped).
     """
     f0, f1, f2 = 0.0, 0.0, 0.0
     for c in range(pushes.shape[0]):
@@ -527,6 +529,7 @@ def guide_step_into(
         x[0], x[1], x[2], w0, w1, w2, obstacles, p.margin, p.barrier_gain, p.dt, math.inf
     )
     _put3(v_new, b0, b1, b2)
+    _put3(x_new, x[0] + b0 * p.dt, x[1] + b1 * p.dt, x[2] + b2 * p.dt)
     return felt, nw
 
 
@@ -604,7 +607,9 @@ def warm_up() -> None:
         z, np.eye(3), o, 0.0, z, o, np.eye(3), obs, p, 1e-3, z.copy(), np.eye(3), z.copy(), out
     )
     g = GuidingParams(*([0.5] * len(GuidingParams._fields)))
-    guide_step_into(np.ones((1, 3)), np.zeros(1, dtype=np.int64), True, z, z, obs, g, out, z.copy())
+    guide_step_into(
+        np.ones((1, 3)), np.zeros(1, dtype=np.int64), True, z, z, obs, g, out, z.copy(), z.copy()
+    )
     scale_step_into(z, np.eye(3), o, np.eye(3), 0.5, out, np.eye(3))
     v = (z.copy(), z.copy(), z.copy())
     scale_intent_into(z, np.eye(3), o, np.eye(3), z, z, z, 0.5, out, np.eye(3), *v, np.eye(4))

@@ -29,7 +29,7 @@ _KERNELS = "safetouch.control.cycle_kernels"
 IntArray = npt.NDArray[np.int64]
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class Cycle:
     """The inputs of one cycle, as every unit of the cycle sees them.
 

@@ -48,16 +48,16 @@ class HandGuiding:
         z = np.zeros(3)
         self._step: Callable[..., tuple[bool, float]] = entry_point(
             k.guide_step_into, np.zeros((0, 3)), np.zeros(0, dtype=np.int64), False, z, z,
-            np.empty((0, 7)), self.params, z.copy(), z.copy(),
+            np.empty((0, 7)), self.params, z.copy(), z.copy(), z.copy(),
         )  # fmt: skip
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """Drive the hand while guided (claims it: ``cycle.hand_driven``)."""
-        cfg, dt = self.config, self.dt
-        guide_v, v = np.empty(3), np.empty(3)
+        cfg = self.config
+        guide_v, v, x = np.empty(3), np.empty(3), np.empty(3)
         felt, speed = self._step(
             cycle.force_vectors, cycle.pushes(self.role), s.guiding, s.guide_v,
-            s.hand.position, s.packed_obstacles, self.params, guide_v, v,
+            s.hand.position, s.packed_obstacles, self.params, guide_v, v, x,
         )  # fmt: skip
         if felt:
             s.last_guide_t = cycle.t
@@ -67,7 +67,7 @@ class HandGuiding:
         cycle.hand_driven = True
         s.guide_v = guide_v
         h = s.hand
-        s.hand = attractor.HandState(h.position + v * dt, h.rotation, h.heading, 0.0, v)
+        s.hand = attractor.HandState(x, h.rotation, h.heading, 0.0, v)  # x = position + v dt
         s.hand_v = v
         released = cycle.t - s.last_guide_t >= cfg.guiding.release_time
         if released and speed < 1e-3:
