@@ -531,28 +531,15 @@ class Robot:
         k = self._k
         T = self._pose(pose)
         pre = self._prefix(prefix)
-        sph: list[list[float]] = []
-        cap: list[list[float]] = []
-        for ob in obstacles:
-            if isinstance(ob, Sphere):
-                c = ob.center
-                sph.append([c[0], c[1], c[2], ob.radius + m])
-            elif isinstance(ob, Capsule):
-                a, b = ob.a, ob.b
-                cap.append([a[0], a[1], a[2], b[0], b[1], b[2], ob.radius])
-            else:
-                raise ModelInputError(
-                    f"obstacles must be Sphere or Capsule, got {type(ob).__name__}"
-                )
-        arc = k.arc
+        spheres, capsules = k.arc.obstacle_tables(obstacles, m)
         st, v, v2, out = k.feasible_one(
             T,
             pre,
             1 if prefix is None else 0,
             k.params,
             -1 if branch is None else int(branch),
-            np.array(sph, dtype=_F64) if sph else arc.NO_SPHERES,
-            np.array(cap, dtype=_F64) if cap else arc.NO_CAPSULES,
+            spheres,
+            capsules,
             m,
             bool(joint_limits),
             bool(wrist_rule),
