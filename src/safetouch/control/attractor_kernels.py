@@ -488,13 +488,15 @@ def guide_step_into(
     p: GuidingParams,
     guide_new: FloatArray,
     v_new: FloatArray,
+    x_new: FloatArray,
 ) -> tuple[bool, float]:
     """One cycle of hand guiding (see ``behaviours.guiding.HandGuiding.update``).
 
     F = Σ ``force_vectors[pushes]`` (N, base frame); felt: some push and |F| > F₀.
     While ``guiding`` or felt: ``guide_new`` (3,) ← one admittance step of ``guide_v``
     under F, ``v_new`` (3,) ← the barrier's velocity at the hand position ``x`` (no
-    braking term). Returns (felt, |guide_new|) (0 when not stepped).
+    braking term), ``x_new`` (3,) ← x + Δt · v_new (the guided hand's next position).
+    Returns (felt, |guide_new|) (0 when not stepped).
     """
     f0, f1, f2 = 0.0, 0.0, 0.0
     for c in range(pushes.shape[0]):
@@ -527,6 +529,7 @@ def guide_step_into(
         x[0], x[1], x[2], w0, w1, w2, obstacles, p.margin, p.barrier_gain, p.dt, math.inf
     )
     _put3(v_new, b0, b1, b2)
+    _put3(x_new, x[0] + b0 * p.dt, x[1] + b1 * p.dt, x[2] + b2 * p.dt)
     return felt, nw
 
 
@@ -555,6 +558,40 @@ def scale_step_into(
         x_new[i] = x_prev[i] + k_s * (x[i] - x_prev[i])
 
 
+@_jit
+def scale_intent_into(
+    x_prev: FloatArray,
+    R_prev: FloatArray,
+    x: FloatArray,
+    R: FloatArray,
+    velocity: FloatArray,
+    hand_v: FloatArray,
+    guide_v: FloatArray,
+    k_s: float,
+    x_new: FloatArray,
+    R_new: FloatArray,
+    velocity_new: FloatArray,
+    hand_v_new: FloatArray,
+    guide_v_new: FloatArray,
+    T: FloatArray,
+) -> None:
+    """The time scaling of one cycle's intent in one call (``joint_tracking.time_scale``):
+    :func:`scale_step_into`, the scaled pose T (4, 4) ← [R_new x_new; 0 0 0 1], and the
+    behaviours' velocities (3,) — ``velocity_new`` ← k · ``velocity``, ``hand_v_new`` ←
+    k_s · ``hand_v``, ``guide_v_new`` ← k · ``guide_v``, k = min(k_s, 1)."""
+    scale_step_into(x_prev, R_prev, x, R, k_s, x_new, R_new)
+    k = min(k_s, 1.0)
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R_new[i, j]
+        T[i, 3] = x_new[i]
+        T[3, i] = 0.0
+        velocity_new[i] = velocity[i] * k
+        hand_v_new[i] = hand_v[i] * k_s
+        guide_v_new[i] = guide_v[i] * k
+    T[3, 3] = 1.0
+
+
 @warm_up_hook
 def warm_up() -> None:
     """Compile (or load) the kernels now, outside any control loop."""
@@ -570,5 +607,9 @@ def warm_up() -> None:
         z, np.eye(3), o, 0.0, z, o, np.eye(3), obs, p, 1e-3, z.copy(), np.eye(3), z.copy(), out
     )
     g = GuidingParams(*([0.5] * len(GuidingParams._fields)))
-    guide_step_into(np.ones((1, 3)), np.zeros(1, dtype=np.int64), True, z, z, obs, g, out, z.copy())
+    guide_step_into(
+        np.ones((1, 3)), np.zeros(1, dtype=np.int64), True, z, z, obs, g, out, z.copy(), z.copy()
+    )
     scale_step_into(z, np.eye(3), o, np.eye(3), 0.5, out, np.eye(3))
+    v = (z.copy(), z.copy(), z.copy())
+    scale_intent_into(z, np.eye(3), o, np.eye(3), z, z, z, 0.5, out, np.eye(3), *v, np.eye(4))
