@@ -221,6 +221,11 @@ class HapticController:
         # first cycle: limits, attractor, IK and feasible arm angles (pure functions).
         safetouch.jit.warm_up(*CYCLE_KERNELS)
         r.warm_up()  # the IK and feasible-arc kernels, before the first cycle
+        self.resolver.prime()  # and the entry points the first cycle would otherwise build
+        for b in self.behaviours:
+            prime = getattr(b, "prime", None)
+            if prime is not None:
+                prime()
         T = r.fk(q)
         with contextlib.suppress(SafetouchError, ValueError):  # e.g. a singular start
             r.ik(T, s.alpha, prefix=s.prefix, near=q)

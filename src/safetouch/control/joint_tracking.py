@@ -95,6 +95,7 @@ class JointTracking:
         self._track = entry_point(
             k.track_ik_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy(), z.copy()
         )
+        prime_time_scale()
         self._qd_full = self._work[0]  # (q_ik − q)/dt, written by ``step_bounds_and_scale``
         self._v_ff = np.zeros(n)
         self._share = float(config.cycle.joint_speed_share)
@@ -165,8 +166,6 @@ def time_scale(s: ControllerState, cycle: Cycle, k_s: float) -> FloatArray:
     k = min(k_s, 1.0)
     p, R, v, T = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((4, 4))
     hand_v, guide_v = np.empty(3), np.empty(3)
-    if not _SCALE:  # numba's dispatch costs more than the step (``jit.entry_point``)
-        _SCALE.append(entry_point(kernels(attractor.KERNELS).scale_intent_into, *_example()))
     _SCALE[0](
         prev.position, prev.rotation, h.position, h.rotation, h.velocity, s.hand_v, s.guide_v,
         k_s, p, R, v, hand_v, guide_v, T,
@@ -178,6 +177,14 @@ def time_scale(s: ControllerState, cycle: Cycle, k_s: float) -> FloatArray:
     return T
 
 
+def prime_time_scale() -> None:
+    """Build :func:`time_scale`'s kernel entry point (numba's dispatch costs more than the
+    step, ``jit.entry_point``), once per process: :class:`JointTracking` builds it, so the
+    first cycle that scales time does not pay for numba's typing (~1 ms)."""
+    if not _SCALE:
+        _SCALE.append(entry_point(kernels(attractor.KERNELS).scale_intent_into, *_example()))
+
+
 def _example() -> tuple[object, ...]:
     """Arguments of the types :func:`time_scale` passes (the hand states' and the
     behaviours' C-ordered float64 arrays, a float share, fresh outputs)."""
@@ -187,4 +194,4 @@ def _example() -> tuple[object, ...]:
 
 
 _SCALE: list[Callable[..., None]] = []
-"""The compiled entry point of ``scale_intent_into``, once built."""
+"""The compiled entry point of ``scale_intent_into``, once built (:func:`prime_time_scale`)."""

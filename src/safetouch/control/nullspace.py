@@ -133,6 +133,10 @@ class NullspaceResolver(SRSResolver):
         """``elbow_into(q_ik, frames, links, points, forces, params, null_qd)`` (see
         :func:`~safetouch.control.nullspace_kernels.elbow_into`), dispatch skipped."""
 
+    def prime(self) -> None:
+        """Nothing to build: the constructor built this resolver's kernels (and there are
+        no closed-form constants to ask for)."""
+
     def solve(self, T_des: FloatArray, s: ControllerState) -> FloatArray | None:
         """The joints that put the hand at T_des, from the last target plus this cycle's
         null-space motion (``null_qd``, plus the limit avoidance); None if the DLS does

@@ -311,8 +311,19 @@ class LinkSpeedLimiter:
         self.caps = np.full(k, np.inf)
         warm_up(_KERNELS)
         self._k = kernels(_KERNELS)
-        self._refresh: Callable[..., float] | None = None  # entry points, from the 1st update
+        self._refresh: Callable[..., float] = self._k.refresh_caps
         self._speed_scale: Callable[..., float] = self._k.speed_scale
+        if k:
+            # Every update passes these types (C-ordered float64, Python ints): the compiled
+            # entry points skip numba's dispatch (~10 µs for the NamedTuple). Built here on
+            # scratch outputs (no point refreshed: count 0), not in the first cycle, where
+            # numba's typing of the arguments took ~1 ms.
+            frames, M, qd = np.tile(np.eye(4), (n, 1, 1)), np.eye(n), np.zeros(n)
+            jac, caps = self.jacobians.copy(), self.caps.copy()
+            self._refresh = entry_point(
+                self._k.refresh_caps, frames, M, qd, 0, 0, self.params, jac, caps, qd
+            )
+            self._speed_scale = entry_point(self._k.speed_scale, jac, caps, qd)
 
     def update(
         self,
@@ -355,11 +366,6 @@ class LinkSpeedLimiter:
             start, count = self._next, self._per_call
             self._next = (self._next + self._per_call) % k
         args = (frames, M, qd, start, count, self.params, self.jacobians, self.caps)
-        if self._refresh is None:  # the first call (the refresh is idempotent)
-            # Every later call has these types (C-ordered float64, Python ints): the
-            # compiled entry points skip numba's dispatch (~10 µs for the NamedTuple).
-            self._refresh = entry_point(self._k.refresh_caps, *args, qd)
-            self._speed_scale = entry_point(self._k.speed_scale, self.jacobians, self.caps, qd)
         scale = float(self._refresh(*args, qd if qd_des is None else qd_des))
         return 1.0 if qd_des is None else scale
 

@@ -45,10 +45,10 @@ class SRSResolver:
 
     @cached_property
     def _ik(self) -> tuple[Callable[..., tuple[int, float, float]], srs.ArmParams]:
-        """The IK kernel's entry point and this arm's parameters, built on the first
-        solve (by then ``HapticController.reset`` has compiled or loaded the kernel);
-        not in the constructor, so a resolver that never solves in closed form (a
-        subclass for an arm without one) never asks for the closed-form constants."""
+        """The IK kernel's entry point and this arm's parameters, built by :meth:`prime`
+        (``HapticController.reset``, once it has compiled or loaded the kernel) or the
+        first solve; not in the constructor, so a resolver that never solves in closed
+        form (a subclass for an arm without one) never asks for the closed-form constants."""
         robot = self.robot
         n, p = robot.dof, robot.description.n_prefix
         params = srs.arm_params(robot.srs)
@@ -65,6 +65,11 @@ class SRSResolver:
             np.empty((1, n)),
         )
         return entry, params
+
+    def prime(self) -> None:
+        """Build the IK kernel's entry point now (``HapticController.reset``), not in the
+        first cycle (~1 ms of numba's typing)."""
+        _ = self._ik
 
     def ik_near(
         self, T: FloatArray, alpha: float, prefix: FloatArray, near: FloatArray

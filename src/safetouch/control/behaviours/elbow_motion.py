@@ -61,15 +61,14 @@ class ElbowMotion:
 
     @cached_property
     def _arm(self) -> ArmParams:
-        """The closed-form IK's constants of the arm (built on the first cycle, as the
-        resolver's own)."""
+        """The closed-form IK's constants of the arm (built by :meth:`prime`)."""
         return srs.arm_params(self.robot.srs)
 
     @cached_property
     def _feasible(self) -> Callable[..., tuple[int, float, float, FloatArray]]:
         """:meth:`Robot.feasible_arm_angles`' kernel
         (:func:`~safetouch.model.arc_kernels.feasible_one`) through its entry point, built
-        on the first recompute (``HapticController.reset`` has loaded it by then): the
+        by :meth:`prime` in ``HapticController.reset``, after it loaded the kernel: the
         intent pose, the prefix and the obstacle tables are C-ordered float64 arrays, the
         branch an int and the margin a float every time, so the public method's input
         boundary (and the tables it packs on each call) would only repeat work."""
@@ -79,6 +78,11 @@ class ElbowMotion:
             arc.feasible_one, np.eye(4), np.zeros(p), 0, self._arm, 0, arc.NO_SPHERES,
             arc.NO_CAPSULES, 0.0, True, True,
         )  # fmt: skip
+
+    def prime(self) -> None:
+        """Build the IK constants and the feasible-arc entry point now
+        (``HapticController.reset``), not in the first cycle (~3 ms of numba's typing)."""
+        _ = self._arm, self._feasible
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """One step of α (and α̇) at this cycle's hand intent."""

@@ -40,8 +40,8 @@ class GoalMotion:
 
     @cached_property
     def _step(self) -> Callable[..., float]:
-        """:func:`attractor.hand_step`'s kernel through its entry point (built on the
-        first step, after ``HapticController.reset`` compiled it): the hand state's
+        """:func:`attractor.hand_step`'s kernel through its entry point (built by
+        :meth:`prime` in ``HapticController.reset``, after it compiled it): the hand state's
         arrays are the kernel's own outputs or fresh C-ordered float64 copies, and the
         target is copied contiguous each cycle, so numba's dispatch only repeats checks."""
         z, R = np.zeros(3), np.eye(3)
@@ -51,6 +51,11 @@ class GoalMotion:
             attractor.attractor_params(self.config.attractor), self.dt,
             np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
         )  # fmt: skip
+
+    def prime(self) -> None:
+        """Build the kernel's entry point now (``HapticController.reset``), not in the
+        first cycle: numba's typing of its arguments took ~1 ms there."""
+        _ = self._step
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """One step of :func:`attractor.hand_step` towards the target, if the hand is
