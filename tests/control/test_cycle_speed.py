@@ -89,3 +89,39 @@ def test_the_mass_matrix_is_computed_once_per_cycle_and_shared(cora) -> None:
         limiter._started = False
         limiter.update(q, qd, frames)
         np.testing.assert_array_equal(limiter.caps, with_m)
+
+
+@pytest.mark.parametrize("scenario", ["fig8", "panda-elbow"])
+def test_the_first_cycle_builds_no_entry_point(
+    scenario: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Construction and ``reset`` build every kernel entry point the cycle uses
+    (``safetouch.jit.entry_point`` types its example arguments with ``numba.typeof``,
+    ~1 ms a kernel): none is left for the first cycles, which on a 1 kHz robot must
+    answer within the period like every other."""
+    import numba
+
+    from safetouch.control import joint_tracking, redundancy
+    from safetouch.control.types import JointState, SkinInput
+    from safetouch.sim.runner import controller_config, known_obstacles
+    from safetouch.sim.scenario import load_scenario
+
+    # the process-wide entry points, as in a fresh process
+    monkeypatch.setattr(joint_tracking, "_SCALE", [])
+    monkeypatch.setattr(redundancy, "_ENTRY", [])
+    sc = load_scenario(scenario)
+    robot = safetouch.load_robot(sc.robot)
+    cfg = controller_config(sc)
+    ctl = HapticController(robot, cfg, obstacles=known_obstacles(sc))
+    q = np.asarray(sc.start, float)
+    ctl.reset(JointState(0.0, q, np.zeros(robot.dof)))
+    hand = robot.fk(q)
+    hand[:3, 3] += (0.05, 0.0, 0.0)
+    ctl.set_target(hand)
+    typed: list[object] = []
+    real = numba.typeof
+    monkeypatch.setattr(numba, "typeof", lambda *a, **k: typed.append(a) or real(*a, **k))
+    dt = cfg.cycle.dt
+    for k in range(5):
+        ctl.step(JointState(k * dt, q, np.zeros(robot.dof)), SkinInput(k * dt), k * dt)
+    assert not typed, f"{len(typed)} arguments typed in the first cycles"

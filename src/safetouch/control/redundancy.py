@@ -35,6 +35,7 @@ from safetouch.model.lie import FloatArray
 if TYPE_CHECKING:
     from safetouch.control.redundancy_kernels import ElbowParams
     from safetouch.control.state import ControllerState
+    from safetouch.model.robot import Robot
     from safetouch.model.srs import ArmParams
 
 KERNELS = "safetouch.control.redundancy_kernels"
@@ -123,3 +124,20 @@ def alpha_step(
 
 _ENTRY: list[Callable[..., tuple[float, float, float, bool]]] = []
 """The kernel's compiled entry point for the cycle's argument types, once built."""
+
+
+def prime_alpha_step(robot: Robot, arm: ArmParams, params: ElbowParams) -> None:
+    """Build :func:`alpha_step`'s entry point (once per process) with arguments of the
+    cycle's types — the robot's reference pose, no pushes — so that the first cycle does
+    not pay for numba's typing of them (~1 ms; ``ElbowMotion.prime``)."""
+    if _ENTRY:
+        return
+    n, p = robot.dof, robot.description.n_prefix
+    T = np.array(robot.description.T_base_tool_ref, dtype=float)
+    none = np.zeros((0, 3))
+    frames = np.ascontiguousarray(np.broadcast_to(np.eye(4), (n, 4, 4)))
+    args = (
+        frames, none, none.copy(), 0.0, 0.0, 0.0, False, True, -math.pi, math.pi, 0.0,
+        T, np.zeros(p), np.zeros(n), arm, 0.5, params,
+    )  # fmt: skip
+    _ENTRY.append(entry_point(kernels(KERNELS).alpha_step, *args))

@@ -80,9 +80,11 @@ class ElbowMotion:
         )  # fmt: skip
 
     def prime(self) -> None:
-        """Build the IK constants and the feasible-arc entry point now
-        (``HapticController.reset``), not in the first cycle (~3 ms of numba's typing)."""
-        _ = self._arm, self._feasible
+        """Build the IK constants and the entry points of the feasible arcs and of the α
+        step now (``HapticController.reset``), not in the first cycle (~4 ms of numba's
+        typing)."""
+        _ = self._feasible
+        redundancy.prime_alpha_step(self.robot, self._arm, self._params)
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """One step of α (and α̇) at this cycle's hand intent."""
