@@ -62,6 +62,19 @@ CLICK_NOTE = "dispatch_event('click')"
 MARK = (0, 230, 230)
 
 
+def clock_offset(page: Any) -> float:
+    """``perf_counter()`` minus the page's clock (``performance.timeOrigin +
+    performance.now()``, s), from the quickest of 15 round trips of ``page.evaluate``
+    (its error is at most half that round trip, ~1 ms)."""
+    best = (math.inf, 0.0)
+    for _ in range(15):
+        a = time.perf_counter()
+        ms = float(page.evaluate("performance.timeOrigin + performance.now()"))
+        b = time.perf_counter()
+        best = min(best, (b - a, 0.5 * (a + b) - ms / 1e3))
+    return best[1]
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -286,10 +299,9 @@ class Live:
         self.wait(lambda: loop.released_at > self.released_at, 30, "the release in the loop")
         if before_release is None:  # (the screenshot's pause and redraw are not a click's)
             CLICKS_MS.append(1e3 * (loop.released_at - self.released_at))
-            # the page's handling of the mouse-up, on the wall clock → the loop's
-            handled_ms = float(self.page.evaluate("window.__safetouchUp"))
-            released_ms = 1e3 * (time.time() - time.perf_counter() + loop.released_at)
-            PAGE_CLICKS_MS.append(released_ms - handled_ms)
+            # the page's handling of the mouse-up, on its clock mapped onto perf_counter
+            handled = float(self.page.evaluate("window.__safetouchUp")) / 1e3
+            PAGE_CLICKS_MS.append(1e3 * (loop.released_at - handled - clock_offset(self.page)))
         return d
 
     def settle(self, timeout: float = 120.0) -> None:
@@ -468,14 +480,10 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
     assert stopped(), live.press_report()
     # every mouse-up so far reached the simulation (the release ran in the loop) soon
     FIGURES["mouse-up sent → simulation, worst (ms)"] = max(CLICKS_MS)
-    FIGURES["mouse-up in the page → simulation, worst (ms)"] = max(PAGE_CLICKS_MS)
-    # The median mouse-up is held to the bound: under a test suite's load one of the
-    # three can wait for a core far longer (425 ms once at load 11, against 60–135 ms for
-    # the others); every one is printed.
-    typical = float(np.median(PAGE_CLICKS_MS))
+    FIGURES["mouse-up in the page → simulation, worst (ms)"] = worst = max(PAGE_CLICKS_MS)
     bound = click_bound_ms()
-    assert typical <= bound, (
-        f"mouse-up in the page → simulation took {PAGE_CLICKS_MS} ms (median > {bound:.0f} ms)"
+    assert worst <= bound, (
+        f"mouse-up in the page → simulation took {PAGE_CLICKS_MS} ms (one > {bound:.0f} ms)"
     )
     live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 60, "the event")
     live.wait(lambda: live.frame.press is None, 60, "the release")
@@ -530,7 +538,9 @@ CLICK_MS = 50.0
 def click_bound_ms() -> float:
     """:data:`CLICK_MS`, stretched by how oversubscribed the machine is (load average
     per core above 1): the browser, viser's event loop and the simulation's thread wait
-    for a core in turn. Measured at load 10–11 on 2 cores: 59–67 ms."""
+    for a core in turn — the slow mouse-ups of ``benchmarks/bench_live.py`` are those
+    whose threads waited for a core (its run-queue waits), not a garbage collection nor
+    a queue of the app's."""
     cores = os.cpu_count() or 1
     return CLICK_MS * max(1.0, os.getloadavg()[0] / cores)
 

@@ -206,10 +206,20 @@ class RobotScene:
         )
 
     def _bind_drag(self, node: Any, cuff: str, body: int) -> None:
+        """Call :attr:`on_drag` on every drag of the pad ``node``.
+
+        The handler is a coroutine, so viser runs it on its event loop as the message
+        comes in, in the order the browser sent them: a plain function would be handed
+        to viser's thread pool, which costs a thread hand-off per message (waiting for a
+        core and the GIL: up to 150 ms on a loaded 2-core machine, ``bench_live.py``)
+        and lets a late ``update`` run after the ``end`` — a press after the release,
+        the hand pushing on with nobody dragging. It only computes the grab point and
+        queues a command for the loop (:meth:`LiveLoop.submit`), so it never holds the
+        event loop up."""
         grab: dict[str, FloatArray] = {}
 
         @node.on_drag
-        def _(event: viser.SceneNodeDragEvent[Any]) -> None:
+        async def _(event: viser.SceneNodeDragEvent[Any]) -> None:
             start = np.asarray(event.start_position, float)
             end = np.asarray(event.end_position, float)
             f = self.loop.frame
