@@ -35,6 +35,7 @@ import argparse
 import gc
 import itertools
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -49,7 +50,7 @@ sys.path.insert(0, str(HERE.parent / "tests" / "live"))
 
 from test_live_app import FOREARM_PUSH, VIEW_TEST, Live, clock_offset, free_port  # noqa: E402
 
-from conftest import BROWSER_ARGS, THROTTLE_JS  # noqa: E402
+from conftest import launch  # noqa: E402
 
 HOPS = (
     "sent",
@@ -321,12 +322,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as out, sync_playwright() as pw:
         app = LiveApp(args.scenario, port=free_port(), out=out)
         instrument(app, stamps)
-        browser = pw.chromium.launch(
-            executable_path="/usr/bin/chromium", args=BROWSER_ARGS, headless=True
-        )
+        path = shutil.which("chromium") or "/usr/bin/chromium"
+        browser, context = launch(pw, path, Path(out))
         try:
-            context = browser.new_context()
-            context.add_init_script(THROTTLE_JS)
             context.add_init_script(PROBE_JS)
             page = context.new_page()
             page.set_viewport_size(VIEW_TEST)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -54,6 +55,33 @@ THROTTLE_JS = f"""
 """
 
 
+def unprivileged(path: str, folder: Path) -> str:
+    """``path``, or — when this process runs as root, as in CI's container — a wrapper in
+    ``folder`` that starts it without ``CAP_SYS_NICE`` (``setpriv``): as root, Chromium
+    raises its GPU process's threads to nice -8, where SwiftShader draws, and they then
+    win a 2-core machine's cores against the app's threads 6 : 1 (the CPU weight of nice
+    -8 over nice 0) — the simulation's pace and the clicks waited on them. A user's
+    browser runs at the user's priority; so does this one."""
+    setpriv = shutil.which("setpriv")
+    if os.geteuid() != 0 or setpriv is None:
+        return path
+    wrapper = folder / "chromium"
+    wrapper.write_text(f'#!/bin/sh\nexec {setpriv} --bounding-set -sys_nice -- {path} "$@"\n')
+    wrapper.chmod(0o755)
+    return str(wrapper)
+
+
+def launch(pw: Any, path: str, folder: Path) -> Any:
+    """A headless Chromium (:data:`BROWSER_ARGS`, :func:`unprivileged`) of Playwright
+    ``pw`` with a context whose pages run :data:`THROTTLE_JS`: the browser and context."""
+    b = pw.chromium.launch(
+        executable_path=unprivileged(path, folder), args=BROWSER_ARGS, headless=True
+    )
+    context = b.new_context()
+    context.add_init_script(THROTTLE_JS)
+    return b, context
+
+
 def chromium_path() -> str | None:
     """The Chromium executable; skips without it or Playwright (:data:`HOW_TO`), fails
     instead when ``SAFETOUCH_REQUIRE_BROWSER=1``."""
@@ -71,17 +99,16 @@ def chromium_path() -> str | None:
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """A headless Chromium's browser context whose pages draw :data:`BROWSER_FPS`
     frames a second (``.new_page()`` as on a browser)."""
     path = chromium_path()
+    assert path is not None
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=path, args=BROWSER_ARGS, headless=True)
+        b, context = launch(pw, path, tmp_path_factory.mktemp("chromium"))
         try:
-            context = b.new_context()
-            context.add_init_script(THROTTLE_JS)
             yield context
         finally:
             b.close()
