@@ -48,7 +48,14 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests" / "live"))
 
-from test_live_app import FOREARM_PUSH, VIEW_TEST, Live, clock_offset, free_port  # noqa: E402
+from test_live_app import (  # noqa: E402
+    FOREARM_PUSH,
+    VIEW_TEST,
+    Live,
+    clock_offset,
+    free_port,
+    schedstat,
+)
 
 from conftest import launch  # noqa: E402
 
@@ -217,13 +224,12 @@ class Pauses:
         out: dict[str, float] = {}
         for task in Path("/proc/self/task").iterdir():
             tid = int(task.name)
-            try:
-                wait_ns = int((task / "schedstat").read_text().split()[1])
-            except OSError:
+            wait = schedstat(tid)[1]
+            if np.isnan(wait):
                 continue
-            name = names.get(tid, (task / "comm").read_text().strip())
+            name = names.get(tid, "?")
             name = "viser pool" if name.startswith("ThreadPoolExecutor") else name
-            out[name] = out.get(name, 0.0) + wait_ns * 1e-9
+            out[name] = out.get(name, 0.0) + wait
         return out
 
 

@@ -75,6 +75,16 @@ def clock_offset(page: Any) -> float:
     return best[1]
 
 
+def schedstat(tid: int) -> tuple[float, float]:
+    """A thread of this process's time on a core and waiting for one so far (s; Linux's
+    ``/proc/self/task/TID/schedstat``; NaN elsewhere)."""
+    try:
+        run, wait = Path(f"/proc/self/task/{tid}/schedstat").read_text().split()[:2]
+    except OSError:
+        return math.nan, math.nan
+    return int(run) * 1e-9, int(wait) * 1e-9
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -396,7 +406,7 @@ def draws_robot_and_keeps_updating(live: Live) -> None:
     time.sleep(2.0)
     rate = (live.app.scene_updates - n0) / (time.monotonic() - t0)
     # 30/s with a core to spare; on an oversubscribed machine (make test's other worker)
-    # the app's thread waits for a core in turn, like a click (click_bound_ms): 27.7/s
+    # the app's thread waits for a core in turn, like a click (click_bounds_ms): 27.7/s
     # once at load 6.7 on 2 cores
     cores = os.cpu_count() or 1
     wanted = 30.0 / max(1.0, os.getloadavg()[0] / cores)
@@ -481,9 +491,10 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
     # every mouse-up so far reached the simulation (the release ran in the loop) soon
     FIGURES["mouse-up sent → simulation, worst (ms)"] = max(CLICKS_MS)
     FIGURES["mouse-up in the page → simulation, worst (ms)"] = worst = max(PAGE_CLICKS_MS)
-    bound = click_bound_ms()
-    assert worst <= bound, (
-        f"mouse-up in the page → simulation took {PAGE_CLICKS_MS} ms (one > {bound:.0f} ms)"
+    typical, bound, tail = float(np.median(PAGE_CLICKS_MS)), *click_bounds_ms()
+    assert worst <= tail and typical <= bound, (
+        f"mouse-up in the page → simulation took {PAGE_CLICKS_MS} ms (one > {tail:.0f} ms, "
+        f"or the median > {bound:.0f} ms)"
     )
     live.wait(lambda: "stop" in live.text().split("Safety events")[-1], 60, "the event")
     live.wait(lambda: live.frame.press is None, 60, "the release")
@@ -506,13 +517,21 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
         return float(m.group(1)), float(m.group(2)), "cannot keep up" in text
 
     s0, _, _ = shown()
+    thread = live.app.loop._thread
+    assert thread is not None and thread.native_id is not None
+    r0 = schedstat(thread.native_id)
     t0, w0 = live.frame.t, time.monotonic()
     time.sleep(3.0)
     t1, w1 = live.frame.t, time.monotonic()
+    r1 = schedstat(thread.native_id)
     pace = (t1 - t0) / (w1 - w0)
     s1, rtf, warned = shown()
     FIGURES["real-time factor (panel)"] = rtf
     FIGURES["real-time factor (measured)"] = pace
+    # why a pace falls short: the simulation's thread's CPU per sim second (its own
+    # work) and its share of the wall clock spent waiting for a core (the machine's)
+    FIGURES["simulation thread: CPU s per sim s"] = (r1[0] - r0[0]) / max(t1 - t0, 1e-9)
+    FIGURES["simulation thread: waiting for a core, share of wall"] = (r1[1] - r0[1]) / (w1 - w0)
     assert s1 > s0, "the panel's sim time does not advance"
     assert t1 > t0, "sim time does not advance"
     assert pace <= 1.05, f"faster than real time: {pace:.2f}×"
@@ -528,21 +547,25 @@ FIGURES: dict[str, float] = {}
 CLICKS_MS: list[float] = []
 #: From the page's handling of each mouse-up (its pointerup listener, conftest) to the
 #: release running in the loop (ms): the websocket, viser, the app and the loop's queue.
-#: This is what :data:`CLICK_MS` bounds; the time before it is Chromium's input queue
+#: This is what :func:`click_bounds_ms` bounds; the time before it is Chromium's input queue
 #: behind a software-drawn frame (up to 0.9–1.3 s at load 6–11 on 2 cores).
 PAGE_CLICKS_MS: list[float] = []
 #: The bound on that with a core to spare (ms; the issue asks ≤ 50 ms).
 CLICK_MS = 50.0
 
 
-def click_bound_ms() -> float:
-    """:data:`CLICK_MS`, stretched by how oversubscribed the machine is (load average
-    per core above 1): the browser, viser's event loop and the simulation's thread wait
-    for a core in turn — the slow mouse-ups of ``benchmarks/bench_live.py`` are those
-    whose threads waited for a core (its run-queue waits), not a garbage collection nor
-    a queue of the app's."""
+def click_bounds_ms() -> tuple[float, float]:
+    """The bounds on the mouse-ups (ms): on the median and on every one. With a core to
+    spare both are :data:`CLICK_MS`. On an oversubscribed machine (load average per core
+    r > 1) the browser, viser's event loop and the simulation's thread wait for a core
+    in turn: the median is allowed r × :data:`CLICK_MS` (as the rates are stretched),
+    every one r² × — the slow mouse-ups of ``benchmarks/bench_live.py`` are those whose
+    threads waited for a core (their run-queue waits), not a garbage collection nor a
+    queue of the app's, and that wait has a long tail: 516 ms once at r = 4.6 while the
+    other two took 71 and 17 ms, 425 ms once at r = 5.5."""
     cores = os.cpu_count() or 1
-    return CLICK_MS * max(1.0, os.getloadavg()[0] / cores)
+    r = max(1.0, os.getloadavg()[0] / cores)
+    return CLICK_MS * r, CLICK_MS * r * r
 
 
 def test_live_app_in_a_browser(live: Live) -> None:
