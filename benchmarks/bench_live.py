@@ -319,7 +319,14 @@ def main() -> int:
     args = p.parse_args()
     CUFF = args.cuff
     cycles = 10 if args.quick else args.cycles
-    from playwright.sync_api import sync_playwright
+    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        path = None
+    if path is None:
+        print("bench_live: skipped, it needs `chromium` on the PATH and Playwright for Python")
+        return 0
 
     from safetouch.live.app import LiveApp
 
@@ -328,7 +335,6 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as out, sync_playwright() as pw:
         app = LiveApp(args.scenario, port=free_port(), out=out)
         instrument(app, stamps)
-        path = shutil.which("chromium") or "/usr/bin/chromium"
         browser, context = launch(pw, path, Path(out))
         try:
             context.add_init_script(PROBE_JS)
