@@ -55,18 +55,28 @@ THROTTLE_JS = f"""
 """
 
 
+#: The nice value the tests' Chromium runs at: here SwiftShader draws the page's WebGL on
+#: the CPU — the work a user's GPU does — and at the app's priority it takes the cores the
+#: app's simulation and event loop need on a 2-core machine (idle, a mouse-up took up to
+#: 233 ms to reach the simulation, every slow one behind a thread waiting for a core).
+#: At nice 10 the app's threads run first, as they would beside a GPU-drawn page; the
+#: browser still gets the core the app leaves (the scene updates per second are checked).
+BROWSER_NICE = 10
+
+
 def unprivileged(path: str, folder: Path) -> str:
-    """``path``, or — when this process runs as root, as in CI's container — a wrapper in
-    ``folder`` that starts it without ``CAP_SYS_NICE`` (``setpriv``): as root, Chromium
-    raises its GPU process's threads to nice -8, where SwiftShader draws, and they then
-    win a 2-core machine's cores against the app's threads 6 : 1 (the CPU weight of nice
-    -8 over nice 0) — the simulation's pace and the clicks waited on them. A user's
-    browser runs at the user's priority; so does this one."""
+    """A wrapper in ``folder`` that starts ``path`` at nice :data:`BROWSER_NICE` and — when
+    this process runs as root, as in CI's container — without ``CAP_SYS_NICE``
+    (``setpriv``): as root, Chromium raises its GPU process's threads to nice -8, where
+    SwiftShader draws, and they then win a 2-core machine's cores against the app's
+    threads 6 : 1 (the CPU weight of nice -8 over nice 0) — the simulation's pace and the
+    clicks waited on them."""
     setpriv = shutil.which("setpriv")
-    if os.geteuid() != 0 or setpriv is None:
-        return path
+    drop = ""
+    if os.geteuid() == 0 and setpriv is not None:
+        drop = f"{setpriv} --bounding-set -sys_nice -- "
     wrapper = folder / "chromium"
-    wrapper.write_text(f'#!/bin/sh\nexec {setpriv} --bounding-set -sys_nice -- {path} "$@"\n')
+    wrapper.write_text(f'#!/bin/sh\nexec nice -n {BROWSER_NICE} {drop}{path} "$@"\n')
     wrapper.chmod(0o755)
     return str(wrapper)
 
