@@ -124,3 +124,18 @@ def test_single_and_batched_paths_agree(w: np.ndarray) -> None:
     R = lie.exp_so3(w)
     np.testing.assert_allclose(R, lie.exp_so3(w[None])[0], atol=1e-13)
     np.testing.assert_allclose(lie.log_so3(R), lie.log_so3(R[None])[0], atol=1e-10)
+
+
+near_pi = st.builds(lambda a: np.array([np.pi - a, 0.0, 0.0]), st.floats(0.0, 2e-3))
+
+
+@given(st.one_of(vec3, small_vec3, near_pi))
+def test_the_compiled_rotation_helpers_are_the_numpy_maps(w: np.ndarray) -> None:
+    """model.lie_kernels (one rotation, in kernels) against model.lie (the oracle): exp,
+    and log away from θ = π and near it (the axis path)."""
+    from safetouch.model import lie_kernels as lk
+
+    E = np.empty((3, 3))
+    lk.exp_so3_into(E, *w.tolist())
+    np.testing.assert_allclose(E, lie.exp_so3(w), atol=1e-12)
+    np.testing.assert_allclose(lk.log_so3(E), lie.log_so3(E), atol=1e-9)

@@ -16,14 +16,14 @@ Conventions shared by the kernels:
   reproduces, NaN handling included) stay where the numpy version had them, so a NaN
   propagates (or not) exactly as it did there;
 * a division by zero raises ``ZeroDivisionError`` where the numpy version divided
-  Python floats and gives inf/NaN (:func:`_div`) where it divided arrays: these kernels
+  Python floats and gives inf/NaN (:func:`div`) where it divided arrays: these kernels
   are compiled with ``error_model="python"`` (overriding :data:`safetouch.jit.JIT_OPTIONS`)
   so that they keep the oracle's semantics, which the tests pin.
 
 Not tracked by numba's cache: :func:`~safetouch.control.limits_kernels.braking_speed_one`
-is compiled into these kernels, and a change to it does not invalidate their cache
-(numba only watches this file); touch this file, or clear ``__pycache__``, after
-changing it.
+and the rotation helpers of :mod:`safetouch.model.lie_kernels` are compiled into these
+kernels, and a change to them does not invalidate their cache (numba only watches this
+file); touch this file, or clear ``__pycache__``, after changing them.
 """
 
 from __future__ import annotations
@@ -37,10 +37,10 @@ from safetouch.control.limits_kernels import braking_speed_one
 from safetouch.errors import ObstacleError, PoseInputError
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.lie import FloatArray
+from safetouch.model.lie_kernels import div, exp_so3_into, log_so3
 
 MIN_KICK = 0.05  # rad: repellor strength floor that breaks exact alignment
 
-_PI = math.pi
 
 #: The project's JIT settings, with Python's error model (see the module docstring).
 _jit = kernel(error_model="python")
@@ -66,16 +66,6 @@ class AttractorParams(NamedTuple):
 
 
 @_jit
-def _div(a: float, b: float) -> float:
-    """a / b as numpy divides arrays: by zero, ±inf or NaN instead of an exception."""
-    if b == 0.0:
-        if a == 0.0 or math.isnan(a):
-            return math.nan
-        return math.copysign(math.inf, a) * math.copysign(1.0, b)
-    return a / b
-
-
-@_jit
 def _perpendicular(v0: float, v1: float, v2: float) -> tuple[float, float, float]:
     """A deterministic unit vector ⟂ v: v × e_k, k = argmin |vᵢ| (numpy's argmin)."""
     a0, a1, a2 = abs(v0), abs(v1), abs(v2)
@@ -94,7 +84,7 @@ def _perpendicular(v0: float, v1: float, v2: float) -> tuple[float, float, float
     e0, e1, e2 = 1.0 if k == 0 else 0.0, 1.0 if k == 1 else 0.0, 1.0 if k == 2 else 0.0
     p0, p1, p2 = v1 * e2 - v2 * e1, v2 * e0 - v0 * e2, v0 * e1 - v1 * e0
     n = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-    return _div(p0, n), _div(p1, n), _div(p2, n)
+    return div(p0, n), div(p1, n), div(p2, n)
 
 
 @_jit
@@ -210,98 +200,6 @@ def _barrier(
 
 
 @_jit
-def _clip_unit(c: float) -> float:
-    """np.clip(c, −1, 1): a NaN stays NaN."""
-    if c < -1.0:
-        return -1.0
-    if c > 1.0:
-        return 1.0
-    return c
-
-
-@_jit
-def _log_near_pi(M: FloatArray) -> tuple[float, float, float]:
-    """:func:`~safetouch.model.lie.log_so3` of one rotation by its batched form (θ ≈ π).
-
-    sym(R) = cosθ I + (1 − cosθ) a aᵀ: the axis from its largest column, the sign from
-    the skew part (which vanishes at θ = π).
-    """
-    cos_t = _clip_unit((M[0, 0] + M[1, 1] + M[2, 2] - 1.0) / 2.0)
-    sx = (M[2, 1] - M[1, 2]) / 2.0
-    sy = (M[0, 2] - M[2, 0]) / 2.0
-    sz = (M[1, 0] - M[0, 1]) / 2.0
-    sin_t = math.sqrt(sx * sx + sy * sy + sz * sz)
-    theta = math.atan2(sin_t, cos_t)
-    if not theta > _PI - 1e-3:  # the batched form's own test disagrees (at the edge)
-        scale = 1.0 + theta**2 / 6.0 if theta < 1e-6 else theta / (sin_t + 1e-12)
-        return sx * scale, sy * scale, sz * scale
-    one_minus = 1.0 - cos_t
-    # diag(B) clipped at 0 (np.clip keeps a NaN), k = its argmax (the first NaN if any)
-    k = -1
-    best = 0.0
-    for j in range(3):
-        dj = _div(M[j, j] - cos_t, one_minus)
-        if dj < 0.0:
-            dj = 0.0
-        if math.isnan(dj):
-            k = j
-            best = dj
-            break
-        if k < 0 or dj > best:
-            k = j
-            best = dj
-    root = math.sqrt(best)
-    a = np.empty(3)
-    for j in range(3):
-        sym = (M[k, j] + M[j, k]) / 2.0
-        if j == k:
-            sym = sym - cos_t
-        a[j] = _div(_div(sym, one_minus), root)
-    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    a0, a1, a2 = _div(a[0], na), _div(a[1], na), _div(a[2], na)
-    sign = -1.0 if a0 * sx + a1 * sy + a2 * sz < 0.0 else 1.0
-    st = sign * theta
-    return a0 * st, a1 * st, a2 * st
-
-
-@_jit
-def _log_so3(M: FloatArray) -> tuple[float, float, float]:
-    """:func:`~safetouch.model.lie.log_so3` of one rotation (its scalar path)."""
-    c = (M[0, 0] + M[1, 1] + M[2, 2] - 1.0) / 2.0
-    sx = (M[2, 1] - M[1, 2]) / 2.0
-    sy = (M[0, 2] - M[2, 0]) / 2.0
-    sz = (M[1, 0] - M[0, 1]) / 2.0
-    s = math.sqrt(sx * sx + sy * sy + sz * sz)
-    theta = math.atan2(s, max(-1.0, min(1.0, c)))
-    if theta > _PI - 1e-3:
-        return _log_near_pi(M)
-    k = 1.0 + theta * theta / 6.0 if theta < 1e-6 else theta / s
-    return sx * k, sy * k, sz * k
-
-
-@_jit
-def _exp_so3_into(E: FloatArray, x: float, y: float, z: float) -> None:
-    """E ← :func:`~safetouch.model.lie.exp_so3` of (x, y, z) (Rodrigues)."""
-    t2 = x * x + y * y + z * z
-    if t2 < 1e-8:
-        a = 1.0 - t2 / 6.0
-        b = 0.5 - t2 / 24.0
-    else:
-        t = math.sqrt(t2)
-        a = math.sin(t) / t
-        b = (1.0 - math.cos(t)) / t2
-    E[0, 0] = 1.0 - b * (y * y + z * z)
-    E[0, 1] = b * x * y - a * z
-    E[0, 2] = b * x * z + a * y
-    E[1, 0] = b * x * y + a * z
-    E[1, 1] = 1.0 - b * (x * x + z * z)
-    E[1, 2] = b * y * z - a * x
-    E[2, 0] = b * x * z - a * y
-    E[2, 1] = b * y * z + a * x
-    E[2, 2] = 1.0 - b * (x * x + y * y)
-
-
-@_jit
 def _check_obstacles(obstacles: FloatArray) -> None:
     if obstacles.shape[1] != 7:
         raise ObstacleError("obstacles must be packed as a (k, 7) array: a, b, radius")
@@ -407,7 +305,7 @@ def hand_step_into(
     r0, r1, r2 = _heading_rate(x0, x1, x2, h0, h1, h2, t0, t1, t2, obstacles, p)
     h0, h1, h2 = h0 + dt * r0, h1 + dt * r1, h2 + dt * r2
     nh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-    h0, h1, h2 = _div(h0, nh), _div(h1, nh), _div(h2, nh)
+    h0, h1, h2 = div(h0, nh), div(h1, nh), div(h2, nh)
     # Speed: relaxes to min(s_max, k·d), its change limited to accel_max·dt.
     accel_max = p.accel_max
     s_des = min(p.speed_max, p.speed_gain * dist)
@@ -415,7 +313,7 @@ def hand_step_into(
     s = speed + max(-accel_max * dt, min(accel_max * dt, ds))
     if dist <= p.arrive_tolerance:
         # Arrived: the last step lands on the target exactly, unless a barrier objects.
-        v0, v1, v2 = _div(d0, dt), _div(d1, dt), _div(d2, dt)
+        v0, v1, v2 = div(d0, dt), div(d1, dt), div(d2, dt)
         s = 0.0
     else:
         v0, v1, v2 = s * h0, s * h1, s * h2
@@ -440,14 +338,14 @@ def hand_step_into(
                 + R[1, i] * target_rotation[1, j]
                 + R[2, i] * target_rotation[2, j]
             )
-    l0, l1, l2 = _log_so3(M)
+    l0, l1, l2 = log_so3(M)
     w0, w1, w2 = k * l0, k * l1, k * l2
     wn = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     w_max = p.rotation_speed_max
     if wn > w_max:
         f = w_max / wn
         w0, w1, w2 = w0 * f, w1 * f, w2 * f
-    _exp_so3_into(M, w0 * dt, w1 * dt, w2 * dt)
+    exp_so3_into(M, w0 * dt, w1 * dt, w2 * dt)
     for i in range(3):
         for j in range(3):
             R_new[i, j] = R[i, 0] * M[0, j] + R[i, 1] * M[1, j] + R[i, 2] * M[2, j]
@@ -550,8 +448,8 @@ def scale_step_into(
     for i in range(3):
         for j in range(3):
             M[i, j] = R_prev[0, i] * R[0, j] + R_prev[1, i] * R[1, j] + R_prev[2, i] * R[2, j]
-    l0, l1, l2 = _log_so3(M)
-    _exp_so3_into(M, k_s * l0, k_s * l1, k_s * l2)
+    l0, l1, l2 = log_so3(M)
+    exp_so3_into(M, k_s * l0, k_s * l1, k_s * l2)
     for i in range(3):
         for j in range(3):
             R_new[i, j] = R_prev[i, 0] * M[0, j] + R_prev[i, 1] * M[1, j] + R_prev[i, 2] * M[2, j]

@@ -13,8 +13,8 @@ J Jᵀ − ε² I; only then is σ_min² (the smallest eigenvalue of J Jᵀ) fou
 rotations, to set λ² = λ_max² (1 − (σ_min/ε)²).
 
 Not tracked by numba's cache: ``fk_one`` (:mod:`safetouch.model.kinematics_kernels`),
-``_column`` (:mod:`safetouch.control.power_force_limit_kernels`) and ``_log_so3``
-(:mod:`safetouch.control.attractor_kernels`) are compiled into these kernels; touch this
+``_column`` (:mod:`safetouch.control.power_force_limit_kernels`) and ``log_so3``
+(:mod:`safetouch.model.lie_kernels`) are compiled into these kernels; touch this
 file after changing them.
 """
 
@@ -25,11 +25,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from safetouch.control.attractor_kernels import _log_so3
 from safetouch.control.power_force_limit_kernels import _column
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.kinematics_kernels import fk_one
 from safetouch.model.lie import FloatArray
+from safetouch.model.lie_kernels import log_so3
 
 _TRUE = np.bool_(True)
 """``want_frames`` for ``fk_one``: a numpy bool is typed ``bool``, a literal ``True`` would
@@ -227,7 +227,7 @@ def solve_into(
             e[r] = T_des[r, 3] - T[r, 3]
             for c in range(3):
                 M[r, c] = T_des[r, 0] * T[c, 0] + T_des[r, 1] * T[c, 1] + T_des[r, 2] * T[c, 2]
-        e[3], e[4], e[5] = _log_so3(M)
+        e[3], e[4], e[5] = log_so3(M)
         worst = 0.0
         for r in range(6):
             worst = max(worst, abs(e[r]))

@@ -298,11 +298,8 @@ class PadArrays:
 
     def fault_texts(self) -> tuple[str, ...]:
         """The faulty pads as ``"pad K: reason"`` texts, in pad order (``()`` if none)."""
-        if not self.fault.any():
-            return ()
-        return tuple(
-            f"pad {k}: {FAULT_REASONS[self.fault[k]]}" for k in np.flatnonzero(self.fault).tolist()
-        )
+        codes = self.fault.tolist() if self.fault.any() else ()
+        return tuple(f"pad {k}: {FAULT_REASONS[c]}" for k, c in enumerate(codes) if c)
 
 
 @dataclass(frozen=True, eq=False)
@@ -442,8 +439,7 @@ class TouchDecoder:
         dt = 1.0 / self.rate_hz
         n_steps = len(stamps) - (last is None)
         if n_steps > 0:
-            total = 0
-            prev = stamps[0] if last is None else last
+            total, prev = 0, (stamps[0] if last is None else last)
             for s in stamps[1:] if last is None else stamps:
                 total += (s - prev) % (1 << 32)
                 prev = s
