@@ -70,11 +70,12 @@ class Hardware(RobotInterface, Protocol):
         ...
 
 
+@dataclasses.dataclass(eq=False)
 class HardwareArm:
     """The shadow world's robot follows a hardware robot (the ``MujocoRobot`` protocol of
     :class:`~safetouch.sim.runner.Simulation`: ``read_state``, ``send``, ``apply``).
 
-    Args:
+    Attributes:
         world: the shadow world.
         data: its ``MjData``.
         hardware: the robot.
@@ -84,22 +85,17 @@ class HardwareArm:
             cycle's read and its write (``SkinAhead.decode``).
     """
 
-    def __init__(
-        self,
-        world: World,
-        data: mujoco.MjData,
-        hardware: RobotInterface,
-        state: JointState,
-        before_wait: Callable[[], None] | None = None,
-    ) -> None:
-        self.world = world
-        self.data = data
-        self.hardware = hardware
-        self.state = state
-        self.before_wait = before_wait
-        self._qpos = _as_index(world.robot_qpos)
-        self._dof = _as_index(world.robot_dof)
-        self._act = _as_index(world.robot_act)
+    world: World
+    data: mujoco.MjData
+    hardware: RobotInterface
+    state: JointState
+    before_wait: Callable[[], None] | None = None
+
+    def __post_init__(self) -> None:
+        w = self.world
+        self._qpos = _as_index(w.robot_qpos)
+        self._dof = _as_index(w.robot_dof)
+        self._act = _as_index(w.robot_act)
 
     def read_state(self) -> JointState:
         """The robot's next measured state (blocks until its next cycle)."""
