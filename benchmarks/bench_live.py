@@ -54,6 +54,7 @@ from test_live_app import (  # noqa: E402
     Live,
     clock_offset,
     free_port,
+    open_live,
     schedstat,
 )
 
@@ -341,19 +342,7 @@ def main() -> int:
             page = context.new_page()
             page.set_viewport_size(VIEW_TEST)
             page.set_default_timeout(300_000)
-            page.goto(app.url)
-            end = time.monotonic() + 120
-            while not app.server.get_clients():
-                assert time.monotonic() < end, "the page never connected"
-                time.sleep(0.1)
-            client = next(iter(app.server.get_clients().values()))
-            live = Live(app, page, client)
-
-            @client.camera.on_update
-            def _(camera: Any) -> None:
-                live.reported[0] = np.array(camera.position, float)
-
-            live.wait(lambda: client.camera._state.update_timestamp != 0.0, 120, "the camera")
+            live = open_live(app, page, connect_s=120, camera_s=120)
             live.wait(lambda: "sim time" in live.text(), 120, "the panel")
             rows = []
             push = FOREARM_PUSH if CUFF == "forearm_cuff" else np.array([-0.8, 0.2, 0.56])

@@ -346,6 +346,26 @@ class Live:
         )
 
 
+def open_live(app: Any, page: Any, connect_s: float, camera_s: float) -> Live:
+    """Load ``app`` in ``page``; wait up to ``connect_s`` (s) for its client and up to
+    ``camera_s`` for the client's first camera report. The :class:`Live` handle, its
+    :attr:`Live.reported` camera position kept up to date."""
+    page.goto(app.url)
+    end = time.monotonic() + connect_s
+    while not app.server.get_clients():
+        assert time.monotonic() < end, "the page never connected"
+        time.sleep(0.1)
+    client = next(iter(app.server.get_clients().values()))
+    live = Live(app, page, client)
+
+    @client.camera.on_update
+    def _(camera: Any) -> None:
+        live.reported[0] = np.array(camera.position, float)
+
+    live.wait(lambda: client.camera._state.update_timestamp != 0.0, camera_s, "the camera")
+    return live
+
+
 @pytest.fixture(scope="module")
 def live(browser: Any) -> Iterator[Live]:
     from safetouch.live.app import LiveApp
@@ -357,19 +377,7 @@ def live(browser: Any) -> Iterator[Live]:
     page.set_viewport_size(VIEW if os.environ.get("SAFETOUCH_SCREENSHOT") else VIEW_TEST)
     page.set_default_timeout(300_000)  # a loaded machine's software WebGL is slow
     try:
-        page.goto(app.url)
-        end = time.monotonic() + 180
-        while not app.server.get_clients():
-            assert time.monotonic() < end, "the page never connected"
-            time.sleep(0.1)
-        client = next(iter(app.server.get_clients().values()))
-        live = Live(app, page, client)
-
-        @client.camera.on_update
-        def _(camera: Any) -> None:
-            live.reported[0] = np.array(camera.position, float)
-
-        live.wait(lambda: client.camera._state.update_timestamp != 0.0, 300, "the camera")
+        live = open_live(app, page, connect_s=180, camera_s=300)
         # polled from here: wait_for_function polls on animation frames, which the page
         # draws only BROWSER_FPS times a second (and late on a loaded machine)
         live.wait(lambda: "sim time" in live.text(), 120, "the panel")
