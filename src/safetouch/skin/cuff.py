@@ -255,7 +255,9 @@ class SkinLayout:
         cuff_of = np.concatenate([np.full(c.pad_count, i) for i, c in enumerate(cuffs)])
         local = np.concatenate([np.arange(c.pad_count) for c in cuffs])
         jit.warm_up(_KERNELS)  # compile or load the kernels now, not at the first contact
-        return SkinLayout(tuple(cuffs), cuff_of.astype(np.int64), local.astype(np.int64))
+        layout = SkinLayout(tuple(cuffs), cuff_of.astype(np.int64), local.astype(np.int64))
+        layout._kernels()  # and build their entry points
+        return layout
 
     @property
     def pad_count(self) -> int:
@@ -289,6 +291,28 @@ class SkinLayout:
             raise SkinError(f"cuff {cuff!r}: not in the layout (cuffs: {names})")
         return int(index[cuff])
 
+    def _kernels(self) -> tuple[Any, Any, tuple[Any, ...]]:
+        """The compiled entry points of :func:`~safetouch.skin.cuff_kernels.hits` and
+        :func:`~safetouch.skin.cuff_kernels.contact_points` (``jit.entry_point``: numba's
+        dispatch would type the cuffs' geometry tuple in Python on every call) and that
+        geometry, built once per layout."""
+        cached = self.__dict__.get("_entry")
+        if cached is None:
+            k = jit.kernels(_KERNELS)
+            geos = tuple(cuff_geometry(self.cuffs))
+            p = self.pad_count
+            no = np.zeros(p, dtype=np.bool_)
+            f, z = np.zeros(p, dtype=np.int64), np.zeros(p)
+            ids = (_typed(self.cuff_of_pad, _I64), _typed(self.local_pad, _I64))
+            scratch = (np.empty(p, dtype=np.int64), np.empty((p, 3)), np.empty((p, 3)))
+            cached = (
+                jit.entry_point(k.hits, no, f),
+                jit.entry_point(k.contact_points, no, f, z, z, *ids, *scratch, geos),
+                geos,
+            )
+            object.__setattr__(self, "_entry", cached)
+        return cached
+
     def contacts(self, readings: PadArrays, stamp: float) -> list[SkinContact]:
         """Contacts of the touched (and not faulty) pads of one frame.
 
@@ -304,18 +328,14 @@ class SkinLayout:
             return []
         touched = _typed(readings.touched, _BOOL)
         fault = _typed(readings.fault, _I64)
-        k = jit.kernels(_KERNELS)
-        if not k.hits(touched, fault):
+        hits, points, geos = self._kernels()
+        if not hits(touched, fault):
             return []
-        geos = self.__dict__.get("_geometry")
-        if geos is None:
-            geos = tuple(cuff_geometry(self.cuffs))
-            object.__setattr__(self, "_geometry", geos)
         p = self.pad_count
         order = np.empty(p, dtype=np.int64)
         pts = np.empty((p, 3))
         nrm = np.empty((p, 3))
-        m = k.contact_points(
+        m = points(
             touched,
             fault,
             _typed(readings.u, _F64),

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import binascii
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -237,6 +237,34 @@ def encode_frame(
     return out.tobytes()
 
 
+_ENTRY: dict[str, Any] = {}
+
+
+def _entry(name: str) -> Any:
+    """The compiled entry point (``jit.entry_point``) of the kernel ``name`` for the
+    argument types this module passes (writable C arrays, read-only bytes for the scan),
+    built once per process: numba's dispatch of a call costs more than encoding or
+    scanning a frame does."""
+    fn = _ENTRY.get(name)
+    if fn is None:
+        k = jit.kernels(_KERNELS)
+        frame = np.zeros(_MIN_FRAME, dtype=np.uint8)
+        starts = np.zeros(2, dtype=np.int64)
+        ch = np.zeros((1, 1, N_CHANNELS), dtype=np.uint16)
+        if name == "encode_many":
+            stamps = np.zeros(1, dtype=np.int64)
+            example: tuple[object, ...] = (0, stamps, 0, ch, _NO_PAD_STATUS, frame)
+        elif name == "scan":
+            read_only = np.frombuffer(bytes(_MIN_FRAME), dtype=np.uint8)
+            example = (read_only, 0, MAX_PADS, starts, *new_scan_counters())
+        else:  # unpack
+            read_only = np.frombuffer(bytes(_MIN_FRAME), dtype=np.uint8)
+            header = np.empty((1, 3), dtype=np.int64)
+            example = (read_only, starts, 0, 0, ch, np.empty((1, 1), np.uint8), header)
+        fn = _ENTRY[name] = jit.entry_point(getattr(k, name), *example)
+    return fn
+
+
 def _writable_c(a: np.ndarray) -> np.ndarray:
     """``a`` as the writable C-ordered array the kernels are compiled for (a copy only if
     it is not one)."""
@@ -268,7 +296,7 @@ def encode_frames(seq: int, stamps_us: npt.ArrayLike, channels: npt.ArrayLike) -
         raise SkinError(f"stamps_us: expected shape ({k},), got {stamps.shape}")
     ch = _writable_c(ch)
     out = np.empty(k * frame_size(n), dtype=np.uint8)
-    if k and not jit.kernels(_KERNELS).encode_many(int(seq), stamps, 0, ch, _NO_PAD_STATUS, out):
+    if k and not _entry("encode_many")(int(seq), stamps, 0, ch, _NO_PAD_STATUS, out):
         raise SkinError(_RANGE_MESSAGE)
     return out.tobytes()
 
@@ -292,6 +320,8 @@ class FrameDecoder:
         self.pad_count = pad_count
         self.max_pads = max_pads
         jit.warm_up(_KERNELS)  # compile or load the scanner now, not at the first bytes
+        self._scan, self._unpack = _entry("scan"), _entry("unpack")
+        self._fixed, self._max = int(pad_count or 0), int(max_pads)  # the scan's int64s
         self._pending = b""
         self._frames = 0
         self._bytes_in = 0
@@ -355,8 +385,7 @@ class FrameDecoder:
             return []
         raw = np.frombuffer(buf, dtype=np.uint8)
         starts = np.empty(len(buf) // _MIN_FRAME + 1, dtype=np.int64)
-        k = jit.kernels(_KERNELS)
-        m, pos = k.scan(raw, self.pad_count or 0, self.max_pads, starts, *self._counts)
+        m, pos = self._scan(raw, self._fixed, self._max, starts, *self._counts)
         self._pending = buf[pos:]
         if not m:
             return []
@@ -376,6 +405,6 @@ class FrameDecoder:
             header = np.empty((stop - first, 3), dtype=np.int64)
             channels = np.empty((stop - first, n, N_CHANNELS), dtype=np.uint16)
             pad_status = np.empty((stop - first, n), dtype=np.uint8)
-            k.unpack(raw, starts, first, stop, channels, pad_status, header)
+            self._unpack(raw, starts, first, stop, channels, pad_status, header)
             out.append((header, channels, pad_status))
         return out

@@ -372,6 +372,8 @@ class TouchDecoder:
         self._last_stamp: int | None = None
         self.frames = 0
         jit.warm_up(_KERNELS)  # compile or load the decoder now, not at the first frame
+        self._kernel_params()
+        self._decode = jit.kernels(_KERNELS).decode_entry(self._packed, self._state)
 
     @property
     def ready(self) -> bool:
@@ -496,10 +498,8 @@ class TouchDecoder:
             raise SkinError("update_batch: no frames (channels has k = 0)")
         cfg = self.config
         step = 1.0 / self.rate_hz if dt is None else float(dt)
-        # The kernel is compiled once, for writable C arrays of the counts as raw_features
-        # (float64) and the fault checks (int64) read them; board frames (uint16, often
-        # read-only views) convert exactly. A second variant for uint16 would double the
-        # decoder's compile (~9 s of CPU at a fresh checkout) to save ~1 µs a call.
+        # One compiled variant: the counts as float64 (features) and int64 (fault checks),
+        # writable C arrays; board frames (uint16) convert exactly (a uint16 variant: +9 s).
         ch_f = np.array(ch, dtype=np.float64, order="C")
         ch_i = ch.astype(np.int64, order="C")
         if pad_status is None:
@@ -548,7 +548,7 @@ class TouchDecoder:
         force = np.empty((k, p))
         fault_out = np.empty((k, p), dtype=np.int64)
         ready = np.empty(k, dtype=np.bool_)
-        jit.kernels(_KERNELS).decode(
+        self._decode(
             ch_f,
             ch_i,
             ps,

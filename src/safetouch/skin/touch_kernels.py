@@ -410,6 +410,26 @@ def decode(
         s_good[p] = good
 
 
+def decode_entry(packed: tuple[object, ...], state: tuple[np.ndarray, ...]) -> Any:
+    """The compiled entry point of :func:`decode` for a decoder's argument types
+    (``jit.entry_point``: numba's dispatch of its 63 arguments costs more than decoding
+    a frame): ``packed`` its calibration and parameters (``*cal, *params``), ``state``
+    its :class:`~safetouch.skin.touch.TouchState`. Built on a copy of the state, so
+    building it decodes nothing."""
+    from safetouch.jit import entry_point
+
+    p = state[0].shape[0]
+    ch = np.zeros((1, p, N_CHANNELS))
+    out = np.empty((1, p))
+    flags = np.empty((1, p), dtype=np.bool_)
+    codes = np.empty((1, p), dtype=np.int64)
+    no_status = np.zeros((1, 1), dtype=np.uint8)
+    head = (ch, ch.astype(np.int64), no_status, False, 0, 0, False, True, 0.5, 0.5)
+    outs = (flags, out, out.copy(), out.copy(), codes, np.empty(1, dtype=np.bool_))
+    scratch = tuple(np.array(a) for a in state)
+    return entry_point(decode, *head, *outs, *packed, *scratch)
+
+
 @warm_up_hook
 def _warm_up() -> None:
     """Compile (or load from the cache) the kernels for the argument types the public code
