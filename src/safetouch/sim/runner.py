@@ -407,6 +407,9 @@ class Simulation:
         self.wall = dict.fromkeys(
             ("physics", "skin_board", "skin_host", "controller", "person_servo"), 0.0
         )
+        # called in each cycle right after the command is sent (run_scenario records the
+        # previous cycle there: on a hardware robot, out of the read → write span)
+        self.after_send: Callable[[], None] | None = None
 
     def cycle(self) -> CycleSample:
         """Run one control cycle: read the skin, step the controller, then the physics
@@ -437,6 +440,8 @@ class Simulation:
         c2 = clock()
         w_host += c1 - c0
         w_ctl += c2 - c1
+        if self.after_send is not None:
+            self.after_send()
         scan.begin()
         for _ in range(self.steps_per_cycle):
             c0 = clock()
@@ -458,8 +463,16 @@ class Simulation:
         per_cuff = np.zeros(len(self.cuff_index))
         for c in contacts:
             per_cuff[self.cuff_index[c.cuff]] += c.force
-        self._state = state = arm.read_state()
+        # everything the sample takes from the world and the controller, before the read
+        # (on a hardware robot it blocks for the robot's next cycle; what follows it until
+        # the next command is time the robot waits)
         residual = ctl.collision.residual  # None while the monitor is inactive
+        if residual is not None:  # the monitor's own array, updated in place each step
+            residual = residual.copy()
+        clearance = None if self.clearances is None else self.clearances.of(d)
+        hand_pos = human.position(d) if human else None
+        body_force = np.array(scan.body_peak)
+        self._state = state = arm.read_state()
         threshold = self._threshold
         wall = self.wall
         wall["physics"] += w_phys
@@ -475,12 +488,12 @@ class Simulation:
             arm_angle=ctl.arm_angle,
             skin_force=per_cuff,
             contact_force=scan.peak,
-            clearance=None if self.clearances is None else self.clearances.of(d),
-            human=human.position(d) if human else None,
+            clearance=clearance,
+            human=hand_pos,
             mode=ctl.mode,
             qpos=d.qpos,
             mocap=d.mocap_pos,
-            body_force=np.array(scan.body_peak),
+            body_force=body_force,
             unplanned=scan.unplanned,
             residual=residual,
             threshold=threshold,
@@ -527,12 +540,23 @@ def run_scenario(
         len(world.partners),
     )
     cuff_index = sim.cuff_index
+    pending: list[CycleSample] = []  # the cycle to record once the next command is out
+
+    def record() -> None:
+        if pending:
+            samples.add_cycle(pending.pop(), cuff_index)
+
+    sim.after_send = record
     clock = time.perf_counter
     wall0 = clock()
-    for k in range(n_cycles):
-        samples.add_cycle(sim.cycle(), cuff_index)
-        if progress is not None and k % 50 == 0:
-            progress(k / n_cycles)
+    try:
+        for k in range(n_cycles):
+            pending.append(sim.cycle())
+            if progress is not None and k % 50 == 0:
+                progress(k / n_cycles)
+    finally:
+        sim.after_send = None
+    record()
     wall = clock() - wall0
     if progress is not None:
         progress(1.0)

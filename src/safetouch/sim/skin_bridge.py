@@ -85,6 +85,16 @@ class SkinBridge:
         self._cuff_index = [-1] * world.model.ngeom
         for j, g in enumerate(world.cuff_geoms):
             self._cuff_index[g] = j
+        # per cuff geom j: its body, its index in the layout and its pads' board indices
+        names = [c.name for c in self.layout.cuffs]
+        self._layout_cuff = [names.index(c.name) for c in self._cuffs]
+        self._bodies = [self._body_of_cuff[c.name] for c in self._cuffs]
+        self._board_pads = [
+            [self.layout.board_pad(ci, k) for k in range(self.layout.cuffs[ci].pad_count)]
+            for ci in self._layout_cuff
+        ]
+        self._kernels = self.layout.kernels()
+        self._where = (np.empty(1, dtype=np.int64), np.empty(1), np.empty(1))  # pad, u, v
         # the pending samples' inputs, one row each: per-pad accumulators (N, N·u, N·v)
         # and the board time (µs); rows [0, _pending) are taken, every other row is zero
         shape = (PENDING_SAMPLES, self.pad_count)
@@ -154,6 +164,8 @@ class SkinBridge:
         """
         m = self.world.model
         index = self._cuff_index
+        locate, geos = self._kernels.surface_to_pad, self._kernels.geometry
+        where_pad, where_u, where_v = self._where
         hit = False
         # a few contacts per step: a Python scan beats array calls on (ncon, 2)
         for i, (g1, g2) in enumerate(data.contact.geom.tolist()):
@@ -164,15 +176,20 @@ class SkinBridge:
             fn = float(self._f6[0])
             if fn <= 0.0:
                 continue
-            cuff = self._cuffs[j]
-            b = self._body_of_cuff[cuff.name]
+            b = self._bodies[j]
             R = data.xmat[b].reshape(3, 3)
             p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
-            pad, u, v = surface_to_pad(cuff, p_link[None])
-            k = self.layout.board_pad(cuff.name, int(pad[0]))
+            # surface_to_pad of the one point, on the layout's compiled entry point
+            if locate(p_link[None], self._layout_cuff[j], where_pad, where_u, where_v, geos):
+                pad, uu, vv = surface_to_pad(self._cuffs[j], p_link[None])  # NaN: its warning
+                k = self.layout.board_pad(self._cuffs[j].name, int(pad[0]))
+                u, v = float(uu[0]), float(vv[0])
+            else:
+                k = self._board_pads[j][int(where_pad[0])]
+                u, v = float(where_u[0]), float(where_v[0])
             self._force[row, k] += fn
-            self._uf[row, k] += fn * float(u[0])
-            self._vf[row, k] += fn * float(v[0])
+            self._uf[row, k] += fn * u
+            self._vf[row, k] += fn * v
             hit = True
         return hit
 

@@ -231,6 +231,20 @@ def surface_to_pad(
     return pad, u, v
 
 
+class LayoutKernels(NamedTuple):
+    """The cuff kernels' compiled entry points for one :class:`SkinLayout`
+    (:meth:`SkinLayout.kernels`): ``hits(touched, fault)``, ``contact_points(...)`` and
+    ``surface_to_pad(points, c, pad, u, v, geometry)`` of
+    :mod:`~safetouch.skin.cuff_kernels`, and ``geometry``, the layout's
+    :class:`CuffGeometry` fields. Call them only with writable C arrays of the types
+    the kernels document (there is no check)."""
+
+    hits: Any
+    contact_points: Any
+    surface_to_pad: Any
+    geometry: tuple[Any, ...]
+
+
 @dataclass(frozen=True, eq=False)
 class SkinLayout:
     """How a board's pads map onto cuffs: pads numbered cuff after cuff.
@@ -256,7 +270,7 @@ class SkinLayout:
         local = np.concatenate([np.arange(c.pad_count) for c in cuffs])
         jit.warm_up(_KERNELS)  # compile or load the kernels now, not at the first contact
         layout = SkinLayout(tuple(cuffs), cuff_of.astype(np.int64), local.astype(np.int64))
-        layout._kernels()  # and build their entry points
+        layout.kernels()  # and build their entry points
         return layout
 
     @property
@@ -291,11 +305,10 @@ class SkinLayout:
             raise SkinError(f"cuff {cuff!r}: not in the layout (cuffs: {names})")
         return int(index[cuff])
 
-    def _kernels(self) -> tuple[Any, Any, tuple[Any, ...]]:
-        """The compiled entry points of :func:`~safetouch.skin.cuff_kernels.hits` and
-        :func:`~safetouch.skin.cuff_kernels.contact_points` (``jit.entry_point``: numba's
-        dispatch would type the cuffs' geometry tuple in Python on every call) and that
-        geometry, built once per layout."""
+    def kernels(self) -> LayoutKernels:
+        """The compiled entry points of the cuff kernels for this layout's argument types
+        and its cuffs' geometry, built once per layout (``jit.entry_point``: numba's
+        dispatch would type the geometry tuple in Python on every call)."""
         cached = self.__dict__.get("_entry")
         if cached is None:
             k = jit.kernels(_KERNELS)
@@ -305,9 +318,11 @@ class SkinLayout:
             f, z = np.zeros(p, dtype=np.int64), np.zeros(p)
             ids = (_typed(self.cuff_of_pad, _I64), _typed(self.local_pad, _I64))
             scratch = (np.empty(p, dtype=np.int64), np.empty((p, 3)), np.empty((p, 3)))
-            cached = (
+            where = (np.empty(1, dtype=np.int64), np.empty(1), np.empty(1))
+            cached = LayoutKernels(
                 jit.entry_point(k.hits, no, f),
                 jit.entry_point(k.contact_points, no, f, z, z, *ids, *scratch, geos),
+                jit.entry_point(k.surface_to_pad, np.zeros((1, 3)), 0, *where, geos),
                 geos,
             )
             object.__setattr__(self, "_entry", cached)
@@ -328,7 +343,7 @@ class SkinLayout:
             return []
         touched = _typed(readings.touched, _BOOL)
         fault = _typed(readings.fault, _I64)
-        hits, points, geos = self._kernels()
+        hits, points, _, geos = self.kernels()
         if not hits(touched, fault):
             return []
         p = self.pad_count

@@ -51,7 +51,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -278,7 +278,6 @@ class PadFault:
 
 _BAD_FORCE = 1  # pad_model_kernels.BAD_FORCE
 _F64 = np.dtype(np.float64)
-_U16 = np.dtype(np.uint16)
 
 
 def _per_pad(x: npt.ArrayLike, p: int) -> FloatArray:
@@ -405,21 +404,8 @@ class SimulatedSkin:
         # Gaussian noise, drawn NOISE_BLOCK_VALUES at a time (see step)
         self._noise = self._noise_stream(N_CHANNELS)
         jit.warm_up(_KERNELS)  # compile or load the kernels now, not at the first sample
-        self._step = self._step_entry() if type(self)._sample is SimulatedSkin._sample else None
-
-    def _step_entry(self) -> Any:
-        """The compiled entry point of :func:`~safetouch.skin.pad_model_kernels.step` for
-        this board's argument types (``jit.entry_point``: numba's dispatch would type the
-        three tuples of constants and state in Python on every call, ~30 µs). It is
-        built on a copy of the state, so building it samples nothing."""
-        pad, board, state = self._packed
-        z = np.zeros((1, self.pad_count))
-        counts = np.empty((1, self.pad_count, N_CHANNELS), dtype=np.uint16)
-        scratch = tuple(a.copy() for a in state)
-        block = np.zeros((1, self.pad_count, N_CHANNELS))
-        step = jit.kernels(_KERNELS).step
-        example = (z, z, z, block, 0, False, 0.0, self.dt, counts, pad, board, scratch)
-        return jit.entry_point(step, *example)
+        own = type(self)._sample is SimulatedSkin._sample  # another readout has its own step
+        self._step = jit.kernels(_KERNELS).step_entry(self._packed, self.dt) if own else None
 
     # -- faults ----------------------------------------------------------------------
     def inject_fault(self, pad: int, fault: PadFault) -> None:
@@ -548,13 +534,7 @@ class SimulatedSkin:
         )
         return int(status)
 
-    def step_many(
-        self,
-        u: npt.ArrayLike,
-        v: npt.ArrayLike,
-        force: npt.ArrayLike,
-        out: np.ndarray | None = None,
-    ) -> np.ndarray:
+    def step_many(self, u: npt.ArrayLike, v: npt.ArrayLike, force: npt.ArrayLike) -> np.ndarray:
         """Sample every pad k times in a row: row j of the inputs is :meth:`step`'s j-th
         call, with the same counts, noise, clock and state as k calls (one kernel call per
         block of noise instead of one per sample).
@@ -562,37 +542,18 @@ class SimulatedSkin:
         Args:
             u, v: (k, P) touch positions, [0, 1].
             force: (k, P) normal forces (N); 0 = untouched.
-            out: (≥ k, P, 6) writable C-ordered uint16 to write the counts into (its
-                first k rows), or None for a new array.
 
         Returns:
-            (k, P, 6) uint16 ADC counts (the first k rows of ``out`` if given).
+            (k, P, 6) uint16 ADC counts.
 
         Raises:
-            SkinError: a force is NaN or inf (the samples before it are taken); an
-                ``out`` of another dtype, layout or shape.
+            SkinError: a force is NaN or inf (the samples before it are taken).
         """
         uu, vv, ff = (_per_sample(x, self.pad_count) for x in (u, v, force))
         k = ff.shape[0]
         if self._step is None:  # another readout: its own step
             return np.array([self.step(uu[j], vv[j], ff[j]) for j in range(k)], np.uint16)
-        if out is None:
-            out = np.empty((k, self.pad_count, N_CHANNELS), dtype=np.uint16)
-        else:
-            f = out.flags
-            if not (
-                out.dtype is _U16
-                and out.ndim == 3
-                and out.shape[0] >= k
-                and out.shape[1:] == (self.pad_count, N_CHANNELS)
-                and f.c_contiguous
-                and f.writeable
-            ):
-                raise SkinError(
-                    f"step_many: out must be writable C-ordered uint16 of shape "
-                    f"(≥ {k}, {self.pad_count}, {N_CHANNELS}), got {out.dtype} {out.shape}"
-                )
-            out = out[:k]
+        out = np.empty((k, self.pad_count, N_CHANNELS), dtype=np.uint16)
         kern_step = self._step
         stream, noise = self._noise, bool(self.noise)
         j = 0

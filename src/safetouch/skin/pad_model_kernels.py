@@ -383,6 +383,23 @@ def warm_up_arguments() -> tuple[PadConstants, BoardConstants, SkinState]:
     return pad, board_constants(FoamParameters(), ElectricalParameters()), new_skin_state(1)
 
 
+def step_entry(packed: tuple[tuple[Any, ...], ...], dt: float) -> Any:
+    """The compiled entry point of :func:`step` for a board's argument types
+    (``jit.entry_point``: numba's dispatch would type the three tuples of constants and
+    state in Python on every call, ~30 µs): ``packed`` its (pad constants, board
+    constants, state) fields, ``dt`` its sample period. Built on a copy of the state, so
+    building it samples nothing."""
+    from safetouch.jit import entry_point
+
+    pad, board, state = packed
+    p = state[0].shape[0]
+    z = np.zeros((1, p))
+    counts = np.empty((1, p, N_CHANNELS), dtype=np.uint16)
+    block = np.zeros((1, p, N_CHANNELS))
+    scratch = tuple(a.copy() for a in state)
+    return entry_point(step, z, z, z, block, 0, False, 0.0, dt, counts, pad, board, scratch)
+
+
 @warm_up_hook
 def _warm_up() -> None:
     """Compile (or load from the cache) the kernels for the argument types
