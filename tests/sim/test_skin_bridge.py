@@ -56,3 +56,40 @@ def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
     assert touched > 10
     assert b"".join(got[1:]) == b"".join(want[:-1])  # read() decodes the previous cycle's
     assert np.any(twin.skin._s.stuck_value[5] >= 0)
+
+
+def test_the_record_after_the_next_command_is_the_record_of_each_cycle() -> None:
+    """run_scenario records each cycle once the next cycle's command is sent (on a robot,
+    out of the read → write span): its recording equals a twin's that records each cycle
+    as it returns, through the press and its skin contacts."""
+    import dataclasses
+
+    import numpy as np
+
+    from safetouch.sim.runner import CycleRecorder, Simulation, run_scenario
+
+    scenario = dataclasses.replace(load_scenario("fig8"), duration=0.9)  # the press: 0.6 s on
+    got = run_scenario(scenario, seed=2)
+    twin = Simulation(scenario, seed=2)
+    m, robot, world = twin.model, twin.robot, twin.world
+    rec = CycleRecorder(
+        len(got.t),
+        robot.dof,
+        len(robot.description.cuffs),
+        len(world.obstacle_geoms),
+        m.nq,
+        m.nmocap,
+        len(world.partners),
+    )
+    for _ in range(len(got.t)):
+        rec.add_cycle(twin.cycle(), twin.cuff_index)
+    want = rec.recording(twin, 0.0, dict(twin.wall))
+    assert len(got.skin_contacts) > 10
+    for name in ("t", "q", "q_cmd", "qd", "qd_cmd", "tau", "hand", "skin_force", "qpos"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    np.testing.assert_array_equal(got.skin_contacts, want.skin_contacts)
+    np.testing.assert_array_equal(got.mocap, want.mocap)
+    assert (got.residual is None) == (want.residual is None)
+    if got.residual is not None:
+        np.testing.assert_array_equal(got.residual, want.residual)
+    assert list(got.mode) == list(want.mode) and got.events == want.events
