@@ -15,9 +15,9 @@ the controller are built first (and frozen for the garbage collector), then cont
 starts, :func:`move_to` brings the arm to the scenario's start on a smooth joint path,
 and the scenario runs; at its end, on an error or on Ctrl-C the controller is stopped and
 the robot brakes. Within a cycle, between the robot's state coming in and the command
-going out, only the record of the last cycle and the controller's step run: the shadow
-steps after the write, and its skin chain is decoded before the wait for the next state
-(:class:`SkinAhead`).
+going out, only the controller's step runs: the record of the last cycle follows the
+write (``Simulation.after_send``), the shadow steps after it, and its skin chain is
+decoded before the wait for the next state (:class:`SkinAhead`).
 """
 
 from __future__ import annotations
