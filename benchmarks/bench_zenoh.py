@@ -129,11 +129,10 @@ def _baseline(periods: int, rate: float) -> np.ndarray:
 HOPS = (
     ("driver", "board put"),
     ("skin", "received"),
-    ("skin", "taken"),
     ("skin", "decoded"),
     ("skin", "sent"),
     ("controller", "skin"),
-    ("controller", "skin ready"),
+    ("controller", "cycle"),
     ("controller", "stepped"),
     ("controller", "sent"),
     ("driver", "command"),
@@ -141,7 +140,7 @@ HOPS = (
 #: Hops off the chain's critical path (the joint state's), also printed.
 SIDE_HOPS = (
     (("driver", "board put"), ("controller", "state")),
-    (("controller", "state"), ("controller", "taken")),
+    (("controller", "state"), ("controller", "cycle")),
 )
 
 

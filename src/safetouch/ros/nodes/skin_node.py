@@ -7,25 +7,29 @@ newest frame's contacts and pad faults go out on ``/safetouch/skin_contacts``, s
 with the frame's board time. A message without a complete frame publishes nothing: the
 controller's watchdog sees the skin go quiet.
 
-Zenoh's receiving thread only queues the messages (:class:`BoardQueue`); the node's
-loop takes *every* message waiting and decodes their bytes as one chunk (the frame
-decoder and the touch decoder take any number of frames), then publishes the newest
-frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled late
-catches up in one cycle instead of working through a backlog, publishing contacts that
-grow older each period. Before it declares anything the node
+Each message is decoded and its contacts published in the subscription's callback, on
+Zenoh's receiving thread (:data:`~safetouch.ros.rmw_zenoh.DIRECT_CALLBACKS`): no hand-off
+to a loop thread, whose wake-up cost ~0.1 ms a message (bench_zenoh's per-hop trace). The
+bytes go through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
+:meth:`~safetouch.skin.TouchDecoder.update_frame_batch`, as the in-process skin bridge
+decodes), no :class:`~safetouch.skin.protocol.Frame` object a frame. A node that the OS
+scheduled late works through the messages Zenoh queued meanwhile at ~0.2 ms each, ten
+times faster than they come at 500 Hz, and the controller takes the skin of the period
+it runs (older contacts do not stop it). Before it declares anything the node
 decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
 subscription appears only once a message costs what every later one does.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
 
 from safetouch.model.robot import load_robot
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions, Trace
+from safetouch.ros.nodes.base import LiveNode, NodeOptions, Trace
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import board_calibration
 from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder, encode_frame
@@ -34,33 +38,12 @@ from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder
 WARM_UP_FRAMES = 40
 
 
-#: How long the loop waits for a board message before it looks at its stop event (s).
-POLL = 0.1
+#: How often the main thread looks at its stop event (s): the work is in the callback.
+POLL = 0.5
 
 
 #: The events of the node's :class:`~safetouch.ros.nodes.base.Trace` (``SAFETOUCH_TRACE``).
-TRACE_EVENTS = ("received", "taken", "decoded", "sent")
-
-
-class BoardQueue(Mailbox):
-    """The ``/skin/board`` messages received and not yet decoded, oldest first."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.messages: list[bytes] = []
-
-    def add(self, cdr: bytes) -> None:
-        """Queue one message (Zenoh's thread)."""
-        with self.cond:
-            self.messages.append(cdr)
-            self.cond.notify_all()
-
-    def take(self, timeout: float) -> list[bytes]:
-        """Every queued message, after waiting up to ``timeout`` (s) for one."""
-        with self.cond:
-            self.cond.wait_for(lambda: bool(self.messages), timeout)
-            out, self.messages = self.messages, []
-            return out
+TRACE_EVENTS = ("received", "decoded", "sent")
 
 
 class SkinHost:
@@ -78,12 +61,13 @@ class SkinHost:
 
     def feed(self, raw: bytes) -> wire.SkinFrame | None:
         """Decode ``raw``; the newest frame's skin, or None without a complete frame."""
-        frames = self.decoder.feed(raw)
-        if not frames:
+        batches = self.decoder.feed_batch(raw)  # one a run of frames of one pad count
+        if not batches:
             return None
-        batch = self.touch.update_frames(frames)
-        row = batch.row(-1)
-        stamp = frames[-1].stamp_us * 1e-6
+        for batch in batches:
+            pads = self.touch.update_frame_batch(batch)
+        row = pads.row(-1)
+        stamp = int(batches[-1].stamp_us[-1]) * 1e-6
         contacts = self.layout.contacts(row, stamp) if row.ready else []
         faults = [(k, int(row.fault[k])) for k in np.flatnonzero(row.fault).tolist()]
         return wire.SkinFrame(stamp, tuple(contacts), tuple(faults))
@@ -118,32 +102,30 @@ def run(options: NodeOptions) -> int:
     node.install_signals()
     pub = node.publisher(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY)
 
-    queue = BoardQueue()
     trace = Trace("skin", TRACE_EVENTS)
-    arrived = [0.0]
+    lock = threading.Lock()  # one message at a time, whichever thread Zenoh calls on
 
     def on_board(cdr: bytes, _att: object) -> None:
-        arrived[0] = time.perf_counter()
-        queue.add(cdr)
+        received = time.perf_counter()
+        with lock:
+            frame = host.feed(wire.board_bytes_of(cdr))
+            if frame is None:
+                return
+            decoded = time.perf_counter()
+            pub.put(wire.contacts_cdr(frame, index))
+            if trace.on:
+                trace.mark("received", frame.stamp, received)
+                trace.mark("decoded", frame.stamp, decoded)
+                trace.mark("sent", frame.stamp)
 
     node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, on_board)
     node.log("ready")
     try:
-        while not node.stop.is_set():
-            messages = queue.take(POLL)
-            if not messages:
-                continue
-            taken, last = time.perf_counter(), arrived[0]
-            frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
-            if frame is not None:
-                decoded = time.perf_counter()
-                pub.put(wire.contacts_cdr(frame, index))
-                if trace.on:
-                    for event, at in zip(TRACE_EVENTS, (last, taken, decoded), strict=False):
-                        trace.mark(event, frame.stamp, at)
-                    trace.mark("sent", frame.stamp)
+        while not node.stop.wait(POLL):
+            pass
     finally:
         node.close()
-        trace.save()
+        with lock:  # a callback under way ends before the trace is written
+            trace.save()
     node.log("stopped")
     return 0
