@@ -144,19 +144,56 @@ SIDE_HOPS = (
 )
 
 
-def _hops(folder: str, driver: dict[str, dict[float, float]]) -> None:
-    """Print the median and p99 of each hop of the chain from the nodes' traces."""
+Marks = dict[tuple[str, str], dict[float, float]]
+
+
+def _marks(folder: str, driver: dict[str, dict[float, float]]) -> Marks:
+    """Every trace mark of the run: (process, event) → {period stamp: perf_counter s}."""
     at = {("driver", ev): marks for ev, marks in driver.items()}
     for proc, events in (("skin", skin_node.TRACE_EVENTS), ("controller", ctl_node.TRACE_EVENTS)):
         for ev, marks in Trace.read(folder, proc, events).items():
             at[(proc, ev)] = marks
+    return at
+
+
+def _span_ms(at: Marks, a: tuple[str, str], b: tuple[str, str]) -> np.ndarray:
+    """The times (ms) from mark ``a`` to mark ``b`` of each period that has both."""
+    return np.array([at[b][t] - w for t, w in at[a].items() if t in at[b]]) * 1e3
+
+
+def _hops(at: Marks) -> None:
+    """Print the median and p99 of each hop of the chain from the nodes' traces."""
     print(f"{'hop':44s} {'median ms':>10s} {'p99 ms':>8s}")
     for a, b in [*itertools.pairwise(HOPS), *SIDE_HOPS]:
-        d = [at[b][t] - w for t, w in at[a].items() if t in at[b]]
-        if d:
-            v = np.array(d) * 1e3
+        v = _span_ms(at, a, b)
+        if v.size:
             name = f"{a[0]} {a[1]} → {b[0]} {b[1]}"
             print(f"{name:44s} {np.median(v):10.3f} {np.percentile(v, 99):8.3f}")
+
+
+def _bursts(ts: list[float], dt: float) -> str:
+    """Sorted stamps as runs of consecutive periods: ``0.002–0.034 s (17)``."""
+    runs: list[list[float]] = []
+    for t in ts:
+        if runs and t - runs[-1][-1] < 1.5 * dt:
+            runs[-1].append(t)
+        else:
+            runs.append([t])
+    return ", ".join(f"{r[0]:.3f}–{r[-1]:.3f} s ({len(r)})" for r in runs[:8])
+
+
+def _where_lost(at: Marks, lost: list[float]) -> str:
+    """How far the lost periods got: their board bytes not decoded by the skin node, no
+    cycle in the controller, or a command sent that did not come back."""
+    skin, cycle, sent = (
+        at[k] for k in (("skin", "received"), ("controller", "cycle"), ("controller", "sent"))
+    )
+    n = (
+        sum(t not in skin for t in lost),
+        sum(t in skin and t not in cycle for t in lost),
+        sum(t in sent for t in lost),
+    )
+    return f"no skin decode {n[0]}, no cycle {n[1]}, command sent but not back {n[2]}"
 
 
 class _Run:
@@ -179,6 +216,17 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
     """The driver run: this process plays the robot and the board (module docstring)."""
     sc = load_scenario(SCENARIO)
     robot = load_robot(sc.robot)
+    steps = max(1, round(1.0 / rate / sc.physics_dt))
+    board = _Board(SkinLayout.from_cuffs(robot.description.cuffs).pad_count, steps, sc.physics_dt)
+    dt = steps * sc.physics_dt
+    periods = round(seconds / dt)
+    # the board's bytes do not depend on the arm: made before the clock starts, so that
+    # this process's own work in a period is only the joint state and two puts — and
+    # before this process goes real-time: seconds of work under SCHED_FIFO use up the
+    # kernel's real-time budget (95 % of each second, sched_rt_runtime_us) and every
+    # real-time thread, the nodes' too, is then throttled for the rest of that second
+    # (the ~40 ms stalls and skin-watchdog stops in the first 0.1 s of the 10–60 s runs)
+    boards = [wire.board_cdr(board.period(k * dt)) for k in range(periods)]
     endpoint = opts.connect[0]
     router = rmw_zenoh.start_router(endpoint)
     run = _Run()
@@ -216,16 +264,9 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
             break
         time.sleep(0.2)
     time.sleep(0.2)  # the command publisher's route to us (declared with its token)
-    steps = max(1, round(1.0 / rate / sc.physics_dt))
-    board = _Board(SkinLayout.from_cuffs(robot.description.cuffs).pad_count, steps, sc.physics_dt)
     names = list(robot.joint_names)
     q = np.asarray(sc.start, float)
     qd = np.zeros(robot.dof)
-    dt = steps * sc.physics_dt
-    periods = round(seconds / dt)
-    # the board's bytes do not depend on the arm: made before the clock starts, so that
-    # this process's own work in a period is only the joint state and two puts
-    boards = [wire.board_cdr(board.period(k * dt)) for k in range(periods)]
     # the driver is the harness, not the chain: no collector pass over its growing
     # dicts in the timed loop (the nodes freeze their start-up heap likewise)
     freeze_heap()
@@ -328,14 +369,19 @@ def main() -> int:
     lat_ms = np.array([run.arrived[t] - s for t, s in run.sent.items() if t in run.arrived]) * 1e3
     lost_at = sorted(t for t in run.sent if t not in run.arrived)
     lost = f"{len(lost_at)}/{len(run.sent)}"
+    at = _marks(folder, {"board put": run.sent, "command": run.arrived})
+    # the chain inside the nodes: the skin node has the frame → the command leaves the
+    # controller node (what the driver adds: its two Zenoh hops, board in and command out)
+    inner = _span_ms(at, ("skin", "received"), ("controller", "sent"))
     print(f"{'path':34s} {'median ms':>10s} {'p99 ms':>8s} {'max ms':>8s} {'lost':>10s}")
     if base is not None:
         print(_row("in-process call (baseline)", base, "-"))
     print(_row(what, lat_ms, lost))
+    print(_row("  in the nodes: skin in → cmd out", inner, "-"))
     if lost_at:
-        print(f"lost periods at t = {', '.join(f'{t:.3f}' for t in lost_at[:8])} s …")
-    driver = {"board put": run.sent, "command": run.arrived}
-    _hops(folder, driver)
+        print(f"lost periods at t = {_bursts(lost_at, 1.0 / a.rate)} …")
+        print(f"  where: {_where_lost(at, lost_at)}")
+    _hops(at)
     for ln in run.lines:
         if " done at " in ln or "real-time" in ln:
             print(ln.strip())
@@ -353,6 +399,7 @@ def main() -> int:
     print(
         f"targets median ≤ {MEDIAN_MS} ms, p99 ≤ {P99_MS} ms, 0 lost: {'met' if ok else 'NOT met'}"
     )
+    print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     return 0
 
 
