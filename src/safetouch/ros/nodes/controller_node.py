@@ -245,7 +245,7 @@ class Cycles:
                 if t <= self.last_t:  # an old or repeated state (a publisher restarted)
                     self.inputs.next_state(0.0, wait)
                     continue
-                now = time.monotonic()
+                now = self.inputs.clock()
                 skin = self.inputs.skin
                 first = self._first_wall
                 hold = skin is None and (first is None or now - first < FIRST_INPUT_TIMEOUT)
@@ -276,7 +276,7 @@ class Cycles:
         t, ctl = state.t, self.ctl
         self.trace.mark("cycle", t)
         if self._first_wall is None:
-            self._first_wall = time.monotonic()
+            self._first_wall = self.inputs.clock()
         if gap > self.timeout and not ctl.safety.stopped:
             # the stream stopped (or this process froze): never run on after a gap
             ctl.safety.trigger(t, f"joint states missing for {gap * 1e3:.0f} ms")
