@@ -55,11 +55,12 @@ def test_multi_arrays_are_rosbags_bytes_and_read_back(
         dim=[dim(label=a, size=b, stride=c) for a, b, c in dims], data_offset=offset
     )
     f64 = ts["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.array(data, np.float64))
-    got = cdr.float64_multi_array(data, dims, offset)
-    assert got == messages.serialize(f64)
-    dims2, offset2, data2 = cdr.read_float64_multi_array(got)
-    assert (dims2, offset2) == (dims, offset)
-    np.testing.assert_array_equal(data2, data)
+    got = cdr.float64_multi_array(data, dims, offset)  # a list: packed without numpy
+    assert got == messages.serialize(f64) == cdr.float64_multi_array(np.array(data), dims, offset)
+    for _ in range(2):  # parsed, then read through the known layout of its length
+        dims2, offset2, data2 = cdr.read_float64_multi_array(got)
+        assert (dims2, offset2) == (dims, offset)
+        np.testing.assert_array_equal(data2, data)
     u8 = ts["std_msgs/msg/UInt8MultiArray"](layout=layout, data=np.frombuffer(raw, np.uint8))
     got = cdr.uint8_multi_array(raw, dims, offset)
     assert got == messages.serialize(u8) and cdr.read_uint8_multi_array(got) == raw

@@ -209,10 +209,19 @@ def joint_state(
         MessageError: an array whose length is not the joints', or a bad stamp.
     """
     n = len(names)
-    w = _Writer(HEADER_LE + _stamp(t) + _names_block(frame_id, tuple(names)))
+    block = _names_block(frame_id, tuple(names))
+    parts = [HEADER_LE, _stamp(t), block]
+    at = 8 + len(block)  # where the arrays start, counted from the end of the header
     for x, what in ((position, "position"), (velocity, "velocity"), (effort, "effort")):
-        w.f64s(joint_array(x, n, what))
-    return bytes(w.buf)
+        values = joint_array(x, n, what).tolist()
+        pad4 = -at % 4
+        at += pad4 + 4
+        parts.append(bytes(pad4) + _U32.pack(len(values)))
+        if values:  # packed by struct: a third of numpy's cost at these sizes
+            pad8 = -at % 8
+            parts.append(bytes(pad8) + struct.pack(f"<{len(values)}d", *values))
+            at += pad8 + 8 * len(values)
+    return b"".join(parts)
 
 
 def read_joint_state(
@@ -278,7 +287,15 @@ def float64_multi_array(
 ) -> bytes:
     """The CDR of a ``std_msgs/msg/Float64MultiArray``: its layout (``dims`` as
     (label, size, stride), ``data_offset``) and the flattened ``data``."""
-    w = _Writer(_layout_head(tuple(dims), data_offset))
+    head = _layout_head(tuple(dims), data_offset)
+    if isinstance(data, list):  # a few numbers (a contact-free skin message): packed
+        pad4 = -(len(head) - 4) % 4
+        count = bytes(pad4) + _U32.pack(len(data))
+        if not data:
+            return head + count
+        pad8 = bytes(-(len(head) + len(count) - 4) % 8)
+        return b"".join((head, count, pad8, struct.pack(f"<{len(data)}d", *data)))
+    w = _Writer(head)
     w.f64s(np.ascontiguousarray(data, np.float64).ravel())
     return bytes(w.buf)
 
@@ -304,9 +321,26 @@ def read_float64_multi_array(
         m = _rosbags(data, "std_msgs/msg/Float64MultiArray")
         dims = [(d.label, int(d.size), int(d.stride)) for d in m.layout.dim]
         return dims, int(m.layout.data_offset), np.array(m.data, np.float64)
+    known = _F64_LAYOUTS.get(len(data))
+    if known is not None and data[: len(known[0])] == known[0]:
+        prefix, dims, offset, n = known
+        return list(dims), offset, np.frombuffer(data, "<f8", n, len(prefix)).astype(np.float64)
     r = _Reader(data, "std_msgs/msg/Float64MultiArray")
     dims, offset = r.layout()
-    return dims, offset, r.f64s()
+    x = r.f64s()
+    if len(_F64_LAYOUTS) >= _F64_LAYOUTS_MAX:
+        _F64_LAYOUTS.clear()
+    _F64_LAYOUTS[len(data)] = (bytes(data[: r.pos - 8 * x.size]), dims, offset, x.size)
+    return dims, offset, x
+
+
+#: The parsed head of the ``Float64MultiArray`` messages read so far, by message length:
+#: (its bytes up to the data — layout, count, padding —, dims, data_offset, count). A
+#: message whose first bytes equal a known head has that layout: one parse per shape (the
+#: contacts of one contact and fault count), then a bytes compare (cold, the parse cost
+#: ~50 µs of the controller's 0.1 ms skin callback).
+_F64_LAYOUTS: dict[int, tuple[bytes, list[Dimension], int, int]] = {}
+_F64_LAYOUTS_MAX = 64
 
 
 def uint8_multi_array(raw: bytes, dims: Sequence[Dimension] = (), data_offset: int = 0) -> bytes:

@@ -66,6 +66,7 @@ SIM_HAND_TOPIC = "/sim/human/hand"
 
 #: The columns of one contact row of ``/safetouch/skin_contacts``.
 CONTACT_FIELDS = ("cuff", "pad", "px", "py", "pz", "nx", "ny", "nz", "force")
+_CONTACT_LABEL = ",".join(CONTACT_FIELDS)
 
 
 def type_hash(ros_type: str) -> str:
@@ -154,23 +155,30 @@ def contacts_cdr(frame: SkinFrame, cuff_index: dict[str, int]) -> bytes:
     for pad, code in frame.faults:
         head += [float(pad), float(code)]
     n, w = len(frame.contacts), len(CONTACT_FIELDS)
+    if not n:  # most periods: the header alone, packed without numpy
+        return cdr.float64_multi_array(
+            head, [("contacts", 0, 0), (_CONTACT_LABEL, w, w)], len(head)
+        )
     flat = np.empty(len(head) + n * w)
     flat[: len(head)] = head
     rows = flat[len(head) :].reshape(n, w)
     for row, c in zip(rows, frame.contacts, strict=True):
         row[0], row[1], row[8] = cuff_index[c.cuff], c.pad, c.force
         row[2:5], row[5:8] = c.point, c.normal
-    dims = [("contacts", n, n * w), (",".join(CONTACT_FIELDS), w, w)]
+    dims = [("contacts", n, n * w), (_CONTACT_LABEL, w, w)]
     return cdr.float64_multi_array(flat, dims, len(head))
 
 
 def skin_input_of(data: bytes, cuffs: Sequence[CuffSpec]) -> SkinInput:
     """The controller's :class:`SkinInput` from a ``/safetouch/skin_contacts`` message."""
     _dims, offset, x = cdr.read_float64_multi_array(data)
-    stamp, nf = float(x[0]), int(x[1])
+    head = x[:offset].tolist()
+    stamp, nf = head[0], int(head[1])
     faults = tuple(
-        f"pad {int(x[2 + 2 * i])}: {FAULT_REASONS[int(x[3 + 2 * i])]}" for i in range(nf)
+        f"pad {int(head[2 + 2 * i])}: {FAULT_REASONS[int(head[3 + 2 * i])]}" for i in range(nf)
     )
+    if x.size == offset:  # no contact (most periods): no row to read
+        return SkinInput(stamp, (), faults)
     rows = x[offset:].reshape(-1, len(CONTACT_FIELDS))
     contacts = tuple(
         SkinContact(
