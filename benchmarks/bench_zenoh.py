@@ -383,7 +383,7 @@ def main() -> int:
         print(f"  where: {_where_lost(at, lost_at)}")
     _hops(at)
     for ln in run.lines:
-        if " done at " in ln or "real-time" in ln:
+        if " done at " in ln or "real-time" in ln or "stopped: CPU" in ln:
             print(ln.strip())
     end = max(run.sent, default=0.0)
     stops = [ln.strip() for ln in run.lines if " stop at t=" in ln]

@@ -267,6 +267,7 @@ class LiveNode:
         self.options = options
         self.stop = threading.Event()
         freeze_heap()
+        self._cpu0, self._wall0 = time.process_time(), time.monotonic()
         self.session = rmw_zenoh.open_session(options.connect, options.mode)
         self.node = rmw_zenoh.Node(self.session, name, options.domain)
         if options.realtime:  # Zenoh's threads are running now: they go too
@@ -295,6 +296,12 @@ class LiveNode:
     ) -> rmw_zenoh.Subscription:
         """A subscription of ``ros_type`` on ``topic``."""
         return self.node.subscription(topic, ros_type, wire.type_hash(ros_type), callback)
+
+    def load(self) -> str:
+        """The CPU time this process used since the node was made, all threads (s), and
+        its share of the wall clock: what a real-time node takes from the machine."""
+        cpu, wall = time.process_time() - self._cpu0, time.monotonic() - self._wall0
+        return f"CPU {cpu:.2f} s in {wall:.1f} s ({100 * cpu / max(wall, 1e-9):.0f} % of a core)"
 
     def close(self) -> None:
         """Undeclare the node's entities and close the session."""

@@ -403,5 +403,5 @@ def run(options: NodeOptions) -> int:
         time.sleep(0.01)
         node.close()
         trace.save()
-    node.log("stopped")
+    node.log(f"stopped: {node.load()}")
     return 0

@@ -127,5 +127,5 @@ def run(options: NodeOptions) -> int:
         node.close()
         with lock:  # a callback under way ends before the trace is written
             trace.save()
-    node.log("stopped")
+    node.log(f"stopped: {node.load()}")
     return 0
