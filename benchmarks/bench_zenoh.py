@@ -132,7 +132,7 @@ HOPS = (
     ("skin", "decoded"),
     ("skin", "sent"),
     ("controller", "skin"),
-    ("controller", "cycle"),
+    ("controller", "skin ready"),
     ("controller", "stepped"),
     ("controller", "sent"),
     ("driver", "command"),
@@ -140,7 +140,7 @@ HOPS = (
 #: Hops off the chain's critical path (the joint state's), also printed.
 SIDE_HOPS = (
     (("driver", "board put"), ("controller", "state")),
-    (("controller", "state"), ("controller", "cycle")),
+    (("controller", "state"), ("controller", "taken")),
 )
 
 
@@ -183,17 +183,20 @@ def _bursts(ts: list[float], dt: float) -> str:
 
 
 def _where_lost(at: Marks, lost: list[float]) -> str:
-    """How far the lost periods got: their board bytes not decoded by the skin node, no
+    """How far the lost periods got: no contacts published for them by the skin node, no
     cycle in the controller, or a command sent that did not come back."""
     skin, cycle, sent = (
-        at[k] for k in (("skin", "received"), ("controller", "cycle"), ("controller", "sent"))
+        at[k] for k in (("skin", "received"), ("controller", "taken"), ("controller", "sent"))
     )
     n = (
         sum(t not in skin for t in lost),
         sum(t in skin and t not in cycle for t in lost),
         sum(t in sent for t in lost),
     )
-    return f"no skin decode {n[0]}, no cycle {n[1]}, command sent but not back {n[2]}"
+    return (
+        f"no contacts of their own {n[0]} (the skin node decoded them in a chunk with later"
+        f" ones, or never had them), no cycle {n[1]}, command sent but not back {n[2]}"
+    )
 
 
 class _Run:

@@ -20,27 +20,19 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import SimpleNamespace
-from typing import cast
 
 import numpy as np
 import pytest
 
 from safetouch.cli import main
-from safetouch.control import HapticController
-from safetouch.control.types import JointCommand, JointState, SkinInput
+from safetouch.control.types import JointState
 from safetouch.errors import SafetouchError
 from safetouch.model.robot import load_robot
 from safetouch.ros import messages, rmw_zenoh
 from safetouch.ros.live_session import find_router, start_node, stop_nodes
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import NodeOptions, Trace
-from safetouch.ros.nodes.controller_node import (
-    FIRST_INPUT_TIMEOUT,
-    STATE_QUEUE,
-    Cycles,
-    StateInputs,
-)
+from safetouch.ros.nodes.base import NodeOptions
+from safetouch.ros.nodes.controller_node import STATE_QUEUE, StateInputs
 from safetouch.sim.scenario import load_scenario
 from safetouch.skin import FAULT_REASONS, SkinContact
 
@@ -300,79 +292,6 @@ def test_the_joint_state_gap_is_the_streams_not_a_late_loops() -> None:
     arrive(STATE_QUEUE)
     got = inputs.next_state(0.0, stale=1.0)
     assert got is not None and got[1] == pytest.approx(10 * dt)
-
-
-class _Controller:
-    """What :class:`Cycles` uses of a HapticController: steps and a stop, recorded."""
-
-    def __init__(self) -> None:
-        self.steps: list[tuple[float, float]] = []  # (state t, skin stamp)
-        self.events: list[SimpleNamespace] = []
-        self.mode = "task"
-        self.safety = SimpleNamespace(stopped=False, trigger=self._trigger)
-
-    def _trigger(self, t: float, reason: str) -> None:
-        self.safety.stopped = True
-        self.events.append(SimpleNamespace(kind="stop", t=t, reason=reason))
-
-    def step(self, state: JointState, skin: SkinInput, t: float) -> JointCommand:
-        self.steps.append((t, skin.stamp))
-        return JointCommand(t, state.q, state.q + 1.0)
-
-
-def test_a_cycle_runs_when_its_periods_last_input_arrives_or_its_wait_is_over() -> None:
-    """The controller node's cycles run on the thread of the input that completes the
-    period (no hand-off); a state whose skin is late runs with the newest skin once it
-    has waited the timeout — a full keep-last queue dropping states meanwhile does not
-    restart that wait (it did: with a skin stream that never came, no cycle ever ran)."""
-    clock, dt, timeout = _Clock(), 0.002, 0.006
-    inputs = StateInputs(warm=1, clock=clock)
-    fake = _Controller()
-    sent: list[JointCommand] = []
-    log: list[str] = []
-    cycles = Cycles(
-        cast(HapticController, fake),
-        inputs,
-        sent.append,
-        lambda t: None,
-        log.append,
-        dt,
-        timeout,
-        None,
-        Trace("test", ("state", "skin", "cycle", "stepped", "sent")),
-    )
-    q = np.zeros(2)
-
-    def state(k: int) -> float:
-        inputs.add_state(JointState(k * dt, q, q))
-        return cycles.pump()
-
-    state(0)  # no skin yet: held at once, nothing stepped
-    assert not fake.steps and len(sent) == 1 and not np.any(sent[0].qd)
-    inputs.put(skin=SkinInput(1 * dt))
-    state(1)  # its skin is in: stepped at once, on this thread
-    assert fake.steps == [(1 * dt, 1 * dt)] and len(sent) == 2
-    wait = state(2)  # no skin of period 2: it waits, at most the timeout
-    assert len(fake.steps) == 1 and wait == pytest.approx(timeout)
-    clock.now += 0.5 * timeout
-    for k in range(3, 3 + STATE_QUEUE + 2):  # the queue overflows: state 2 is dropped
-        clock.now += 1e-4
-        wait = state(k)
-    assert len(fake.steps) == 1 and wait < 0.5 * timeout  # the wait went on
-    clock.now += wait
-    cycles.pump()  # the wait is over: one cycle with the newest skin (the watchdog's)
-    assert fake.steps[1][1] == pytest.approx(1 * dt)
-    inputs.put(skin=SkinInput(20 * dt))
-    cycles.pump()  # fresh skin: the queued states run at once
-    n = len(fake.steps)
-    assert n > 2 and not fake.safety.stopped
-    clock.now += FIRST_INPUT_TIMEOUT + 0.1  # no state for longer than the wait: stop
-    cycles.pump()
-    assert fake.safety.stopped and "joint states missing" in log[-1]
-    assert not np.any(sent[-1].qd) and len(fake.steps) == n
-    cycles.close()
-    state(99)  # closed: nothing runs after the node's last zero command
-    assert len(fake.steps) == n
 
 
 def test_skin_contacts_survive_the_wire() -> None:

@@ -354,6 +354,53 @@ class Subscription:
         self._sub.undeclare()
 
 
+class QueuedSubscription:
+    """A ROS 2 subscription whose samples wait in a Zenoh FIFO channel for the node's own
+    thread: :meth:`receive` blocks for the next payload (None once the subscription is
+    closed), :meth:`waiting` takes those that came meanwhile. A node that fell behind
+    handles its backlog as one chunk, and Zenoh's receiving thread never takes the GIL
+    (a callback's hand-off to a thread through a condition costs a GIL round on each
+    side). A full channel (:data:`QUEUE_DEPTH` samples) holds Zenoh's receiving thread back
+    rather than dropping one."""
+
+    def __init__(
+        self, node: Node, topic: str, ros_type: str, type_hash: str, qos: Qos, depth: int
+    ) -> None:
+        self.topic, self.key, self.token = node.entity(
+            SUBSCRIPTION, topic, ros_type, type_hash, qos
+        )
+        self._sub = node.session.declare_subscriber(self.key, zenoh.handlers.FifoChannel(depth))
+        self._rx = self._sub.handler  # its own object: recv() on it while close() undeclares
+        self._live = node.session.liveliness().declare_token(self.token)
+
+    def receive(self) -> bytes | None:
+        """The next sample's CDR payload, waiting for it; None once closed."""
+        try:
+            return self._rx.recv().payload.to_bytes()
+        except zenoh.ZError:  # "channel is empty and closed"
+            return None
+
+    def waiting(self) -> list[bytes]:
+        """The payloads queued now (none: empty), without waiting."""
+        out = []
+        try:
+            while (sample := self._rx.try_recv()) is not None:
+                out.append(sample.payload.to_bytes())
+        except zenoh.ZError:
+            pass
+        return out
+
+    def close(self) -> None:
+        """Undeclare the subscriber (a :meth:`receive` under way returns None) and its
+        token."""
+        self._live.undeclare()
+        self._sub.undeclare()
+
+
+#: Samples a :class:`QueuedSubscription` holds (2 s of a 500 Hz stream).
+QUEUE_DEPTH = 1000
+
+
 class Node:
     """A ROS 2 node on a Zenoh session: its ``NN`` token and its entities.
 
@@ -383,7 +430,7 @@ class Node:
         self.zid = str(session.info.zid())
         self.token = node_token(self.domain, self.zid, self.node_id, name, self.namespace)
         self._ids = itertools.count(self.node_id + 1)
-        self._entities: list[Publisher | Subscription] = []
+        self._entities: list[Publisher | Subscription | QueuedSubscription] = []
         self._live = session.liveliness().declare_token(self.token)
 
     def entity(
@@ -418,6 +465,19 @@ class Node:
     ) -> Subscription:
         """Declare a subscription; ``callback(cdr, attachment)`` runs on Zenoh's thread."""
         sub = Subscription(self, topic, ros_type, type_hash, callback, qos)
+        self._entities.append(sub)
+        return sub
+
+    def queued_subscription(
+        self,
+        topic: str,
+        ros_type: str,
+        type_hash: str,
+        qos: Qos = Qos(),
+        depth: int = QUEUE_DEPTH,
+    ) -> QueuedSubscription:
+        """Declare a subscription whose samples the node's own thread takes."""
+        sub = QueuedSubscription(self, topic, ros_type, type_hash, qos, depth)
         self._entities.append(sub)
         return sub
 
@@ -459,6 +519,7 @@ __all__ = [
     "Node",
     "Publisher",
     "Qos",
+    "QueuedSubscription",
     "Subscription",
     "entities_on",
     "entity_token",

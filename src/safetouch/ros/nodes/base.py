@@ -303,6 +303,10 @@ class LiveNode:
         cpu, wall = time.process_time() - self._cpu0, time.monotonic() - self._wall0
         return f"CPU {cpu:.2f} s in {wall:.1f} s ({100 * cpu / max(wall, 1e-9):.0f} % of a core)"
 
+    def queued_subscription(self, topic: str, ros_type: str) -> rmw_zenoh.QueuedSubscription:
+        """A subscription of ``ros_type`` on ``topic`` that the node's thread reads."""
+        return self.node.queued_subscription(topic, ros_type, wire.type_hash(ros_type))
+
     def close(self) -> None:
         """Undeclare the node's entities and close the session."""
         try:

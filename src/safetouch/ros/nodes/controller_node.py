@@ -40,7 +40,6 @@ node sends a zero-velocity command before it leaves.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -71,7 +70,7 @@ WARM_UP_STEPS = 30
 
 
 #: The events of the node's :class:`~safetouch.ros.nodes.base.Trace` (``SAFETOUCH_TRACE``).
-TRACE_EVENTS = ("state", "skin", "cycle", "stepped", "sent")
+TRACE_EVENTS = ("state", "skin", "taken", "skin ready", "stepped", "sent")
 
 
 class StateInputs(Mailbox):
@@ -142,20 +141,6 @@ class StateInputs(Mailbox):
         with self.cond:
             return self.clock() - max(self.last_arrival, self._answered)
 
-    def oldest(self, stale: float) -> tuple[float, float] | None:
-        """The stamp (s) of the oldest queued state not older than the newest by more than
-        ``stale`` (s; older ones are dropped) and the wall clock (s) from which it waits
-        to run: its arrival or the answer to the state before it, the later; None if no
-        state is queued."""
-        with self.cond:
-            if not self.states:
-                return None
-            newest = self.states[-1][0].t
-            while self.states[0][0].t < newest - stale:
-                self._drop()
-            state, _gap, arrival, _before, _wall = self.states[0]
-            return state.t, max(arrival, self._answered)
-
     def next_state(self, timeout: float, stale: float) -> tuple[JointState, float] | None:
         """The oldest queued joint state not older than the newest by more than
         ``stale`` (s) and the largest stream gap (s) up to it (those dropped included),
@@ -170,150 +155,9 @@ class StateInputs(Mailbox):
             gap, self._carry = max(self._gap(item), self._carry), 0.0
             return item[0], gap
 
-
-#: The shortest wait (s) of the main thread between two looks at late inputs.
-MIN_WAKE = 2e-4
-
-
-class Cycles:
-    """The controller's cycles, each run on the thread whose input completes its period:
-    Zenoh's receiving thread of the skin or of the joint state, whichever comes last
-    (:meth:`pump` after each input), or the node's main thread once an input is late
-    (:meth:`pump` when the wait it returned is over). One cycle at a time (:attr:`lock`).
-
-    A queued state runs once the skin of its period is in (stamped after ``t - dt/2``),
-    at once with a hold while the skin stream has not started (for at most
-    :data:`FIRST_INPUT_TIMEOUT` after the first state), or with the newest skin once the
-    cycle has waited ``timeout`` for it (from the arrival of the oldest state waiting, or
-    the answer before it; the skin watchdog then stops the arm). No state for the
-    wait (``timeout``, :data:`FIRST_INPUT_TIMEOUT` in the first :data:`WARM_CYCLES`)
-    triggers the protective stop and a zero-velocity command.
-
-    Args:
-        ctl: the controller (reset).
-        inputs: the node's inputs.
-        send: sends a command.
-        status: sends a status at time t.
-        log: writes a log line.
-        dt: the control period (s).
-        timeout: the joint-state and skin timeout (s, wall clock).
-        target: the scenario's target and when to set it (s); None: none.
-        trace: the node's trace.
-    """
-
-    def __init__(
-        self,
-        ctl: HapticController,
-        inputs: StateInputs,
-        send: Callable[[JointCommand], None],
-        status: Callable[[float], None],
-        log: Callable[[str], None],
-        dt: float,
-        timeout: float,
-        target: tuple[np.ndarray, float] | None,
-        trace: Trace,
-    ) -> None:
-        self.ctl, self.inputs, self.trace = ctl, inputs, trace
-        self._send, self._status, self._log = send, status, log
-        self.dt, self.timeout, self.target = dt, timeout, target
-        self.lock = threading.Lock()
-        self.closed = False
-        self.last: JointCommand | None = None
-        self.last_t = -np.inf
-        self.seen = 0
-        self._mode = ""
-        self._logged = 0
-        self._first_wall: float | None = None  # when the first joint state ran
-        #: since when (wall clock, s) the oldest state has waited for its skin; states
-        #: dropped from the keep-last queue meanwhile do not restart the wait
-        self._waiting: float | None = None
-
-    def wait(self) -> float:
-        """How long (s) a state may be missing before the stream counts as stopped."""
-        return self.timeout if self.seen >= WARM_CYCLES else max(self.timeout, FIRST_INPUT_TIMEOUT)
-
-    def pump(self) -> float:
-        """Run every queued state whose period's inputs are in (or late); returns the
-        wall-clock time (s) until a waiting state or the stream's silence is late."""
-        with self.lock:
-            while not self.closed:
-                wait = self.wait()
-                head = self.inputs.oldest(wait)
-                if head is None:
-                    return self._silence(wait)
-                t, since = head
-                if t <= self.last_t:  # an old or repeated state (a publisher restarted)
-                    self.inputs.next_state(0.0, wait)
-                    continue
-                now = self.inputs.clock()
-                skin = self.inputs.skin
-                first = self._first_wall
-                hold = skin is None and (first is None or now - first < FIRST_INPUT_TIMEOUT)
-                fresh = skin is not None and skin.stamp > t - 0.5 * self.dt
-                if self._waiting is None:  # the wait for this period's skin starts
-                    self._waiting = since
-                if not (hold or fresh or now - self._waiting >= self.timeout):
-                    return self._waiting + self.timeout - now
-                self._waiting = None
-                got = self.inputs.next_state(0.0, wait)
-                if got is not None:
-                    self._cycle(*got, hold=hold)
-            return self.wait()
-
-    def _silence(self, wait: float) -> float:
-        quiet = self.inputs.silence()
-        if quiet < wait:
-            return wait - quiet
-        last = self.last
-        if last is not None and not self.ctl.safety.stopped:
-            self.ctl.safety.trigger(self.last_t, f"joint states missing for > {wait * 1e3:g} ms")
-            self._send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
-            self._status(self.last_t)
-            self._log_events()
-        return wait
-
-    def _cycle(self, state: JointState, gap: float, hold: bool) -> None:
-        t, ctl = state.t, self.ctl
-        self.trace.mark("cycle", t)
-        if self._first_wall is None:
-            self._first_wall = self.inputs.clock()
-        if gap > self.timeout and not ctl.safety.stopped:
-            # the stream stopped (or this process froze): never run on after a gap
-            ctl.safety.trigger(t, f"joint states missing for {gap * 1e3:.0f} ms")
-        if self.inputs.resume:
-            self.inputs.resume = False
-            ctl.resume()
-        if hold:  # the skin stream has not started yet: hold, do not run the task blind
-            self.last = JointCommand(t, state.q.copy(), np.zeros_like(state.q))
-        else:
-            skin = self.inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
-            if self.target is not None and t >= self.target[1]:
-                ctl.set_target(self.target[0])
-                self.target = None
-            self.last = ctl.step(state, skin, t)
-        self.trace.mark("stepped", t)
-        self._send(self.last)
-        self.trace.mark("sent", t)
-        self.inputs.answered()
-        self.last_t = t
-        self.seen += 1
-        self._log_events()
-        if ctl.mode != self._mode or self.seen % STATUS_EVERY == 0:
-            self._mode = ctl.mode
-            self._status(t)
-
-    def _log_events(self) -> None:
-        for ev in self.ctl.events[self._logged :]:
-            self._log(f"{ev.kind} at t={ev.t:.3f}: {ev.reason}")
-        self._logged = len(self.ctl.events)
-
-    def close(self) -> None:
-        """No cycle after this; a zero-velocity command for the last one."""
-        with self.lock:
-            self.closed = True
-            if self.last is not None:
-                last = self.last
-                self._send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
+    def wait_skin(self, since: float, timeout: float) -> bool:
+        """Wait up to ``timeout`` (s) for skin stamped after ``since``."""
+        return self.wait(lambda: self.skin is not None and self.skin.stamp > since, timeout)
 
 
 def warm_up(robot: Robot, config: ControllerConfig, start: JointState) -> None:
@@ -348,9 +192,11 @@ def run(options: NodeOptions) -> int:
     ctl = HapticController(robot, cfg, obstacles=known_obstacles(scenario))
     ctl.reset(start)
     cuffs = robot.description.cuffs
-    target = None
-    if scenario.target is not None:
-        target = (np.asarray(scenario.target, float), scenario.target_time)
+    target = None if scenario.target is None else np.asarray(scenario.target, float)
+    if target is None:
+        target_time = np.inf
+    else:
+        target_time = scenario.target_time
     ros2_control = options.robot == "ros2_control"
     timeout = options.state_timeout_periods * dt
 
@@ -377,30 +223,84 @@ def run(options: NodeOptions) -> int:
         status_pub.put(wire.status_cdr(t, ctl.mode, ctl.arm_angle, text, level))
 
     trace = Trace("controller", TRACE_EVENTS)
-    cycles = Cycles(ctl, inputs, send, status, node.log, dt, timeout, target, trace)
 
     def on_skin(cdr: bytes, _a: object) -> None:
         skin = wire.skin_input_of(cdr, cuffs)
         inputs.put(skin=skin)
         trace.mark("skin", skin.stamp)
-        cycles.pump()
 
     def on_state(cdr: bytes, _a: object) -> None:
         state = wire.joint_state_of(cdr)
         inputs.add_state(state)
         trace.mark("state", state.t)
-        cycles.pump()
 
     node.subscription(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY, on_skin)
     node.subscription(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, on_state)
     node.subscription(wire.RESUME_TOPIC, wire.EMPTY, lambda cdr, _a: inputs.put(resume=True))
+
+    def log_events(logged: int) -> int:
+        """Log the events after the first ``logged``; returns the new count."""
+        for ev in ctl.events[logged:]:
+            node.log(f"{ev.kind} at t={ev.t:.3f}: {ev.reason}")
+        return len(ctl.events)
+
+    logged = 0
     node.log("ready")
-    try:  # the cycles run on Zenoh's threads; this one runs those whose inputs are late
-        while not node.stop.wait(min(max(cycles.pump(), MIN_WAKE), cycles.wait())):
-            pass
+    last_t = -np.inf
+    last: JointCommand | None = None
+    seen = 0
+    mode = ""
+    first_wall: float | None = None  # when the first joint state came (wall clock)
+    try:
+        while not node.stop.is_set():
+            wait = timeout if seen >= WARM_CYCLES else max(timeout, FIRST_INPUT_TIMEOUT)
+            got = inputs.next_state(wait, stale=wait)
+            if got is None or got[0].t <= last_t:
+                # none, or an old or repeated one (a publisher that restarted): not fresh
+                quiet = inputs.silence() >= wait
+                if quiet and last is not None and not ctl.safety.stopped:
+                    ctl.safety.trigger(last_t, f"joint states missing for > {wait * 1e3:g} ms")
+                    send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
+                    status(last_t)
+                    logged = log_events(logged)
+                continue
+            state, gap = got
+            t = state.t
+            trace.mark("taken", t)
+            if first_wall is None:
+                first_wall = time.monotonic()
+            if gap > timeout and not ctl.safety.stopped:
+                # the stream stopped (or this process froze): never run on after a gap
+                ctl.safety.trigger(t, f"joint states missing for {gap * 1e3:.0f} ms")
+            if inputs.resume:
+                inputs.resume = False
+                ctl.resume()
+            if inputs.skin is None and time.monotonic() - first_wall < FIRST_INPUT_TIMEOUT:
+                # the skin stream has not started yet: hold at once (waiting here would
+                # only queue the states behind), do not run the task blind
+                last = JointCommand(t, state.q.copy(), np.zeros_like(state.q))
+            else:
+                inputs.wait_skin(t - 0.5 * dt, timeout)
+                trace.mark("skin ready", t)
+                skin = inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
+                if t >= target_time and target is not None:
+                    ctl.set_target(target)
+                    target = None
+                last = ctl.step(state, skin, t)
+            trace.mark("stepped", t)
+            send(last)
+            trace.mark("sent", t)
+            inputs.answered()
+            last_t = t
+            seen += 1
+            logged = log_events(logged)
+            if ctl.mode != mode or seen % STATUS_EVERY == 0:
+                mode = ctl.mode
+                status(t)
     finally:
-        cycles.close()
-        time.sleep(0.01)
+        if last is not None:
+            send(JointCommand(last.t, last.q, np.zeros_like(last.q)))
+            time.sleep(0.01)
         node.close()
         trace.save()
     node.log(f"stopped: {node.load()}")

@@ -38,7 +38,7 @@ from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder
 WARM_UP_FRAMES = 40
 
 
-#: How often the main thread looks at its stop event (s): the work is in the callback.
+#: How often the main thread looks at its stop event (s): the decoding has its thread.
 POLL = 0.5
 
 
@@ -103,14 +103,15 @@ def run(options: NodeOptions) -> int:
     pub = node.publisher(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY)
 
     trace = Trace("skin", TRACE_EVENTS)
-    lock = threading.Lock()  # one message at a time, whichever thread Zenoh calls on
+    board = node.queued_subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY)
 
-    def on_board(cdr: bytes, _att: object) -> None:
-        received = time.perf_counter()
-        with lock:
-            frame = host.feed(wire.board_bytes_of(cdr))
+    def decode() -> None:
+        while (first := board.receive()) is not None:
+            received = time.perf_counter()
+            messages = [first, *board.waiting()]  # a backlog: one chunk
+            frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
             if frame is None:
-                return
+                continue
             decoded = time.perf_counter()
             pub.put(wire.contacts_cdr(frame, index))
             if trace.on:
@@ -118,14 +119,15 @@ def run(options: NodeOptions) -> int:
                 trace.mark("decoded", frame.stamp, decoded)
                 trace.mark("sent", frame.stamp)
 
-    node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, on_board)
+    worker = threading.Thread(target=decode, name="skin decode", daemon=True)
+    worker.start()  # after set_realtime (LiveNode): it inherits the priority
     node.log("ready")
     try:
         while not node.stop.wait(POLL):
             pass
     finally:
-        node.close()
-        with lock:  # a callback under way ends before the trace is written
-            trace.save()
+        node.close()  # the subscription closes: the decode thread leaves
+        worker.join(1.0)
+        trace.save()
     node.log(f"stopped: {node.load()}")
     return 0
