@@ -7,15 +7,16 @@ newest frame's contacts and pad faults go out on ``/safetouch/skin_contacts``, s
 with the frame's board time. A message without a complete frame publishes nothing: the
 controller's watchdog sees the skin go quiet.
 
-Each message is decoded and its contacts published in the subscription's callback, on
-Zenoh's receiving thread (:data:`~safetouch.ros.rmw_zenoh.DIRECT_CALLBACKS`): no hand-off
-to a loop thread, whose wake-up cost ~0.1 ms a message (bench_zenoh's per-hop trace). The
-bytes go through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
+The ``/skin/board`` samples wait in a Zenoh FIFO channel
+(:class:`~safetouch.ros.rmw_zenoh.QueuedSubscription`); the node's decode thread blocks
+for one, takes *every* sample that came meanwhile and decodes their bytes as one chunk
+through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
 :meth:`~safetouch.skin.TouchDecoder.update_frame_batch`, as the in-process skin bridge
-decodes), no :class:`~safetouch.skin.protocol.Frame` object a frame. A node that the OS
-scheduled late works through the messages Zenoh queued meanwhile at ~0.2 ms each, ten
-times faster than they come at 500 Hz, and the controller takes the skin of the period
-it runs (older contacts do not stop it). Before it declares anything the node
+decodes; no :class:`~safetouch.skin.protocol.Frame` object a frame), then publishes the
+newest frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled
+late catches up in one cycle instead of working through a backlog (decoding message by
+message in Zenoh's callback fell 0.2–1 s behind under load). Zenoh's receiving thread
+never takes the GIL for these samples. Before it declares anything the node
 decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
 subscription appears only once a message costs what every later one does.
 """
