@@ -133,6 +133,7 @@ def test_publish_and_subscribe_across_two_sessions(mode: str) -> None:
                 done.set()
 
         listener.subscription("chatter", STRING, STRING_HASH, on)
+        queued = listener.queued_subscription("chatter", STRING, STRING_HASH)
         pub = talker.publisher("chatter", STRING, STRING_HASH)
         assert _graph_until(b, lambda g: {talker.token, pub.token} <= set(g))
         # the talker's side knows the listener (its token, declared after its subscriber)
@@ -144,6 +145,18 @@ def test_publish_and_subscribe_across_two_sessions(mode: str) -> None:
         atts = [g[1] for g in got]
         assert all(x is not None and x.gid == pub.gid for x in atts)
         assert [x.sequence for x in atts if x] == [1, 2, 3]  # from 1, per publisher
+        # the same samples wait in the queued subscription's channel for this thread
+        first = queued.receive()
+        time.sleep(0.1)
+        assert first is not None and [first, *queued.waiting()] == [g[0] for g in got]
+        assert queued.waiting() == []
+        blocked: list[bytes | None] = [b""]
+        reader = threading.Thread(target=lambda: blocked.__setitem__(0, queued.receive()))
+        reader.start()
+        time.sleep(0.05)
+        queued.close()  # the subscription closes: a thread waiting in receive() returns None
+        reader.join(5.0)
+        assert not reader.is_alive() and blocked == [None]
         talker.close()
         assert _graph_until(b, lambda g: pub.token not in g)
         with pytest.raises(RosLinkError, match="session mode 'router'"):
