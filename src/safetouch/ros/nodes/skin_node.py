@@ -7,25 +7,30 @@ newest frame's contacts and pad faults go out on ``/safetouch/skin_contacts``, s
 with the frame's board time. A message without a complete frame publishes nothing: the
 controller's watchdog sees the skin go quiet.
 
-Zenoh's receiving thread only queues the messages (:class:`BoardQueue`); the node's
-loop takes *every* message waiting and decodes their bytes as one chunk (the frame
-decoder and the touch decoder take any number of frames), then publishes the newest
-frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled late
-catches up in one cycle instead of working through a backlog, publishing contacts that
-grow older each period. Before it declares anything the node
+The ``/skin/board`` samples wait in a Zenoh FIFO channel
+(:class:`~safetouch.ros.rmw_zenoh.QueuedSubscription`); the node's decode thread blocks
+for one, takes *every* sample that came meanwhile and decodes their bytes as one chunk
+through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
+:meth:`~safetouch.skin.TouchDecoder.update_frame_batch`, as the in-process skin bridge
+decodes; no :class:`~safetouch.skin.protocol.Frame` object a frame), then publishes the
+newest frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled
+late catches up in one cycle instead of working through a backlog (decoding message by
+message in Zenoh's callback fell 0.2–1 s behind under load). Zenoh's receiving thread
+never takes the GIL for these samples. Before it declares anything the node
 decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
 subscription appears only once a message costs what every later one does.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
 
 from safetouch.model.robot import load_robot
 from safetouch.ros.nodes import wire
-from safetouch.ros.nodes.base import LiveNode, Mailbox, NodeOptions, Trace
+from safetouch.ros.nodes.base import LiveNode, NodeOptions, Trace
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import board_calibration
 from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder, encode_frame
@@ -34,33 +39,12 @@ from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder
 WARM_UP_FRAMES = 40
 
 
-#: How long the loop waits for a board message before it looks at its stop event (s).
-POLL = 0.1
+#: How often the main thread looks at its stop event (s): the decoding has its thread.
+POLL = 0.5
 
 
 #: The events of the node's :class:`~safetouch.ros.nodes.base.Trace` (``SAFETOUCH_TRACE``).
-TRACE_EVENTS = ("received", "taken", "decoded", "sent")
-
-
-class BoardQueue(Mailbox):
-    """The ``/skin/board`` messages received and not yet decoded, oldest first."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.messages: list[bytes] = []
-
-    def add(self, cdr: bytes) -> None:
-        """Queue one message (Zenoh's thread)."""
-        with self.cond:
-            self.messages.append(cdr)
-            self.cond.notify_all()
-
-    def take(self, timeout: float) -> list[bytes]:
-        """Every queued message, after waiting up to ``timeout`` (s) for one."""
-        with self.cond:
-            self.cond.wait_for(lambda: bool(self.messages), timeout)
-            out, self.messages = self.messages, []
-            return out
+TRACE_EVENTS = ("received", "decoded", "sent")
 
 
 class SkinHost:
@@ -78,12 +62,13 @@ class SkinHost:
 
     def feed(self, raw: bytes) -> wire.SkinFrame | None:
         """Decode ``raw``; the newest frame's skin, or None without a complete frame."""
-        frames = self.decoder.feed(raw)
-        if not frames:
+        batches = self.decoder.feed_batch(raw)  # one a run of frames of one pad count
+        if not batches:
             return None
-        batch = self.touch.update_frames(frames)
-        row = batch.row(-1)
-        stamp = frames[-1].stamp_us * 1e-6
+        for batch in batches:
+            pads = self.touch.update_frame_batch(batch)
+        row = pads.row(-1)
+        stamp = int(batches[-1].stamp_us[-1]) * 1e-6
         contacts = self.layout.contacts(row, stamp) if row.ready else []
         faults = [(k, int(row.fault[k])) for k in np.flatnonzero(row.fault).tolist()]
         return wire.SkinFrame(stamp, tuple(contacts), tuple(faults))
@@ -118,32 +103,32 @@ def run(options: NodeOptions) -> int:
     node.install_signals()
     pub = node.publisher(wire.CONTACTS_TOPIC, wire.FLOAT64_ARRAY)
 
-    queue = BoardQueue()
     trace = Trace("skin", TRACE_EVENTS)
-    arrived = [0.0]
+    board = node.queued_subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY)
 
-    def on_board(cdr: bytes, _att: object) -> None:
-        arrived[0] = time.perf_counter()
-        queue.add(cdr)
+    def decode() -> None:
+        while (first := board.receive()) is not None:
+            received = time.perf_counter()
+            messages = [first, *board.waiting()]  # a backlog: one chunk
+            frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
+            if frame is None:
+                continue
+            decoded = time.perf_counter()
+            pub.put(wire.contacts_cdr(frame, index))
+            if trace.on:
+                trace.mark("received", frame.stamp, received)
+                trace.mark("decoded", frame.stamp, decoded)
+                trace.mark("sent", frame.stamp)
 
-    node.subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY, on_board)
+    worker = threading.Thread(target=decode, name="skin decode", daemon=True)
+    worker.start()  # after set_realtime (LiveNode): it inherits the priority
     node.log("ready")
     try:
-        while not node.stop.is_set():
-            messages = queue.take(POLL)
-            if not messages:
-                continue
-            taken, last = time.perf_counter(), arrived[0]
-            frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
-            if frame is not None:
-                decoded = time.perf_counter()
-                pub.put(wire.contacts_cdr(frame, index))
-                if trace.on:
-                    for event, at in zip(TRACE_EVENTS, (last, taken, decoded), strict=False):
-                        trace.mark(event, frame.stamp, at)
-                    trace.mark("sent", frame.stamp)
+        while not node.stop.wait(POLL):
+            pass
     finally:
-        node.close()
+        node.close()  # the subscription closes: the decode thread leaves
+        worker.join(1.0)
         trace.save()
-    node.log("stopped")
+    node.log(f"stopped: {node.load()}")
     return 0
