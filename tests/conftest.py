@@ -113,6 +113,7 @@ def pytest_configure(config: pytest.Config) -> None:
     results = [os.path.join(folder, f"result-{k}") for k in range(count)]
     procs = [subprocess.Popen([sys.executable, "-c", _WARM_UP, claims, r]) for r in results]
     config._safetouch_warm_up = procs  # type: ignore[attr-defined]
+    config._safetouch_warm_up_folder = folder  # type: ignore[attr-defined]
 
     def watch() -> None:  # a warm-up that dies without a word (a crash) must not hang the run
         texts = []
@@ -134,6 +135,12 @@ def pytest_unconfigure(config: pytest.Config) -> None:
     for proc in getattr(config, "_safetouch_warm_up", ()):
         if proc.poll() is None:
             proc.kill()
+            proc.wait()
+    folder = getattr(config, "_safetouch_warm_up_folder", None)
+    if folder:  # the claims and results (one folder a run under /tmp otherwise)
+        import shutil
+
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def wait_for_warm_up() -> None:

@@ -9,7 +9,8 @@ robot, controller and scenario files must come from the wheel's package data. Co
 every numba kernel afresh in the new venv costs about two minutes of CPU: the compile the
 test session's warm-up has just done for the checkout. So, once the warm-up is done, the
 test copies the checkout's kernel cache
-(``__pycache__/*_kernels.*.nbi|nbc``) beside each installed kernel module whose source is
+(``__pycache__/*_kernels.*.nbi|nbc``, or their folder under ``NUMBA_CACHE_DIR`` when the
+session sets it) beside each installed kernel module whose source is
 byte-identical (numba keys its cache by the source file's hash and the function's
 bytecode, so an entry for other code is never used). ``SAFETOUCH_PACKAGING_COMPILE=1``
 skips the copy, to time what a user's first run costs. ``SAFETOUCH_SKIP_PACKAGING=1``
@@ -93,6 +94,18 @@ def _uv() -> str | None:
         return None
 
 
+def _cache_folder(source: Path) -> Path:
+    """Where numba keeps the cache of the kernel module ``source`` in this process: its
+    ``__pycache__``, or under ``NUMBA_CACHE_DIR`` when that is set (numba's own
+    ``UserProvidedCacheLocator`` names the folder)."""
+    folder = os.environ.get("NUMBA_CACHE_DIR")
+    if not folder:
+        return source.parent / "__pycache__"
+    from numba.core.caching import UserProvidedCacheLocator
+
+    return Path(folder) / UserProvidedCacheLocator.get_suitable_cache_subpath(str(source))
+
+
 def _seed_kernel_cache(installed: Path) -> int:
     """Copy the checkout's numba cache files of every kernel module whose installed source
     (under the package folder ``installed``) is byte-identical to the checkout's; the
@@ -103,7 +116,7 @@ def _seed_kernel_cache(installed: Path) -> int:
         target = installed / source.relative_to(package)
         if not target.is_file() or target.read_bytes() != source.read_bytes():
             continue
-        cache = source.parent / "__pycache__"
+        cache = _cache_folder(source)
         for entry in [*cache.glob(f"{source.stem}.*.nbi"), *cache.glob(f"{source.stem}.*.nbc")]:
             (target.parent / "__pycache__").mkdir(exist_ok=True)
             shutil.copy2(entry, target.parent / "__pycache__" / entry.name)
