@@ -125,7 +125,8 @@ def observe_and_check(
         for i in range(n):
             residual[i] = r[i]
         return k, any_above(residual, th0)
-    ring[k, :] = r
+    for i in range(n):  # a loop, not ``ring[k, :] = r``: numba's broadcasting slice
+        ring[k, i] = r[i]  # assignment costs ~7 s of compile here, the loop well under one
     k = (k + 1) % ring.shape[0]
     active = touched
     if not active:

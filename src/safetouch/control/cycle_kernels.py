@@ -27,7 +27,7 @@ from numba.extending import intrinsic
 
 from safetouch.control.power_force_limit_kernels import joint_torque_add, point_speed
 from safetouch.jit import kernel, warm_up_hook
-from safetouch.model.kinematics_kernels import fk_one
+from safetouch.model.kinematics_kernels import WANT_FRAMES, fk_one
 from safetouch.model.lie import FloatArray
 
 ChainArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
@@ -67,7 +67,7 @@ def frames_into(
     """``tool`` (4, 4) and ``frames`` (n, 4, 4) ← the tool pose and link frames at ``q``
     (n,) (``chain``: the chain's ``B_first``, ``C_next_T``, ``C_tool_T``, ``C_link_T``);
     returns the tracking error max_j |q_j − q_cmd,j| (rad)."""
-    fk_one(q, chain[0], chain[1], chain[2], chain[3], tool, frames, True)
+    fk_one(q, chain[0], chain[1], chain[2], chain[3], tool, frames, WANT_FRAMES)
     err = 0.0
     for j in range(q.shape[0]):
         e = abs(q[j] - q_cmd[j])

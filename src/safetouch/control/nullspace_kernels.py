@@ -27,13 +27,9 @@ import numpy as np
 
 from safetouch.control.power_force_limit_kernels import _column
 from safetouch.jit import kernel, warm_up_hook
-from safetouch.model.kinematics_kernels import fk_one
+from safetouch.model.kinematics_kernels import WANT_FRAMES, fk_one
 from safetouch.model.lie import FloatArray
 from safetouch.model.lie_kernels import log_so3
-
-_TRUE = np.bool_(True)
-"""``want_frames`` for ``fk_one``: a numpy bool is typed ``bool``, a literal ``True`` would
-compile a second ``fk_one`` instead of loading the one ``kinematics_kernels`` cached."""
 
 
 class NullspaceParams(NamedTuple):
@@ -210,7 +206,7 @@ def solve_into(
     F = np.empty((n, 4, 4))
     A = np.empty((6, 6))
     if moving:
-        fk_one(q, p.B_first, p.C_next_T, p.C_tool_T, p.C_link_T, T, F, _TRUE)
+        fk_one(q, p.B_first, p.C_next_T, p.C_tool_T, p.C_link_T, T, F, WANT_FRAMES)
         _tool_jacobian(F, T, p.axes, J)
         if _factor(J, p.epsilon, p.lambda_max, A, L):
             _project(J, L, qd_n, step)
@@ -222,7 +218,7 @@ def solve_into(
     e = np.zeros(6)
     y = np.empty(6)
     for _ in range(p.iterations):
-        fk_one(q, p.B_first, p.C_next_T, p.C_tool_T, p.C_link_T, T, F, _TRUE)
+        fk_one(q, p.B_first, p.C_next_T, p.C_tool_T, p.C_link_T, T, F, WANT_FRAMES)
         for r in range(3):
             e[r] = T_des[r, 3] - T[r, 3]
             for c in range(3):
@@ -270,7 +266,7 @@ def elbow_into(
         L = np.zeros((6, 6))
         T = np.empty((4, 4))
         F = np.empty((n, 4, 4))
-        fk_one(q_ik, p.B_first, p.C_next_T, p.C_tool_T, p.C_link_T, T, F, _TRUE)
+        fk_one(q_ik, p.B_first, p.C_next_T, p.C_tool_T, p.C_link_T, T, F, WANT_FRAMES)
         _tool_jacobian(F, T, p.axes, J)
         ok = _factor(J, p.epsilon, p.lambda_max, np.empty((6, 6)), L)
         u = np.empty(n)

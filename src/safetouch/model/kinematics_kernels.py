@@ -23,6 +23,11 @@ import numpy as np
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.lie import FloatArray
 
+WANT_FRAMES = np.bool_(True)
+"""``want_frames`` for a kernel calling ``fk_one``: a numpy bool is typed ``bool``, a
+literal ``True`` would compile a second ``fk_one`` (``Literal[bool](True)``, ~1 s of CPU)
+instead of loading the one this module's warm-up cached."""
+
 
 @kernel
 def _rotate(P: FloatArray, G: FloatArray, theta: float) -> None:
