@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from safetouch.errors import MessageError
 from safetouch.model.robot import load_robot
 from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import LiveNode, NodeOptions, Trace
@@ -90,6 +91,19 @@ def warm_up(layout: SkinLayout, seed: int) -> None:
             raw.clear()
 
 
+def board_chunk(messages: list[bytes]) -> tuple[bytes, int]:
+    """The board bytes of ``/skin/board`` messages, in order, as one chunk, and how many
+    messages were malformed (not a ``UInt8MultiArray``'s CDR): those are skipped, the
+    others decoded — a stray or truncated message never ends the node."""
+    parts, bad = [], 0
+    for m in messages:
+        try:
+            parts.append(wire.board_bytes_of(m))
+        except MessageError:
+            bad += 1
+    return b"".join(parts), bad
+
+
 def run(options: NodeOptions) -> int:
     """Run the skin node until stopped."""
     scenario = load_scenario(options.scenario)
@@ -106,19 +120,30 @@ def run(options: NodeOptions) -> int:
     trace = Trace("skin", TRACE_EVENTS)
     board = node.queued_subscription(wire.BOARD_TOPIC, wire.UINT8_ARRAY)
 
+    failed: list[BaseException] = []
+    malformed = [0]  # /skin/board messages skipped
+
     def decode() -> None:
-        while (first := board.receive()) is not None:
-            received = time.perf_counter()
-            messages = [first, *board.waiting()]  # a backlog: one chunk
-            frame = host.feed(b"".join(wire.board_bytes_of(m) for m in messages))
-            if frame is None:
-                continue
-            decoded = time.perf_counter()
-            pub.put(wire.contacts_cdr(frame, index))
-            if trace.on:
-                trace.mark("received", frame.stamp, received)
-                trace.mark("decoded", frame.stamp, decoded)
-                trace.mark("sent", frame.stamp)
+        try:
+            while (first := board.receive()) is not None:
+                received = time.perf_counter()
+                chunk, bad = board_chunk([first, *board.waiting()])  # a backlog: one chunk
+                if bad:
+                    malformed[0] += bad
+                    if malformed[0] == bad:  # the first: say so once (the count at stop)
+                        node.log(f"skipping malformed {wire.BOARD_TOPIC} messages")
+                frame = host.feed(chunk)
+                if frame is None:
+                    continue
+                decoded = time.perf_counter()
+                pub.put(wire.contacts_cdr(frame, index))
+                if trace.on:
+                    trace.mark("received", frame.stamp, received)
+                    trace.mark("decoded", frame.stamp, decoded)
+                    trace.mark("sent", frame.stamp)
+        except BaseException as e:  # the node ends with it, as if its main loop had raised
+            failed.append(e)
+            node.stop.set()
 
     worker = threading.Thread(target=decode, name="skin decode", daemon=True)
     worker.start()  # after set_realtime (LiveNode): it inherits the priority
@@ -130,5 +155,9 @@ def run(options: NodeOptions) -> int:
         node.close()  # the subscription closes: the decode thread leaves
         worker.join(1.0)
         trace.save()
+    if failed:
+        raise failed[0]
+    if malformed[0]:
+        node.log(f"skipped {malformed[0]} malformed {wire.BOARD_TOPIC} messages")
     node.log(f"stopped: {node.load()}")
     return 0
