@@ -71,16 +71,7 @@ def test_the_record_after_the_next_command_is_the_record_of_each_cycle() -> None
     scenario = dataclasses.replace(load_scenario("fig8"), duration=0.9)  # the press: 0.6 s on
     got = run_scenario(scenario, seed=2)
     twin = Simulation(scenario, seed=2)
-    m, robot, world = twin.model, twin.robot, twin.world
-    rec = CycleRecorder(
-        len(got.t),
-        robot.dof,
-        len(robot.description.cuffs),
-        len(world.obstacle_geoms),
-        m.nq,
-        m.nmocap,
-        len(world.partners),
-    )
+    rec = CycleRecorder.of(twin, len(got.t))
     for _ in range(len(got.t)):
         rec.add_cycle(twin.cycle(), twin.cuff_index)
     want = rec.recording(twin, 0.0, dict(twin.wall))

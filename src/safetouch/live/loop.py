@@ -347,16 +347,8 @@ class LiveLoop:
             if self._recorder is not None:
                 self._finish_recording()
                 return
-            sim, robot = self.sim, self.robot
-            self._recorder = CycleRecorder(
-                round(RECORD_MAX_S / sim.cfg.cycle.dt),
-                robot.dof,
-                len(robot.description.cuffs),
-                len(sim.world.obstacle_geoms),
-                sim.model.nq,
-                sim.model.nmocap,
-                len(sim.world.partners),
-            )
+            sim = self.sim
+            self._recorder = CycleRecorder.of(sim, round(RECORD_MAX_S / sim.cfg.cycle.dt))
             self._record_from = (time.perf_counter(), dict(sim.wall), float(sim.data.time))
 
         self.submit(run)

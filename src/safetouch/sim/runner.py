@@ -153,6 +153,21 @@ class CycleRecorder:
     row ``[cycle, cuff, point (3), force (3), pad]`` per skin contact (link frame, m, N).
     """
 
+    @classmethod
+    def of(cls, sim: Simulation, cycles: int) -> CycleRecorder:
+        """A recorder of ``cycles`` cycles for the simulation ``sim`` (its robot's joints
+        and cuffs, its world's obstacles, partners, qpos and mocap bodies)."""
+        robot, world, m = sim.robot, sim.world, sim.model
+        return cls(
+            cycles,
+            robot.dof,
+            len(robot.description.cuffs),
+            len(world.obstacle_geoms),
+            m.nq,
+            m.nmocap,
+            len(world.partners),
+        )
+
     def __init__(
         self,
         cycles: int,
@@ -528,17 +543,8 @@ def run_scenario(
         SimulationWarning: MuJoCo reported a warning (the run is not trustworthy).
     """
     sim = simulation if simulation is not None else Simulation(scenario, seed, robot)
-    robot, world, m = sim.robot, sim.world, sim.model
     n_cycles = round(scenario.duration / (sim.steps_per_cycle * scenario.physics_dt))
-    samples = CycleRecorder(
-        n_cycles,
-        robot.dof,
-        len(robot.description.cuffs),
-        len(world.obstacle_geoms),
-        m.nq,
-        m.nmocap,
-        len(world.partners),
-    )
+    samples = CycleRecorder.of(sim, n_cycles)
     cuff_index = sim.cuff_index
     pending: list[CycleSample] = []  # the cycle to record once the next command is out
 
