@@ -239,13 +239,7 @@ def click(
 ) -> dict[str, float]:
     """One press and release of the forearm cuff; the stamps of its mouse-up (s)."""
     loop = live.app.loop
-    cuff = CUFF
-    a = live.aim(cuff, push)
-    look = live.look()
-    d = push - np.dot(push, look) * look
-    d /= np.linalg.norm(d)
-    x0, y0 = live.screen(a)
-    x1, y1 = live.screen(a + length * d)
+    _, (x0, y0), (x1, y1) = live.drag_line(CUFF, push, length)
     mouse = live.page.mouse
     mouse.move(x0, y0)
     mouse.down()

@@ -260,6 +260,18 @@ class Live:
         t0 = self.frame.t
         self.wait(lambda: self.frame.t >= t0 + dt, timeout, f"{dt} s of sim time")
 
+    def drag_line(
+        self, cuff: str, push: np.ndarray, length: float
+    ) -> tuple[np.ndarray, tuple[float, float], tuple[float, float]]:
+        """Where a drag of ``length`` m along ``push`` (its part across the view) on
+        ``cuff`` goes: its direction (world, unit) and its start and end on the screen
+        (CSS px)."""
+        a = self.aim(cuff, push)
+        look = self.look()
+        d = push - np.dot(push, look) * look
+        d /= np.linalg.norm(d)
+        return d, self.screen(a), self.screen(a + length * d)
+
     def drag(
         self,
         cuff: str,
@@ -279,12 +291,7 @@ class Live:
         The force is the pointer's lead over the grabbed point (the hand re-measures it
         as the arm moves), and a loaded browser takes seconds per move, in which the
         arm catches up: a hard press is one long move (``steps=1``)."""
-        a = self.aim(cuff, push)
-        look = self.look()
-        d = push - np.dot(push, look) * look
-        d /= np.linalg.norm(d)
-        x0, y0 = self.screen(a)
-        x1, y1 = self.screen(a + length * d)
+        d, (x0, y0), (x1, y1) = self.drag_line(cuff, push, length)
         mouse = self.page.mouse
         mouse.move(x0, y0)
         t0, w0 = self.frame.t, time.monotonic()
