@@ -25,6 +25,10 @@ from safetouch.errors import FileFieldError
 #: Tolerance on |v| of a field that must be a unit vector.
 UNIT_TOLERANCE = 1e-9
 
+#: The largest magnitude of a coordinate of a point or direction field (m): a robot's
+#: world is metres across; beyond this, distances computed from it overflow.
+COORDINATE_LIMIT = 1e3
+
 
 def kind_of(v: Any) -> str:
     """A TOML value's kind in words (``"a string"``, ``"a table"`` …), for messages."""
@@ -175,8 +179,15 @@ class FieldReader:
     def point(
         self, d: dict[str, Any], key: str, where: str, what: str = "x, y, z in m"
     ) -> tuple[float, float, float]:
-        """Three finite numbers (a point or a direction)."""
+        """Three finite numbers (a point or a direction), each within
+        ±:data:`COORDINATE_LIMIT`."""
         x, y, z = self.numbers(d, key, where, 3, what)
+        for i, c in enumerate((x, y, z)):
+            if abs(c) > COORDINATE_LIMIT:
+                raise self.fail(
+                    f"{field_path(where, key)}[{i}]",
+                    f"{c:g} is outside ±{COORDINATE_LIMIT:g} ({what})",
+                )
         return x, y, z
 
     def vector(

@@ -353,6 +353,13 @@ CASES: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
         r"target: \[0\.0, 0\.0, 3\.0\] is out of reach by [\d.]+ m \(the wrist centre must lie",
     ),
     (
+        # found by test_garbage_fields_are_scenario_errors: the obstacle distance of such a
+        # target overflowed (a RuntimeWarning, not a ScenarioError)
+        "target-absurd",
+        put("target.1", 1.3407807929942597e154),
+        r"target\[1\]: 1\.34078e\+154 is outside ±1000 \(x, y, z in m\)",
+    ),
+    (
         "target-in-obstacle",
         put("target", [0.066, 0.487, 0.383]),
         r"target: \[0\.066, 0\.487, 0\.383\] lies inside the obstacle 'box' \(by 0\.045 m\)",
