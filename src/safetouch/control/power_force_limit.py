@@ -90,26 +90,34 @@ class BodyRegion:
                 raise ConfigError(f"BodyRegion {self.name!r}: {field} = {v}: must be {need}")
 
 
-def _region(name: str, f_qs: float, f_t: float, k_n_per_mm: float, m_h: float) -> BodyRegion:
-    return BodyRegion(name, f_qs, f_t, k_n_per_mm * 1e3, m_h)
+_ANNEX_A = """
+region      F_qs (N)  F_T (N)  k (N/mm)  m_H (kg)
+skull          130        0       150       4.4
+face            65        0        75       4.4
+neck           150      300        50       1.2
+back           210      420        35      40
+chest          140      280        25      40
+abdomen        110      220        10      40
+pelvis         180      360        25      40
+upper_arm      150      300        30       3
+lower_arm      160      320        40       2
+hand           140      280        75       0.6
+thigh          220      440        50      75
+lower_leg      130      260        60      75
+"""
+"""ISO/TS 15066 Annex A (tables A.2 and A.3) as the sources give it, one region a row:
+permissible quasi-static force F_qs and transient force F_T (0: no transient contact
+permitted), spring constant k and effective mass m_H."""
+
+
+def _region(row: str) -> BodyRegion:
+    """A :class:`BodyRegion` of a row of :data:`_ANNEX_A` (k from N/mm to N/m)."""
+    name, f_qs, f_t, k_n_per_mm, m_h = row.split()
+    return BodyRegion(name, float(f_qs), float(f_t), float(k_n_per_mm) * 1e3, float(m_h))
 
 
 BODY_REGIONS: dict[str, BodyRegion] = {
-    r.name: r
-    for r in (
-        _region("skull", 130.0, 0.0, 150.0, 4.4),
-        _region("face", 65.0, 0.0, 75.0, 4.4),
-        _region("neck", 150.0, 300.0, 50.0, 1.2),
-        _region("back", 210.0, 420.0, 35.0, 40.0),
-        _region("chest", 140.0, 280.0, 25.0, 40.0),
-        _region("abdomen", 110.0, 220.0, 10.0, 40.0),
-        _region("pelvis", 180.0, 360.0, 25.0, 40.0),
-        _region("upper_arm", 150.0, 300.0, 30.0, 3.0),
-        _region("lower_arm", 160.0, 320.0, 40.0, 2.0),
-        _region("hand", 140.0, 280.0, 75.0, 0.6),
-        _region("thigh", 220.0, 440.0, 50.0, 75.0),
-        _region("lower_leg", 130.0, 260.0, 60.0, 75.0),
-    )
+    r.name: r for r in map(_region, _ANNEX_A.strip().splitlines()[1:])
 }
 """ISO/TS 15066 Annex A body model (F quasi-static, F transient, k, m_H), by region."""
 
