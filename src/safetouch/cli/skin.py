@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from safetouch.cli.command import Command, arg, seed
+from safetouch.cli.command import Arg, Command, arg, seed
 from safetouch.errors import SkinError
 from safetouch.skin.calibration import (
     SkinCalibration,
@@ -144,6 +144,14 @@ _BOARD = (
         help=f"the board's read-out scheme (default {DEFAULT_READOUT}; docs/skin.md)",
     ),
 )
+
+
+def _board_at(port: str) -> tuple[Arg, ...]:
+    """The options of a board on a serial port: ``--port`` (required; ``port`` says what
+    it names for the command) and :data:`_BOARD`'s."""
+    return (arg("--port", required=True, help=port), *_BOARD)
+
+
 _SECONDS = arg("--seconds", type=float, default=0.0, help="run time (0: until Ctrl-C)")
 
 COMMANDS = (
@@ -155,8 +163,7 @@ COMMANDS = (
                 "simulate",
                 help="a simulated board with a scripted touch pattern",
                 arguments=(
-                    arg("--port", required=True, help="path of the symlink to the board's pty"),
-                    *_BOARD,
+                    *_board_at("path of the symlink to the board's pty"),
                     seed("the pads' variation and noise"),
                     _SECONDS,
                     arg("--period", type=float, default=2.0, help="seconds per pad in the pattern"),
@@ -176,8 +183,7 @@ COMMANDS = (
                 "monitor",
                 help="live table of pads, touches, faults and counters",
                 arguments=(
-                    arg("--port", required=True, help="pyserial URL or device (e.g. /dev/ttyUSB0)"),
-                    *_BOARD,
+                    *_board_at("pyserial URL or device (e.g. /dev/ttyUSB0)"),
                     arg("--baud", type=int, default=2_000_000, help="baud rate of a real port"),
                     arg("--calibration", help="calibration file (default: nominal)"),
                     _SECONDS,
