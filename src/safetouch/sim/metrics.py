@@ -68,6 +68,12 @@ def _metric(unit: str, doc: str, optional: bool = False, **default: Any) -> Any:
     return field(metadata={"unit": unit, "doc": doc, "optional": optional}, **default)
 
 
+def _or_none(unit: str, doc: str, none: str) -> Any:
+    """A metric that is None where it does not apply (its default): its unit, a
+    description, and when it is None (the description ends "(None: ``none``)")."""
+    return _metric(unit, f"{doc} (None: {none})", default=None)
+
+
 @dataclass(frozen=True)
 class RunMetrics:
     """The metrics of one run (the ``metrics.json`` of ``safetouch run``).
@@ -113,27 +119,24 @@ class RunMetrics:
     stop_force_n: float = _metric("N", "the skin's stop threshold of the run (lowest cuff)")
     checks: Mapping[str, bool] = _metric("", "the scenario's checks, {name: passed}")
     # the contact metrics (issue 11), defaulted so that older code building one works
-    first_unplanned_contact_s: float | None = _metric(
+    first_unplanned_contact_s: float | None = _or_none(
         "s",
-        "first contact of the robot with anything but the person's deliberate press on a "
-        "cuff (None: none)",
-        default=None,
+        "first contact of the robot with anything but the person's deliberate press on a cuff",
+        "none",
     )
     unplanned_contact: bool = _metric("", "the robot touched something unplanned", default=False)
-    collision_detected_s: float | None = _metric(
-        "s", "first safety event whose reason starts with 'collision' (None: none)", default=None
+    collision_detected_s: float | None = _or_none(
+        "s", "first safety event whose reason starts with 'collision'", "none"
     )
-    detection_delay_s: float | None = _metric(
-        "s", "collision_detected_s − first_unplanned_contact_s (None: one is missing)", default=None
+    detection_delay_s: float | None = _or_none(
+        "s", "collision_detected_s − first_unplanned_contact_s", "one is missing"
     )
-    clamp_released_s: float | None = _metric(
-        "s", "first safety event 'clamp released' (None: none)", default=None
+    clamp_released_s: float | None = _or_none("s", "first safety event 'clamp released'", "none")
+    release_delay_s: float | None = _or_none(
+        "s", "clamp_released_s − collision_detected_s", "one is missing"
     )
-    release_delay_s: float | None = _metric(
-        "s", "clamp_released_s − collision_detected_s (None: one is missing)", default=None
-    )
-    contact_force_after_release_n: float | None = _metric(
-        "N", "largest contact force once the clamp is released (None: no release)", default=None
+    contact_force_after_release_n: float | None = _or_none(
+        "N", "largest contact force once the clamp is released", "no release"
     )
     body_peak_contact_force_n: Mapping[str, float] = _metric(
         "N",
@@ -142,12 +145,11 @@ class RunMetrics:
         default_factory=dict,
     )
     # issue 16
-    ee_rotation_deviation_max_rad: float | None = _metric(
+    ee_rotation_deviation_max_rad: float | None = _or_none(
         "rad",
         "largest rotation angle of the measured hand orientation (forward kinematics of "
-        "the measured joints) from its orientation at the start of the run (None: the "
-        "recording's joints do not fit the scenario's robot)",
-        default=None,
+        "the measured joints) from its orientation at the start of the run",
+        "the recording's joints do not fit the scenario's robot",
     )
     trunk_range_rad: float = _metric(
         "rad",
@@ -155,17 +157,16 @@ class RunMetrics:
         "rule of §2.3.3 at work",
         default=0.0,
     )
-    reach_arm_angle_rate_max_rad_s: float | None = _metric(
+    reach_arm_angle_rate_max_rad_s: float | None = _or_none(
         "rad/s",
         "largest |α̇| of the commanded arm angle while the hand reaches: from the target's "
-        "time until the hand is first within REACH_TOLERANCE of it (None: no target)",
-        default=None,
+        "time until the hand is first within REACH_TOLERANCE of it",
+        "no target",
     )
-    reach_arm_angle_rate_mean_rad_s: float | None = _metric(
+    reach_arm_angle_rate_mean_rad_s: float | None = _or_none(
         "rad/s",
-        "mean |α̇| over that reach: how fast the elbow's self-motion goes while the hand "
-        "moves (None: no target)",
-        default=None,
+        "mean |α̇| over that reach: how fast the elbow's self-motion goes while the hand moves",
+        "no target",
     )
     elbow_travel_m: float = _metric(
         "m", "largest distance of the measured elbow from where it started", default=0.0
