@@ -199,7 +199,7 @@ def test_flattened_kernel_entries_list_the_namedtuple_fields_in_order() -> None:
         *("p_" + f for f in TouchParams._fields),
         *("s_" + f for f in TouchState._fields),
     ]
-    assert tail(tk.decode, len(want)) == want
+    assert tail(tk.decode_frames, len(want)) == want
     # the pad model's entries take each NamedTuple as a plain tuple and rebuild it
     # (``PadConstants(*pad)``), so the field order is the NamedTuple's own
     assert tail(pk.effective_force, 2) == ["board_fields", "state_fields"]
@@ -209,3 +209,34 @@ def test_flattened_kernel_entries_list_the_namedtuple_fields_in_order() -> None:
     for cls, tup, nt in zip(packed, skin._packed, (skin._pad, skin._board, skin._s), strict=True):
         assert len(tup) == len(cls._fields)
         assert all(a is b for a, b in zip(tup, nt, strict=True))  # the same (state) arrays
+
+
+def test_decode_by_hand_checks_its_arguments_before_the_loop() -> None:
+    """``touch_kernels.decode`` called by hand: arguments of other pad counts or bounds
+    raise SkinError (the loop does not check indices: it would write out of bounds); the
+    right ones pass."""
+    from safetouch.skin import touch_kernels as tk
+    from safetouch.skin.calibration import SkinCalibration
+    from safetouch.skin.touch import TouchDecoder
+
+    p, k = 4, 2
+    decoder = TouchDecoder(SkinCalibration.nominal(p))
+    ch = np.full((k, p, 6), 1000.0)
+
+    def call(ch: np.ndarray, j0: int = 0, n_start: int = 500, finish: bool = False) -> None:
+        outs = (np.empty((k, p), bool), *(np.empty((k, p)) for _ in range(3)))
+        outs += (np.empty((k, p), np.int64), np.empty(k, bool))
+        state = [np.array(a) for a in decoder._state]
+        no_status = np.zeros((1, 1), np.uint8)
+        head = (ch, ch.astype(np.int64), no_status, False, j0, n_start, finish, True, 0.5, 0.5)
+        tk.decode(*head, *outs, *decoder._packed, *state)
+
+    call(ch)
+    with pytest.raises(SkinError, match=r"touched_out has shape \(2, 4\), expected \(2, 204\)"):
+        call(np.full((k, p + 200, 6), 1000.0))  # the case that corrupted memory
+    with pytest.raises(SkinError, match=r"j0 = 3, n_start = 2: expected 0 ≤ j0 ≤ n_start"):
+        call(ch, j0=3, n_start=2)
+    with pytest.raises(SkinError, match="n_start ≥ 1"):
+        call(ch, n_start=0, finish=True)
+    with pytest.raises(SkinError, match="arguments, expected"):
+        tk.decode(ch)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from safetouch.errors import SkinError
 from safetouch.jit import kernel, warm_up_hook
 from safetouch.skin.calibration import FeatureParams, StackedCalibration
 from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, N_CHANNELS
@@ -113,7 +114,7 @@ def piecewise_linear(q: np.ndarray, kx: np.ndarray, ky: np.ndarray, out: np.ndar
             out[j, p] = _pwl(q[j, p], kx, ky, p)
 
 
-# ``decode`` takes the NamedTuples' fields as plain arguments (``*cal, *params, *state``):
+# ``decode_frames`` takes the NamedTuples' fields as plain arguments (``*cal, *params, *state``):
 # numba unboxes a NamedTuple argument, or ``*args``, several times slower than the same
 # arrays and numbers as named parameters, and this is the per-frame call
 
@@ -127,7 +128,7 @@ def pack_decode_args(
 
 
 @kernel
-def decode(
+def decode_frames(
     ch_f: np.ndarray,
     ch_i: np.ndarray,
     pad_status: np.ndarray,
@@ -192,27 +193,8 @@ def decode(
     s_prev: Any,
     s_run: Any,
 ) -> None:
-    """Decode k frames of P pads; the arrays of the state are updated in place.
-
-    The calibration, parameters and state come as their NamedTuples' fields, flattened
-    into plain arguments in order (:func:`pack_decode_args`).
-
-    Args:
-        ch_f: (k, P, 6) float64 channels as read for the features.
-        ch_i: (k, P, 6) int64, the same channels as integers for the fault checks.
-        pad_status: (k, P) uint8 board pad status, read if ``has_status``.
-        j0: frames at the start of the batch that belong to the start baseline.
-        n_start: frames in the start baseline after this batch's share.
-        finish_start: the start baseline completes with frame j0 − 1.
-        first_frame: no frame was decoded before (the low-pass starts at the first g).
-        alpha: position/feature low-pass coefficient; alpha_b: drift compensation.
-        touched_out … fault_out: (k, P) outputs; ready_out: (k,) False for the frames
-            of the start baseline.
-        cal_*: the stacked calibration maps (P, K) and nominal drive currents (P,)
-            (:class:`~safetouch.skin.calibration.StackedCalibration`).
-        p_*: thresholds and constants (:class:`~safetouch.skin.touch.TouchParams`).
-        s_*: the decoder's per-pad state (:class:`~safetouch.skin.touch.TouchState`).
-    """
+    """The compiled loop of :func:`decode`, unchecked: the decoder's entry point
+    (:func:`decode_entry`) calls it with arguments its boundary made right."""
     el = FeatureParams(p_r_lead, p_r_x, p_r_y, p_r_in)
     k = ch_f.shape[0]
     p_count = ch_f.shape[1]
@@ -410,8 +392,96 @@ def decode(
         s_good[p] = good
 
 
+def decode(*args: Any) -> None:
+    """Decode k frames of P pads; the arrays of the state are updated in place.
+
+    The calibration, parameters and state come as their NamedTuples' fields, flattened
+    into plain arguments in order (:func:`pack_decode_args`).
+
+    Args:
+        ch_f: (k, P, 6) float64 channels as read for the features.
+        ch_i: (k, P, 6) int64, the same channels as integers for the fault checks.
+        pad_status: (k, P) uint8 board pad status, read if ``has_status``.
+        j0: frames at the start of the batch that belong to the start baseline.
+        n_start: frames in the start baseline after this batch's share.
+        finish_start: the start baseline completes with frame j0 − 1.
+        first_frame: no frame was decoded before (the low-pass starts at the first g).
+        alpha: position/feature low-pass coefficient; alpha_b: drift compensation.
+        touched_out … fault_out: (k, P) outputs; ready_out: (k,) False for the frames
+            of the start baseline.
+        cal_*: the stacked calibration maps (P, K) and nominal drive currents (P,)
+            (:class:`~safetouch.skin.calibration.StackedCalibration`).
+        p_*: thresholds and constants (:class:`~safetouch.skin.touch.TouchParams`).
+        s_*: the decoder's per-pad state (:class:`~safetouch.skin.touch.TouchState`).
+
+    Raises:
+        SkinError: arguments the loop would read or write out of bounds — channels,
+            status, outputs, calibration or state of other shapes than (k, P, 6), (k, P),
+            (k,) and P pads — or ``j0``/``n_start`` outside ``0 ≤ j0 ≤ n_start`` (and
+            ``n_start ≥ 1`` where the start baseline completes).
+    """
+    _check_decode(args)
+    decode_frames(*args)
+
+
+def _decode_shapes() -> tuple[tuple[int, str, str], ...]:
+    """(argument index, name, shape kind) of every array :func:`decode` takes, in order:
+    "kp" (k, P), "k" (k,), "p" (P,), "p6" (P, 6), "map" (P, K ≥ 2; a map's y as its x)."""
+    outs = ("touched_out", "u_out", "v_out", "force_out", "fault_out", "ready_out")
+    cal = [
+        ("cal_" + f, "map" if f[-2:] in ("_x", "_y") else "p") for f in StackedCalibration._fields
+    ]
+    state = [("s_" + f, "p6" if f in ("prev", "run") else "p") for f in TouchState._fields]
+    named = [(n, "k" if n == "ready_out" else "kp") for n in outs] + cal
+    first_state = 16 + len(cal) + len(TouchParams._fields)
+    return (
+        *((10 + i, n, kind) for i, (n, kind) in enumerate(named)),
+        *((first_state + i, n, kind) for i, (n, kind) in enumerate(state)),
+    )
+
+
+_DECODE_SHAPES = _decode_shapes()
+_N_ARGS = _DECODE_SHAPES[-1][0] + 1
+
+
+def _check_decode(args: tuple[Any, ...]) -> None:
+    """What :func:`decode` checks before the loop (~20 µs; the decoder's own path calls
+    :func:`decode_frames` through its entry point and never pays it)."""
+    if len(args) != _N_ARGS:
+        raise SkinError(f"decode: {len(args)} arguments, expected {_N_ARGS}")
+    ch_f, ch_i, status, has_status, j0, n_start, finish = args[:7]
+    shape = getattr(ch_f, "shape", None)
+    if shape is None or len(shape) != 3 or shape[2] != N_CHANNELS or ch_i.shape != shape:
+        raise SkinError(
+            f"decode: ch_f {np.shape(ch_f)}, ch_i {np.shape(ch_i)}: expected both "
+            f"(k, P, {N_CHANNELS})"
+        )
+    k, p = shape[0], shape[1]
+    if has_status and getattr(status, "shape", None) != (k, p):
+        raise SkinError(f"decode: pad_status has shape {np.shape(status)}, expected {(k, p)}")
+    wants = {"kp": (k, p), "k": (k,), "p": (p,), "p6": (p, N_CHANNELS)}
+    x_shape: tuple[int, ...] = ()
+    for i, name, kind in _DECODE_SHAPES:
+        got = getattr(args[i], "shape", None)
+        if kind == "map":  # an x (P, K ≥ 2), then its y of the same shape
+            if name.endswith("_x"):
+                x_shape = got if got is not None and len(got) == 2 and got[1] >= 2 else (p, 2)
+            want = (p, x_shape[1])
+        else:
+            want = wants[kind]
+        if got != want:
+            raise SkinError(
+                f"decode: {name} has shape {np.shape(args[i])}, expected {want} (k = {k}, P = {p})"
+            )
+    if not (0 <= j0 <= n_start and (n_start >= 1 or not finish)):
+        raise SkinError(
+            f"decode: j0 = {j0}, n_start = {n_start}: expected 0 ≤ j0 ≤ n_start"
+            + (" and n_start ≥ 1 (the start baseline completes)" if finish else "")
+        )
+
+
 def decode_entry(packed: tuple[object, ...], state: tuple[np.ndarray, ...]) -> Any:
-    """The compiled entry point of :func:`decode` for a decoder's argument types
+    """The compiled entry point of :func:`decode_frames` for a decoder's argument types
     (``jit.entry_point``: numba's dispatch of its 63 arguments costs more than decoding
     a frame): ``packed`` its calibration and parameters (``*cal, *params``), ``state``
     its :class:`~safetouch.skin.touch.TouchState`. Built on a copy of the state, so
@@ -427,7 +497,7 @@ def decode_entry(packed: tuple[object, ...], state: tuple[np.ndarray, ...]) -> A
     head = (ch, ch.astype(np.int64), no_status, False, 0, 0, False, True, 0.5, 0.5)
     outs = (flags, out, out.copy(), out.copy(), codes, np.empty(1, dtype=np.bool_))
     scratch = tuple(np.array(a) for a in state)
-    return entry_point(decode, *head, *outs, *packed, *scratch)
+    return entry_point(decode_frames, *head, *outs, *packed, *scratch)
 
 
 @warm_up_hook
