@@ -488,7 +488,6 @@ class Simulation:
         hand_pos = human.position(d) if human else None
         body_force = np.array(scan.body_peak)
         self._state = state = arm.read_state()
-        threshold = self._threshold
         wall = self.wall
         wall["physics"] += w_phys
         wall["skin_board"] += w_board
@@ -511,7 +510,7 @@ class Simulation:
             body_force=body_force,
             unplanned=scan.unplanned,
             residual=residual,
-            threshold=threshold,
+            threshold=self._threshold,  # fixed at the start: nothing to read
             qd=state.qd,
             tau=state.tau,
             qd_cmd=cmd.qd,
