@@ -468,8 +468,7 @@ class TouchDecoder:
         """
         ch = self._channels(channels, batch=False)
         ps = None if pad_status is None else np.asarray(pad_status)[None]
-        b = self.update_batch(ch[None], ps, dt)
-        return PadArrays(b.touched[0], b.u[0], b.v[0], b.force[0], b.fault[0], bool(b.ready[0]))
+        return self.update_batch(ch[None], ps, dt).row(0)
 
     def update_batch(
         self,
