@@ -44,6 +44,11 @@ def _f(default: float, lo: float, hi: float, unit: str, doc: str) -> Any:
     return field(default=default, metadata={"lo": lo, "hi": hi, "unit": unit, "doc": doc})
 
 
+def _setting(default: bool | str, doc: str) -> Any:
+    """A setting without a range (a switch or a name): its default and its meaning."""
+    return field(default=default, metadata={"doc": doc})
+
+
 @dataclass(frozen=True)
 class CycleConfig:
     """Fixed-rate cycle."""
@@ -113,12 +118,9 @@ posture), toward it (as for a target beyond reach), or hold."""
 class TrunkConfig:
     """The trunk rule of the paper's §2.3.3: the first prefix joint aims the shoulder."""
 
-    enabled: bool = field(
-        default=False, metadata={"doc": "turn the trunk by the rule (false: hold the trunk)"}
-    )
-    in_reach: str = field(
-        default="orthogonal",
-        metadata={"doc": "target within reach: orthogonal, toward or hold (beyond: toward)"},
+    enabled: bool = _setting(False, "turn the trunk by the rule (false: hold the trunk)")
+    in_reach: str = _setting(
+        "orthogonal", "target within reach: orthogonal, toward or hold (beyond: toward)"
     )
     gain: float = _f(1.0, 0.1, 50.0, "1/s", "trunk rate per radian of error")
     rate_max: float = _f(0.4, 0.01, 5.0, "rad/s", "|trunk rate| limit")
@@ -131,9 +133,7 @@ class ShoulderConfig:
     """The shoulder elevation γ (second prefix joint, ``cora9``; paper §2.3.3: "utilized
     to satisfy additional constraints, like the avoidance of undesired configurations")."""
 
-    enabled: bool = field(
-        default=False, metadata={"doc": "move the shoulder elevation by the rule (false: hold)"}
-    )
+    enabled: bool = _setting(False, "move the shoulder elevation by the rule (false: hold)")
     high_share: float = _f(
         0.6, 0.0, 1.0, "1", "a target above the shoulder lifts it by this share of its elevation"
     )
@@ -156,9 +156,8 @@ class GuidingConfig:
     force_max: float = _f(40.0, 1.0, 200.0, "N", "force saturation")
     speed_max: float = _f(0.25, 0.01, 2.0, "m/s", "hand speed limit while guiding")
     release_time: float = _f(0.2, 0.0, 5.0, "s", "time without force that ends guiding")
-    resume_task: bool = field(
-        default=False,
-        metadata={"doc": "after release: false = hold the new pose, true = resume the task"},
+    resume_task: bool = _setting(
+        False, "after release: false = hold the new pose, true = resume the task"
     )
 
 
@@ -167,9 +166,8 @@ class SafetyConfig:
     """Protective stop (IEC 60204-1 category 2: controlled stop, standstill held)."""
 
     stop_force: float = _f(50.0, 1.0, 200.0, "N", "a contact above this stops the arm")
-    body_region: str = field(
-        default="hand",
-        metadata={"doc": "ISO/TS 15066 region stop_force protects (people touch with the hand)"},
+    body_region: str = _setting(
+        "hand", "ISO/TS 15066 region stop_force protects (people touch with the hand)"
     )
     rise_rate_stop: float = _f(1500.0, 10.0, 1e6, "N/s", "a force rising faster is a collision")
     rise_force_min: float = _f(8.0, 0.0, 200.0, "N", "rises below this force are ignored")
@@ -200,17 +198,14 @@ REACTIONS = ("stop", "retreat")
 class CollisionConfig:
     """Whole-arm collisions from the joint torques (momentum observer, issue 11)."""
 
-    enabled: bool = field(
-        default=True, metadata={"doc": "watch the joint torques (needs JointState.tau)"}
-    )
+    enabled: bool = _setting(True, "watch the joint torques (needs JointState.tau)")
     observer_gain: float = _f(50.0, 1.0, 1000.0, "1/s", "K_O: bandwidth of the residual")
     model_error: float = _f(
         0.1, 0.0, 0.45, "1", "the controller's model: masses and COMs off by up to this share"
     )
     model_seed: float = _f(0.0, 0.0, 1e9, "1", "seed of that model error (an integer)")
-    skin_compensation: bool = field(
-        default=True,
-        metadata={"doc": "subtract the skin's measured contacts (J_cᵀ F) from the residual"},
+    skin_compensation: bool = _setting(
+        True, "subtract the skin's measured contacts (J_cᵀ F) from the residual"
     )
     skin_uncertainty: float = _f(
         0.5, 0.0, 5.0, "1", "the thresholds widen by this share of the skin-explained torque"
@@ -221,15 +216,12 @@ class CollisionConfig:
     skin_latency: float = _f(
         0.004, 0.0, 0.05, "s", "the skin's contacts arrive this late: the residual waits for them"
     )
-    reaction: str = field(
-        default="retreat",
-        metadata={"doc": "stop = category-1 stop; retreat = that stop, then back off"},
+    reaction: str = _setting(
+        "retreat", "stop = category-1 stop; retreat = that stop, then back off"
     )
     retreat_distance: float = _f(0.03, 0.0, 0.2, "m", "reflex retreat along the contact force")
     retreat_time: float = _f(0.2, 0.02, 2.0, "s", "duration of that retreat")
-    clamp_release: bool = field(
-        default=True, metadata={"doc": "yield to a contact that persists after the stop"}
-    )
+    clamp_release: bool = _setting(True, "yield to a contact that persists after the stop")
     clamp_wait: float = _f(
         0.05, 0.0, 2.0, "s", "standstill time before a persisting contact yields"
     )
@@ -254,10 +246,8 @@ class CollisionConfig:
 class PflConfig:
     """Power and force limiting (ISO/TS 15066 Annex A): link speed caps."""
 
-    enabled: bool = field(default=True, metadata={"doc": "cap each link point's speed"})
-    body_region: str = field(
-        default="hand", metadata={"doc": "ISO/TS 15066 region a link may meet, by default"}
-    )
+    enabled: bool = _setting(True, "cap each link point's speed")
+    body_region: str = _setting("hand", "ISO/TS 15066 region a link may meet, by default")
     update_period: float = _f(0.01, 0.0, 1.0, "s", "period of recomputing the caps")
     links: dict[str, str] = field(
         default_factory=dict,
