@@ -15,7 +15,7 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from safetouch.errors import ScenarioError
 from safetouch.fields import FieldReader, did_you_mean, kind_of
@@ -45,6 +45,12 @@ class ObstacleSpec:
     b: tuple[float, float, float]
     radius: float
     known: bool
+
+
+def _bounded(default: float | None, lo: float, hi: float, unit: str = "") -> Any:
+    """A number of a scenario file's table: its default (None: none) and the range
+    [lo, hi] a file's value must lie in (``unit`` for the messages)."""
+    return field(default=default, metadata={"lo": lo, "hi": hi, "unit": unit})
 
 
 @dataclass(frozen=True)
@@ -81,21 +87,21 @@ class HumanSpec:
 
     cuff: str
     direction: tuple[float, float, float]
-    along: float = 0.5
-    force: float = 10.0
-    approach: float = 0.3
-    press_start: float = 0.5
-    ramp: float = 0.2
-    hold: float = 1.5
+    along: float = _bounded(0.5, 0.0, 1.0)
+    force: float = _bounded(10.0, 0.0, 300.0, "N")
+    approach: float = _bounded(0.3, 0.0, 10.0, "s")
+    press_start: float = _bounded(0.5, 0.0, 1e4, "s")
+    ramp: float = _bounded(0.2, 0.0, 10.0, "s")
+    hold: float = _bounded(1.5, 0.0, 1e4, "s")
     follow: bool = True
     moving: bool = False
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    speed: float = 0.0
+    speed: float = _bounded(0.0, 0.0, 5.0, "m/s")
     pinch: bool = False
-    stiffness: float = 2500.0
-    damping: float | None = None
-    mass: float = 0.5
-    press_speed: float = 0.2
+    stiffness: float = _bounded(2500.0, 0.0, 1e7, "N/m")
+    damping: float | None = _bounded(None, 0.0, 1e5, "N·s/m")
+    mass: float = _bounded(0.5, 0.0, 20.0, "kg")
+    press_speed: float = _bounded(0.2, 0.0, 1.0, "m/s")
 
     @property
     def scripted_press(self) -> bool:
@@ -198,6 +204,7 @@ _FIELDS = tuple(
 )
 _OBSTACLE_FIELDS = ("name", "kind", "a", "b", "radius", "known")
 _HUMAN_FIELDS = tuple(f.name for f in fields(HumanSpec))
+_HUMAN_NUMBERS = {f.name: f for f in fields(HumanSpec) if "lo" in f.metadata}
 _MOVING_ONLY = ("start", "speed")
 #: The prefix and suffix of a per-body peak contact force metric
 #: (``peak_contact_force_<body>_n``).
@@ -272,25 +279,33 @@ def _human(r: FieldReader, data: dict[str, Any]) -> HumanSpec | None:
             f"{w}.direction", f"{list(direction)} is a zero vector: a push needs a direction"
         )
     still = moving or pinch
-    damping = r.number(h, "damping", w, 0.0, 0.0, 1e5, "N·s/m") if "damping" in h else None
+
+    def number(key: str, positive: bool = False, required: bool = False) -> float:
+        """The number ``key`` of ``[human]``, its default and range HumanSpec's field's."""
+        f = _HUMAN_NUMBERS[key]
+        default = None if required else cast(float | None, f.default)
+        lo, hi, unit = f.metadata["lo"], f.metadata["hi"], f.metadata["unit"]
+        return r.number(h, key, w, default, lo, hi, unit, positive=positive)
+
+    damping = number("damping") if "damping" in h else None
     return HumanSpec(
         cuff=r.string(h, "cuff", w, "" if still else None),
         direction=direction,
-        along=r.number(h, "along", w, 0.5, 0.0, 1.0),
-        force=r.number(h, "force", w, 10.0, 0.0, 300.0, "N", positive=not still),
-        approach=r.number(h, "approach", w, 0.3, 0.0, 10.0, "s"),
-        press_start=r.number(h, "press_start", w, 0.5, 0.0, 1e4, "s"),
-        ramp=r.number(h, "ramp", w, 0.2, 0.0, 10.0, "s"),
-        hold=r.number(h, "hold", w, 1.5, 0.0, 1e4, "s", positive=moving),
+        along=number("along"),
+        force=number("force", positive=not still),
+        approach=number("approach"),
+        press_start=number("press_start"),
+        ramp=number("ramp"),
+        hold=number("hold", positive=moving),
         follow=r.boolean(h, "follow", w, True),
         moving=moving,
         start=r.point(h, "start", w) if still else (0.0, 0.0, 0.0),
-        speed=r.number(h, "speed", w, None if moving else 0.0, 0.0, 5.0, "m/s", positive=moving),
+        speed=number("speed", positive=moving, required=moving),
         pinch=pinch,
-        stiffness=r.number(h, "stiffness", w, 2500.0, 0.0, 1e7, "N/m", positive=True),
+        stiffness=number("stiffness", positive=True),
         damping=damping,
-        mass=r.number(h, "mass", w, 0.5, 0.0, 20.0, "kg", positive=True),
-        press_speed=r.number(h, "press_speed", w, 0.2, 0.0, 1.0, "m/s", positive=True),
+        mass=number("mass", positive=True),
+        press_speed=number("press_speed", positive=True),
     )
 
 
