@@ -17,23 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from safetouch.control.power_force_limit import BODY_REGIONS
 from safetouch.errors import ConfigError
 
 #: ISO/TS 15066 table A.2, maximum permissible quasi-static contact force by body region
-#: (N) — *widely cited, verify against the standard*; transient contact ≈ 2×.
+#: (N) — *widely cited, verify against the standard*; transient contact ≈ 2×. The F_qs
+#: column of :data:`~safetouch.control.power_force_limit.BODY_REGIONS` (Annex A).
 ISO_TS_15066_QUASI_STATIC_N: dict[str, float] = {
-    "skull": 130.0,
-    "face": 65.0,
-    "neck": 150.0,
-    "back": 210.0,
-    "chest": 140.0,
-    "abdomen": 110.0,
-    "pelvis": 180.0,
-    "upper_arm": 150.0,
-    "lower_arm": 160.0,
-    "hand": 140.0,
-    "thigh": 220.0,
-    "lower_leg": 130.0,
+    name: region.force_quasi_static_n for name, region in BODY_REGIONS.items()
 }
 
 #: A stop threshold must stay at or below this share of the region's ISO limit.

@@ -23,8 +23,8 @@ agree with the inmotion ISO/TS 15066 body-region page
 the forces and effective masses were not found in an independent second source in the
 time available. Behrens et al., "A Statistical Model to Determine Biomechanical Limits
 for Physically Safe Interactions With Collaborative Robots", Front. Robot. AI 8 (2022),
-warn that most ISO/TS 15066 limits are preliminary. The quasi-static forces equal
-:data:`safetouch.control.config.ISO_TS_15066_QUASI_STATIC_N` (a test checks it).
+warn that most ISO/TS 15066 limits are preliminary. Its quasi-static forces are
+:data:`safetouch.control.config.ISO_TS_15066_QUASI_STATIC_N`.
 """
 
 from __future__ import annotations
