@@ -22,7 +22,7 @@ only the force uses the baseline of the batch's first frame.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -62,7 +62,6 @@ FAULT_REASONS: tuple[str | None, ...] = (
     "board: ADC error",
 )
 _MAX_BATCH = 64  # frames per update_batch call in update_frames
-_BATCH_FIELDS = ("touched", "u", "v", "force", "fault", "ready")
 _U8 = np.dtype(np.uint8)
 _NO_STATUS = np.zeros((1, 1), dtype=np.uint8)  # pad_status=None: never read
 
@@ -327,7 +326,9 @@ class PadBatch:
 
 def _stacked(parts: list[PadBatch]) -> PadBatch:
     """The readings of consecutive batches as one."""
-    return PadBatch(*(np.concatenate([getattr(b, f) for b in parts]) for f in _BATCH_FIELDS))
+    return PadBatch(
+        *(np.concatenate([getattr(b, f.name) for b in parts]) for f in fields(PadBatch))
+    )
 
 
 class TouchDecoder:
