@@ -29,57 +29,133 @@ def robot(request: pytest.FixtureRequest) -> safetouch.Robot:
     return safetouch.load_robot(request.param)
 
 
-#: The slowest tests after the marked ones (``--durations`` of a full run, 10–60 s each
-#: under ``make test``), longest first: node-id prefixes.
-SLOW_TESTS = (
-    "tests/sweep/test_sweep.py::test_sweep_end_to_end",
-    "tests/live/test_live_app.py::test_live_app_in_a_browser",
-    "tests/hardware/test_franka.py::test_both_scenarios_pass_on_franky_sim",
-    "tests/control/test_reaching.py::test_random_reaches_arrive_and_keep_clear",
-    "tests/control/test_safety.py::test_random_cycles_never_exceed_a_limit",
-    "tests/sweep/test_ray.py::test_ray_rows_equal_process_rows",
-    "tests/live/test_live_record.py::test_record_writes_the_report_and_a_bag_that_reads_back",
-    "tests/ros/test_nodes.py::test_every_fault_ends_in_a_protective_stop",
-    "tests/cli/test_skin.py::test_simulate_and_monitor_over_a_pty",
-    "tests/sim/test_scenarios.py::test_randomised_touches_keep_limits_and_raise_nothing",
-    "tests/model/test_arm_angles.py::test_intervals_agree_with_dense_sampling",
+#: The slowest tests (node-id prefixes) and their rough seconds in an idle ``make test``
+#: (two workers; ``--durations`` of full runs): only their order matters.
+SLOW_TESTS: tuple[tuple[str, float], ...] = (
+    ("tests/test_packaging.py::test_wheel_installs_into_a_clean_venv_and_runs", 63.0),
+    ("tests/live/test_live_app.py::test_live_app_in_a_browser", 50.0),
+    ("tests/sim/test_scenarios.py::test_fig8_touch_avoids_the_unseen_obstacle", 25.0),
+    ("tests/ros/test_nodes.py::test_every_fault_ends_in_a_protective_stop", 21.0),
+    ("tests/hardware/test_franka.py::test_both_scenarios_pass_on_franky_sim", 18.0),
+    ("tests/skin/test_protocol.py::test_decoder_equals_the_python_decoder_on_mutated", 18.0),
+    ("tests/sweep/test_sweep.py::test_sweep_end_to_end", 16.0),
+    ("tests/control/test_safety.py::test_random_cycles_never_exceed_a_limit", 16.0),
+    ("tests/control/test_reaching.py::test_random_reaches_arrive_and_keep_clear", 16.0),
+    ("tests/sim/test_scenarios.py::test_fig6_elbow_moves_hand_keeps_its_path", 15.0),
+    ("tests/sim/test_scenarios.py::test_trunk_turns_the_shoulder_toward_a_far_object", 12.0),
+    ("tests/skin/test_protocol.py::test_fuzz_random_and_mutated_strings", 11.0),
+    ("tests/test_examples.py::test_example_runs_and_writes_its_outputs[06_", 10.0),
+    ("tests/test_examples.py::test_example_runs_and_writes_its_outputs[04_", 10.0),
+    ("tests/sim/test_scenarios.py::test_shoulder_elevation_keeps_the_arm_off_full", 10.0),
+    ("tests/live/test_live_record.py::test_record_writes_the_report_and_a_bag", 9.0),
+    ("tests/skin/test_pad_model.py::test_compiled_step_equals_the_numpy_model[32-True]", 8.0),
+    ("tests/sim/test_scenario_errors.py::test_garbage_fields_are_scenario_errors", 8.0),
+    ("tests/test_examples.py::test_example_runs_and_writes_its_outputs[03_", 8.0),
+    ("tests/sim/test_scenarios.py::test_randomised_touches_keep_limits_and_raise", 8.0),
+    ("tests/sweep/test_ray.py::test_ray_rows_equal_process_rows", 8.0),
+    ("tests/ros/test_nodes.py::test_a_skin_stream_that_never_starts_stops_the_arm", 7.0),
+    ("tests/skin/test_touch_kernel.py::test_idle_and_touched_batches_of_two_like_the_sim", 7.0),
+    ("tests/control/test_limits.py::test_random_wanted_velocities_never_break_a_limit", 7.0),
+    ("tests/report/test_sim_report.py::test_plots_", 6.0),
+    ("tests/test_examples.py::test_example_runs_and_writes_its_outputs[02_", 6.0),
+    ("tests/skin/test_serial_link.py::test_pty_end_to_end_at_1khz", 6.0),
+    ("tests/cli/test_skin.py::test_simulate_and_monitor_over_a_pty", 6.0),
+    ("tests/model/test_arm_angles.py::test_intervals_agree_with_dense_sampling", 5.0),
+    ("tests/test_examples.py::test_example_runs_and_writes_its_outputs[01_", 4.0),
+)
+
+#: Timing-sensitive tests (real-time loops, a browser, processes talking at 1 kHz): on one
+#: worker, one after another, beside the other worker's tests (as when they all ran first).
+TIMED_TESTS = (
+    "tests/live/test_live_app.py::",
+    "tests/hardware/test_franka.py::test_both_scenarios",
+    "tests/ros/test_nodes.py::",
+    "tests/skin/test_serial_link.py::test_pty_end_to_end",
 )
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The longest tests first, so that under pytest-xdist (`make test` runs ``-n auto``)
-    they overlap with the many short ones instead of ending the run alone: the marked
-    ones (the wheel test, the examples), then :data:`SLOW_TESTS`."""
-    first = ("packaging", "examples")
+def _seconds(item: pytest.Item) -> float | None:
+    for prefix, seconds in SLOW_TESTS:
+        if item.nodeid.startswith(prefix):
+            return seconds
+    return None
 
-    def rank(item: pytest.Item) -> int:
-        for k, name in enumerate(first):
-            if item.get_closest_marker(name) is not None:
-                return k
-        for k, prefix in enumerate(SLOW_TESTS):
-            if item.nodeid.startswith(prefix):
-                return len(first) + k
-        return len(first) + len(SLOW_TESTS)
 
-    items.sort(key=rank)  # stable: the rest keep their order
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The longest tests first on every worker, so that none ends the run alone.
+
+    pytest-xdist's ``worksteal`` hands each of the N workers one contiguous share of the
+    collected order (the first ``len // N``, then of the rest…) and later moves queued
+    tests from a busy worker's end to an idle one. So the known-slow tests
+    (:data:`SLOW_TESTS`) are dealt out longest first, each to the share with the least
+    seconds so far (the :data:`TIMED_TESTS` all into one share), at the front of that
+    share; the other tests fill the shares in their collected order."""
+    workers = int(getattr(config, "workerinput", {}).get("workercount", 1))
+    slow = sorted(
+        ((s, k, item) for k, item in enumerate(items) if (s := _seconds(item)) is not None),
+        key=lambda t: (-t[0], t[1]),
+    )
+    marked = {id(item) for _, _, item in slow}
+    rest = [item for item in items if id(item) not in marked]
+    shares: list[list[pytest.Item]] = [[] for _ in range(max(workers, 1))]
+    loads = [0.0] * len(shares)
+    timed: int | None = None
+    for seconds, _, item in slow:
+        k = min(range(len(shares)), key=loads.__getitem__)
+        if any(item.nodeid.startswith(p) for p in TIMED_TESTS):
+            timed = k if timed is None else timed
+            k = timed
+        shares[k].append(item)
+        loads[k] += seconds
+    left = len(items)
+    for k, share in enumerate(shares):  # the scheduler's split: len // N, then of the rest
+        size = left // (len(shares) - k)
+        left -= size
+        take = max(0, size - len(share)) if k < len(shares) - 1 else len(rest)
+        share.extend(rest[:take])
+        del rest[:take]
+    items[:] = [item for share in shares for item in share]
 
 
 _WARM_DONE = "SAFETOUCH_TEST_WARM_UP_DONE"
 _WARM_UP = """
-import os, sys, traceback
+import os, re, sys, time, traceback
 claims, result = sys.argv[1], sys.argv[2]
 try:
     from pathlib import Path
     import safetouch.jit as j
     root = Path(j.__file__).parent
-    def size(name):
-        return (root.joinpath(*name.split(".")[1:])).with_suffix(".py").stat().st_size
-    for name in sorted(j.kernel_modules(), key=size, reverse=True):  # the largest first
+    names = j.kernel_modules()
+    src = {n: root.joinpath(*n.split(".")[1:]).with_suffix(".py").read_text() for n in names}
+    # the kernel modules each one calls into: warmed first (by either process), so that
+    # their kernels load from the cache instead of compiling in both processes
+    calls = r"^from (safetouch\\.\\S+_kernels) import"
+    deps = {n: set(re.findall(calls, src[n], re.M)) & set(names) for n in names}
+    weight = {}
+    def chain(n):  # its source's size and the largest chain of modules that wait for it
+        if n not in weight:
+            weight[n] = len(src[n]) + max((chain(m) for m in names if n in deps[m]), default=0)
+        return weight[n]
+    todo = sorted(names, key=chain, reverse=True)
+    def done(n):
+        return os.path.exists(os.path.join(claims, n + ".done"))
+    give_up = time.monotonic() + 300.0  # a process that died holding a dependency
+    while todo:
+        todo = [n for n in todo if not os.path.exists(os.path.join(claims, n))]
+        if not todo:
+            break
+        ready = [n for n in todo if all(done(d) for d in deps[n])]
+        if not ready and time.monotonic() < give_up:
+            time.sleep(0.05)
+            continue
+        name = (ready or todo)[0]
+        todo.remove(name)
         try:  # a module is warmed by the process that claims it first
             os.close(os.open(os.path.join(claims, name), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
         except FileExistsError:
             continue
         j.warm_up(name)
+        open(os.path.join(claims, name + ".done"), "w").close()
     text = "ok"
 except BaseException:
     text = traceback.format_exc()
