@@ -8,9 +8,14 @@ controller, open loop (no simulator: the comparison cannot drift), and returns i
 commands. A speed-up of the cycle must leave them as they were (bit-identical, or within
 1e-12 rad and rad/s).
 
+``bench`` is ``benchmarks/bench_control.py``'s scripted run instead of a scenario (CORA,
+default configuration, the ideal kinematic robot with its torque sensor, so the
+momentum observer runs; both cuffs pressed, then the upper arm, then none, the target
+switching): the cycle whose time issue 11 measures.
+
 Regenerate (only on purpose, from the code whose commands are the reference):
 
-    PYTHONPATH=$PWD/src python tests/control/command_replay.py fig6 fig8 panda-elbow
+    PYTHONPATH=$PWD/src python tests/control/command_replay.py fig6 fig8 panda-elbow bench
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from safetouch.control.types import SkinInput
 from safetouch.skin.cuff import SkinContact
 
 DATA = Path(__file__).parent / "data"
-CYCLES = {"fig6": 1600, "fig8": 1800, "panda-elbow": 1200}
+CYCLES = {"fig6": 1600, "fig8": 1800, "panda-elbow": 1200, "bench": 1500}
 """Cycles recorded per scenario: through the target, the press and its release."""
 
 
@@ -35,13 +40,62 @@ def path(name: str) -> Path:
     return DATA / f"commands-{name}.npz"
 
 
+BENCH_OBSTACLES = (safetouch.Sphere([0.3, 0.3, 0.3], 0.05),)
+"""The obstacle ``bench_control`` gives its controller."""
+
+
+class _BenchRun:
+    """``bench_control``'s scripted loop, ``cycle()`` at a time (the recording's driver):
+    the warm-up without touches, then phases of 250 cycles (both cuffs, upper arm,
+    none, none), each press ramping over 50 cycles, the goal switching every 750."""
+
+    def __init__(self) -> None:
+        root = Path(__file__).resolve().parents[2] / "benchmarks"
+        sys.path.insert(0, str(root))
+        import bench_control as b
+
+        from safetouch.control import KinematicRobot
+
+        self.b = b
+        self.robot = robot = safetouch.load_robot("cora")
+        self.kin = KinematicRobot(robot, b.Q0)
+        self.ctl = HapticController(robot, obstacles=BENCH_OBSTACLES)
+        self.ctl.reset(self.kin.read_state())
+        T0 = robot.fk(b.Q0)
+        self.goals = [T0[:3, 3] + d for d in ([0.08, -0.08, 0.04], [-0.05, 0.06, -0.03])]
+        self.contacts = [
+            b.touch(robot, b.Q0, "upper_arm_cuff", 6.0),
+            b.touch(robot, b.Q0, "forearm_cuff", 8.0),
+        ]
+        self.sensor = b.TorqueSensing(robot, self.kin, self.ctl.dt)
+        self.k = -50  # 50 cycles untouched first (the benchmark's warm-up, shortened)
+
+    def cycle(self) -> None:
+        ctl, k, dt = self.ctl, self.k, self.ctl.dt
+        t = (k + 50) * dt
+        skin: list[SkinContact] = []
+        if k >= 0:
+            if k % 750 == 0:
+                ctl.set_target(self.goals[(k // 750) % 2])
+            phase = (k // 250) % 4
+            ramp = min(1.0, (k % 250) / 50.0, (250 - k % 250) / 50.0)
+            touched = self.contacts if phase == 0 else self.contacts[:1] if phase == 1 else []
+            skin = [
+                SkinContact(c.cuff, c.link, c.point, c.normal, c.force * ramp, c.pad, t)
+                for c in touched
+            ]
+        s = self.sensor.read(skin)
+        self.kin.send(ctl.step(s, SkinInput(t, tuple(skin)), t))
+        self.k += 1
+
+
 def record(name: str, n_cycles: int) -> dict[str, Any]:
-    """Run ``name`` in the simulation for ``n_cycles`` cycles and log the controller's
-    inputs and outputs (arrays for :func:`numpy.savez_compressed`)."""
+    """Run ``name`` in the simulation (or ``bench``'s loop) for ``n_cycles`` cycles and
+    log the controller's inputs and outputs (arrays for :func:`numpy.savez_compressed`)."""
     from safetouch.sim.runner import Simulation
     from safetouch.sim.scenario import load_scenario
 
-    sim = Simulation(load_scenario(name))
+    sim: Any = _BenchRun() if name == "bench" else Simulation(load_scenario(name))
     ctl = sim.ctl
     robot = sim.robot
     cuffs = [c.name for c in robot.description.cuffs]
@@ -87,9 +141,13 @@ def replay(name: str, rec: Any) -> tuple[np.ndarray, np.ndarray]:
     from safetouch.sim.runner import controller_config, known_obstacles
     from safetouch.sim.scenario import load_scenario
 
-    scenario = load_scenario(name)
-    robot = safetouch.load_robot(scenario.robot)
-    ctl = HapticController(robot, controller_config(scenario), known_obstacles(scenario))
+    if name == "bench":
+        robot = safetouch.load_robot("cora")
+        ctl = HapticController(robot, obstacles=BENCH_OBSTACLES)
+    else:
+        scenario = load_scenario(name)
+        robot = safetouch.load_robot(scenario.robot)
+        ctl = HapticController(robot, controller_config(scenario), known_obstacles(scenario))
     n = robot.dof
     ctl.reset(JointState(0.0, rec["q0"], np.zeros(n), np.zeros(n)))
     cuffs = [c.name for c in robot.description.cuffs]

@@ -13,7 +13,7 @@ import pytest
 from tests.control.command_replay import path, replay
 
 
-@pytest.mark.parametrize("name", ["fig6", "fig8", "panda-elbow"])
+@pytest.mark.parametrize("name", ["fig6", "fig8", "panda-elbow", "bench"])
 def test_recorded_commands_are_reproduced(name: str) -> None:
     rec = np.load(path(name))
     q, qd = replay(name, rec)
