@@ -34,7 +34,9 @@ class Cycle:
     """The inputs of one cycle, as every unit of the cycle sees them.
 
     The k skin contacts are arrays in the base frame, row c for ``contacts[c]``
-    (computed in one compiled call, :mod:`~safetouch.control.cycle_kernels`).
+    (computed in one compiled call, :mod:`~safetouch.control.cycle_kernels`). The
+    frames and the contacts' arrays are :class:`Sensing`'s buffers, valid for this cycle:
+    the next cycle overwrites them (copy what must outlive it).
 
     Attributes:
         t: cycle time (s).
@@ -161,6 +163,12 @@ class Sensing:
         c = robot.chain
         self._chain = (c.B_first, c.C_next_T, c.C_tool_T, c.C_link_T)
         self._tool = np.empty((4, 4))
+        self._F = np.empty((robot.dof, 4, 4))  # the link frames, overwritten every cycle
+        self._buffers: dict[int, _ContactBuffers] = {}  # k contacts → the cycle's arrays
+        # the contacts' roles (None: below the release force) → touching, rows
+        self._touching: dict[
+            tuple[str | None, ...], tuple[dict[str, IntArray], dict[str, slice]]
+        ] = {}
         self._zero = np.zeros(n)  # τ_skin of an untouched cycle (writable: one kernel type)
         safetouch.jit.warm_up(_KERNELS)
         k = safetouch.jit.kernels(_KERNELS)
@@ -203,7 +211,7 @@ class Sensing:
         """
         q = np.ascontiguousarray(state.q, dtype=float)
         qd = np.ascontiguousarray(state.qd, dtype=float)
-        F = np.empty((self._dof, 4, 4))
+        F = self._F
         tau = None if state.tau is None else np.ascontiguousarray(state.tau, dtype=float)
         contacts = skin.contacts
         k = len(contacts)
@@ -214,11 +222,17 @@ class Sensing:
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
                 alpha, tau=tau,
             )  # fmt: skip
+        bufs = self._buffers.get(k)
+        if bufs is None:
+            bufs = self._buffers[k] = _ContactBuffers.of(k, self._dof)
         index, roles, release = self._link_index, self.roles, self.release_force
-        links = np.empty(k, dtype=np.int64)
-        forces = np.empty(k)
-        local = np.empty((2, k, 3))  # rows: the points, then the normals (link frames)
-        found: dict[str, list[int]] = {}
+        links, forces, points_link, normals_link = (
+            bufs.links,
+            bufs.forces,
+            bufs.points_link,
+            bufs.normals_link,
+        )
+        pressed: list[str | None] = []
         # one pass over the contacts (an element or row at a time: cheaper for a few
         # contacts than building arrays from lists of arrays)
         for m, c in enumerate(contacts):
@@ -231,23 +245,62 @@ class Sensing:
             links[m] = i
             f = c.force
             forces[m] = f
-            local[0, m] = c.point
-            local[1, m] = c.normal
-            if f >= release:
-                found.setdefault(roles.get(c.cuff, "none"), []).append(m)
-        touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
-        # a role's contacts are usually consecutive (one cuff's, or the only one): rows
-        # of the contact arrays as a view then, not a copy
-        rows = {r: slice(ix[0], ix[-1] + 1) for r, ix in found.items() if ix[-1] - ix[0] < len(ix)}
-        points, normals, vectors = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
-        speeds, tau_skin, tangential = np.empty(k), np.empty(self._dof), np.empty(self._dof)
+            points_link[m] = c.point
+            normals_link[m] = c.normal
+            pressed.append(roles.get(c.cuff, "none") if f >= release else None)
+        key = tuple(pressed)
+        touch = self._touching.get(key)
+        if touch is None:
+            touch = self._touching[key] = _touching_of(key)
         err = self._sense(
-            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, local[0], local[1],
-            forces, points, normals, vectors, speeds, tau_skin, tangential,
+            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, points_link,
+            normals_link, forces, bufs.points, bufs.normals, bufs.vectors, bufs.speeds,
+            bufs.tau_skin, bufs.tangential,
         )  # fmt: skip
         cycle = Cycle(
-            t, q, qd, skin, F, contacts, links, points, normals, vectors, speeds, touching,
-            tau_skin, tangential, float(err), hand, alpha, tau=tau,
+            t, q, qd, skin, F, contacts, links, bufs.points, bufs.normals, bufs.vectors,
+            bufs.speeds, touch[0], bufs.tau_skin, bufs.tangential, float(err), hand, alpha,
+            tau=tau,
         )  # fmt: skip
-        cycle._rows = rows
+        cycle._rows = touch[1]
         return cycle
+
+
+@dataclass(frozen=True, slots=True)
+class _ContactBuffers:
+    """The arrays of a cycle with k contacts (``Sensing``'s, overwritten every cycle)."""
+
+    links: IntArray
+    forces: FloatArray
+    points_link: FloatArray
+    normals_link: FloatArray
+    points: FloatArray
+    normals: FloatArray
+    vectors: FloatArray
+    speeds: FloatArray
+    tau_skin: FloatArray
+    tangential: FloatArray
+
+    @classmethod
+    def of(cls, k: int, n: int) -> _ContactBuffers:
+        e = np.empty
+        return cls(
+            e(k, dtype=np.int64), e(k), e((k, 3)), e((k, 3)), e((k, 3)), e((k, 3)),
+            e((k, 3)), e(k), e(n), e(n),
+        )  # fmt: skip
+
+
+def _touching_of(
+    pressed: tuple[str | None, ...],
+) -> tuple[dict[str, IntArray], dict[str, slice]]:
+    """``Cycle.touching`` and ``Cycle._rows`` of contacts pressed on cuffs of the roles
+    ``pressed`` (None: below the release force), in contact order."""
+    found: dict[str, list[int]] = {}
+    for m, role in enumerate(pressed):
+        if role is not None:
+            found.setdefault(role, []).append(m)
+    touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
+    # a role's contacts are usually consecutive (one cuff's, or the only one): rows
+    # of the contact arrays as a view then, not a copy
+    rows = {r: slice(ix[0], ix[-1] + 1) for r, ix in found.items() if ix[-1] - ix[0] < len(ix)}
+    return touching, rows
