@@ -53,10 +53,13 @@ class HandGuiding:
 
     def update(self, cycle: Cycle, s: ControllerState) -> None:
         """Drive the hand while guided (claims it: ``cycle.hand_driven``)."""
+        pushes = cycle.pushes(self.role)
+        if not (s.guiding or len(pushes)):
+            return  # not guided and no push: the kernel would do nothing
         cfg = self.config
         guide_v, v, x = np.empty(3), np.empty(3), np.empty(3)
         felt, speed = self._step(
-            cycle.force_vectors, cycle.pushes(self.role), s.guiding, s.guide_v,
+            cycle.force_vectors, pushes, s.guiding, s.guide_v,
             s.hand.position, s.packed_obstacles, self.params, guide_v, v, x,
         )  # fmt: skip
         if felt:
