@@ -53,7 +53,6 @@ class _BenchRun:
         root = Path(__file__).resolve().parents[2] / "benchmarks"
         sys.path.insert(0, str(root))
         import bench_control as b
-
         from safetouch.control import KinematicRobot
 
         self.b = b

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ from safetouch.control import ControllerConfig
 from safetouch.control import attractor as att
 from safetouch.control.attractor_kernels import guide_step_into, scale_intent_into, scale_step_into
 from safetouch.control.behaviours import HandGuiding
-from safetouch.control.cycle import Sensing
+from safetouch.control.cycle import Sensing, invalid_input
 from safetouch.control.state import ControllerState
 from safetouch.control.types import JointState, SkinInput
 from safetouch.model.lie import exp_so3, log_so3
@@ -122,3 +123,65 @@ def test_sensed_contacts_are_in_base(name: str) -> None:
             assert all(contacts[i].force >= 1.0 for i in idx)
             assert all(sensing.roles[contacts[i].cuff] == role for i in idx)
         assert sum(len(v) for v in cycle.touching.values()) == sum(c.force >= 1.0 for c in contacts)
+
+
+def test_sensing_refuses_exactly_what_invalid_input_refuses(cora: safetouch.Robot) -> None:
+    """The sensing kernel's finiteness test (q, q̇, each contact's force, point and
+    normal) and its checks of the shapes, torques, time and stamp refuse a cycle
+    (None) exactly where ``invalid_input`` gives a reason; a contact on an unknown link
+    raises only when nothing else is wrong."""
+    from safetouch.errors import SkinError
+
+    sensing = Sensing(cora, release_force=1.0)
+    n = cora.dof
+    hand = ControllerState.empty(n, cora.description.n_prefix).hand
+    rng = np.random.default_rng(7)
+    cuffs = cora.description.cuffs
+    bad_values = [math.nan, math.inf, -math.inf, 1e308]
+    refused = 0
+    for trial in range(400):
+        q = cora.random_configuration(rng)
+        qd, tau = rng.normal(size=n), rng.normal(size=n)
+        t, stamp = 0.01, 0.01
+        contacts = [
+            SkinContact(c.name, c.link, rng.normal(size=3), rng.normal(size=3), 5.0, 0, 0.0)
+            for c in cuffs[: rng.integers(0, len(cuffs) + 1)]
+        ]
+        where = trial % 9
+        x = float(rng.choice(bad_values)) if trial % 3 else 0.0  # a third untouched
+        if where == 0:
+            q[rng.integers(n)] = x
+        elif where == 1:
+            qd[rng.integers(n)] = x
+            qd[0] = 1e308 if x == 1e308 else qd[0]  # an overflowing sum counts as inf
+        elif where == 2:
+            tau[rng.integers(n)] = x
+        elif where == 3:
+            t = x if not math.isfinite(x) else t
+        elif where == 4:
+            stamp = x if not math.isfinite(x) else stamp
+        elif contacts and where in (5, 6, 7):
+            c = contacts[rng.integers(len(contacts))]
+            if where == 5:
+                c.point[rng.integers(3)] = x
+            elif where == 6:
+                c.normal[rng.integers(3)] = x
+            else:
+                contacts[contacts.index(c)] = dataclasses.replace(c, force=x)
+        elif where == 8:
+            q = q[:-1] if trial % 2 else q
+        state = JointState(t, q, qd, tau if trial % 4 else None)
+        skin = SkinInput(stamp, tuple(contacts))
+        reason = invalid_input(state, skin, t, n)
+        cycle = sensing.cycle(state, skin, t, hand, 0.0, np.zeros(n))
+        assert (cycle is None) == (reason is not None), (trial, reason)
+        refused += reason is not None
+        if contacts:
+            c = contacts[0]
+            wrong = SkinInput(stamp, (dataclasses.replace(c, link="no_such_link"), *contacts[1:]))
+            if invalid_input(state, wrong, t, n) is not None:  # a NaN stops before the link
+                assert sensing.cycle(state, wrong, t, hand, 0.0, np.zeros(n)) is None
+            else:
+                with pytest.raises(SkinError):
+                    sensing.cycle(state, wrong, t, hand, 0.0, np.zeros(n))
+    assert 100 < refused < 300  # both outcomes are exercised

@@ -338,11 +338,10 @@ class HapticController:
             self.reset(state)
         s = self.state
         skin_in = SkinInput.coerce(skin, t)
-        reason = invalid_input(state, skin_in, t, self._dof)
-        if reason is not None:
-            self.safety.trigger(t, reason)
-            return self.stop.command(s, t)
         cycle = self.sensing.cycle(state, skin_in, t, s.hand, s.alpha, s.q)
+        if cycle is None:  # the inputs fail ``invalid_input``: it says why
+            self.safety.trigger(t, str(invalid_input(state, skin_in, t, self._dof)))
+            return self.stop.command(s, t)
         for monitor in self.monitors:
             why = monitor.check(cycle, s)
             if why is not None:

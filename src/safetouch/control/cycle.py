@@ -1,10 +1,10 @@
 """What one control cycle knows: the measured inputs, checked and in the base frame.
 
-:func:`invalid_input` refuses a cycle's inputs (NaN/inf, wrong shapes) before anything
-uses them; :class:`Sensing` then expresses the contacts in the base frame from the measured
-configuration and sorts them by their cuff's declared ``role`` (``robots/*.toml``,
-``docs/robot-format.md``), so which cuff moves the elbow and which guides the hand is
-data, not code.
+:func:`invalid_input` says why a cycle's inputs (NaN/inf, wrong shapes) cannot be used;
+:class:`Sensing` runs its tests (most inside its compiled call), expresses the contacts
+in the base frame from the measured configuration and sorts them by their cuff's
+declared ``role`` (``robots/*.toml``, ``docs/robot-format.md``), so which cuff moves the
+elbow and which guides the hand is data, not code.
 """
 
 from __future__ import annotations
@@ -177,7 +177,7 @@ class Sensing:
         # entry points (``safetouch.jit.entry_point``) skip numba's dispatch.
         z, e = np.zeros(n), np.zeros((1, 3))
         self._frames = safetouch.jit.entry_point(
-            k.frames_into, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
+            k.frames_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
         )
         self._sense = safetouch.jit.entry_point(
             k.sense_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4)),
@@ -193,30 +193,46 @@ class Sensing:
         hand: HandState,
         alpha: float,
         q_cmd: FloatArray,
-    ) -> Cycle:
-        """The cycle's view of the inputs (already passed by :func:`invalid_input`);
-        ``q_cmd`` (n,) C-ordered float64 is the last command (for the tracking error).
+    ) -> Cycle | None:
+        """The cycle's view of the inputs, or None where :func:`invalid_input` refuses
+        them (it gives the reason); ``q_cmd`` (n,) C-ordered float64 is the last command
+        (for the tracking error).
 
         ``q`` and ``qd`` become C-contiguous float64 (the one layout the cycle's kernels
-        are compiled for; a copy only if they were not). In one compiled call
-        (:func:`~safetouch.control.cycle_kernels.sense_into`): the link frames T_i of
-        ``q``, the tracking error, and the k contacts in the base frame,
-        p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s arithmetic,
-        bit for bit), their force vectors, the speed of the arm's surface under each —
-        Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's spatial twist at the point — and the skin's
-        joint torque Σ J_cᵀ f.
+        are compiled for; a copy only if they were not). Their shapes, the torques, the
+        time and the stamp are checked here; in one compiled call
+        (:func:`~safetouch.control.cycle_kernels.sense_into`): the finiteness of q, q̇
+        and the contacts (``invalid_input``'s sums), the link frames T_i of ``q``, the
+        tracking error, and the k contacts in the base frame, p = R_i p_link + o_i and
+        n = R_i n_link (``SkinContact.in_base``'s arithmetic, bit for bit), their force
+        vectors, the speed of the arm's surface under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the
+        link's spatial twist at the point — and the skin's joint torque Σ J_cᵀ f.
 
         Raises:
-            SkinError: a contact on a link the robot does not have.
+            SkinError: a contact on a link the robot does not have (inputs otherwise
+                valid).
         """
         q = np.ascontiguousarray(state.q, dtype=float)
         qd = np.ascontiguousarray(state.qd, dtype=float)
+        n = self._dof
+        if (
+            q.shape != (n,)
+            or qd.shape != (n,)
+            or not (math.isfinite(t) and math.isfinite(skin.stamp))
+        ):
+            return None
+        tau = None
+        if state.tau is not None:
+            tau = np.ascontiguousarray(state.tau, dtype=float)
+            if tau.shape != (n,) or not _finite(tau):
+                return None
         F = self._F
-        tau = None if state.tau is None else np.ascontiguousarray(state.tau, dtype=float)
         contacts = skin.contacts
         k = len(contacts)
         if not k:
-            err = float(self._frames(q, q_cmd, self._chain, self._tool, F))
+            err = float(self._frames(q, qd, q_cmd, self._chain, self._tool, F))
+            if err != err and invalid_input(state, skin, t, n) is not None:  # NaN
+                return None
             e, z = _EMPTY3, self._zero
             return Cycle(
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
@@ -224,30 +240,31 @@ class Sensing:
             )  # fmt: skip
         bufs = self._buffers.get(k)
         if bufs is None:
-            bufs = self._buffers[k] = _ContactBuffers.of(k, self._dof)
+            bufs = self._buffers[k] = _ContactBuffers.of(k, n)
         index, roles, release = self._link_index, self.roles, self.release_force
-        links, forces, points_link, normals_link = (
-            bufs.links,
-            bufs.forces,
-            bufs.points_link,
-            bufs.normals_link,
-        )
+        links, forces = bufs.links, bufs.forces
+        points_link, normals_link = bufs.points_link, bufs.normals_link
         pressed: list[str | None] = []
         # one pass over the contacts (an element or row at a time: cheaper for a few
         # contacts than building arrays from lists of arrays)
-        for m, c in enumerate(contacts):
-            i = index.get(c.link)
-            if i is None:
-                raise SkinError(
-                    f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
-                    f"(cuff {c.cuff!r})"
-                )
-            links[m] = i
-            f = c.force
-            forces[m] = f
-            points_link[m] = c.point
-            normals_link[m] = c.normal
-            pressed.append(roles.get(c.cuff, "none") if f >= release else None)
+        try:
+            for m, c in enumerate(contacts):
+                i = index.get(c.link)
+                if i is None:
+                    raise SkinError(
+                        f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
+                        f"(cuff {c.cuff!r})"
+                    )
+                links[m] = i
+                f = c.force
+                forces[m] = f
+                points_link[m] = c.point
+                normals_link[m] = c.normal
+                pressed.append(roles.get(c.cuff, "none") if f >= release else None)
+        except (SkinError, ValueError, TypeError):
+            if invalid_input(state, skin, t, n) is not None:  # a NaN comes first
+                return None
+            raise
         key = tuple(pressed)
         touch = self._touching.get(key)
         if touch is None:
@@ -257,6 +274,8 @@ class Sensing:
             normals_link, forces, bufs.points, bufs.normals, bufs.vectors, bufs.speeds,
             bufs.tau_skin, bufs.tangential,
         )  # fmt: skip
+        if err != err and invalid_input(state, skin, t, n) is not None:  # NaN
+            return None
         cycle = Cycle(
             t, q, qd, skin, F, contacts, links, bufs.points, bufs.normals, bufs.vectors,
             bufs.speeds, touch[0], bufs.tau_skin, bufs.tangential, float(err), hand, alpha,

@@ -17,6 +17,7 @@ this file after changing them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -60,14 +61,34 @@ def _row_times(R: FloatArray, r: int, x: FloatArray) -> float:
     return _fma(R[r, 2], x[2], _fma(R[r, 0], x[0], R[r, 1] * x[1]))
 
 
+@kernel(inline="always")
+def _sum(a: FloatArray, start: float) -> float:
+    """``start`` + a₀ + a₁ + … of a 1-D array, left to right (Python's ``sum(a, start)``,
+    rounded the same): finite values sum to a finite number (but for an overflow), one
+    NaN or ±inf not (``cycle.invalid_input``'s test)."""
+    total = start
+    for j in range(a.shape[0]):
+        total += a[j]
+    return total
+
+
 @kernel
 def frames_into(
-    q: FloatArray, q_cmd: FloatArray, chain: ChainArrays, tool: FloatArray, frames: FloatArray
+    q: FloatArray,
+    qd: FloatArray,
+    q_cmd: FloatArray,
+    chain: ChainArrays,
+    tool: FloatArray,
+    frames: FloatArray,
 ) -> float:
     """``tool`` (4, 4) and ``frames`` (n, 4, 4) ← the tool pose and link frames at ``q``
     (n,) (``chain``: the chain's ``B_first``, ``C_next_T``, ``C_tool_T``, ``C_link_T``);
-    returns the tracking error max_j |q_j − q_cmd,j| (rad)."""
+    returns the tracking error max_j |q_j − q_cmd,j| (rad), or NaN where ``q`` or ``qd``
+    (n,) fails :func:`~safetouch.control.cycle.invalid_input`'s finiteness test (the
+    same sums)."""
     fk_one(q, chain[0], chain[1], chain[2], chain[3], tool, frames, WANT_FRAMES)
+    if not (math.isfinite(_sum(q, 0.0)) and math.isfinite(_sum(qd, 0.0))):
+        return math.nan
     err = 0.0
     for j in range(q.shape[0]):
         e = abs(q[j] - q_cmd[j])
@@ -102,8 +123,13 @@ def sense_into(
     normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s); and ``tau_skin`` (n,) ← Σ_c J_cᵀ
     f_c, ``tangential`` (n,) ← Σ_c F_c |J_c,j ⊥ n_c| (N·m, see
     ``power_force_limit_kernels.joint_torque_add``), ``axes`` (n, 3) the joint axes in
-    their link frames. Returns the tracking error (rad)."""
-    err = frames_into(q, q_cmd, chain, tool, frames)
+    their link frames. Returns the tracking error (rad), NaN where q, q̇ or a contact's
+    force, point and normal fail ``invalid_input``'s finiteness test (its sums: force +
+    point + normal per contact)."""
+    err = frames_into(q, qd, q_cmd, chain, tool, frames)
+    for c in range(links.shape[0]):
+        if not math.isfinite(_sum(normals_link[c], _sum(points_link[c], forces[c]))):
+            err = math.nan
     for j in range(tau_skin.shape[0]):
         tau_skin[j] = 0.0
         tangential[j] = 0.0
@@ -144,7 +170,7 @@ def _warm_up() -> None:
     )
     axes = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
     z, p, F = np.zeros(n), np.zeros((1, 3)), np.empty((n, 4, 4))
-    frames_into(z, z, chain, np.empty((4, 4)), F)
+    frames_into(z, z, z, chain, np.empty((4, 4)), F)
     sense_into(
         z, z, z, chain, np.empty((4, 4)), F, axes, np.ones(1, dtype=np.int64), p, p.copy(),
         np.ones(1), p.copy(), p.copy(), p.copy(), np.empty(1), np.empty(n), np.empty(n),
