@@ -38,6 +38,8 @@ from safetouch.model import kinematics as kin
 from safetouch.model.lie import FloatArray, norm3
 from safetouch.model.robot import Robot
 
+_PFL_KERNELS = "safetouch.control.power_force_limit_kernels"
+
 RESYNC_DISTANCE = 0.02
 """If the commanded hand lags its intent by more than this, the intent re-syncs (m)."""
 
@@ -95,6 +97,15 @@ class JointTracking:
         self._track = entry_point(
             k.track_ik_into, z, z, z, z, z, self.limits, self.dt, z.copy(), z.copy(), z.copy()
         )
+        # With link speed caps, the bounds and the caps' refresh in one call.
+        self._bounds_and_caps: Callable[..., float] | None = None
+        if limiter is not None and limiter.points:
+            pfl = kernels(_PFL_KERNELS)
+            self._bounds_and_caps = entry_point(
+                pfl.bounds_and_caps, z, z, z, self.dt, self.limits, 1.0, z.copy(), z.copy(),
+                self._work.copy(), True, np.tile(np.eye(4), (n, 1, 1)), np.eye(n), z, 0, 0,
+                limiter.params, limiter.jacobians.copy(), limiter.caps.copy(),
+            )  # fmt: skip
         prime_time_scale()
         self._qd_full = self._work[0]  # (q_ik − q)/dt, written by ``step_bounds_and_scale``
         self._v_ff = np.zeros(n)
@@ -110,19 +121,29 @@ class JointTracking:
         q_ik = self.resolver.solve(T_des, s)
         solved = q_ik is not None
         if q_ik is not None:
-            scale = self._bounds_and_scale(
-                s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work
-            )
-            if scale > 1.0 and s.obstacles and hand_moves:
-                # A longer step than the barrier allowed could enter a margin.
-                scale = 1.0
-            if self.limiter is not None:
-                scale = min(
-                    scale,
-                    self.limiter.update_and_scale(
-                        cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix, self._qd_full
-                    ),
+            # A longer step than the barrier allowed could enter a margin: at most 1 then.
+            at_most_one = bool(s.obstacles) and hand_moves
+            limiter = self.limiter
+            if self._bounds_and_caps is not None and limiter is not None:
+                start, count = limiter.advance()
+                scale = self._bounds_and_caps(
+                    s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work, at_most_one,
+                    cycle.frames, limiter.mass_matrix(cycle.q, cycle.mass_matrix), cycle.qd,
+                    start, count, limiter.params, limiter.jacobians, limiter.caps,
+                )  # fmt: skip
+            else:
+                scale = self._bounds_and_scale(
+                    s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work
                 )
+                if scale > 1.0 and at_most_one:
+                    scale = 1.0
+                if limiter is not None:
+                    scale = min(
+                        scale,
+                        limiter.update_and_scale(
+                            cycle.q, cycle.qd, cycle.frames, cycle.mass_matrix, self._qd_full
+                        ),
+                    )
             if abs(scale - 1.0) > 1e-9:
                 T_des = time_scale(s, cycle, scale)
                 q_ik = self.resolver.solve(T_des, s)

@@ -353,21 +353,32 @@ class LinkSpeedLimiter:
         k = len(self.points)
         if not k:
             return 1.0
-        M = mass_matrix
-        if M is None:
-            dyn = self.dynamics
-            M = dyn._pin.crba(dyn.model, dyn.data, q)
-            if not M.flags.c_contiguous:  # the one layout the kernel is compiled for
-                M = np.ascontiguousarray(M)
-        if not self._started:
-            start, count = 0, k
-            self._started = True
-        else:
-            start, count = self._next, self._per_call
-            self._next = (self._next + self._per_call) % k
+        M = self.mass_matrix(q, mass_matrix)
+        start, count = self.advance()
         args = (frames, M, qd, start, count, self.params, self.jacobians, self.caps)
         scale = float(self._refresh(*args, qd if qd_des is None else qd_des))
         return 1.0 if qd_des is None else scale
+
+    def mass_matrix(self, q: FloatArray, given: FloatArray | None) -> FloatArray:
+        """M(q) (n, n) C-ordered for the kernels: ``given`` (``Cycle.mass_matrix``) if the
+        cycle has it, else one ``crba`` at ``q`` (n,) C-ordered float64."""
+        if given is not None:
+            return given
+        dyn = self.dynamics
+        M: FloatArray = dyn._pin.crba(dyn.model, dyn.data, q)
+        if not M.flags.c_contiguous:  # the one layout the kernel is compiled for
+            M = np.ascontiguousarray(M)
+        return M
+
+    def advance(self) -> tuple[int, int]:
+        """The first point and the number of points to refresh this cycle (every point
+        on the first call, then ``period`` cycles for all), moving on to the next."""
+        if not self._started:
+            self._started = True
+            return 0, len(self.points)
+        start = self._next
+        self._next = (self._next + self._per_call) % len(self.points)
+        return start, self._per_call
 
     def scale(self, qd: FloatArray) -> float:
         """Largest s ≤ 1 with s·|J_k q̇| ≤ v_max,k for every point (1 if none binds).

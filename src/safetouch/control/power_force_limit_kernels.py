@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from safetouch.control.limits import JointLimits
+from safetouch.control.limits_kernels import step_bounds_and_scale
 from safetouch.control.power_force_limit import (
     LIMITER_MIN_INVERSE_MASS,
     LIMITER_MIN_SPEED,
@@ -198,6 +200,39 @@ def refresh_caps(
 
 
 @kernel
+def bounds_and_caps(
+    q: FloatArray,
+    qd_prev: FloatArray,
+    q_ik: FloatArray,
+    dt: float,
+    limits: JointLimits,
+    share: float,
+    lo: FloatArray,
+    hi: FloatArray,
+    work: FloatArray,
+    at_most_one: bool,
+    frames: FloatArray,
+    M: FloatArray,
+    qd: FloatArray,
+    start: int,
+    count: int,
+    params: LimiterParams,
+    jacobians: FloatArray,
+    caps: FloatArray,
+) -> float:
+    """The time scale of one cycle's step with the joint limits and the link speed caps
+    in one call (``JointTracking.command``): s_j ←
+    :func:`~safetouch.control.limits_kernels.step_bounds_and_scale` (lo, hi and
+    ``work``, whose row 0 is the full step (q_ik − q)/dt), at most 1 where
+    ``at_most_one``; s_c ← :func:`refresh_caps` of the points ``start``… (``count``) and
+    the speed scale of that full step. Returns min(s_j, s_c)."""
+    scale = step_bounds_and_scale(q, qd_prev, q_ik, dt, limits, share, lo, hi, work)
+    if scale > 1.0 and at_most_one:
+        scale = 1.0
+    return min(scale, refresh_caps(frames, M, qd, start, count, params, jacobians, caps, work[0]))
+
+
+@kernel
 def speed_scale(jacobians: FloatArray, caps: FloatArray, qd: FloatArray) -> float:
     """Largest s ≤ 1 with s·|J_k q̇| ≤ caps_k for every point (1 if none binds; a point
     at rest never binds, a cap of 0 on a moving point gives 0)."""
@@ -276,5 +311,12 @@ def _warm_up() -> None:
     # pinocchio's crba returns M C-ordered (the limiter makes sure of it).
     refresh_caps(frames, np.eye(n), np.zeros(n), 0, 1, params, jac, caps, np.zeros(n))
     speed_scale(jac, caps, np.zeros(n))
+    o = np.ones(n)
+    limits = JointLimits(-o, o.copy(), o.copy(), o.copy())
+    z = np.zeros(n)
+    bounds_and_caps(
+        z, z, z, 1e-3, limits, 1.0, z.copy(), z.copy(), np.zeros((3, n)), True, frames,
+        np.eye(n), z, 0, 1, params, jac, caps,
+    )  # fmt: skip
     joint_torque_add(frames, axes, 1, np.zeros(3), np.zeros(3), 0.0, np.zeros(n), np.zeros(n))
     point_speed(frames, axes, 1, np.zeros(3), np.zeros(n))
