@@ -185,3 +185,22 @@ def test_sensing_refuses_exactly_what_invalid_input_refuses(cora: safetouch.Robo
                 with pytest.raises(SkinError):
                     sensing.cycle(state, wrong, t, hand, 0.0, np.zeros(n))
     assert 100 < refused < 300  # both outcomes are exercised
+
+
+def test_intent_pose_is_the_hand_state_of_any_layout() -> None:
+    """``intent_pose`` (one compiled call) is [R x; 0 0 0 1] of the hand state, also for
+    a Fortran-ordered rotation and a strided position, built once per hand state."""
+    from safetouch.control.state import intent_pose
+
+    s = ControllerState.empty(8, 1)
+    rng = np.random.default_rng(3)
+    for R, x in (
+        (exp_so3(rng.normal(size=3)), rng.normal(size=3)),
+        (np.asfortranarray(exp_so3(rng.normal(size=3))), rng.normal(size=6)[::2]),
+    ):
+        s.hand = att.HandState(x, R, np.array([1.0, 0.0, 0.0]), 0.0, np.zeros(3))
+        T = intent_pose(s)
+        np.testing.assert_array_equal(T[:3, :3], R)
+        np.testing.assert_array_equal(T[:3, 3], x)
+        np.testing.assert_array_equal(T[3], [0.0, 0.0, 0.0, 1.0])
+        assert intent_pose(s) is T

@@ -490,6 +490,23 @@ def scale_intent_into(
     T[3, 3] = 1.0
 
 
+@_jit
+def pose_into(R: FloatArray, x: FloatArray, T: FloatArray) -> None:
+    """T (4, 4) ← [R x; 0 0 0 1] for a rotation R (3, 3) and a position x (3,), each of
+    any layout (``state.intent_pose``)."""
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R[i, j]
+        T[i, 3] = x[i]
+        T[3, i] = 0.0
+    T[3, 3] = 1.0
+
+
+ANY_LAYOUT_POSE = (np.eye(4)[:3, :3], np.zeros(6)[::2])
+"""A rotation and a position of numba's any-layout array types (``pose_into`` is
+compiled for them: it takes the hand states' arrays, whatever their strides)."""
+
+
 @warm_up_hook
 def warm_up() -> None:
     """Compile (or load) the kernels now, outside any control loop."""
@@ -511,3 +528,4 @@ def warm_up() -> None:
     scale_step_into(z, np.eye(3), o, np.eye(3), 0.5, out, np.eye(3))
     v = (z.copy(), z.copy(), z.copy())
     scale_intent_into(z, np.eye(3), o, np.eye(3), z, z, z, 0.5, out, np.eye(3), *v, np.eye(4))
+    pose_into(*ANY_LAYOUT_POSE, np.empty((4, 4)))

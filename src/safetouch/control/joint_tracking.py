@@ -31,7 +31,7 @@ from safetouch.control.cycle import Cycle
 from safetouch.control.limits import KERNELS, joint_limits
 from safetouch.control.power_force_limit import LinkSpeedLimiter
 from safetouch.control.srs_resolver import SRSResolver
-from safetouch.control.state import ControllerState, intent_pose
+from safetouch.control.state import ControllerState, intent_pose, prime_intent_pose
 from safetouch.control.types import JointCommand
 from safetouch.jit import entry_point, kernels, warm_up
 from safetouch.model import kinematics as kin
@@ -107,6 +107,7 @@ class JointTracking:
                 limiter.params, limiter.jacobians.copy(), limiter.caps.copy(),
             )  # fmt: skip
         prime_time_scale()
+        prime_intent_pose()
         self._qd_full = self._work[0]  # (q_ik − q)/dt, written by ``step_bounds_and_scale``
         self._v_ff = np.zeros(n)
         self._share = float(config.cycle.joint_speed_share)

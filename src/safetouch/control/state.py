@@ -9,11 +9,14 @@ cycle-to-cycle state of its own except the :class:`~safetouch.control.safety.Saf
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from safetouch.control import attractor
 from safetouch.control.attractor import HandState
+from safetouch.jit import entry_point, kernels
 from safetouch.model.geometry import Capsule, Sphere
 from safetouch.model.lie import FloatArray
 
@@ -134,19 +137,31 @@ class ControllerState:
 
 
 _pose_cache: list[tuple[HandState, FloatArray]] = []
-_EYE4 = np.eye(4)
-_EYE4.flags.writeable = False
+_POSE: list[Callable[..., None]] = []
+"""The compiled entry point of ``attractor_kernels.pose_into``, once built."""
+
+
+def prime_intent_pose() -> None:
+    """Build :func:`intent_pose`'s kernel entry point (once per process; ``JointTracking``
+    does, so that no cycle pays for numba's typing). The kernel takes float64 arrays of
+    any layout: every hand state's rotation and position are float64 (kernel outputs,
+    ``np.array(..., float)`` copies)."""
+    if not _POSE:
+        module = kernels(attractor.KERNELS)
+        _POSE.append(entry_point(module.pose_into, *module.ANY_LAYOUT_POSE, np.empty((4, 4))))
 
 
 def intent_pose(s: ControllerState) -> FloatArray:
     """(4, 4) the hand pose the behaviours ask for now (base frame); do not modify it.
 
-    Built once per hand state (``HandState`` is frozen: a new intent is a new object).
+    Built once per hand state (``HandState`` is frozen: a new intent is a new object), in
+    one compiled call (a few numpy slice assignments cost several times more).
     """
     if _pose_cache and _pose_cache[0][0] is s.hand:
         return _pose_cache[0][1]
-    T = _EYE4.copy()
-    T[:3, :3] = s.hand.rotation
-    T[:3, 3] = s.hand.position
+    if not _POSE:
+        prime_intent_pose()
+    T = np.empty((4, 4))
+    _POSE[0](s.hand.rotation, s.hand.position, T)
     _pose_cache[:] = [(s.hand, T)]
     return T
