@@ -243,7 +243,7 @@ class Sensing:
             bufs = self._buffers[k] = _ContactBuffers.of(k, n)
         index, roles, release = self._link_index, self.roles, self.release_force
         links, forces = bufs.links, bufs.forces
-        points_link, normals_link = bufs.points_link, bufs.normals_link
+        point_rows, normal_rows = bufs.point_rows, bufs.normal_rows
         pressed: list[str | None] = []
         # one pass over the contacts (an element or row at a time: cheaper for a few
         # contacts than building arrays from lists of arrays)
@@ -258,8 +258,8 @@ class Sensing:
                 links[m] = i
                 f = c.force
                 forces[m] = f
-                points_link[m] = c.point
-                normals_link[m] = c.normal
+                point_rows[m][...] = c.point  # (into a row view: cheaper than [m] = )
+                normal_rows[m][...] = c.normal
                 pressed.append(roles.get(c.cuff, "none") if f >= release else None)
         except (SkinError, ValueError, TypeError):
             if invalid_input(state, skin, t, n) is not None:  # a NaN comes first
@@ -270,8 +270,8 @@ class Sensing:
         if touch is None:
             touch = self._touching[key] = _touching_of(key)
         err = self._sense(
-            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, points_link,
-            normals_link, forces, bufs.points, bufs.normals, bufs.vectors, bufs.speeds,
+            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, bufs.points_link,
+            bufs.normals_link, forces, bufs.points, bufs.normals, bufs.vectors, bufs.speeds,
             bufs.tau_skin, bufs.tangential,
         )  # fmt: skip
         if err != err and invalid_input(state, skin, t, n) is not None:  # NaN
@@ -299,13 +299,16 @@ class _ContactBuffers:
     speeds: FloatArray
     tau_skin: FloatArray
     tangential: FloatArray
+    point_rows: tuple[FloatArray, ...]  # the rows of points_link, as views
+    normal_rows: tuple[FloatArray, ...]  # the rows of normals_link, as views
 
     @classmethod
     def of(cls, k: int, n: int) -> _ContactBuffers:
         e = np.empty
+        points_link, normals_link = e((k, 3)), e((k, 3))
         return cls(
-            e(k, dtype=np.int64), e(k), e((k, 3)), e((k, 3)), e((k, 3)), e((k, 3)),
-            e((k, 3)), e(k), e(n), e(n),
+            e(k, dtype=np.int64), e(k), points_link, normals_link, e((k, 3)), e((k, 3)),
+            e((k, 3)), e(k), e(n), e(n), tuple(points_link), tuple(normals_link),
         )  # fmt: skip
 
 
