@@ -180,7 +180,7 @@ class Sensing:
             k.frames_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
         )
         self._sense = safetouch.jit.entry_point(
-            k.sense_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4)),
+            k.sense_into, (z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))),
             self._axes, np.zeros(1, dtype=np.int64), e, e.copy(), np.zeros(1), e.copy(),
             e.copy(), e.copy(), np.zeros(1), z.copy(), z.copy(),
         )  # fmt: skip
@@ -270,7 +270,7 @@ class Sensing:
         if touch is None:
             touch = self._touching[key] = _touching_of(key)
         err = self._sense(
-            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, bufs.points_link,
+            (q, qd, q_cmd, self._chain, self._tool, F), self._axes, links, bufs.points_link,
             bufs.normals_link, forces, bufs.points, bufs.normals, bufs.vectors, bufs.speeds,
             bufs.tau_skin, bufs.tangential,
         )  # fmt: skip

@@ -99,12 +99,7 @@ def frames_into(
 
 @kernel
 def sense_into(
-    q: FloatArray,
-    qd: FloatArray,
-    q_cmd: FloatArray,
-    chain: ChainArrays,
-    tool: FloatArray,
-    frames: FloatArray,
+    measured: tuple[FloatArray, FloatArray, FloatArray, ChainArrays, FloatArray, FloatArray],
     axes: FloatArray,
     links: np.ndarray,
     points_link: FloatArray,
@@ -117,7 +112,8 @@ def sense_into(
     tau_skin: FloatArray,
     tangential: FloatArray,
 ) -> float:
-    """:func:`frames_into`, then for each contact c on link i = ``links[c]`` with point
+    """:func:`frames_into` of ``measured`` (its arguments q, q̇, q_cmd, chain, tool,
+    frames), then for each contact c on link i = ``links[c]`` with point
     and normal (3,) in that link's frame and force ``forces[c]`` (N): ``points[c]``,
     ``normals[c]`` ← R_i p + o_i, R_i n (base frame); ``force_vectors[c]`` ← force ·
     normal; ``speeds[c]`` ← |J_p q̇| of the point (m/s); and ``tau_skin`` (n,) ← Σ_c J_cᵀ
@@ -126,7 +122,8 @@ def sense_into(
     their link frames. Returns the tracking error (rad), NaN where q, q̇ or a contact's
     force, point and normal fail ``invalid_input``'s finiteness test (its sums: force +
     point + normal per contact)."""
-    err = frames_into(q, qd, q_cmd, chain, tool, frames)
+    err = frames_into(*measured)
+    qd, frames = measured[1], measured[5]
     for c in range(links.shape[0]):
         if not math.isfinite(_sum(normals_link[c], _sum(points_link[c], forces[c]))):
             err = math.nan
@@ -172,6 +169,6 @@ def _warm_up() -> None:
     z, p, F = np.zeros(n), np.zeros((1, 3)), np.empty((n, 4, 4))
     frames_into(z, z, z, chain, np.empty((4, 4)), F)
     sense_into(
-        z, z, z, chain, np.empty((4, 4)), F, axes, np.ones(1, dtype=np.int64), p, p.copy(),
+        (z, z, z, chain, np.empty((4, 4)), F), axes, np.ones(1, dtype=np.int64), p, p.copy(),
         np.ones(1), p.copy(), p.copy(), p.copy(), np.empty(1), np.empty(n), np.empty(n),
     )  # fmt: skip

@@ -101,11 +101,12 @@ class JointTracking:
         self._bounds_and_caps: Callable[..., float] | None = None
         if limiter is not None and limiter.points:
             pfl = kernels(_PFL_KERNELS)
-            self._bounds_and_caps = entry_point(
-                pfl.bounds_and_caps, z, z, z, self.dt, self.limits, 1.0, z.copy(), z.copy(),
-                self._work.copy(), True, np.tile(np.eye(4), (n, 1, 1)), np.eye(n), z, 0, 0,
-                limiter.params, limiter.jacobians.copy(), limiter.caps.copy(),
+            bounds = (z, z, z, self.dt, self.limits, 1.0, z.copy(), z.copy(), self._work.copy())
+            refresh = (
+                np.tile(np.eye(4), (n, 1, 1)), np.eye(n), z, 0, 0, limiter.params,
+                limiter.jacobians.copy(), limiter.caps.copy(),
             )  # fmt: skip
+            self._bounds_and_caps = entry_point(pfl.bounds_and_caps, bounds, True, refresh)
         prime_time_scale()
         prime_intent_pose()
         self._qd_full = self._work[0]  # (q_ik − q)/dt, written by ``step_bounds_and_scale``
@@ -127,11 +128,13 @@ class JointTracking:
             limiter = self.limiter
             if self._bounds_and_caps is not None and limiter is not None:
                 start, count = limiter.advance()
-                scale = self._bounds_and_caps(
-                    s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work, at_most_one,
-                    cycle.frames, limiter.mass_matrix(cycle.q, cycle.mass_matrix), cycle.qd,
-                    start, count, limiter.params, limiter.jacobians, limiter.caps,
+                M = limiter.mass_matrix(cycle.q, cycle.mass_matrix)
+                bounds = (s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work)
+                refresh = (
+                    cycle.frames, M, cycle.qd, start, count, limiter.params, limiter.jacobians,
+                    limiter.caps,
                 )  # fmt: skip
+                scale = self._bounds_and_caps(bounds, at_most_one, refresh)
             else:
                 scale = self._bounds_and_scale(
                     s.q, s.qd, q_ik, dt, self.limits, share, lo, hi, self._work

@@ -14,6 +14,7 @@ sensing).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -200,36 +201,19 @@ def refresh_caps(
 
 
 @kernel
-def bounds_and_caps(
-    q: FloatArray,
-    qd_prev: FloatArray,
-    q_ik: FloatArray,
-    dt: float,
-    limits: JointLimits,
-    share: float,
-    lo: FloatArray,
-    hi: FloatArray,
-    work: FloatArray,
-    at_most_one: bool,
-    frames: FloatArray,
-    M: FloatArray,
-    qd: FloatArray,
-    start: int,
-    count: int,
-    params: LimiterParams,
-    jacobians: FloatArray,
-    caps: FloatArray,
-) -> float:
+def bounds_and_caps(bounds: tuple[Any, ...], at_most_one: bool, refresh: tuple[Any, ...]) -> float:
     """The time scale of one cycle's step with the joint limits and the link speed caps
     in one call (``JointTracking.command``): s_j ←
-    :func:`~safetouch.control.limits_kernels.step_bounds_and_scale` (lo, hi and
-    ``work``, whose row 0 is the full step (q_ik − q)/dt), at most 1 where
-    ``at_most_one``; s_c ← :func:`refresh_caps` of the points ``start``… (``count``) and
-    the speed scale of that full step. Returns min(s_j, s_c)."""
-    scale = step_bounds_and_scale(q, qd_prev, q_ik, dt, limits, share, lo, hi, work)
+    :func:`~safetouch.control.limits_kernels.step_bounds_and_scale` of ``bounds`` (its
+    arguments q, q̇_prev, q_ik, dt, limits, share, lo, hi, work; work's row 0 becomes
+    the full step (q_ik − q)/dt), at most 1 where ``at_most_one``; s_c ←
+    :func:`refresh_caps` of ``refresh`` (its arguments frames, M, q̇, start, count,
+    params, jacobians, caps) and the speed scale of that full step. Returns
+    min(s_j, s_c)."""
+    scale = step_bounds_and_scale(*bounds)
     if scale > 1.0 and at_most_one:
         scale = 1.0
-    return min(scale, refresh_caps(frames, M, qd, start, count, params, jacobians, caps, work[0]))
+    return min(scale, refresh_caps(*refresh, bounds[8][0]))
 
 
 @kernel
@@ -314,9 +298,7 @@ def _warm_up() -> None:
     o = np.ones(n)
     limits = JointLimits(-o, o.copy(), o.copy(), o.copy())
     z = np.zeros(n)
-    bounds_and_caps(
-        z, z, z, 1e-3, limits, 1.0, z.copy(), z.copy(), np.zeros((3, n)), True, frames,
-        np.eye(n), z, 0, 1, params, jac, caps,
-    )  # fmt: skip
+    bounds = (z, z, z, 1e-3, limits, 1.0, z.copy(), z.copy(), np.zeros((3, n)))
+    bounds_and_caps(bounds, True, (frames, np.eye(n), z, 0, 1, params, jac, caps))
     joint_torque_add(frames, axes, 1, np.zeros(3), np.zeros(3), 0.0, np.zeros(n), np.zeros(n))
     point_speed(frames, axes, 1, np.zeros(3), np.zeros(n))
