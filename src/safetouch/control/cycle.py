@@ -1,10 +1,10 @@
 """What one control cycle knows: the measured inputs, checked and in the base frame.
 
-:func:`invalid_input` refuses a cycle's inputs (NaN/inf, wrong shapes) before anything
-uses them; :class:`Sensing` then expresses the contacts in the base frame from the measured
-configuration and sorts them by their cuff's declared ``role`` (``robots/*.toml``,
-``docs/robot-format.md``), so which cuff moves the elbow and which guides the hand is
-data, not code.
+:func:`invalid_input` says why a cycle's inputs (NaN/inf, wrong shapes) cannot be used;
+:class:`Sensing` runs its tests (most inside its compiled call), expresses the contacts
+in the base frame from the measured configuration and sorts them by their cuff's
+declared ``role`` (``robots/*.toml``, ``docs/robot-format.md``), so which cuff moves the
+elbow and which guides the hand is data, not code.
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ class Cycle:
     """The inputs of one cycle, as every unit of the cycle sees them.
 
     The k skin contacts are arrays in the base frame, row c for ``contacts[c]``
-    (computed in one compiled call, :mod:`~safetouch.control.cycle_kernels`).
+    (computed in one compiled call, :mod:`~safetouch.control.cycle_kernels`). The
+    frames and the contacts' arrays are :class:`Sensing`'s buffers, valid for this cycle:
+    the next cycle overwrites them (copy what must outlive it).
 
     Attributes:
         t: cycle time (s).
@@ -161,6 +163,12 @@ class Sensing:
         c = robot.chain
         self._chain = (c.B_first, c.C_next_T, c.C_tool_T, c.C_link_T)
         self._tool = np.empty((4, 4))
+        self._F = np.empty((robot.dof, 4, 4))  # the link frames, overwritten every cycle
+        self._buffers: dict[int, _ContactBuffers] = {}  # k contacts → the cycle's arrays
+        # the contacts' roles (None: below the release force) → touching, rows
+        self._touching: dict[
+            tuple[str | None, ...], tuple[dict[str, IntArray], dict[str, slice]]
+        ] = {}
         self._zero = np.zeros(n)  # τ_skin of an untouched cycle (writable: one kernel type)
         safetouch.jit.warm_up(_KERNELS)
         k = safetouch.jit.kernels(_KERNELS)
@@ -169,10 +177,10 @@ class Sensing:
         # entry points (``safetouch.jit.entry_point``) skip numba's dispatch.
         z, e = np.zeros(n), np.zeros((1, 3))
         self._frames = safetouch.jit.entry_point(
-            k.frames_into, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
+            k.frames_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))
         )
         self._sense = safetouch.jit.entry_point(
-            k.sense_into, z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4)),
+            k.sense_into, (z, z, z, self._chain, np.empty((4, 4)), np.empty((n, 4, 4))),
             self._axes, np.zeros(1, dtype=np.int64), e, e.copy(), np.zeros(1), e.copy(),
             e.copy(), e.copy(), np.zeros(1), z.copy(), z.copy(),
         )  # fmt: skip
@@ -185,69 +193,136 @@ class Sensing:
         hand: HandState,
         alpha: float,
         q_cmd: FloatArray,
-    ) -> Cycle:
-        """The cycle's view of the inputs (already passed by :func:`invalid_input`);
-        ``q_cmd`` (n,) C-ordered float64 is the last command (for the tracking error).
+    ) -> Cycle | None:
+        """The cycle's view of the inputs, or None where :func:`invalid_input` refuses
+        them (it gives the reason); ``q_cmd`` (n,) C-ordered float64 is the last command
+        (for the tracking error).
 
         ``q`` and ``qd`` become C-contiguous float64 (the one layout the cycle's kernels
-        are compiled for; a copy only if they were not). In one compiled call
-        (:func:`~safetouch.control.cycle_kernels.sense_into`): the link frames T_i of
-        ``q``, the tracking error, and the k contacts in the base frame,
-        p = R_i p_link + o_i and n = R_i n_link (``SkinContact.in_base``'s arithmetic,
-        bit for bit), their force vectors, the speed of the arm's surface under each —
-        Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the link's spatial twist at the point — and the skin's
-        joint torque Σ J_cᵀ f.
+        are compiled for; a copy only if they were not). Their shapes, the torques, the
+        time and the stamp are checked here; in one compiled call
+        (:func:`~safetouch.control.cycle_kernels.sense_into`): the finiteness of q, q̇
+        and the contacts (``invalid_input``'s sums), the link frames T_i of ``q``, the
+        tracking error, and the k contacts in the base frame, p = R_i p_link + o_i and
+        n = R_i n_link (``SkinContact.in_base``'s arithmetic, bit for bit), their force
+        vectors, the speed of the arm's surface under each — Σⱼ≤ᵢ (vⱼ + ωⱼ × p) q̇ⱼ, the
+        link's spatial twist at the point — and the skin's joint torque Σ J_cᵀ f.
 
         Raises:
-            SkinError: a contact on a link the robot does not have.
+            SkinError: a contact on a link the robot does not have (inputs otherwise
+                valid).
         """
         q = np.ascontiguousarray(state.q, dtype=float)
         qd = np.ascontiguousarray(state.qd, dtype=float)
-        F = np.empty((self._dof, 4, 4))
-        tau = None if state.tau is None else np.ascontiguousarray(state.tau, dtype=float)
+        n = self._dof
+        if (
+            q.shape != (n,)
+            or qd.shape != (n,)
+            or not (math.isfinite(t) and math.isfinite(skin.stamp))
+        ):
+            return None
+        tau = None
+        if state.tau is not None:
+            tau = np.ascontiguousarray(state.tau, dtype=float)
+            if tau.shape != (n,) or not _finite(tau):
+                return None
+        F = self._F
         contacts = skin.contacts
         k = len(contacts)
         if not k:
-            err = float(self._frames(q, q_cmd, self._chain, self._tool, F))
+            err = float(self._frames(q, qd, q_cmd, self._chain, self._tool, F))
+            if err != err and invalid_input(state, skin, t, n) is not None:  # NaN
+                return None
             e, z = _EMPTY3, self._zero
             return Cycle(
                 t, q, qd, skin, F, contacts, _NONE, e, e, e, _EMPTY, {}, z, z, err, hand,
                 alpha, tau=tau,
             )  # fmt: skip
+        bufs = self._buffers.get(k)
+        if bufs is None:
+            bufs = self._buffers[k] = _ContactBuffers.of(k, n)
         index, roles, release = self._link_index, self.roles, self.release_force
-        links = np.empty(k, dtype=np.int64)
-        forces = np.empty(k)
-        local = np.empty((2, k, 3))  # rows: the points, then the normals (link frames)
-        found: dict[str, list[int]] = {}
+        links, forces = bufs.links, bufs.forces
+        point_rows, normal_rows = bufs.point_rows, bufs.normal_rows
+        pressed: list[str | None] = []
         # one pass over the contacts (an element or row at a time: cheaper for a few
         # contacts than building arrays from lists of arrays)
-        for m, c in enumerate(contacts):
-            i = index.get(c.link)
-            if i is None:
-                raise SkinError(
-                    f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
-                    f"(cuff {c.cuff!r})"
-                )
-            links[m] = i
-            f = c.force
-            forces[m] = f
-            local[0, m] = c.point
-            local[1, m] = c.normal
-            if f >= release:
-                found.setdefault(roles.get(c.cuff, "none"), []).append(m)
-        touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
-        # a role's contacts are usually consecutive (one cuff's, or the only one): rows
-        # of the contact arrays as a view then, not a copy
-        rows = {r: slice(ix[0], ix[-1] + 1) for r, ix in found.items() if ix[-1] - ix[0] < len(ix)}
-        points, normals, vectors = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
-        speeds, tau_skin, tangential = np.empty(k), np.empty(self._dof), np.empty(self._dof)
+        try:
+            for m, c in enumerate(contacts):
+                i = index.get(c.link)
+                if i is None:
+                    raise SkinError(
+                        f"SkinContact.link = {c.link!r}: no such link on {self.robot.name} "
+                        f"(cuff {c.cuff!r})"
+                    )
+                links[m] = i
+                f = c.force
+                forces[m] = f
+                point_rows[m][...] = c.point  # (into a row view: cheaper than [m] = )
+                normal_rows[m][...] = c.normal
+                pressed.append(roles.get(c.cuff, "none") if f >= release else None)
+        except (SkinError, ValueError, TypeError):
+            if invalid_input(state, skin, t, n) is not None:  # a NaN comes first
+                return None
+            raise
+        key = tuple(pressed)
+        touch = self._touching.get(key)
+        if touch is None:
+            touch = self._touching[key] = _touching_of(key)
         err = self._sense(
-            q, qd, q_cmd, self._chain, self._tool, F, self._axes, links, local[0], local[1],
-            forces, points, normals, vectors, speeds, tau_skin, tangential,
+            (q, qd, q_cmd, self._chain, self._tool, F), self._axes, links, bufs.points_link,
+            bufs.normals_link, forces, bufs.points, bufs.normals, bufs.vectors, bufs.speeds,
+            bufs.tau_skin, bufs.tangential,
         )  # fmt: skip
+        if err != err and invalid_input(state, skin, t, n) is not None:  # NaN
+            return None
         cycle = Cycle(
-            t, q, qd, skin, F, contacts, links, points, normals, vectors, speeds, touching,
-            tau_skin, tangential, float(err), hand, alpha, tau=tau,
+            t, q, qd, skin, F, contacts, links, bufs.points, bufs.normals, bufs.vectors,
+            bufs.speeds, touch[0], bufs.tau_skin, bufs.tangential, float(err), hand, alpha,
+            tau=tau,
         )  # fmt: skip
-        cycle._rows = rows
+        cycle._rows = touch[1]
         return cycle
+
+
+@dataclass(frozen=True, slots=True)
+class _ContactBuffers:
+    """The arrays of a cycle with k contacts (``Sensing``'s, overwritten every cycle)."""
+
+    links: IntArray
+    forces: FloatArray
+    points_link: FloatArray
+    normals_link: FloatArray
+    points: FloatArray
+    normals: FloatArray
+    vectors: FloatArray
+    speeds: FloatArray
+    tau_skin: FloatArray
+    tangential: FloatArray
+    point_rows: tuple[FloatArray, ...]  # the rows of points_link, as views
+    normal_rows: tuple[FloatArray, ...]  # the rows of normals_link, as views
+
+    @classmethod
+    def of(cls, k: int, n: int) -> _ContactBuffers:
+        e = np.empty
+        points_link, normals_link = e((k, 3)), e((k, 3))
+        return cls(
+            e(k, dtype=np.int64), e(k), points_link, normals_link, e((k, 3)), e((k, 3)),
+            e((k, 3)), e(k), e(n), e(n), tuple(points_link), tuple(normals_link),
+        )  # fmt: skip
+
+
+def _touching_of(
+    pressed: tuple[str | None, ...],
+) -> tuple[dict[str, IntArray], dict[str, slice]]:
+    """``Cycle.touching`` and ``Cycle._rows`` of contacts pressed on cuffs of the roles
+    ``pressed`` (None: below the release force), in contact order."""
+    found: dict[str, list[int]] = {}
+    for m, role in enumerate(pressed):
+        if role is not None:
+            found.setdefault(role, []).append(m)
+    touching = {r: np.array(ix, dtype=np.int64) for r, ix in found.items()}
+    # a role's contacts are usually consecutive (one cuff's, or the only one): rows
+    # of the contact arrays as a view then, not a copy
+    rows = {r: slice(ix[0], ix[-1] + 1) for r, ix in found.items() if ix[-1] - ix[0] < len(ix)}
+    return touching, rows
