@@ -125,6 +125,41 @@ def test_sensed_contacts_are_in_base(name: str) -> None:
         assert sum(len(v) for v in cycle.touching.values()) == sum(c.force >= 1.0 for c in contacts)
 
 
+def test_sensing_keeps_a_bounded_pattern_cache_and_sorts_every_pattern(
+    cora: safetouch.Robot,
+) -> None:
+    """Ten contacts pressed at random: ~2¹⁰ patterns of pressed roles, more than the cache
+    keeps; each cycle's ``touching`` is still exactly the pressed contacts by role."""
+    from safetouch.control import cycle as cycle_module
+
+    sensing = Sensing(cora, release_force=1.0)
+    hand = ControllerState.empty(cora.dof, cora.description.n_prefix).hand
+    q = np.zeros(cora.dof)
+    cuffs = cora.description.cuffs
+    rng = np.random.default_rng(7)
+    for _ in range(600):
+        contacts = []
+        for m in range(10):
+            cuff = cuffs[m % len(cuffs)]
+            force = float(rng.choice([0.5, 5.0]))
+            point = cuff.origin + cuff.radius * cuff.zero
+            contacts.append(SkinContact(cuff.name, cuff.link, point, -cuff.zero, force, 0, 0.0))
+        cycle = sensing.cycle(
+            JointState(0.0, q, np.zeros(cora.dof)), SkinInput(0.0, tuple(contacts)), 0.0, hand,
+            0.0, q,
+        )  # fmt: skip
+        assert cycle is not None
+        want: dict[str, list[int]] = {}
+        for m, c in enumerate(contacts):
+            if c.force >= 1.0:
+                want.setdefault(sensing.roles[c.cuff], []).append(m)
+        assert {r: list(ix) for r, ix in cycle.touching.items()} == want
+        for role in want:
+            points, _ = cycle.push_arrays(role)
+            np.testing.assert_array_equal(points, cycle.points[cycle.touching[role]])
+        assert len(sensing._touching) <= cycle_module._TOUCHING_PATTERNS
+
+
 def test_sensing_refuses_exactly_what_invalid_input_refuses(cora: safetouch.Robot) -> None:
     """The sensing kernel's finiteness test (q, q̇, each contact's force, point and
     normal) and its checks of the shapes, torques, time and stamp refuse a cycle

@@ -108,6 +108,9 @@ class Cycle:
         return self.points[ix], self.force_vectors[ix]
 
 
+_TOUCHING_PATTERNS = 256
+"""The most patterns of pressed roles :class:`Sensing` keeps (there are 4^k for k contacts)."""
+
 _NONE = np.zeros(0, dtype=np.int64)  # writable, as every index array the kernels take
 _EMPTY = np.zeros(0)
 _EMPTY3 = np.zeros((0, 3))
@@ -268,6 +271,8 @@ class Sensing:
         key = tuple(pressed)
         touch = self._touching.get(key)
         if touch is None:
+            if len(self._touching) >= _TOUCHING_PATTERNS:  # many contacts, many patterns:
+                self._touching.clear()  # a bounded cache, not one that grows all session
             touch = self._touching[key] = _touching_of(key)
         err = self._sense(
             (q, qd, q_cmd, self._chain, self._tool, F), self._axes, links, bufs.points_link,
