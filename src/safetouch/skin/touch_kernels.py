@@ -22,6 +22,7 @@ serve :func:`~safetouch.skin.calibration.raw_features` and
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
@@ -424,24 +425,28 @@ def decode(*args: Any) -> None:
     decode_frames(*args)
 
 
-def _decode_shapes() -> tuple[tuple[int, str, str], ...]:
-    """(argument index, name, shape kind) of every array :func:`decode` takes, in order:
-    "kp" (k, P), "k" (k,), "p" (P,), "p6" (P, 6), "map" (P, K ≥ 2; a map's y as its x)."""
-    outs = ("touched_out", "u_out", "v_out", "force_out", "fault_out", "ready_out")
-    cal = [
-        ("cal_" + f, "map" if f[-2:] in ("_x", "_y") else "p") for f in StackedCalibration._fields
-    ]
-    state = [("s_" + f, "p6" if f in ("prev", "run") else "p") for f in TouchState._fields]
-    named = [(n, "k" if n == "ready_out" else "kp") for n in outs] + cal
-    first_state = 16 + len(cal) + len(TouchParams._fields)
-    return (
-        *((10 + i, n, kind) for i, (n, kind) in enumerate(named)),
-        *((first_state + i, n, kind) for i, (n, kind) in enumerate(state)),
-    )
+def _shape_kind(name: str) -> str | None:
+    """The shape an argument of :func:`decode_frames` named ``name`` must have: "kp"
+    (k, P), "k" (k,), "p" (P,), "p6" (P, 6), "map" (P, K ≥ 2; a map's y as its x), or
+    None (a scalar or a parameter)."""
+    if name == "ready_out":
+        return "k"
+    if name.endswith("_out"):
+        return "kp"
+    if name.startswith("cal_"):
+        return "map" if name[-2:] in ("_x", "_y") else "p"
+    if name.startswith("s_"):
+        return "p6" if name in ("s_prev", "s_run") else "p"
+    return None
 
 
-_DECODE_SHAPES = _decode_shapes()
-_N_ARGS = _DECODE_SHAPES[-1][0] + 1
+_DECODE_PARAMS = tuple(inspect.signature(decode_frames.py_func).parameters)
+_DECODE_SHAPES = tuple(
+    (i, name, kind) for i, name in enumerate(_DECODE_PARAMS) if (kind := _shape_kind(name))
+)
+"""(argument index, name, shape kind) of every array :func:`decode` takes, in order (from
+the loop's own parameter names: no offsets to keep in step with its signature)."""
+_N_ARGS = len(_DECODE_PARAMS)
 
 
 def _check_decode(args: tuple[Any, ...]) -> None:
