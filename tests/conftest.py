@@ -168,10 +168,12 @@ def pytest_configure(config: pytest.Config) -> None:
     """Under pytest-xdist, fill numba's kernel cache once, before the tests that need it:
     otherwise each worker (and each process a test starts) compiles the same kernels at
     the same moment and they write the same cache files together. One warm-up process
-    per worker shares the kernel modules out (each claims the next one, the largest
-    first), so the compile uses every core. The warm-up runs beside the tests that need
-    no kernels of this checkout (the clean-venv wheel test builds and installs its wheel
-    meanwhile); every other test waits for it (:func:`pytest_runtest_setup`)."""
+    per worker shares the kernel modules out (each claims the next one whose own kernel
+    imports are warmed, the longest chain of modules waiting on it first), so the compile
+    uses every core and no two processes compile the same dependency. The warm-up runs
+    beside the tests that need no kernels of this checkout (the clean-venv wheel test
+    builds and installs its wheel meanwhile); every other test waits for it
+    (:func:`pytest_runtest_setup`)."""
     workers = config.getoption("numprocesses", None)
     if hasattr(config, "workerinput") or not workers:
         return
