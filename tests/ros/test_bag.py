@@ -199,13 +199,14 @@ def _matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
 
 def _small_bag(folder: Path) -> Path:
     """A bag of 5 joint states at 500 Hz and one string, written message by message."""
+    from safetouch.ros import cdr
     from safetouch.ros import messages as M
     from safetouch.ros.bag import BagRecorder
 
     with BagRecorder(folder) as bag:
         for k in range(5):
             t = 0.002 * k
-            data = M.serialize(M.joint_state(t, ["a", "b"], [t, -t], [1.0, 2.0]))
+            data = cdr.joint_state(t, ["a", "b"], [t, -t], [1.0, 2.0])
             bag.write("/joint_states", "sensor_msgs/msg/JointState", round(t * 1e9), data)
         bag.write("/note", "std_msgs/msg/String", 9_000_000, M.serialize(M.string("x")))
         with pytest.raises(BagError, match="/joint_states is sensor_msgs/msg/JointState"):

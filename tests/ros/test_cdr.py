@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference_messages as ref_msgs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -31,7 +32,7 @@ def test_joint_states_are_rosbags_bytes_and_read_back(
 ) -> None:
     t, names, (q, qd, eff), frame = msg
     got = cdr.joint_state(t, names, q, qd, eff, frame)
-    assert got == messages.serialize(messages.joint_state(t, names, q, qd, eff, frame))
+    assert got == messages.serialize(ref_msgs.joint_state(t, names, q, qd, eff, frame))
     t2, names2, *arrays = cdr.read_joint_state(got)
     ref = messages.deserialize(got, "sensor_msgs/msg/JointState")
     assert t2 == ref.header.stamp.sec + 1e-9 * ref.header.stamp.nanosec and names2 == names
@@ -68,7 +69,7 @@ def test_multi_arrays_are_rosbags_bytes_and_read_back(
 
 def test_big_endian_payloads_are_read_by_rosbags_and_truncated_ones_are_errors() -> None:
     ts = messages.typestore()
-    msg = messages.joint_state(1.5, ["a", "b"], [1.0, 2.0], [3.0, 4.0])
+    msg = ref_msgs.joint_state(1.5, ["a", "b"], [1.0, 2.0], [3.0, 4.0])
     big = bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState", little_endian=False))
     assert big[:2] == b"\x00\x00"
     t, names, q, qd, eff = cdr.read_joint_state(big)

@@ -10,6 +10,7 @@ from hypothesis.extra.numpy import arrays
 
 from safetouch.errors import MessageError
 from safetouch.model.lie import exp_so3
+from safetouch.ros import cdr
 from safetouch.ros import messages as M
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
@@ -34,7 +35,7 @@ def _seconds(ts: M.Message) -> float:
 def test_joint_state_round_trip(t: float, joints: list[str], data: st.DataObject) -> None:
     n = len(joints)
     q, qd, tau = (data.draw(arrays(np.float64, n, elements=finite)) for _ in range(3))
-    back = _roundtrip(M.joint_state(t, joints, q, qd, tau))
+    back = M.deserialize(cdr.joint_state(t, joints, q, qd, tau), "sensor_msgs/msg/JointState")
     assert back.name == joints
     np.testing.assert_array_equal(back.position, q)
     np.testing.assert_array_equal(back.velocity, qd)
@@ -166,8 +167,8 @@ def test_serialize_series_equals_one_by_one(t: np.ndarray, data: st.DataObject) 
     q = data.draw(arrays(np.float64, (rows, 3), elements=finite))
     f = data.draw(arrays(np.float64, (rows, 3), elements=finite))
     joints = ["j1", "j2", "j3"]
-    fast = M.serialize_series(M.joint_state, {"t": t, "position": q, "effort": f}, names=joints)
-    slow = [M.serialize(M.joint_state(t[i], joints, q[i], None, f[i])) for i in range(rows)]
+    fast = M.serialize_series(cdr.joint_state, {"t": t, "position": q, "effort": f}, names=joints)
+    slow = [cdr.joint_state(t[i], joints, q[i], None, f[i]) for i in range(rows)]
     assert fast == slow
     fast = M.serialize_series(
         M.wrench_stamped, {"t": t, "force": q, "torque": f}, frame_id="forearm"
@@ -193,7 +194,6 @@ def test_names_and_hashes() -> None:
     [
         (lambda: M.stamp(-1.0), "t = -1.0"),
         (lambda: M.stamp(float("nan")), "finite"),
-        (lambda: M.joint_state(0.0, ["a", "b"], [1.0]), "position: 1 values for 2 joints"),
         (lambda: M.type_hash("std_msgs/msg/Nope"), "not a ROS 2 Jazzy message type"),
         (lambda: M.diagnostic_status("x", 7, ""), "level = 7"),
         (

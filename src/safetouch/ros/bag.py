@@ -41,6 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 from safetouch.errors import BagError
+from safetouch.ros import cdr
 from safetouch.ros import messages as M
 
 if TYPE_CHECKING:
@@ -311,7 +312,7 @@ def _joints(rec: Recording, out: TopicMessages) -> None:
         cols.update(
             {k: v for k, v in ((k, present(a)) for k, a in arrays.items()) if v is not None}
         )
-        data = M.serialize_series(M.joint_state, cols, names=names)
+        data = M.serialize_series(cdr.joint_state, cols, names=names)
         out.add(topic, "sensor_msgs/msg/JointState", t, data)
 
 

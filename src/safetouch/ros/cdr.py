@@ -203,7 +203,8 @@ def joint_state(
 ) -> bytes:
     """The CDR of a ``sensor_msgs/msg/JointState`` at ``t`` (s): positions (rad),
     velocities (rad/s), efforts (N·m) of the joints ``names`` (a missing array empty) —
-    the bytes ``messages.serialize(messages.joint_state(...))`` gives.
+    the bytes rosbags serialises that message to (the tests' oracle). The one writer of
+    joint states: the live nodes send it, bags hold it (``messages.serialize_series``).
 
     Raises:
         MessageError: an array whose length is not the joints', or a bad stamp.

@@ -6,7 +6,10 @@ Messages are the dataclasses of rosbags' typestore for ROS 2 Jazzy
 time in s, ``T_a_b`` poses) to message objects; :func:`serialize` turns a message into its
 CDR bytes (little endian, with the 4-byte encapsulation header, as on the wire and in a
 bag) and :func:`serialize_series` does the same for a whole time series of fixed-layout
-messages at once (a byte template with the numbers patched in by numpy).
+messages at once (a byte template with the numbers patched in by numpy). The live nodes'
+per-period messages (``sensor_msgs/msg/JointState`` among them) are written by
+:mod:`safetouch.ros.cdr` instead, byte for byte the same; :func:`serialize_series` takes
+those writers too, so a bag's joint states come from the same writer as the wire's.
 
 Names for the wire: :func:`type_name` (``sensor_msgs/msg/JointState``),
 :func:`dds_type_name` (``sensor_msgs::msg::dds_::JointState_``, as in rmw_zenoh's key
@@ -27,7 +30,6 @@ import numpy as np
 import numpy.typing as npt
 
 from safetouch.errors import MessageError
-from safetouch.ros.cdr import joint_array
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -279,26 +281,6 @@ def float64_multi_array(data: npt.ArrayLike, label: str = "") -> Message:
     return _cls("std_msgs/msg/Float64MultiArray")(layout=layout, data=a)
 
 
-def joint_state(
-    t: float | Message,
-    names: Sequence[str],
-    position: npt.ArrayLike | None = None,
-    velocity: npt.ArrayLike | None = None,
-    effort: npt.ArrayLike | None = None,
-    frame_id: str = "",
-) -> Message:
-    """``sensor_msgs/JointState`` at ``t`` (s): positions (rad), velocities (rad/s) and
-    efforts (N·m) of the joints ``names``; a missing array is sent empty."""
-    n = len(names)
-    return _cls("sensor_msgs/msg/JointState")(
-        header=header(t, frame_id),
-        name=[str(s) for s in names],
-        position=joint_array(position, n, "position"),
-        velocity=joint_array(velocity, n, "velocity"),
-        effort=joint_array(effort, n, "effort"),
-    )
-
-
 def tf_message(
     t: float | Message,
     parents: Sequence[str],
@@ -462,9 +444,11 @@ def diagnostic_array(t: float | Message, statuses: Sequence[Message]) -> Message
 # --- many messages at once ------------------------------------------------------------
 
 #: Marker patterns that stand for the numbers of a template (never valid data values:
-#: floats near 1e300, a stamp of 1.5e9 s with an odd nanosecond count).
+#: floats near 1e300; a stamp of 23294 s with an odd nanosecond count, given to the
+#: builder as the time ``_MARK_T`` (s), exact to the nanosecond in a float64).
 _FLOAT_MARK = 0x7E5A_0000_0000_00A5
-_MARK_SEC, _MARK_NSEC = 0x5AFE_1234, 0x3A1B_2C3D
+_MARK_SEC, _MARK_NSEC = 0x5AFE, 0x3A1B_2C3D
+_MARK_T = _MARK_SEC + _MARK_NSEC * 1e-9
 
 
 def _float_marks(first: int, shape: tuple[int, ...]) -> npt.NDArray[np.float64]:
@@ -482,7 +466,7 @@ def _find_all(data: bytes, pattern: bytes) -> list[int]:
 
 
 def serialize_series(
-    build: Callable[..., Message],
+    build: Callable[..., Message | bytes],
     columns: Mapping[str, npt.ArrayLike],
     **static: object,
 ) -> list[bytes]:
@@ -494,7 +478,8 @@ def serialize_series(
     :func:`serialize` of each message, hundreds of times faster.
 
     Args:
-        build: a builder of this module (its stamp argument is ``t``).
+        build: a builder of this module, or a CDR writer of :mod:`safetouch.ros.cdr`
+            (bytes; e.g. ``cdr.joint_state``); its stamp argument is ``t`` (s).
         columns: ``t`` (T,) sim times (s) and float columns (T, ...), each passed to
             ``build`` row by row (a row is a float or an array) and written unchanged
             into the message.
@@ -514,13 +499,14 @@ def serialize_series(
     first = 0
     for name, col in cols.items():
         if name == "t":
-            marks[name] = _cls("builtin_interfaces/msg/Time")(sec=_MARK_SEC, nanosec=_MARK_NSEC)
+            marks[name] = _MARK_T
             continue
         m = _float_marks(first, col.shape[1:])
         first += m.size
         marks[name] = float(m) if m.ndim == 0 else m
         values.append(col.reshape(rows, -1))
-    template = serialize(build(**marks, **static))
+    built = build(**marks, **static)
+    template = built if isinstance(built, bytes) else serialize(built)
     offsets: list[int] = []
     for m in (np.atleast_1d(marks[k]).ravel() for k in cols if k != "t"):
         for mark in m:
@@ -561,7 +547,6 @@ __all__ = [
     "float64",
     "float64_multi_array",
     "header",
-    "joint_state",
     "message_definition",
     "nanoseconds",
     "point",
