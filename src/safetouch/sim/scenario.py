@@ -205,6 +205,8 @@ _FIELDS = tuple(
 _OBSTACLE_FIELDS = ("name", "kind", "a", "b", "radius", "known")
 _HUMAN_FIELDS = tuple(f.name for f in fields(HumanSpec))
 _HUMAN_NUMBERS = {f.name: f for f in fields(HumanSpec) if "lo" in f.metadata}
+#: ``[human]``'s switches and their defaults, HumanSpec's own.
+_HUMAN_SWITCHES = {f.name: cast(bool, f.default) for f in fields(HumanSpec) if f.type == "bool"}
 _MOVING_ONLY = ("start", "speed")
 #: The prefix and suffix of a per-body peak contact force metric
 #: (``peak_contact_force_<body>_n``).
@@ -261,8 +263,9 @@ def _human(r: FieldReader, data: dict[str, Any]) -> HumanSpec | None:
     w = "human"
     h = r.table(data, "human", "", "[human]")
     r.keys(h, _HUMAN_FIELDS, w)
-    moving = r.boolean(h, "moving", w, False)
-    pinch = r.boolean(h, "pinch", w, False)
+    moving, pinch, follow = (
+        r.boolean(h, k, w, _HUMAN_SWITCHES[k]) for k in ("moving", "pinch", "follow")
+    )
     if moving and pinch:
         raise r.fail(f"{w}.pinch", "a hand either moves into the arm or pinches, not both")
     if not moving:
@@ -297,7 +300,7 @@ def _human(r: FieldReader, data: dict[str, Any]) -> HumanSpec | None:
         press_start=number("press_start"),
         ramp=number("ramp"),
         hold=number("hold", positive=moving),
-        follow=r.boolean(h, "follow", w, True),
+        follow=follow,
         moving=moving,
         start=r.point(h, "start", w) if still else (0.0, 0.0, 0.0),
         speed=number("speed", positive=moving, required=moving),
