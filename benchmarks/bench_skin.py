@@ -165,6 +165,39 @@ def bench_calls(quick: bool) -> list[tuple[str, float, float, float | None]]:
     return rows
 
 
+# -- the chain of one board tick ----------------------------------------------------------------
+def bench_tick(quick: bool) -> list[tuple[str, int, float, float]]:
+    """The skin chain of one board tick in a simulation (``SkinBridge.sense`` after a
+    physics step, then ``SkinBridge.read``: pad model → frame → bytes → frame decoder →
+    touch decoder → contacts), fig8 (CORA, 32 pads) at rest (t = 0.3 s, nobody touching)
+    and while the person presses the upper arm (t = 1.0 s): (scene, contacts, µs per
+    tick — the minimum over blocks of 20 ticks of their mean, and the median)."""
+    from safetouch.sim.runner import Simulation
+    from safetouch.sim.scenario import load_scenario
+
+    sim = Simulation(load_scenario("fig8"), seed=0)
+    skin, d = sim.skin, sim.data
+    blocks, size = (100, 20) if quick else (300, 20)
+
+    def block() -> float:
+        t0 = time.perf_counter_ns()
+        for _ in range(size):
+            skin.sense(d)
+            skin.read()
+        return (time.perf_counter_ns() - t0) / size / 1e3
+
+    rows = []
+    for scene, until in (("fig8 at rest", 0.3), ("fig8 pressed", 1.0)):
+        while d.time < until:
+            sim.cycle()
+        contacts = len(sim.contacts)
+        for _ in range(10):
+            block()
+        times = [block() for _ in range(blocks)]
+        rows.append((scene, contacts, min(times), float(np.median(times))))
+    return rows
+
+
 # -- measurements ----------------------------------------------------------------------------
 def stream(pads: int, frames: int) -> bytes:
     rng = np.random.default_rng(0)
@@ -293,8 +326,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--quick", action="store_true", help="small sizes, 2 s pty run")
     ap.add_argument("--pty-seconds", type=float, default=None, help="pty run length (s)")
+    ap.add_argument("--tick", action="store_true", help="only the chain of one board tick")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
+
+    print("the skin chain of one board tick (sense + read, 32 pads; µs, blocks of 20 ticks)")
+    print(f"{'scene':20s} {'contacts':>8s} {'min':>8s} {'median':>8s}")
+    for scene, contacts, best, median in bench_tick(args.quick):
+        print(f"{scene:20s} {contacts:8d} {best:8.1f} {median:8.1f}")
+    if args.tick:
+        return 0
+    print()
 
     print("per-call cost of the simulation's skin chain, 32 pads (µs per call, best of rounds)")
     print(f"{'stage':42s} {'now':>8s} {'numpy':>9s} {'× faster':>9s} {'target':>8s}")

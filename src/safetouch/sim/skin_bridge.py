@@ -5,16 +5,17 @@ on the cuff geoms (``mj_contactForce``: normal force in the contact frame, first
 component), maps each contact point into its cuff's link frame and onto a pad
 (:func:`~safetouch.skin.surface_to_pad`), and samples the foam pad model
 (:class:`~safetouch.skin.SimulatedSkin`) with the force-weighted touch of every pad. The
-board frame is encoded (:func:`~safetouch.skin.encode_frame`) into a byte stream. A
-sample's inputs are taken at its physics step; its pad model and frame are computed when
+board frame is encoded into a byte stream. A sample's inputs (per pad the sums Σ N,
+Σ N·u, Σ N·v) are taken at its physics step; its pad model and frame are computed when
 the bytes are wanted (:meth:`SkinBridge.read`, :meth:`SkinBridge.take_bytes`, a fault
 injected, or :data:`PENDING_SAMPLES` samples pending), all pending samples in one
-compiled call (:meth:`~safetouch.skin.SimulatedSkin.step_many`,
-:func:`~safetouch.skin.encode_frames`): the same counts, noise and bytes as one sample
-and frame per step, without two Python→kernel round trips per physics step.
-:meth:`SkinBridge.read` is the host side: :class:`~safetouch.skin.FrameDecoder` →
-:class:`~safetouch.skin.TouchDecoder` (calibrated on this board) →
-:meth:`~safetouch.skin.SkinLayout.contacts` — exactly what runs against a real board.
+compiled call from the sums to the bytes (:meth:`~safetouch.skin.SimulatedSkin.sample_frames`):
+the same counts, noise and bytes as one :meth:`~safetouch.skin.SimulatedSkin.step` and
+:func:`~safetouch.skin.encode_frame` per step, without two Python→kernel round trips per
+physics step.
+:meth:`SkinBridge.read` is the host side (:class:`~safetouch.skin.BoardHost`):
+:class:`~safetouch.skin.FrameDecoder` → :class:`~safetouch.skin.TouchDecoder` (calibrated
+on this board) → the cuffs' contacts — exactly what runs against a real board.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from safetouch.model.robot import Robot
 from safetouch.sim.world import World
 from safetouch.skin import (
+    BoardHost,
     FrameDecoder,
     PadFault,
     SimulatedSkin,
@@ -34,7 +36,6 @@ from safetouch.skin import (
     SkinContact,
     SkinLayout,
     TouchDecoder,
-    encode_frames,
     fit_calibration,
     simulate_reference_samples,
     surface_to_pad,
@@ -77,7 +78,7 @@ class SkinBridge:
         self.seed = seed
         self.skin = SimulatedSkin(self.pad_count, seed=seed)
         if host:  # fit and warm up now, not inside the first cycle
-            _ = self.decoder, self.touch
+            _ = self.host  # its decoder and touch decoder with it
         cuffs = {c.name: c for c in robot.description.cuffs}
         self._body_of_cuff = {c.name: world.model.body(c.link).id for c in robot.description.cuffs}
         # geom id → index into self._cuffs, or -1 for every geom that is not a cuff
@@ -95,16 +96,14 @@ class SkinBridge:
         ]
         self._kernels = self.layout.kernels()
         self._where = (np.empty(1, dtype=np.int64), np.empty(1), np.empty(1))  # pad, u, v
-        # the pending samples' inputs, one row each: per-pad accumulators (N, N·u, N·v)
-        # and the board time (µs); rows [0, _pending) are taken, every other row is zero
+        # the pending samples' inputs, one row each: per-pad sums (N, N·u, N·v) and the
+        # board time (µs); rows [0, _pending) are taken, every other row is zero
         shape = (PENDING_SAMPLES, self.pad_count)
         self._force = np.zeros(shape)
         self._uf = np.zeros(shape)
         self._vf = np.zeros(shape)
         self._stamps = np.zeros(PENDING_SAMPLES, dtype=np.int64)
         self._pending = 0
-        self._touched = False  # a pending row has a force
-        self._centre = np.full(shape, 0.5)  # u, v of untouched samples
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
@@ -119,34 +118,32 @@ class SkinBridge:
         """The host's touch decoder, calibrated on this board (:func:`board_calibration`)."""
         return TouchDecoder(board_calibration(self.pad_count, self.seed))
 
+    @functools.cached_property
+    def host(self) -> BoardHost:
+        """The host's chain: :attr:`decoder` → :attr:`touch` → the layout's contacts."""
+        return BoardHost(self.layout, self.decoder, self.touch)
+
     def sense(self, data: mujoco.MjData) -> None:
         """One board sample from the current contacts (call after each physics step)."""
         k = self._pending
         if k == PENDING_SAMPLES:
             self.flush()
             k = 0
-        if data.ncon and self._accumulate(data, k):
-            self._touched = True
+        if data.ncon:
+            self._accumulate(data, k)
         self._stamps[k] = round(data.time * 1e6)
         self._pending = k + 1
 
     def flush(self) -> None:
-        """Compute the pending samples' pad counts and frames (into the byte stream)."""
+        """Compute the pending samples' pad counts and frames (into the byte stream): one
+        compiled call from the force sums to the bytes
+        (:meth:`~safetouch.skin.SimulatedSkin.sample_frames`, which also clears them)."""
         k = self._pending
         if not k:
             return
-        if self._touched:
-            force = self._force[:k]
-            touched = force > 0
-            u = np.divide(self._uf[:k], force, out=np.full(force.shape, 0.5), where=touched)
-            v = np.divide(self._vf[:k], force, out=np.full(force.shape, 0.5), where=touched)
-            channels = self.skin.step_many(u, v, force)
-            for acc in (self._force, self._uf, self._vf):
-                acc[:k] = 0.0
-            self._touched = False
-        else:  # nobody touched (the common case): no per-pad arithmetic at all
-            channels = self.skin.step_many(self._centre[:k], self._centre[:k], self._force[:k])
-        self._buffer += encode_frames(self._seq, self._stamps[:k], channels)
+        self._buffer += self.skin.sample_frames(
+            self._force, self._uf, self._vf, k, self._seq, self._stamps
+        )
         self._seq += k
         self._pending = 0
 
@@ -155,32 +152,29 @@ class SkinBridge:
         self.flush()  # the samples taken so far are without it
         self.skin.inject_fault(pad, fault)
 
-    def _accumulate(self, data: mujoco.MjData, row: int) -> bool:
+    def _accumulate(self, data: mujoco.MjData, row: int) -> None:
         """Add the normal force of each cuff contact to its pad (force-weighted u, v) in
-        pending sample ``row``.
-
-        Returns:
-            Whether any pad got a force.
-        """
-        m = self.world.model
+        pending sample ``row``."""
         index = self._cuff_index
-        locate, geos = self._kernels.surface_to_pad, self._kernels.geometry
-        where_pad, where_u, where_v = self._where
-        hit = False
+        contact = data.contact
         # a few contacts per step: a Python scan beats array calls on (ncon, 2)
-        for i, (g1, g2) in enumerate(data.contact.geom.tolist()):
+        for i, (g1, g2) in enumerate(contact.geom.tolist()):
             j = index[g1] if index[g1] >= 0 else index[g2]
             if j < 0:
                 continue
-            mujoco.mj_contactForce(m, data, i, self._f6)
+            mujoco.mj_contactForce(self.world.model, data, i, self._f6)
             fn = float(self._f6[0])
             if fn <= 0.0:
                 continue
             b = self._bodies[j]
             R = data.xmat[b].reshape(3, 3)
-            p_link = R.T @ (data.contact.pos[i] - data.xpos[b])
+            p_link = R.T @ (contact.pos[i] - data.xpos[b])
             # surface_to_pad of the one point, on the layout's compiled entry point
-            if locate(p_link[None], self._layout_cuff[j], where_pad, where_u, where_v, geos):
+            where_pad, where_u, where_v = self._where
+            if self._kernels.surface_to_pad(
+                p_link[None], self._layout_cuff[j], where_pad, where_u, where_v,
+                self._kernels.geometry,
+            ):  # fmt: skip
                 pad, uu, vv = surface_to_pad(self._cuffs[j], p_link[None])  # NaN: its warning
                 k = self.layout.board_pad(self._cuffs[j].name, int(pad[0]))
                 u, v = float(uu[0]), float(vv[0])
@@ -190,8 +184,6 @@ class SkinBridge:
             self._force[row, k] += fn
             self._uf[row, k] += fn * u
             self._vf[row, k] += fn * v
-            hit = True
-        return hit
 
     def take_bytes(self) -> bytes:
         """Every byte the board sent since the last call (what :meth:`read` decodes):
@@ -202,17 +194,13 @@ class SkinBridge:
         return out
 
     def read(self) -> tuple[list[SkinContact], tuple[str, ...]]:
-        """Decode every byte the board sent since the last call.
+        """Decode every byte the board sent since the last call
+        (:class:`~safetouch.skin.BoardHost`).
 
         Returns:
             The newest contacts and the pads' faults (texts).
         """
         self.flush()
-        frames = self.decoder.feed_batch(self._buffer)  # one batch: the pad count is fixed
+        out = self.host.read(self._buffer)
         self._buffer.clear()
-        if not frames:
-            return [], ()
-        batch = self.touch.update_frame_batch(frames[0])
-        row = batch.row(-1)
-        contacts = self.layout.contacts(row, int(frames[0].stamp_us[-1]) * 1e-6)
-        return (contacts if row.ready else []), row.fault_texts()
+        return out

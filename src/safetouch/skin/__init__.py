@@ -22,6 +22,7 @@ from safetouch.skin.cuff import (
     pad_surface,
     surface_to_pad,
 )
+from safetouch.skin.host import HOST_FRAMES, BoardHost
 from safetouch.skin.pad_model import (
     CHANNELS,
     ElectricalParameters,
@@ -66,8 +67,10 @@ __all__ = [
     "CHANNELS",
     "DEFAULT_READOUT",
     "FAULT_REASONS",
+    "HOST_FRAMES",
     "READOUTS",
     "BaseContact",
+    "BoardHost",
     "BoardProcess",
     "BoardSpec",
     "DecoderStats",

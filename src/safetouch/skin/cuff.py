@@ -362,6 +362,25 @@ class SkinLayout:
             nrm,
             geos,
         )
+        return self.contacts_at(m, order, pts, nrm, readings.force, stamp)
+
+    def contacts_at(
+        self,
+        m: int,
+        order: npt.NDArray[np.int64],
+        points: FloatArray,
+        normals: FloatArray,
+        force: FloatArray,
+        stamp: float,
+    ) -> list[SkinContact]:
+        """The contacts of ``contact_points``' result (:mod:`~safetouch.skin.cuff_kernels`):
+        its count ``m`` (≤ 0: none, or its error codes), the board pads ``order`` (P,) and
+        their ``points`` and ``normals`` (≥ m, 3), in link coordinates (m; the contacts
+        keep views of them), the pads' ``force`` (P,) (N), the frame's ``stamp`` (s).
+
+        Raises:
+            SkinError: a pad index outside its cuff (``contact_points``' error code).
+        """
         if m <= 0:
             if m == 0:
                 return []
@@ -370,7 +389,8 @@ class SkinLayout:
             cuff = self.cuffs[-1 - m]
             raise SkinError(f"cuff {cuff.name!r}: pad index outside 0…{cuff.pad_count - 1}")
         pads = order[:m].tolist()
-        forces = readings.force[order[:m]].tolist()
+        forces = force[order[:m]].tolist()
+        pts, nrm = points, normals
         cuffs = self.cuffs
         cuff_of = self.cuff_of_pad
         out = []

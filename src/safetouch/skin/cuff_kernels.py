@@ -185,19 +185,25 @@ def contact_points(
     return m
 
 
-@warm_up_hook
-def _warm_up() -> None:
-    """Compile (or load from the cache) the kernels for the argument types of
-    :mod:`safetouch.skin.cuff`."""
+def warm_up_geometry() -> tuple[Any, ...]:
+    """One cuff of one pad as the kernels take it (the fields of a :class:`CuffGeometry`):
+    the argument types the cuff kernels are warmed up with."""
     e = np.eye(3)
     one = np.ones(1)
     n1 = np.ones(1, dtype=np.int64)
     geo = CuffGeometry(
         np.zeros((1, 3)), e[2:].copy(), e[:1].copy(), e[1:2].copy(), one, one.copy(), n1, n1.copy()
     )
+    return tuple(geo)
+
+
+@warm_up_hook
+def _warm_up() -> None:
+    """Compile (or load from the cache) the kernels for the argument types of
+    :mod:`safetouch.skin.cuff`."""
     i = np.zeros(1, dtype=np.int64)
     f = np.zeros(1)
-    cuffs = tuple(geo)
+    cuffs = warm_up_geometry()
     surface_to_pad(np.ones((1, 3)), 0, i, f, f.copy(), cuffs)
     hits(np.ones(1, dtype=np.bool_), i)
     pad_surface(i, f, f.copy(), 0, np.empty((1, 3)), np.empty((1, 3)), cuffs)

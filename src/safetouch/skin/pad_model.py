@@ -49,9 +49,9 @@ value), ``saturated`` (a channel at full scale).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -78,6 +78,7 @@ ADC_MAX = 4095
 ADC_SCALE = 4096.0
 """Counts per V_ref (the ADC's full scale, 2¹²)."""
 _KERNELS = "safetouch.skin.pad_model_kernels"
+_BOARD_KERNELS = "safetouch.skin.board_kernels"
 
 FaultKind = Literal["open", "short", "stuck", "saturated"]
 FAULT_KINDS: tuple[str, ...] = ("open", "short", "stuck", "saturated")
@@ -293,6 +294,14 @@ def _per_pad(x: npt.ArrayLike, p: int) -> FloatArray:
     return np.array(np.broadcast_to(np.asarray(x, dtype=np.float64), (p,)))
 
 
+def _is_c_f64(a: object, shape: tuple[int, int]) -> bool:
+    """``a`` is a writable C-ordered float64 array of ``shape`` (what the kernels take)."""
+    if type(a) is not np.ndarray:
+        return False
+    f = a.flags
+    return a.dtype is _F64 and a.shape == shape and f.c_contiguous and f.writeable
+
+
 def _per_sample(x: npt.ArrayLike, p: int) -> FloatArray:
     """(k, p) contiguous float64 rows from a (k, p) array (a copy only where needed).
 
@@ -406,6 +415,8 @@ class SimulatedSkin:
         jit.warm_up(_KERNELS)  # compile or load the kernels now, not at the first sample
         own = type(self)._sample is SimulatedSkin._sample  # another readout has its own step
         self._step = jit.kernels(_KERNELS).step_entry(self._packed, self.dt) if own else None
+        self._frames: tuple[Any, tuple[np.ndarray, ...]] | None = None  # sample_frames'
+        self._checked: tuple[object, ...] = ()  # the sums sample_frames last checked
 
     # -- faults ----------------------------------------------------------------------
     def inject_fault(self, pad: int, fault: PadFault) -> None:
@@ -554,31 +565,154 @@ class SimulatedSkin:
         if self._step is None:  # another readout: its own step
             return np.array([self.step(uu[j], vv[j], ff[j]) for j in range(k)], np.uint16)
         out = np.empty((k, self.pad_count, N_CHANNELS), dtype=np.uint16)
-        kern_step = self._step
+        kern_step, noise, dt, packed = self._step, bool(self.noise), self.dt, self._packed
+
+        def sample(j: int, n: int, block: np.ndarray, row: int) -> tuple[int, int, float]:
+            s = slice(j, j + n)
+            return kern_step(uu[s], vv[s], ff[s], block, row, noise, self.t, dt, out[s], *packed)
+
+        self._in_noise_blocks(k, sample)
+        return out
+
+    def _in_noise_blocks(
+        self, k: int, sample: Callable[[int, int, np.ndarray, int], tuple[Any, ...]]
+    ) -> None:
+        """Take k samples as runs that each read one block of noise: ``sample(j, n, block,
+        row)`` takes samples j … j + n − 1, sample j reading row ``row`` of ``block``, and
+        returns the compiled step's ``(done, status, t, ...)``; the clock follows ``t``.
+
+        Raises:
+            SkinError: a force is NaN or inf (the samples before it are taken).
+        """
         stream, noise = self._noise, bool(self.noise)
         j = 0
         while j < k:
             block, row = stream.take(noise)
             n = min(k - j, stream.rows - row) if noise else k - j
-            done, status, self.t = kern_step(
-                uu[j : j + n],
-                vv[j : j + n],
-                ff[j : j + n],
-                block,
-                row,
-                noise,
-                self.t,
-                self.dt,
-                out[j : j + n],
-                *self._packed,
-            )
+            done, status, self.t = sample(j, n, block, row)[:3]
             stream.used(noise, done)
-            if status == _BAD_FORCE:
-                raise SkinError("force contains NaN or inf")
-            if status:  # a NaN position on a touched pad, as in step
-                warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=2)
+            if status:
+                self._sample_status(status, 4)
             j += n
-        return out
+
+    @staticmethod
+    def _sample_status(status: int, stacklevel: int) -> None:
+        """A compiled step's status other than OK as an error or a warning.
+
+        Raises:
+            SkinError: a force is NaN or inf.
+        """
+        if status == _BAD_FORCE:
+            raise SkinError("force contains NaN or inf")
+        # a NaN position on a touched pad, as in step
+        warnings.warn("invalid value encountered in cast", RuntimeWarning, stacklevel=stacklevel)
+
+    def sample_frames(
+        self,
+        force: FloatArray,
+        force_u: FloatArray,
+        force_v: FloatArray,
+        k: int,
+        seq: int,
+        stamps_us: npt.NDArray[np.int64],
+    ) -> memoryview:
+        """k samples from the force-weighted sums of their touches, as the board's frames
+        (pressures → bytes in one compiled call, :mod:`~safetouch.skin.board_kernels`).
+
+        Sample j touches pad p at ``u = force_u[j, p] / force[j, p]``,
+        ``v = force_v[j, p] / force[j, p]`` with ``force[j, p]`` (the pad centre, untouched,
+        where it is 0): the counts of :meth:`step_many` of those, encoded as
+        :func:`~safetouch.skin.protocol.encode_frames` of ``(seq, stamps_us[:k], counts)``
+        encodes them — the same counts, noise, clock, state and bytes.
+
+        Args:
+            force, force_u, force_v: (K, P) float64 C arrays, K ≥ k: per sample Σ N (N),
+                Σ N·u and Σ N·v (N) of each pad's touches, in rows 0 … k − 1; those rows
+                are consumed (set to 0).
+            k: the samples.
+            seq: the first frame's sequence number (taken modulo 2¹⁶, as each one is).
+            stamps_us: (K,) int64 board times (µs), each taken modulo 2³².
+
+        Returns:
+            The k frames' bytes: a view of a buffer the next call overwrites.
+
+        Raises:
+            SkinError: arrays of other shapes or types, k outside 0 … K, a readout with
+                its own step (:meth:`step_many` and ``encode_frames`` serve it), or a
+                force NaN or inf (the samples before it are taken, no bytes returned).
+        """
+        sums = (force, force_u, force_v, stamps_us)
+        c = self._checked  # the arrays of the last call, checked then: only their shapes now
+        if not (
+            len(c) == 6
+            and c[0] is force
+            and c[1] is force_u
+            and c[2] is force_v
+            and c[3] is stamps_us
+            and force.shape == force_u.shape == force_v.shape == c[4]
+            and stamps_us.shape == c[5]
+            and 0 <= k <= c[5][0]
+        ):
+            self._check_sums(sums[:3], k, stamps_us)
+            self._checked = (*sums, force.shape, stamps_us.shape)
+        rows = force.shape[0]
+        kern, (u, v, ps, counts, out) = self._frames_kernel(rows)
+        noise, dt, (pad, board, state) = bool(self.noise), self.dt, self._packed
+        stream = self._noise
+        block, row = stream.take(noise)
+        if not noise or k <= stream.rows - row:  # one block of noise: one call (the usual)
+            args = (u, v, 0, k, block, row, noise, self.t, dt, seq, stamps_us, ps, counts, out)
+            done, status, self.t, ok = kern(force, force_u, force_v, *args, pad, board, state)
+            stream.used(noise, done)
+            if status:
+                self._sample_status(status, 3)
+        else:
+            ok = True
+
+            def sample(j: int, n: int, block: np.ndarray, row: int) -> tuple[int, int, float]:
+                nonlocal ok
+                args = (u, v, j, n, block, row, noise, self.t, dt, seq, stamps_us, ps, counts, out)
+                got = kern(force, force_u, force_v, *args, pad, board, state)
+                ok = ok and got[3]
+                return got
+
+            self._in_noise_blocks(k, sample)
+        if not ok:
+            raise SkinError("sample_frames: counts outside 12 bits")  # the model never gives them
+        return out.data[: k * (len(out) // rows)]
+
+    def _check_sums(self, sums: tuple[Any, ...], k: int, stamps_us: npt.NDArray[np.int64]) -> None:
+        """:meth:`sample_frames`' argument checks (a :class:`SkinError` naming what is wrong)."""
+        rows, p = np.shape(sums[0])[:1] or (0,), self.pad_count
+        if not (
+            all(_is_c_f64(a, (rows[0], p)) for a in sums)
+            and type(stamps_us) is np.ndarray
+            and stamps_us.dtype == np.int64
+            and stamps_us.shape == rows
+            and stamps_us.flags.c_contiguous
+            and 0 <= k <= rows[0]
+        ):
+            raise SkinError(
+                f"sample_frames: sums of shape (K, {p}) float64, stamps (K,) int64 and "
+                f"0 ≤ k ≤ K expected, got {[np.shape(a) for a in sums]}, "
+                f"{np.shape(stamps_us)}, k = {k}"
+            )
+        if self._step is None:
+            raise SkinError("sample_frames: this readout has its own step (use step_many)")
+
+    def _frames_kernel(self, rows: int) -> tuple[Any, tuple[np.ndarray, ...]]:
+        """The compiled entry point of :func:`~safetouch.skin.board_kernels.sample_frames`
+        for this board and its scratch for ``rows`` samples (built on first use and when
+        ``rows`` changes)."""
+        cached = self._frames
+        if cached is None or cached[1][0].shape[0] != rows:
+            jit.warm_up(_BOARD_KERNELS)
+            k = jit.kernels(_BOARD_KERNELS)
+            example = k.sample_frames_example(self._packed, rows, self.dt)
+            fn = jit.entry_point(k.sample_frames, *example)
+            # u, v, pad status, counts, bytes: the example's own arrays, reused
+            cached = self._frames = (fn, (example[3], example[4], *example[14:17]))
+        return cached
 
     def step_touches(self, touches: Sequence[Touch | None]) -> np.ndarray:
         """Sample every pad once, one :class:`Touch` (or None = untouched) per pad.

@@ -297,8 +297,17 @@ class PadArrays:
 
     def fault_texts(self) -> tuple[str, ...]:
         """The faulty pads as ``"pad K: reason"`` texts, in pad order (``()`` if none)."""
-        codes = self.fault.tolist() if self.fault.any() else ()
-        return tuple(f"pad {k}: {FAULT_REASONS[c]}" for k, c in enumerate(codes) if c)
+        return fault_texts(self.fault) if self.fault.any() else ()
+
+
+_DecodeHead = tuple[int, int, bool, bool, float, float]
+"""The decode kernel's j0, n_start, finish_start, first_frame, alpha, alpha_b."""
+
+
+def fault_texts(fault: npt.NDArray[np.int64]) -> tuple[str, ...]:
+    """The faulty pads of (P,) fault codes (indices into :data:`FAULT_REASONS`, 0 = none)
+    as ``"pad K: reason"`` texts, in pad order."""
+    return tuple(f"pad {k}: {FAULT_REASONS[c]}" for k, c in enumerate(fault.tolist()) if c)
 
 
 @dataclass(frozen=True, eq=False)
@@ -496,7 +505,6 @@ class TouchDecoder:
         k = ch.shape[0]
         if k == 0:
             raise SkinError("update_batch: no frames (channels has k = 0)")
-        cfg = self.config
         step = 1.0 / self.rate_hz if dt is None else float(dt)
         # One compiled variant: the counts as float64 (features) and int64 (fault checks),
         # writable C arrays; board frames (uint16) convert exactly (a uint16 variant: +9 s).
@@ -514,13 +522,49 @@ class TouchDecoder:
             if not (ps.flags.c_contiguous and ps.flags.writeable):
                 ps = np.array(ps)
             has_status = True
+        head, state = self._begin(k, step)
+        touched_out = np.empty((k, p), dtype=np.bool_)
+        u = np.empty((k, p))
+        v = np.empty((k, p))
+        force = np.empty((k, p))
+        fault_out = np.empty((k, p), dtype=np.int64)
+        ready = np.empty(k, dtype=np.bool_)
+        self._decode(
+            ch_f,
+            ch_i,
+            ps,
+            has_status,
+            *head,
+            touched_out,
+            u,
+            v,
+            force,
+            fault_out,
+            ready,
+            *self._packed,  # the calibration and the parameters, flattened
+            *state,
+        )
+        return PadBatch(touched_out, u, v, force, fault_out, ready)
+
+    def _begin(
+        self, k: int, step: float
+    ) -> tuple[tuple[int, int, bool, bool, float, float], TouchState]:
+        """The bookkeeping before k frames ``step`` s apart are decoded: the filter
+        constants (recomputed when the step or the config changes), the start baseline's
+        count, the frame count, fresh state arrays for the public attributes (a reference
+        someone kept is a snapshot, not a view that keeps changing) and the kernel's
+        parameters (:attr:`_packed`).
+
+        Returns:
+            The decode kernel's ``(j0, n_start, finish_start, first_frame, alpha,
+            alpha_b)`` and the state it updates.
+        """
+        cfg = self.config
         if step != self._alpha_step or cfg is not self._alpha_cfg:
             self._alpha = 1.0 - np.exp(-step / cfg.filter_tau) if cfg.filter_tau > 0 else 1.0
             self._alpha_b = 1.0 - np.exp(-step / cfg.drift_tau)
             self._alpha_step = step
             self._alpha_cfg = cfg
-        alpha = self._alpha
-        alpha_b = self._alpha_b
         n_start = int(self._n_start)
         j0 = 0
         finish = False
@@ -533,8 +577,6 @@ class TouchDecoder:
                 self.noise_g = self.noise_g.copy()
         first = self.frames == 0
         self.frames += k
-        # fresh state arrays for the public attributes, as the numpy version had: a
-        # reference someone kept is a snapshot, not a view that keeps changing
         self.baseline = baseline = np.array(self.baseline, dtype=np.float64)
         self.touched = touched = np.array(self.touched, dtype=np.bool_)
         self.fault = fault = np.array(self.fault, dtype=np.int64)
@@ -542,33 +584,7 @@ class TouchDecoder:
         self._state = state = TouchState(
             baseline, self.noise_g, self._g_press, touched, fault, *self._state[5:]
         )
-        touched_out = np.empty((k, p), dtype=np.bool_)
-        u = np.empty((k, p))
-        v = np.empty((k, p))
-        force = np.empty((k, p))
-        fault_out = np.empty((k, p), dtype=np.int64)
-        ready = np.empty(k, dtype=np.bool_)
-        self._decode(
-            ch_f,
-            ch_i,
-            ps,
-            has_status,
-            j0,
-            n_start,
-            finish,
-            first,
-            float(alpha),
-            float(alpha_b),
-            touched_out,
-            u,
-            v,
-            force,
-            fault_out,
-            ready,
-            *self._packed,  # the calibration and the parameters, flattened
-            *state,
-        )
-        return PadBatch(touched_out, u, v, force, fault_out, ready)
+        return (j0, n_start, finish, first, float(self._alpha), float(self._alpha_b)), state
 
     def _channels(self, channels: npt.ArrayLike, batch: bool) -> np.ndarray:
         """``channels`` as an array of shape (P, 6), or (k, P, 6) for a ``batch``.
