@@ -84,3 +84,21 @@ def test_the_record_after_the_next_command_is_the_record_of_each_cycle() -> None
     if got.residual is not None:
         np.testing.assert_array_equal(got.residual, want.residual)
     assert list(got.mode) == list(want.mode) and got.events == want.events
+
+
+def test_the_board_builds_its_compiled_calls_before_the_first_sample() -> None:
+    """The bridge's first sense and read call what its constructor built (a compiled
+    entry point built in the first cycle was a ~30 ms stall in a 1 kHz loop)."""
+    scenario = load_scenario("fig6")
+    robot = load_robot(scenario.robot)
+    bridge = SkinBridge(robot, build_world(robot, scenario), seed=1)
+    built = bridge.skin._frames, bridge.host._decode
+    assert built[0] is not None
+    import mujoco
+
+    data = mujoco.MjData(bridge.world.model)
+    for _ in range(3):
+        mujoco.mj_step(bridge.world.model, data)
+        bridge.sense(data)
+    bridge.read()
+    assert (bridge.skin._frames, bridge.host._decode) == built

@@ -107,6 +107,8 @@ class SkinBridge:
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
+        # the compiled call from the sums to the bytes, built now, not in the first cycle
+        self.skin.sample_frames(self._force, self._uf, self._vf, 0, 0, self._stamps)
 
     @functools.cached_property
     def decoder(self) -> FrameDecoder:

@@ -629,7 +629,7 @@ class SimulatedSkin:
             force, force_u, force_v: (K, P) float64 C arrays, K ≥ k: per sample Σ N (N),
                 Σ N·u and Σ N·v (N) of each pad's touches, in rows 0 … k − 1; those rows
                 are consumed (set to 0).
-            k: the samples.
+            k: the samples (0: none; the compiled call is built, as on the first call).
             seq: the first frame's sequence number (taken modulo 2¹⁶, as each one is).
             stamps_us: (K,) int64 board times (µs), each taken modulo 2³².
 
@@ -657,6 +657,8 @@ class SimulatedSkin:
             self._checked = (*sums, force.shape, stamps_us.shape)
         rows = force.shape[0]
         kern, (u, v, ps, counts, out) = self._frames_kernel(rows)
+        if not k:  # nothing to sample (a caller building the kernel before its loop)
+            return out.data[:0]
         noise, dt, (pad, board, state) = bool(self.noise), self.dt, self._packed
         stream = self._noise
         block, row = stream.take(noise)
