@@ -259,8 +259,8 @@ def _entry(name: str) -> Any:
             example = (read_only, 0, MAX_PADS, starts, *new_scan_counters())
         else:  # unpack
             read_only = np.frombuffer(bytes(_MIN_FRAME), dtype=np.uint8)
-            header = np.empty((1, 3), dtype=np.int64)
-            example = (read_only, starts, 0, 0, ch, np.empty((1, 1), np.uint8), header)
+            header = (np.empty(1, np.uint16), np.empty(1, np.uint32), np.empty(1, np.uint16))
+            example = (read_only, starts, 0, 0, ch, np.empty((1, 1), np.uint8), *header)
         fn = _ENTRY[name] = jit.entry_point(getattr(k, name), *example)
     return fn
 
@@ -349,30 +349,15 @@ class FrameDecoder:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Feed bytes; return the frames completed by them, in order."""
-        out: list[Frame] = []
-        for header, channels, pad_status in self._feed(data):
-            for k, (seq, stamp, status) in enumerate(header.tolist()):
-                out.append(Frame(seq, stamp, status, channels[k], pad_status[k]))
-        return out
+        return [frame for batch in self._feed(data) for frame in batch.frames()]
 
     def feed_batch(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
         """Like :meth:`feed` but return stacked :class:`FrameBatch` es (one per pad count)."""
-        return [
-            FrameBatch(
-                seq=header[:, 0].astype(np.uint16),
-                stamp_us=header[:, 1].astype(np.uint32),
-                status=header[:, 2].astype(np.uint16),
-                channels=channels,
-                pad_status=pad_status,
-            )
-            for header, channels, pad_status in self._feed(data)
-        ]
+        return self._feed(data)
 
-    def _feed(
-        self, data: bytes | bytearray | memoryview
-    ) -> list[tuple[npt.NDArray[np.int64], npt.NDArray[np.uint16], npt.NDArray[np.uint8]]]:
-        """Scan the bytes; the valid frames as (header (k, 3), channels (k, n, 6), pad
-        status (k, n)) arrays, one triple per run of frames with the same pad count."""
+    def _feed(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
+        """Scan the bytes; the valid frames as one :class:`FrameBatch` per run of frames
+        with the same pad count."""
         if not isinstance(data, bytes | bytearray | memoryview):
             return []  # not bytes at all: nothing to decode (and never an exception)
         try:
@@ -402,9 +387,15 @@ class FrameDecoder:
                     first = j
         out = []
         for first, stop, n in runs:
-            header = np.empty((stop - first, 3), dtype=np.int64)
-            channels = np.empty((stop - first, n, N_CHANNELS), dtype=np.uint16)
-            pad_status = np.empty((stop - first, n), dtype=np.uint8)
-            self._unpack(raw, starts, first, stop, channels, pad_status, header)
-            out.append((header, channels, pad_status))
+            k = stop - first
+            batch = FrameBatch(
+                seq=np.empty(k, dtype=np.uint16),
+                stamp_us=np.empty(k, dtype=np.uint32),
+                status=np.empty(k, dtype=np.uint16),
+                channels=np.empty((k, n, N_CHANNELS), dtype=np.uint16),
+                pad_status=np.empty((k, n), dtype=np.uint8),
+            )
+            self._unpack(raw, starts, first, stop, batch.channels, batch.pad_status,
+                         batch.seq, batch.stamp_us, batch.status)  # fmt: skip
+            out.append(batch)
         return out

@@ -311,23 +311,25 @@ def unpack(
     stop: int,
     channels: np.ndarray,
     pad_status: np.ndarray,
-    header: np.ndarray,
+    seq: np.ndarray,
+    stamp: np.ndarray,
+    status: np.ndarray,
 ) -> None:
     """Copy the frames at ``starts[first:stop]`` (all with ``channels.shape[1]`` pads) out
     of ``buf``: channels (k, n, 6) uint16, pad status (k, n) uint8 and the header fields
-    (k, 3) int64 sequence, board time, frame status."""
+    (k,) sequence number (uint16), board time (uint32) and frame status (uint16)."""
     n = channels.shape[1]
     for j in range(first, stop):
         i = starts[j]
         r = j - first
-        header[r, 0] = int(buf[i + 4]) | (int(buf[i + 5]) << 8)
-        header[r, 1] = (
+        seq[r] = int(buf[i + 4]) | (int(buf[i + 5]) << 8)
+        stamp[r] = (
             int(buf[i + 6])
             | (int(buf[i + 7]) << 8)
             | (int(buf[i + 8]) << 16)
             | (int(buf[i + 9]) << 24)
         )
-        header[r, 2] = int(buf[i + 10]) | (int(buf[i + 11]) << 8)
+        status[r] = int(buf[i + 10]) | (int(buf[i + 11]) << 8)
         o = i + HEADER_SIZE
         for p in range(n):
             for c in range(N_CHANNELS):
@@ -358,5 +360,7 @@ def _warm_up() -> None:
         1,
         np.empty((1, 1, N_CHANNELS), dtype=np.uint16),
         np.empty((1, 1), dtype=np.uint8),
-        np.empty((1, 3), dtype=np.int64),
+        np.empty(1, dtype=np.uint16),
+        np.empty(1, dtype=np.uint32),
+        np.empty(1, dtype=np.uint16),
     )
