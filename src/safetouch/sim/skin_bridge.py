@@ -107,6 +107,8 @@ class SkinBridge:
         self._buffer = bytearray()
         self._seq = 0
         self._f6 = np.zeros(6)
+        self._data: mujoco.MjData | None = None  # the MjData whose views _accumulate holds
+        self._xmat = self._xpos = np.zeros((0, 3))
         # the compiled call from the sums to the bytes, built now, not in the first cycle
         self.skin.sample_frames(self._force, self._uf, self._vf, 0, 0, self._stamps)
 
@@ -158,6 +160,8 @@ class SkinBridge:
         """Add the normal force of each cuff contact to its pad (force-weighted u, v) in
         pending sample ``row``."""
         index = self._cuff_index
+        if data is not self._data:  # the bodies' poses as views of this MjData's arrays
+            self._data, self._xmat, self._xpos = data, data.xmat.reshape(-1, 3, 3), data.xpos
         contact = data.contact
         # a few contacts per step: a Python scan beats array calls on (ncon, 2)
         for i, (g1, g2) in enumerate(contact.geom.tolist()):
@@ -169,8 +173,7 @@ class SkinBridge:
             if fn <= 0.0:
                 continue
             b = self._bodies[j]
-            R = data.xmat[b].reshape(3, 3)
-            p_link = R.T @ (contact.pos[i] - data.xpos[b])
+            p_link = self._xmat[b].T @ (contact.pos[i] - self._xpos[b])
             # surface_to_pad of the one point, on the layout's compiled entry point
             where_pad, where_u, where_v = self._where
             if self._kernels.surface_to_pad(
