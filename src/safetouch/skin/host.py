@@ -63,9 +63,10 @@ class BoardHost:
         )
         self._decode = jit.entry_point(k.decode_contacts, *example)
         # the scratch the calls reuse: the example's own arrays
-        self._ch = example[3:5]
-        self._out: tuple[Any, ...] = example[11:17]  # touched, u, v, force, fault, ready
-        self._layout_args = example[19:]  # ids, order, points, normals, geometry
+        _, _, _, ch_f, ch_i, _, *outs, _, _, cuff_of, local, order, points, normals, _ = example
+        self._ch = (ch_f, ch_i)
+        self._out: tuple[Any, ...] = tuple(outs)  # touched, u, v, force, fault, ready
+        self._layout_args = (cuff_of, local, order, points, normals, geometry)
 
     def read(
         self, data: bytes | bytearray | memoryview
@@ -89,7 +90,7 @@ class BoardHost:
         stamps = batch.stamp_us.tolist()
         head, state = touch._begin(m, touch._frame_step(stamps))
         n, faults = self._decode(
-            batch.channels, batch.pad_status, m, *self._ch, *head, *self._out, touch._packed,
+            batch.channels, batch.pad_status, m, *self._ch, head, *self._out, touch._packed,
             tuple(state), *self._layout_args,
         )  # fmt: skip
         force, fault, ready = self._out[3:]

@@ -31,12 +31,7 @@ def decode_contacts(
     k: int,
     ch_f: np.ndarray,
     ch_i: np.ndarray,
-    j0: int,
-    n_start: int,
-    finish_start: bool,
-    first_frame: bool,
-    alpha: float,
-    alpha_b: float,
+    head: Any,
     touched: np.ndarray,
     u: np.ndarray,
     v: np.ndarray,
@@ -55,8 +50,9 @@ def decode_contacts(
     """Frames 0 … k − 1 of ``channels`` (K, P, 6) uint16 and ``pad_status`` (K, P) uint8
     decoded, and the contacts of frame k − 1.
 
-    ``ch_f``, ``ch_i`` (K, P, 6) float64 / int64 scratch for the counts; ``j0`` …
-    ``alpha_b`` as :func:`~safetouch.skin.touch_kernels.decode_frames` takes them;
+    ``ch_f``, ``ch_i`` (K, P, 6) float64 / int64 scratch for the counts; ``head`` the
+    tuple ``(j0, n_start, finish_start, first_frame, alpha, alpha_b)`` of
+    :func:`~safetouch.skin.touch_kernels.decode_frames`' arguments of those names;
     ``touched`` … ``ready`` its (K, P) and (K,) outputs (rows 0 … k − 1 written);
     ``packed`` the decoder's calibration and parameters (``*cal, *params``) and ``state``
     its :class:`~safetouch.skin.touch.TouchState` fields, as tuples. Then, for frame
@@ -79,12 +75,7 @@ def decode_contacts(
         ch_i[:k],
         pad_status[:k],
         True,
-        j0,
-        n_start,
-        finish_start,
-        first_frame,
-        alpha,
-        alpha_b,
+        *head,
         touched[:k],
         u[:k],
         v[:k],
@@ -135,12 +126,7 @@ def decode_contacts_example(
         1,
         np.zeros((rows, p, N_CHANNELS)),
         np.zeros((rows, p, N_CHANNELS), dtype=np.int64),
-        0,
-        0,
-        False,
-        True,
-        0.5,
-        0.5,
+        (0, 0, False, True, 0.5, 0.5),
         np.zeros(kp, dtype=np.bool_),
         np.zeros(kp),
         np.zeros(kp),
