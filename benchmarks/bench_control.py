@@ -16,7 +16,15 @@ collection. For comparison, the same cycle's two
 closed-form parts that a user would otherwise run through a numerical solver: one rtb
 ``ik_LM`` call per cycle.
 
-    .venv/bin/python benchmarks/bench_control.py [--quick]
+    .venv/bin/python benchmarks/bench_control.py [--quick] [--against OTHER/src]
+
+``--against OTHER/src`` compares this checkout's cycle with another's (e.g. a worktree of
+the code before a change): two worker processes run the same scripted cycles in
+alternating blocks of 100, the order swapped every block, and the table gives each
+one's CPU median per touch phase and the ratio of the block pairs' medians (median and
+quartiles). On the shared machine, whose speed drifts by ±50 % over minutes, runs one
+after the other differ by more than most changes do; the block pairs see the same
+machine, and their ratio resolves ~1 % (the same code against itself: 1.00 ± 0.02).
 """
 
 from __future__ import annotations
@@ -24,8 +32,11 @@ from __future__ import annotations
 import argparse
 import gc
 import os
+import subprocess
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
@@ -68,56 +79,155 @@ class TorqueSensing:
         return JointState(s.t, s.q, s.qd, tau)
 
 
+class ScriptedRun:
+    """The benchmark's scripted loop, a cycle at a time: CORA with a known sphere, the
+    ideal kinematic robot with its torque sensor (so the observer runs), 200 untouched
+    warm-up cycles, then touches that ramp on and off in phases (as a hand would), so
+    guiding, self-motion and goal motion all run: 0.5 s both cuffs, 0.5 s upper arm
+    only, 1 s none; each press ramps up and down over 0.1 s (a hand does not vanish in
+    one cycle, and the observer's residual lags a step release by 1/K_O); the target
+    switches every 3 s."""
+
+    def __init__(self) -> None:
+        robot = self.robot = safetouch.load_robot("cora")
+        self.kin = KinematicRobot(robot, Q0)
+        ctl = self.ctl = HapticController(
+            robot, obstacles=[safetouch.Sphere([0.3, 0.3, 0.3], 0.05)]
+        )
+        ctl.reset(self.kin.read_state())
+        T0 = robot.fk(Q0)
+        self.goals = [T0[:3, 3] + d for d in ([0.08, -0.08, 0.04], [-0.05, 0.06, -0.03])]
+        self.contacts = [
+            touch(robot, Q0, "upper_arm_cuff", 6.0), touch(robot, Q0, "forearm_cuff", 8.0)
+        ]  # fmt: skip
+        self.sensor = TorqueSensing(robot, self.kin, ctl.dt)
+        # Warm-up: JIT compilation of the IK kernels and caches.
+        for k in range(200):
+            self.kin.send(ctl.step(self.sensor.read([]), [], k * ctl.dt))
+        self.k = 0
+        self.t = 200 * ctl.dt
+
+    def cycle(self) -> tuple[int, float, int]:
+        """One scripted cycle: the controller's step's thread CPU time (ns) and wall
+        time (s), and the touch phase (0 both cuffs, 1 upper arm, 2–3 none)."""
+        ctl, k, t = self.ctl, self.k, self.t
+        if k % 3000 == 0:
+            ctl.set_target(self.goals[(k // 3000) % 2])
+        phase = (k // 500) % 4
+        ramp = min(1.0, (k % 500) / 100.0, (500 - k % 500) / 100.0)
+        skin = [
+            SkinContact(c.cuff, c.link, c.point, c.normal, c.force * ramp, c.pad, t)
+            for c in (self.contacts if phase == 0 else self.contacts[:1] if phase == 1 else [])
+        ]
+        s = self.sensor.read(skin)
+        c0 = time.thread_time_ns()
+        t0 = time.perf_counter()
+        cmd = ctl.step(s, skin, t)
+        wall = time.perf_counter() - t0
+        cpu = time.thread_time_ns() - c0
+        self.kin.send(cmd)
+        self.k += 1
+        self.t += ctl.dt
+        return cpu, wall, phase
+
+
+def worker() -> None:
+    """``--worker``: the scripted run in blocks, for ``--against`` (reads a block size
+    per line on stdin, writes each block's CPU times (ns) and phases, then the safety
+    events so far)."""
+    run = ScriptedRun()
+    print("ready", flush=True)
+    for line in sys.stdin:
+        out = [run.cycle() for _ in range(int(line))]
+        cpu = " ".join(str(c) for c, _, _ in out)
+        phase = " ".join(str(p) for _, _, p in out)
+        print(f"{cpu};{phase};{len(run.ctl.events)}", flush=True)
+
+
+def paired(other: str, n: int, block: int = 100) -> None:
+    """``--against OTHER_SRC``: this checkout's cycle and another's (its ``src``), in two
+    worker processes that run the same scripted cycles in alternating blocks (the order
+    swapped every block), so both see the same machine: on the shared, drifting machine
+    the ratio of each block pair is far steadier than runs one after the other."""
+    here = str(Path(safetouch.__file__).resolve().parents[1])
+    trees = {"this": here, "other": str(Path(other).resolve())}
+    procs = {}
+    for name, src in trees.items():
+        env = dict(os.environ, PYTHONPATH=src)
+        procs[name] = subprocess.Popen(
+            [sys.executable, __file__, "--worker"], env=env, text=True,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        )  # fmt: skip
+    for p in procs.values():
+        assert p.stdin is not None and p.stdout is not None
+        if p.stdout.readline().strip() != "ready":
+            raise SystemExit("a worker failed to start")
+    cpu: dict[str, list[np.ndarray]] = {"this": [], "other": []}
+    phases: list[np.ndarray] = []
+    events = {"this": "0", "other": "0"}
+    for b in range(n // block):
+        for name in ("other", "this") if b % 2 == 0 else ("this", "other"):
+            p = procs[name]
+            assert p.stdin is not None and p.stdout is not None
+            p.stdin.write(f"{block}\n")
+            p.stdin.flush()
+            c, ph, events[name] = p.stdout.readline().split(";")
+            cpu[name].append(np.array(c.split(), dtype=float) * 1e-3)
+            if name == "this":
+                phases.append(np.array(ph.split(), dtype=int))
+    for p in procs.values():
+        assert p.stdin is not None
+        p.stdin.close()
+        p.wait()
+    a, b_ = np.concatenate(cpu["other"]), np.concatenate(cpu["this"])
+    ph = np.concatenate(phases)
+    ratio = np.median(np.array(cpu["this"]), axis=1) / np.median(np.array(cpu["other"]), axis=1)
+    table = Table(
+        title=f"control cycle CPU, {n} cycles in blocks of {block}, this vs {other}",
+        title_justify="left",
+    )
+    for col in ("quantity", "other", "this", "this / other"):
+        table.add_column(col)
+    for label, m in (
+        ("CPU median, all cycles", np.ones(len(ph), dtype=bool)),
+        ("CPU median, both cuffs", ph == 0),
+        ("CPU median, upper arm", ph == 1),
+        ("CPU median, untouched", ph >= 2),
+    ):
+        x, y = float(np.median(a[m])), float(np.median(b_[m]))
+        table.add_row(label, f"{x:.1f} µs", f"{y:.1f} µs", f"{y / x:.3f}")
+    q1, q2, q3 = np.percentile(ratio, [25, 50, 75])
+    table.add_row("block medians: ratio of each pair", "", "", f"{q2:.3f} ({q1:.3f}–{q3:.3f})")
+    table.add_row("safety events", events["other"].strip(), events["this"].strip(), "")
+    Console(width=120).print(table)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
-    n = 10_000 if ap.parse_args().quick else 100_000
-    robot = safetouch.load_robot("cora")
-    kin = KinematicRobot(robot, Q0)
-    ctl = HapticController(robot, obstacles=[safetouch.Sphere([0.3, 0.3, 0.3], 0.05)])
-    ctl.reset(kin.read_state())
-    T0 = robot.fk(Q0)
-    goals = [T0[:3, 3] + d for d in ([0.08, -0.08, 0.04], [-0.05, 0.06, -0.03])]
-    contacts = [touch(robot, Q0, "upper_arm_cuff", 6.0), touch(robot, Q0, "forearm_cuff", 8.0)]
-    sensor = TorqueSensing(robot, kin, ctl.dt)
-    # Warm-up: JIT compilation of the IK kernels and caches.
-    for k in range(200):
-        kin.send(ctl.step(sensor.read([]), [], k * ctl.dt))
+    ap.add_argument("--against", metavar="OTHER_SRC", help="paired A/B with another checkout's src")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    n = 10_000 if args.quick else 100_000
+    if args.worker:
+        return worker()
+    if args.against:
+        return paired(args.against, n)
+    run = ScriptedRun()
+    ctl, robot = run.ctl, run.robot
     times = np.empty(n)
     cpu = np.empty(n)
     phases = np.empty(n, dtype=int)
     collected = np.zeros(n, dtype=bool)
     gcs: list[int] = []  # garbage collections so far (where the tail may come from)
     gc.callbacks.append(lambda phase, info: gcs.append(1) if phase == "start" else None)
-    t = 200 * ctl.dt
     for k in range(n):
-        if k % 3000 == 0:
-            ctl.set_target(goals[(k // 3000) % 2])
-        # Touches ramp on and off in phases (as a hand would), so guiding, self-motion
-        # and goal motion all run: 0.5 s both cuffs, 0.5 s upper arm only, 1 s none;
-        # each press ramps up and down over 0.1 s (a hand does not vanish in one cycle,
-        # and the observer's residual lags a step release by 1/K_O).
-        phase = (k // 500) % 4
-        ramp = min(1.0, (k % 500) / 100.0, (500 - k % 500) / 100.0)
-        skin = [
-            SkinContact(c.cuff, c.link, c.point, c.normal, c.force * ramp, c.pad, t)
-            for c in (contacts if phase == 0 else contacts[:1] if phase == 1 else [])
-        ]
-        s = sensor.read(skin)
         g0 = len(gcs)
-        c0 = time.thread_time_ns()
-        t0 = time.perf_counter()
-        cmd = ctl.step(s, skin, t)
-        times[k] = time.perf_counter() - t0
-        cpu[k] = time.thread_time_ns() - c0
-        phases[k] = phase
+        cpu[k], times[k], phases[k] = run.cycle()
         collected[k] = len(gcs) > g0
-        kin.send(cmd)
-        t += ctl.dt
     us = times * 1e6
     # What a numerical IK per cycle would cost instead of the closed form.
     import tempfile
-    from pathlib import Path
 
     ets = None
     with warnings.catch_warnings():
