@@ -16,7 +16,14 @@ collection. For comparison, the same cycle's two
 closed-form parts that a user would otherwise run through a numerical solver: one rtb
 ``ik_LM`` call per cycle.
 
-    .venv/bin/python benchmarks/bench_control.py [--quick] [--against OTHER/src]
+    .venv/bin/python benchmarks/bench_control.py [--quick] [--realtime [PRIORITY]]
+    .venv/bin/python benchmarks/bench_control.py [--quick] --against OTHER/src
+
+``--realtime`` times the cycle the way ``safetouch drive`` and the live nodes run it
+once everything is built: the start-up heap frozen out of the cyclic collector's reach
+(``freeze_heap``) and the process under ``SCHED_FIFO`` (so the tail is the cycle's own,
+not the time slices other processes on the machine take; without the right to it the
+normal scheduler, which the table says).
 
 ``--against OTHER/src`` compares this checkout's cycle with another's (e.g. a worktree of
 the code before a change): two worker processes run the same scripted cycles in
@@ -206,6 +213,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--against", metavar="OTHER_SRC", help="paired A/B with another checkout's src")
+    ap.add_argument(
+        "--realtime",
+        nargs="?",
+        type=int,
+        const=50,
+        metavar="PRIORITY",
+        help="time the cycle as `safetouch drive` and the live nodes run it: the start-up "
+        "heap frozen out of the collector's reach and SCHED_FIFO at PRIORITY (default 50)",
+    )
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     n = 10_000 if args.quick else 100_000
@@ -215,6 +231,12 @@ def main() -> None:
         return paired(args.against, n)
     run = ScriptedRun()
     ctl, robot = run.ctl, run.robot
+    scheduling = "normal scheduler, collector as Python starts it"
+    if args.realtime is not None:  # what the deployments do once everything is built
+        from safetouch.ros.nodes.base import freeze_heap, set_realtime
+
+        freeze_heap()
+        scheduling = f"heap frozen; {set_realtime(args.realtime)}"
     times = np.empty(n)
     cpu = np.empty(n)
     phases = np.empty(n, dtype=int)
@@ -290,6 +312,7 @@ def main() -> None:
         f"GC in {int(collected.sum())} cycles in all",
     )
     table.add_row("cycles over 1 ms", f"{int((us > 1000).sum())}", "")
+    table.add_row("scheduling", scheduling, "")
     table.add_row("safety events", f"{len(ctl.events)}", "")
     observing = ctl.collision.residual is not None
     table.add_row("momentum observer in the cycle", "yes" if observing else "no", "")
