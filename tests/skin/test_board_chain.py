@@ -131,19 +131,26 @@ def test_board_host_reads_what_the_chain_of_calls_reads() -> None:
     cal = SkinCalibration.nominal(p)
     config = TouchConfig()
     host = BoardHost(layout, FrameDecoder(p), TouchDecoder(cal, config))
+    framed = BoardHost(layout, FrameDecoder(p), TouchDecoder(cal, config))  # read_frame
     twin_dec, twin_touch = FrameDecoder(p), TouchDecoder(cal, config)
     touched = faulty = backlog = 0
     for chunk in _board_bytes(layout, 1200, seed=5):
         got = host.read(chunk)
+        frame = framed.read_frame(chunk)
         frames = twin_dec.feed_batch(chunk)
         if not frames:
-            assert got == ([], ())
+            assert got == ([], ()) and frame is None
             continue
         backlog += len(frames[0]) > HOST_FRAMES
         row = twin_touch.update_frame_batch(frames[0]).row(-1)
-        want = layout.contacts(row, int(frames[0].stamp_us[-1]) * 1e-6)
+        stamp = int(frames[0].stamp_us[-1]) * 1e-6
+        want = layout.contacts(row, stamp)
         want = want if row.ready else []
         assert got[1] == row.fault_texts()
+        assert frame is not None and frame.stamp == stamp
+        np.testing.assert_array_equal(frame.fault, row.fault)
+        assert frame.fault_texts() == got[1]
+        assert [(c.pad, c.force) for c in frame.contacts] == [(c.pad, c.force) for c in want]
         assert [(c.cuff, c.link, c.pad, c.force, c.stamp) for c in got[0]] == [
             (c.cuff, c.link, c.pad, c.force, c.stamp) for c in want
         ]

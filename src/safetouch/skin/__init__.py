@@ -22,7 +22,7 @@ from safetouch.skin.cuff import (
     pad_surface,
     surface_to_pad,
 )
-from safetouch.skin.host import HOST_FRAMES, BoardHost
+from safetouch.skin.host import HOST_FRAMES, BoardHost, HostFrame
 from safetouch.skin.pad_model import (
     CHANNELS,
     ElectricalParameters,
@@ -79,6 +79,7 @@ __all__ = [
     "Frame",
     "FrameBatch",
     "FrameDecoder",
+    "HostFrame",
     "LinkStatus",
     "PadArrays",
     "PadCalibration",

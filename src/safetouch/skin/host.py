@@ -17,9 +17,11 @@ The readings, the decoders' state and statistics and the contacts are those of
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from safetouch import jit
 from safetouch.errors import SkinError
@@ -32,6 +34,26 @@ HOST_FRAMES = _MAX_BATCH
 batch limit); more arrive only when the host fell behind, and take the general path."""
 
 _KERNELS = "safetouch.skin.host_kernels"
+
+
+@dataclass(frozen=True, eq=False)
+class HostFrame:
+    """The newest frame of one :meth:`BoardHost.read_frame`.
+
+    Attributes:
+        stamp: its board time (s).
+        contacts: its contacts (link frames; none while the touch decoder measures its
+            start baseline).
+        fault: (P,) its pads' fault codes (indices into ``FAULT_REASONS``, 0 = none).
+    """
+
+    stamp: float
+    contacts: list[SkinContact]
+    fault: npt.NDArray[np.int64]
+
+    def fault_texts(self) -> tuple[str, ...]:
+        """The faulty pads as ``"pad K: reason"`` texts, in pad order (``()`` if none)."""
+        return fault_texts(self.fault) if self.fault.any() else ()
 
 
 class BoardHost:
@@ -77,29 +99,38 @@ class BoardHost:
             The contacts of the newest frame (none while the touch decoder measures its
             start baseline, or without a frame) and its pads' faults (texts).
         """
+        frame = self.read_frame(data)
+        if frame is None:
+            return [], ()
+        return frame.contacts, frame.fault_texts()
+
+    def read_frame(self, data: bytes | bytearray | memoryview) -> HostFrame | None:
+        """Decode ``data``, the board's bytes since the last call: the newest frame's
+        stamp, contacts and fault codes, or None if ``data`` completed no frame."""
         frames = self.decoder.feed_batch(data)  # one batch: the pad count is fixed
         if not frames:
-            return [], ()
+            return None
         batch = frames[0]
         m = len(batch)
         touch = self.touch
+        stamp = int(batch.stamp_us[-1]) * 1e-6
         if m > HOST_FRAMES:  # the touch decoder splits them into batches
             row = touch.update_frame_batch(batch).row(-1)
-            contacts = self.layout.contacts(row, int(batch.stamp_us[-1]) * 1e-6)
-            return (contacts if row.ready else []), row.fault_texts()
+            contacts = self.layout.contacts(row, stamp) if row.ready else []
+            return HostFrame(stamp, contacts, row.fault.copy())
         stamps = batch.stamp_us.tolist()
         head, state = touch._begin(m, touch._frame_step(stamps))
-        n, faults = self._decode(
+        n, _ = self._decode(
             batch.channels, batch.pad_status, m, *self._ch, head, *self._out, touch._packed,
             tuple(state), *self._layout_args,
         )  # fmt: skip
         force, fault, ready = self._out[3:]
         last = m - 1
-        texts = fault_texts(fault[last]) if faults else ()
-        if n == 0:
-            return [], texts
+        codes = fault[last].copy()
+        if n == 0 or not ready[last]:
+            return HostFrame(stamp, [], codes)
         _, _, order, points, normals, _ = self._layout_args
         contacts = self.layout.contacts_at(
             n, order, points[:n].copy(), normals[:n].copy(), force[last], stamps[-1] * 1e-6
         )
-        return (contacts if ready[last] else []), texts
+        return HostFrame(stamp, contacts, codes)

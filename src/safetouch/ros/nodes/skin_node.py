@@ -34,7 +34,14 @@ from safetouch.ros.nodes import wire
 from safetouch.ros.nodes.base import LiveNode, NodeOptions, Trace
 from safetouch.sim.scenario import load_scenario
 from safetouch.sim.skin_bridge import board_calibration
-from safetouch.skin import FrameDecoder, SimulatedSkin, SkinLayout, TouchDecoder, encode_frame
+from safetouch.skin import (
+    BoardHost,
+    FrameDecoder,
+    SimulatedSkin,
+    SkinLayout,
+    TouchDecoder,
+    encode_frame,
+)
 
 #: Board frames a throwaway host decodes before the node declares itself.
 WARM_UP_FRAMES = 40
@@ -49,7 +56,9 @@ TRACE_EVENTS = ("received", "decoded", "sent")
 
 
 class SkinHost:
-    """The host side of one skin board: bytes → (stamp, contacts, fault pads).
+    """The host side of one skin board: bytes → (stamp, contacts, fault pads), through
+    :class:`~safetouch.skin.BoardHost` (the simulation's host chain: the frame decoder,
+    then the touch decoder and the contact points in one compiled call).
 
     Args:
         layout: the robot's skin layout.
@@ -58,21 +67,17 @@ class SkinHost:
 
     def __init__(self, layout: SkinLayout, seed: int) -> None:
         self.layout = layout
-        self.decoder = FrameDecoder(layout.pad_count)
-        self.touch = TouchDecoder(board_calibration(layout.pad_count, seed))
+        p = layout.pad_count
+        self.board = BoardHost(layout, FrameDecoder(p), TouchDecoder(board_calibration(p, seed)))
 
     def feed(self, raw: bytes) -> wire.SkinFrame | None:
         """Decode ``raw``; the newest frame's skin, or None without a complete frame."""
-        batches = self.decoder.feed_batch(raw)  # one a run of frames of one pad count
-        if not batches:
+        frame = self.board.read_frame(raw)
+        if frame is None:
             return None
-        for batch in batches:
-            pads = self.touch.update_frame_batch(batch)
-        row = pads.row(-1)
-        stamp = int(batches[-1].stamp_us[-1]) * 1e-6
-        contacts = self.layout.contacts(row, stamp) if row.ready else []
-        faults = [(k, int(row.fault[k])) for k in np.flatnonzero(row.fault).tolist()]
-        return wire.SkinFrame(stamp, tuple(contacts), tuple(faults))
+        fault = frame.fault
+        faults = [(k, int(fault[k])) for k in np.flatnonzero(fault).tolist()]
+        return wire.SkinFrame(frame.stamp, tuple(frame.contacts), tuple(faults))
 
 
 def warm_up(layout: SkinLayout, seed: int) -> None:
