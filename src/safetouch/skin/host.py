@@ -99,38 +99,51 @@ class BoardHost:
             The contacts of the newest frame (none while the touch decoder measures its
             start baseline, or without a frame) and its pads' faults (texts).
         """
-        frame = self.read_frame(data)
-        if frame is None:
+        newest = self._newest(data)
+        if newest is None:
             return [], ()
-        return frame.contacts, frame.fault_texts()
+        _, contacts, fault, faulty = newest
+        return contacts, (fault_texts(fault) if faulty else ())
 
     def read_frame(self, data: bytes | bytearray | memoryview) -> HostFrame | None:
         """Decode ``data``, the board's bytes since the last call: the newest frame's
         stamp, contacts and fault codes, or None if ``data`` completed no frame."""
+        newest = self._newest(data)
+        if newest is None:
+            return None
+        stamp, contacts, fault, _ = newest
+        return HostFrame(stamp, contacts, fault.copy())
+
+    def _newest(
+        self, data: bytes | bytearray | memoryview
+    ) -> tuple[float, list[SkinContact], npt.NDArray[np.int64], int] | None:
+        """The newest frame's stamp (s), contacts, (P,) fault codes (a view of the host's
+        buffer, valid until the next call) and how many pads are faulty; None without a
+        frame."""
         frames = self.decoder.feed_batch(data)  # one batch: the pad count is fixed
         if not frames:
             return None
         batch = frames[0]
         m = len(batch)
         touch = self.touch
-        stamp = int(batch.stamp_us[-1]) * 1e-6
         if m > HOST_FRAMES:  # the touch decoder splits them into batches
             row = touch.update_frame_batch(batch).row(-1)
+            stamp = int(batch.stamp_us[-1]) * 1e-6
             contacts = self.layout.contacts(row, stamp) if row.ready else []
-            return HostFrame(stamp, contacts, row.fault.copy())
+            return stamp, contacts, row.fault, int(np.count_nonzero(row.fault))
         stamps = batch.stamp_us.tolist()
         head, state = touch._begin(m, touch._frame_step(stamps))
-        n, _ = self._decode(
+        n, faulty = self._decode(
             batch.channels, batch.pad_status, m, *self._ch, head, *self._out, touch._packed,
             tuple(state), *self._layout_args,
         )  # fmt: skip
         force, fault, ready = self._out[3:]
         last = m - 1
-        codes = fault[last].copy()
+        stamp = stamps[-1] * 1e-6
         if n == 0 or not ready[last]:
-            return HostFrame(stamp, [], codes)
+            return stamp, [], fault[last], faulty
         _, _, order, points, normals, _ = self._layout_args
         contacts = self.layout.contacts_at(
-            n, order, points[:n].copy(), normals[:n].copy(), force[last], stamps[-1] * 1e-6
+            n, order, points[:n].copy(), normals[:n].copy(), force[last], stamp
         )
-        return HostFrame(stamp, contacts, codes)
+        return stamp, contacts, fault[last], faulty
