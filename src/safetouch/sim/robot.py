@@ -23,9 +23,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from safetouch import jit
 from safetouch.control.types import JointCommand, JointState
 from safetouch.errors import ConfigError
 from safetouch.sim.world import EFFORT, World
+
+_KERNELS = "safetouch.sim.servo_kernels"
 
 
 class MujocoRobot:
@@ -73,32 +76,42 @@ class MujocoRobot:
         world.model.dof_frictionloss[world.robot_dof] = frictionloss * self._rng.uniform(
             0.5, 1.5, size=n
         )
-        # Torque of the physics steps since the last read_state (see _accumulate).
+        # Torque of the physics steps since the last read_state (see _accumulate): the
+        # sum (n,) N·m, and [time of the last step added (s), steps added]
         self._tau_sum = np.zeros(n)
-        self._tau_count = 0
-        self._tau_time = -np.inf
+        self._tau_clock = np.array([-np.inf, 0.0])
         self._tau_last = np.zeros(n)
-        # MjData's arrays, fetched once (each attribute read builds a numpy wrapper), and
-        # the scratch of apply
+        # MjData's arrays, fetched once (each attribute read builds a numpy wrapper), the
+        # addresses as int64 arrays, the command's own copies and the scratch of apply
         self._d_qpos, self._d_qvel, self._d_ctrl = data.qpos, data.qvel, data.ctrl
         self._d_qfrc = (data.qfrc_actuator, data.qfrc_gravcomp)
-        self._err = np.zeros(n)
-        self._err_d = np.zeros(n)
+        self._dof_adr = np.ascontiguousarray(world.robot_dof, dtype=np.int64)
+        self._qpos_adr = np.ascontiguousarray(world.robot_qpos, dtype=np.int64)
+        self._act_adr = np.ascontiguousarray(world.robot_act, dtype=np.int64)
+        self._cmd_q = np.zeros(n)
+        self._cmd_qd = np.zeros(n)
+        jit.warm_up(_KERNELS)
+        k = jit.kernels(_KERNELS)
+        # their arguments always have the example's types (the arrays above, MjData's
+        # float64 vectors, Python floats): the compiled entry points skip numba's dispatch
+        servo_error, saturate, mean_torque, accumulate = k.example()
+        self._servo_error = jit.entry_point(k.servo_error, *servo_error)
+        self._saturate = jit.entry_point(k.saturate, *saturate)
+        self._mean_torque = jit.entry_point(k.mean_torque, *mean_torque)
+        self._accumulate_into = jit.entry_point(k.accumulate, *accumulate)
 
     def _accumulate(self) -> None:
-        """Add the torque of the physics step that ended at ``data.time`` (once).
+        """Add the torque of the physics step that ended at ``data.time`` (once;
+        :func:`~safetouch.sim.servo_kernels.accumulate`).
 
         After ``mj_step`` (and after the initial ``mj_forward``), ``qfrc_actuator`` and
         ``qfrc_gravcomp`` are the values computed at the start of that step: the torque
         that acted over it.
         """
-        t = self.data.time
-        if t > self._tau_time:
-            actuator, gravcomp = self._d_qfrc
-            self._tau_sum += actuator[self._dof]
-            self._tau_sum += gravcomp[self._dof]
-            self._tau_count += 1
-            self._tau_time = float(t)
+        actuator, gravcomp = self._d_qfrc
+        self._accumulate_into(
+            float(self.data.time), actuator, gravcomp, self._dof_adr, self._tau_sum, self._tau_clock
+        )
 
     def read_state(self) -> JointState:
         """Measured joint positions, velocities now and the torques of the last period.
@@ -108,48 +121,55 @@ class MujocoRobot:
         step was taken since).
         """
         d = self.data
-        self._accumulate()
-        if self._tau_count:
-            self._tau_last = self._tau_sum / self._tau_count
-            self._tau_sum[:] = 0.0
-            self._tau_count = 0
-        tau = self._tau_last + self._rng.normal(0.0, self.torque_noise, size=len(self._tau_last))
-        return JointState(float(d.time), d.qpos[self._qpos].copy(), d.qvel[self._dof].copy(), tau)
+        t = float(d.time)
+        actuator, gravcomp = self._d_qfrc
+        self._mean_torque(
+            t, actuator, gravcomp, self._dof_adr, self._tau_sum, self._tau_clock, self._tau_last
+        )
+        tau = self._rng.normal(0.0, self.torque_noise, size=len(self._tau_last))
+        np.add(self._tau_last, tau, out=tau)
+        return JointState(t, self._d_qpos[self._qpos].copy(), self._d_qvel[self._dof].copy(), tau)
 
     def send(self, command: JointCommand) -> None:
-        """Track ``command`` from now on (its velocity change is fed forward)."""
+        """Track ``command`` from now on (its velocity change is fed forward).
+
+        Raises:
+            ConfigError: the command's q or q̇ is not one value per robot joint.
+        """
+        n = len(self._cmd_q)
+        if np.shape(command.q) != (n,) or np.shape(command.qd) != (n,):
+            raise ConfigError(
+                f"joint command of shapes {np.shape(command.q)}, {np.shape(command.qd)}: "
+                f"the robot has {n} joints"
+            )
         if self._cmd is not None and command.t > self._cmd.t:
-            self._acc = (command.qd - self._cmd.qd) / (command.t - self._cmd.t)
+            np.subtract(command.qd, self._cmd_qd, out=self._acc)
+            np.divide(self._acc, command.t - self._cmd.t, out=self._acc)
+        self._cmd_q[:] = command.q
+        self._cmd_qd[:] = command.qd
         self._cmd = command
 
     def apply(self) -> None:
-        """Set the motor torques for the next physics step (call before ``mj_step``)."""
+        """Set the motor torques for the next physics step (call before ``mj_step``):
+        :func:`~safetouch.sim.servo_kernels.servo_error`, ``mj_mulM``,
+        :func:`~safetouch.sim.servo_kernels.saturate`."""
         d = self.data
-        self._accumulate()
-        if self._cmd is None:
+        c = self._cmd
+        if c is None:
+            self._accumulate()
             self._d_ctrl[self._act] = 0.0
             return
-        c = self._cmd
-        q = self._d_qpos[self._qpos]
-        qd = self._d_qvel[self._dof]
-        # e = q_cmd + q̇_cmd·(t − t_cmd) − q, ė = q̇_cmd − q̇ (numpy's operations in place)
-        e, e_d = self._err, self._err_d
-        np.multiply(c.qd, d.time - c.t, out=e)
-        np.add(c.q, e, out=e)
-        np.subtract(e, q, out=e)
-        np.subtract(c.qd, qd, out=e_d)
-        np.multiply(e, self.kp, out=e)
-        np.multiply(e_d, self.kd, out=e_d)
-        np.add(self._acc, e, out=e)
-        np.add(e, e_d, out=e)
-        # M[dof, dof] @ acc is (M @ a)[dof] for a = acc on the robot's dofs, 0 elsewhere.
-        self._acc_full[self._dof] = e
+        actuator, gravcomp = self._d_qfrc
+        # a = q̈_ff + ω²(q_cmd + q̇_cmd·(t − t_cmd) − q) + 2ζω(q̇_cmd − q̇) on the robot's dofs
+        self._servo_error(
+            float(d.time), float(c.t), self._cmd_q, self._cmd_qd, self._acc, self.kp, self.kd,
+            self._d_qpos, self._d_qvel, self._qpos_adr, self._dof_adr, actuator, gravcomp,
+            self._tau_sum, self._tau_clock, self._acc_full,
+        )  # fmt: skip
+        # M[dof, dof] @ a is (M @ a)[dof] for a = acc on the robot's dofs, 0 elsewhere.
         mujoco.mj_mulM(self.world.model, d, self._tau_full, self._acc_full)
-        # saturate at the effort limit (np.minimum/np.maximum: several µs less than np.clip)
-        tau = self._tau_full[self._dof]
-        np.maximum(tau, -EFFORT, out=e)
-        np.minimum(e, EFFORT, out=e)
-        self._d_ctrl[self._act] = e
+        # τ = clip(M a, −τ_max, τ_max) into the motors' ctrl
+        self._saturate(self._tau_full, self._dof_adr, EFFORT, self._act_adr, self._d_ctrl)
 
 
 def _as_index(ids: np.ndarray) -> slice | np.ndarray:
