@@ -21,11 +21,10 @@ arrival spike read as a collision to the skin's rise-rate check and to the joint
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 
+from safetouch import jit
 from safetouch.errors import ScenarioError
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot
@@ -40,17 +39,7 @@ _REACH_SERVO = 30.0  # N·s/m, the velocity servo of the reaching hand (beside i
 
 Vec3 = tuple[float, float, float]
 
-
-def _quat_z_to(d: FloatArray | Vec3) -> FloatArray:
-    """Quaternion (w, x, y, z) rotating +z onto the unit vector d (scalar arithmetic:
-    this runs every physics step)."""
-    dx, dy, c = float(d[0]), float(d[1]), float(d[2])
-    if c < -1.0 + 1e-12:
-        return np.array([0.0, 1.0, 0.0, 0.0])
-    # q ∝ (1 + z·d, z × d) with z × d = (−d_y, d_x, 0)
-    w = 1.0 + c
-    s = 1.0 / math.sqrt(w * w + dx * dx + dy * dy)
-    return np.array([w * s, -dy * s, dx * s, 0.0])
+_KERNELS = "safetouch.sim.hand_kernels"
 
 
 class HumanScript:
@@ -77,19 +66,33 @@ class HumanScript:
         d = np.asarray(spec.direction, float)
         self.direction = d / np.linalg.norm(d)
         self._start = np.asarray(spec.start, float) if not spec.scripted_press else np.zeros(3)
-        self._quat = _quat_z_to(self.direction)
+        jit.warm_up(_KERNELS)
+        k = jit.kernels(_KERNELS)
+        self._quat = np.zeros(4)  # the wrist's turn of a hand that does not follow a spot
+        ux, uy, uz = self.direction.tolist()
+        k.quat_z_to_into(ux, uy, uz, self._quat)
         self._colliding: bool | None = None  # the hand geom's collision flags, once set
         self._touched = False  # a pressing fingertip has arrived on the cuff
         self._push = 0.0  # N, the press force of the last step once touched
         self._dt = float(world.model.opt.timestep)
-        # _spot's inputs as Python floats: push direction (base), cuff axis and the point
-        # on the axis at ``along`` (link frame)
+        # the spot's inputs (spot_into): push direction (world frame), cuff axis and the
+        # point on the axis at ``along`` (link frame), radius
         c = self.cuff
-        self._direction_list = self.direction.tolist()
-        self._axis_list = c.axis.tolist() if c is not None else [0.0, 0.0, 1.0]
-        self._spot_axis_list = (
-            (c.origin + spec.along * c.length * c.axis).tolist() if c is not None else [0.0] * 3
+        self._cuff_args = (
+            self._body,
+            np.ascontiguousarray(self.direction),
+            np.array(c.axis if c is not None else (0.0, 0.0, 1.0), float),
+            (c.origin + spec.along * c.length * c.axis) if c is not None else np.zeros(3),
+            float(c.radius) if c is not None else 0.0,
         )
+        # their arguments always have the example's types (MjData's arrays, the above):
+        # the compiled entry points skip numba's dispatch
+        spot_example, place_example = k.example()
+        self._spot_into = jit.entry_point(k.spot_into, *spot_example)
+        self._place_hand = jit.entry_point(k.place_hand, *place_example)
+        self._spot6 = np.zeros(6)  # spot (3,) m and inward normal (3,), world frame
+        self._views_of: mujoco.MjData | None = None  # the MjData of _views
+        self._views: tuple[np.ndarray, ...] = ()
 
     def force_at(self, t: float) -> float:
         """The press force the script asks for at time t (N)."""
@@ -103,47 +106,36 @@ class HumanScript:
             return s.force
         return s.force * (t0 + 2 * r + h - t) / r
 
+    def _data_views(self, data: mujoco.MjData) -> tuple[np.ndarray, ...]:
+        """``data``'s arrays the hand reads and writes (fetched once per ``MjData``: each
+        attribute read builds a numpy wrapper): xmat, xpos, mocap_pos, mocap_quat, ctrl,
+        qpos, qvel."""
+        if self._views_of is not data:
+            d = data
+            self._views = (d.xmat, d.xpos, d.mocap_pos, d.mocap_quat, d.ctrl, d.qpos, d.qvel)
+            self._views_of = data
+        return self._views
+
     def _spot(self, data: mujoco.MjData) -> tuple[Vec3, Vec3]:
-        """Spot on the cuff surface and the inward normal there, world frame (m; unit)."""
+        """Spot on the cuff surface and the inward normal there, world frame (m; unit):
+        :func:`~safetouch.sim.hand_kernels.spot_into`."""
         assert self.cuff is not None
-        # scalar arithmetic: this runs every physics step, on 3-vectors
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = data.xmat[self._body].tolist()
-        dx, dy, dz = self._direction_list
-        ax, ay, az = self._axis_list
-        # d_link = Rᵀ d, its part perpendicular to the cuff axis, normalised
-        lx = r00 * dx + r10 * dy + r20 * dz
-        ly = r01 * dx + r11 * dy + r21 * dz
-        lz = r02 * dx + r12 * dy + r22 * dz
-        along = lx * ax + ly * ay + lz * az
-        lx, ly, lz = lx - along * ax, ly - along * ay, lz - along * az
-        k = 1.0 / math.sqrt(lx * lx + ly * ly + lz * lz)
-        ix, iy, iz = lx * k, ly * k, lz * k
-        # the spot on the surface, link frame, then both in the world frame
-        cx, cy, cz = self._spot_axis_list
-        r = self.cuff.radius
-        px, py, pz = cx - r * ix, cy - r * iy, cz - r * iz
-        ox, oy, oz = data.xpos[self._body].tolist()
-        spot = (
-            r00 * px + r01 * py + r02 * pz + ox,
-            r10 * px + r11 * py + r12 * pz + oy,
-            r20 * px + r21 * py + r22 * pz + oz,
-        )
-        inward = (
-            r00 * ix + r01 * iy + r02 * iz,
-            r10 * ix + r11 * iy + r12 * iz,
-            r20 * ix + r21 * iy + r22 * iz,
-        )
-        return spot, inward
+        xmat, xpos = self._data_views(data)[:2]
+        out = self._spot6
+        self._spot_into(xmat, xpos, *self._cuff_args, out)
+        sx, sy, sz, nx, ny, nz = out.tolist()
+        return (sx, sy, sz), (nx, ny, nz)
 
     def apply(self, data: mujoco.MjData) -> None:
         """Place the hand and set the push force for the next physics step."""
         s, w = self.spec, self.world
         t = float(data.time)
+        xmat, xpos, mocap_pos, mocap_quat, ctrl, qpos, _ = self._data_views(data)
         if not s.scripted_press:
             travel = s.speed * min(max(t - s.press_start, 0.0), s.hold) if s.moving else 0.0
-            data.mocap_pos[w.human_mocap] = self._start + self.direction * travel
-            data.mocap_quat[w.human_mocap] = self._quat
-            data.ctrl[w.human_act] = 0.0  # the springs of the arm hold the hand
+            mocap_pos[w.human_mocap] = self._start + self.direction * travel
+            mocap_quat[w.human_mocap] = self._quat
+            ctrl[w.human_act] = 0.0  # the springs of the arm hold the hand
             return
         # While positioning, the hand passes through nothing: it only collides once it is
         # in place in front of its spot.
@@ -153,33 +145,20 @@ class HumanScript:
             self.world.model.geom_conaffinity[w.human_geom] = 1 if on else 0
             self._colliding = on
         if s.follow or t < s.press_start:
-            # scalar arithmetic on 3-vectors (this runs every physics step)
-            (sx, sy, sz), inward = self._spot(data)
-            nx, ny, nz = inward
-            off = HUMAN_RADIUS + _STANDOFF
-            rest = (sx - nx * off, sy - ny * off, sz - nz * off)
-            if t < s.approach:
-                # The person starts 40 cm off the spot and comes in along the normal, so
-                # the hand never passes through the arm.
-                far = (sx - nx * 0.4, sy - ny * 0.4, sz - nz * 0.4)
-                a = t / s.approach
-                b = 1 - a
-                rest = (
-                    b * far[0] + a * rest[0],
-                    b * far[1] + a * rest[1],
-                    b * far[2] + a * rest[2],
-                )
-            data.mocap_pos[w.human_mocap] = rest
-            data.mocap_quat[w.human_mocap] = _quat_z_to(inward)
+            # at rest in front of the spot, coming in from 40 cm off during the approach
+            self._place_hand(
+                xmat, xpos, *self._cuff_args, HUMAN_RADIUS + _STANDOFF, t, s.approach,
+                w.human_mocap, mocap_pos, mocap_quat, self._spot6,
+            )  # fmt: skip
         f = self.force_at(t)
         if s.force > 0.0 and t >= s.press_start:
             push = self._press(data, t, f)
         else:  # not pressing (or the live hand, whose force_at is the whole press)
             push = f if f > 0 else -3.0  # pulled back when not pressing
-        q = float(data.qpos[w.human_push_qpos])
+        q = float(qpos[w.human_push_qpos])
         if q < 0.0:  # pushed back behind the rest position: the arm's spring
             push -= s.stiffness * q
-        data.ctrl[w.human_act] = push
+        ctrl[w.human_act] = push
 
     def _press(self, data: mujoco.MjData, t: float, f: float) -> float:
         """The push (N) of a scripted press at time t ≥ ``press_start`` with the
