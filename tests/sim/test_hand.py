@@ -46,7 +46,7 @@ def test_spot_and_wrist_pose_equal_the_python_formulation() -> None:
         p, inward = spot(xmat[body], xpos[body], *args)
         assert out.tolist() == [*p, *inward]
         mocap_pos, mocap_quat = np.full((nmocap, 3), 9.0), np.full((nmocap, 4), 9.0)
-        k.place_hand(xmat, xpos, *cuff, off, t, approach, mocap, mocap_pos, mocap_quat, np.zeros(6))
+        k.place_hand(t, xmat, xpos, *cuff, off, approach, mocap, mocap_pos, mocap_quat, np.zeros(6))
         assert mocap_pos[mocap].tolist() == list(wrist(p, inward, off, t, approach))
         assert mocap_quat[mocap].tolist() == quat_z_to(inward).tolist()
         if i % 50 == 0:

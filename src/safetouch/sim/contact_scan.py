@@ -81,25 +81,35 @@ class ContactScan:
             self._is_base,
         )
         totals: dict[int, list[float]] = {}
-        deliberate = self.press[0] <= float(d.time) <= self.press[1]
+        deliberate: bool | None = None  # in the press window (read once it matters)
         con = d.contact  # one wrapper per step (each attribute read builds one)
+        frame = None
+        peak = self.peak
         # a few contacts per step: a Python scan beats array calls on (ncon, 2)
         for i, (g1, g2) in enumerate(con.geom.tolist()):
             if not (is_robot[g1] or is_robot[g2]):
                 continue
             mujoco.mj_contactForce(m, d, i, f6)
-            self.peak = max(self.peak, float(f6[0]))
+            fn, ft1, ft2 = f6.tolist()[:3]
+            peak = max(peak, fn)
             rg, og = (g1, g2) if is_robot[g1] else (g2, g1)
             p = partner[og]
             if p < 0 or (p == self._table and is_base[rg]):
                 continue  # the base is bolted to the table
-            if not (p == 0 and deliberate and is_cuff[rg]):
+            if p == 0 and is_cuff[rg]:
+                if deliberate is None:
+                    deliberate = self.press[0] <= float(d.time) <= self.press[1]
+                if not deliberate:
+                    self.unplanned = True
+            else:
                 self.unplanned = True
-            fr = con.frame[i].tolist()
-            fn, ft1, ft2 = f6[:3].tolist()
+            if frame is None:
+                frame = con.frame
+            fr = frame[i].tolist()
             acc = totals.setdefault(p, [0.0, 0.0, 0.0])
             for a in range(3):
                 acc[a] += fn * fr[a] + ft1 * fr[3 + a] + ft2 * fr[6 + a]
+        self.peak = peak
         peaks = self.body_peak
         for p, (fx, fy, fz) in totals.items():
             peaks[p] = max(peaks[p], math.sqrt(fx * fx + fy * fy + fz * fz))

@@ -80,6 +80,7 @@ def quat_z_to_into(dx: float, dy: float, c: float, out: np.ndarray) -> None:
 
 @kernel
 def place_hand(
+    t: float,
     xmat: np.ndarray,
     xpos: np.ndarray,
     body: int,
@@ -88,16 +89,15 @@ def place_hand(
     spot_axis: np.ndarray,
     radius: float,
     off: float,
-    t: float,
     approach: float,
     mocap: int,
     mocap_pos: np.ndarray,
     mocap_quat: np.ndarray,
     spot: np.ndarray,
 ) -> None:
-    """:func:`spot_into` into ``spot`` (6,), then the wrist of mocap body ``mocap`` into
-    ``mocap_pos`` (nmocap, 3) m and ``mocap_quat`` (nmocap, 4): ``off`` m back from the
-    spot along the normal, at time ``t`` s before ``approach`` s blended in from
+    """At time ``t`` s: :func:`spot_into` into ``spot`` (6,), then the wrist of mocap body
+    ``mocap`` into ``mocap_pos`` (nmocap, 3) m and ``mocap_quat`` (nmocap, 4): ``off`` m
+    back from the spot along the normal, before ``approach`` s blended in from
     :data:`APPROACH_FROM_M` off; its +z along the normal."""
     spot_into(xmat, xpos, body, direction, axis, spot_axis, radius, spot)
     sx, sy, sz = spot[0], spot[1], spot[2]
@@ -128,7 +128,7 @@ def example() -> tuple[tuple[object, ...], tuple[object, ...]]:
     cuff = (xmat, xpos, 0, v, axis, np.zeros(3), 0.05)
     return (
         (*cuff, np.zeros(6)),
-        (*cuff, 0.08, 0.0, 1.0, 0, np.zeros((1, 3)), np.zeros((1, 4)), np.zeros(6)),
+        (0.0, *cuff, 0.08, 1.0, 0, np.zeros((1, 3)), np.zeros((1, 4)), np.zeros(6)),
     )
 
 

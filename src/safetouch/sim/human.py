@@ -93,6 +93,7 @@ class HumanScript:
         self._spot6 = np.zeros(6)  # spot (3,) m and inward normal (3,), world frame
         self._views_of: mujoco.MjData | None = None  # the MjData of _views
         self._views: tuple[np.ndarray, ...] = ()
+        self._place_args: tuple[object, ...] = ()
 
     def force_at(self, t: float) -> float:
         """The press force the script asks for at time t (N)."""
@@ -111,9 +112,14 @@ class HumanScript:
         attribute read builds a numpy wrapper): xmat, xpos, mocap_pos, mocap_quat, ctrl,
         qpos, qvel."""
         if self._views_of is not data:
-            d = data
+            d, w = data, self.world
             self._views = (d.xmat, d.xpos, d.mocap_pos, d.mocap_quat, d.ctrl, d.qpos, d.qvel)
             self._views_of = data
+            # place_hand's arguments after the time
+            self._place_args = (
+                d.xmat, d.xpos, *self._cuff_args, HUMAN_RADIUS + _STANDOFF, self.spec.approach,
+                w.human_mocap, d.mocap_pos, d.mocap_quat, self._spot6,
+            )  # fmt: skip
         return self._views
 
     def _spot(self, data: mujoco.MjData) -> tuple[Vec3, Vec3]:
@@ -130,7 +136,7 @@ class HumanScript:
         """Place the hand and set the push force for the next physics step."""
         s, w = self.spec, self.world
         t = float(data.time)
-        xmat, xpos, mocap_pos, mocap_quat, ctrl, qpos, _ = self._data_views(data)
+        _, _, mocap_pos, mocap_quat, ctrl, qpos, _ = self._data_views(data)
         if not s.scripted_press:
             travel = s.speed * min(max(t - s.press_start, 0.0), s.hold) if s.moving else 0.0
             mocap_pos[w.human_mocap] = self._start + self.direction * travel
@@ -146,10 +152,7 @@ class HumanScript:
             self._colliding = on
         if s.follow or t < s.press_start:
             # at rest in front of the spot, coming in from 40 cm off during the approach
-            self._place_hand(
-                xmat, xpos, *self._cuff_args, HUMAN_RADIUS + _STANDOFF, t, s.approach,
-                w.human_mocap, mocap_pos, mocap_quat, self._spot6,
-            )  # fmt: skip
+            self._place_hand(t, *self._place_args)
         f = self.force_at(t)
         if s.force > 0.0 and t >= s.press_start:
             push = self._press(data, t, f)

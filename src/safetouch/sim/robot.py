@@ -90,6 +90,7 @@ class MujocoRobot:
         self._act_adr = np.ascontiguousarray(world.robot_act, dtype=np.int64)
         self._cmd_q = np.zeros(n)
         self._cmd_qd = np.zeros(n)
+        self._cmd_t = 0.0
         jit.warm_up(_KERNELS)
         k = jit.kernels(_KERNELS)
         # their arguments always have the example's types (the arrays above, MjData's
@@ -99,6 +100,13 @@ class MujocoRobot:
         self._saturate = jit.entry_point(k.saturate, *saturate)
         self._mean_torque = jit.entry_point(k.mean_torque, *mean_torque)
         self._accumulate_into = jit.entry_point(k.accumulate, *accumulate)
+        # the arguments after the times, the same arrays every step
+        self._servo_args = (
+            self._cmd_q, self._cmd_qd, self._acc, self.kp, self.kd, self._d_qpos,
+            self._d_qvel, self._qpos_adr, self._dof_adr, *self._d_qfrc, self._tau_sum,
+            self._tau_clock, self._acc_full,
+        )  # fmt: skip
+        self._saturate_args = (self._tau_full, self._dof_adr, EFFORT, self._act_adr, self._d_ctrl)
 
     def _accumulate(self) -> None:
         """Add the torque of the physics step that ended at ``data.time`` (once;
@@ -136,17 +144,18 @@ class MujocoRobot:
         Raises:
             ConfigError: the command's q or q̇ is not one value per robot joint.
         """
-        n = len(self._cmd_q)
-        if np.shape(command.q) != (n,) or np.shape(command.qd) != (n,):
+        q, qd, shape = command.q, command.qd, self._cmd_q.shape
+        if np.shape(q) != shape or np.shape(qd) != shape:
             raise ConfigError(
-                f"joint command of shapes {np.shape(command.q)}, {np.shape(command.qd)}: "
-                f"the robot has {n} joints"
+                f"joint command of shapes {np.shape(q)}, {np.shape(qd)}: the robot has "
+                f"{shape[0]} joints"
             )
-        if self._cmd is not None and command.t > self._cmd.t:
-            np.subtract(command.qd, self._cmd_qd, out=self._acc)
-            np.divide(self._acc, command.t - self._cmd.t, out=self._acc)
-        self._cmd_q[:] = command.q
-        self._cmd_qd[:] = command.qd
+        if self._cmd is not None and command.t > self._cmd_t:
+            np.subtract(qd, self._cmd_qd, out=self._acc)
+            np.divide(self._acc, command.t - self._cmd_t, out=self._acc)
+        self._cmd_q[:] = q
+        self._cmd_qd[:] = qd
+        self._cmd_t = float(command.t)
         self._cmd = command
 
     def apply(self) -> None:
@@ -159,17 +168,12 @@ class MujocoRobot:
             self._accumulate()
             self._d_ctrl[self._act] = 0.0
             return
-        actuator, gravcomp = self._d_qfrc
         # a = q̈_ff + ω²(q_cmd + q̇_cmd·(t − t_cmd) − q) + 2ζω(q̇_cmd − q̇) on the robot's dofs
-        self._servo_error(
-            float(d.time), float(c.t), self._cmd_q, self._cmd_qd, self._acc, self.kp, self.kd,
-            self._d_qpos, self._d_qvel, self._qpos_adr, self._dof_adr, actuator, gravcomp,
-            self._tau_sum, self._tau_clock, self._acc_full,
-        )  # fmt: skip
+        self._servo_error(float(d.time), self._cmd_t, *self._servo_args)
         # M[dof, dof] @ a is (M @ a)[dof] for a = acc on the robot's dofs, 0 elsewhere.
         mujoco.mj_mulM(self.world.model, d, self._tau_full, self._acc_full)
         # τ = clip(M a, −τ_max, τ_max) into the motors' ctrl
-        self._saturate(self._tau_full, self._dof_adr, EFFORT, self._act_adr, self._d_ctrl)
+        self._saturate(*self._saturate_args)
 
 
 def _as_index(ids: np.ndarray) -> slice | np.ndarray:

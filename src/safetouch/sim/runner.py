@@ -82,12 +82,23 @@ class Clearances:
         self._gap = np.empty(len(self._geom_ids))
         self._fromto = np.zeros(6)
         jit.warm_up(_CLEARANCE_KERNELS)
+        # its arguments always have these types (MjData's geom_xpos, the arrays above, a
+        # Python int and float): the compiled entry point skips numba's dispatch
+        self._nearest_first = jit.entry_point(
+            jit.kernels(_CLEARANCE_KERNELS).nearest_first,
+            np.zeros((max(m.ngeom, 1), 3)), self.geoms, self.rbound, self.unprunable, 0, 1.0,
+            self._gap,
+        )  # fmt: skip
+        self._xpos_of: mujoco.MjData | None = None  # the MjData of _xpos
+        self._xpos = np.zeros((0, 3))
 
     def of(self, data: mujoco.MjData) -> np.ndarray:
         """(obstacles,) clearances (m) in the state of ``data``."""
         m, geoms, fromto, gap = self.model, self._geom_ids, self._fromto, self._gap
-        nearest_first = jit.kernels(_CLEARANCE_KERNELS).nearest_first
-        xpos = data.geom_xpos
+        nearest_first = self._nearest_first
+        if self._xpos_of is not data:  # MjData's array, fetched once (a wrapper per read)
+            self._xpos, self._xpos_of = data.geom_xpos, data
+        xpos = self._xpos
         out = np.empty(len(self.obstacles))
         for k, (og, og_rbound) in enumerate(self.obstacles):
             order = nearest_first(
@@ -414,6 +425,11 @@ class Simulation:
         self.press = press_window(scenario)
         self.contact_scan = ContactScan(world, self.press)
         self._tool_site = m.site(robot.description.tool_name).id
+        # MjData's arrays the cycle reads, fetched once (each attribute read builds a numpy
+        # wrapper): the warning counters, the tool's position (a row), qpos, mocap_pos
+        self._warnings = d.warning.number
+        self._tool_xpos = d.site_xpos[self._tool_site]
+        self._qpos, self._mocap_pos = d.qpos, d.mocap_pos
         self._state = arm.read_state()
         # The collision monitor's thresholds (constant), recorded beside its residuals; the
         # residual itself is read straight from the monitor each cycle (no status snapshot).
@@ -472,7 +488,7 @@ class Simulation:
             w_phys += c2 - c1
             w_board += c3 - c2
             scan.step(d)
-        if d.warning.number.any():
+        if any(self._warnings.tolist()):  # (a Python any: numpy's costs µs on 8 counters)
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
         per_cuff = np.zeros(len(self.cuff_index))
@@ -498,15 +514,15 @@ class Simulation:
             t=t,
             q=state.q,
             q_cmd=cmd.q,
-            hand=d.site_xpos[self._tool_site],
+            hand=self._tool_xpos,
             arm_angle=ctl.arm_angle,
             skin_force=per_cuff,
             contact_force=scan.peak,
             clearance=clearance,
             human=hand_pos,
             mode=ctl.mode,
-            qpos=d.qpos,
-            mocap=d.mocap_pos,
+            qpos=self._qpos,
+            mocap=self._mocap_pos,
             body_force=body_force,
             unplanned=scan.unplanned,
             residual=residual,

@@ -239,13 +239,14 @@ def drive_gripper(world: World, data: mujoco.MjData, target: np.ndarray | None) 
     """Close the gripper on the object once the tool is within ``GRASP_DISTANCE`` of
     ``target`` (m, base frame; None: no object given yet); once closed it stays closed."""
     act = world.gripper_act
-    if not len(act) or target is None:
+    if not act or target is None:
         return
-    gap = data.site_xpos[world.tool_site] - target
-    near = math.sqrt(gap.dot(gap)) <= GRASP_DISTANCE  # np.linalg.norm's arithmetic, ~2 µs less
     ctrl = data.ctrl
-    if near or ctrl[act[0]] > 0.0:
-        ctrl[list(act)] = FINGER_TRAVEL
+    if not ctrl[act[0]] > 0.0:  # still open: close once near (closed: no distance to take)
+        gap = data.site_xpos[world.tool_site] - target
+        if not math.sqrt(gap.dot(gap)) <= GRASP_DISTANCE:  # np.linalg.norm's arithmetic
+            return
+    ctrl[list(act)] = FINGER_TRAVEL
 
 
 def _slide(
