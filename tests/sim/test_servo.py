@@ -86,3 +86,29 @@ def test_mean_torque_is_the_mean_over_the_steps_added(steps: int) -> None:
     # nothing added since: the mean stays
     k.mean_torque(last, np.ones(8), np.ones(8), dof, tau_sum, clock, mean)
     assert (mean == (want / steps if steps else 2.0)).all()
+
+
+def test_torque_noise_drawn_in_blocks_is_one_draw_per_read() -> None:
+    """The sensor noise drawn NOISE_BLOCK reads at a time equals a draw per read."""
+    import mujoco
+
+    from safetouch.model.robot import load_robot
+    from safetouch.sim.robot import NOISE_BLOCK, MujocoRobot
+    from safetouch.sim.scenario import load_scenario
+    from safetouch.sim.world import build_world
+
+    scenario = load_scenario("fig8")
+    robot = load_robot(scenario.robot)
+    world = build_world(robot, scenario)
+    d = mujoco.MjData(world.model)
+    mujoco.mj_forward(world.model, d)
+    arm = MujocoRobot(world, d, seed=3, torque_noise=0.2)
+    rng = np.random.default_rng(3)
+    rng.uniform(0.5, 1.5, size=robot.dof)  # the joints' friction, drawn first
+    arm.read_state()  # the one step's torque (t = 0), then no step: the mean stays
+    rng.normal(0.0, 0.2, size=robot.dof)
+    mean = arm._tau_last.copy()
+    for _ in range(2 * NOISE_BLOCK + 3):
+        tau = arm.read_state().tau
+        assert tau is not None
+        np.testing.assert_array_equal(tau, mean + rng.normal(0.0, 0.2, size=robot.dof))

@@ -110,10 +110,19 @@ class HumanScript:
     def _data_views(self, data: mujoco.MjData) -> tuple[np.ndarray, ...]:
         """``data``'s arrays the hand reads and writes (fetched once per ``MjData``: each
         attribute read builds a numpy wrapper): xmat, xpos, mocap_pos, mocap_quat, ctrl,
-        qpos, qvel."""
+        qpos, qvel, geom_xpos."""
         if self._views_of is not data:
             d, w = data, self.world
-            self._views = (d.xmat, d.xpos, d.mocap_pos, d.mocap_quat, d.ctrl, d.qpos, d.qvel)
+            self._views = (
+                d.xmat,
+                d.xpos,
+                d.mocap_pos,
+                d.mocap_quat,
+                d.ctrl,
+                d.qpos,
+                d.qvel,
+                d.geom_xpos,
+            )
             self._views_of = data
             # place_hand's arguments after the time
             self._place_args = (
@@ -136,7 +145,7 @@ class HumanScript:
         """Place the hand and set the push force for the next physics step."""
         s, w = self.spec, self.world
         t = float(data.time)
-        _, _, mocap_pos, mocap_quat, ctrl, qpos, _ = self._data_views(data)
+        _, _, mocap_pos, mocap_quat, ctrl, qpos, _, _ = self._data_views(data)
         if not s.scripted_press:
             travel = s.speed * min(max(t - s.press_start, 0.0), s.hold) if s.moving else 0.0
             mocap_pos[w.human_mocap] = self._start + self.direction * travel
@@ -190,4 +199,4 @@ class HumanScript:
 
     def position(self, data: mujoco.MjData) -> FloatArray:
         """Fingertip position (m)."""
-        return data.geom_xpos[self.world.human_geom].copy()
+        return self._data_views(data)[7][self.world.human_geom].copy()

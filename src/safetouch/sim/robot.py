@@ -30,6 +30,9 @@ from safetouch.sim.world import EFFORT, World
 
 _KERNELS = "safetouch.sim.servo_kernels"
 
+NOISE_BLOCK = 512
+"""Reads of the torque sensor whose noise :class:`MujocoRobot` draws at once."""
+
 
 class MujocoRobot:
     """The robot in a MuJoCo world, tracking joint commands.
@@ -71,7 +74,7 @@ class MujocoRobot:
         self._acc_full = np.zeros(world.model.nv)
         self._tau_full = np.zeros(world.model.nv)
         self._rng = np.random.default_rng(seed)
-        self.torque_noise = float(torque_noise)
+        self._torque_noise = float(torque_noise)
         n = len(world.robot_dof)
         world.model.dof_frictionloss[world.robot_dof] = frictionloss * self._rng.uniform(
             0.5, 1.5, size=n
@@ -107,6 +110,22 @@ class MujocoRobot:
             self._tau_clock, self._acc_full,
         )  # fmt: skip
         self._saturate_args = (self._tau_full, self._dof_adr, EFFORT, self._act_adr, self._d_ctrl)
+        self._mean_args = (
+            *self._d_qfrc,
+            self._dof_adr,
+            self._tau_sum,
+            self._tau_clock,
+            self._tau_last,
+        )
+        # the sensor noise of NOISE_BLOCK reads drawn at once: the same numbers as one
+        # draw per read (the generator fills a block in order; nothing else draws from it)
+        self._noise = np.zeros((0, n))
+        self._noise_next = 0
+
+    @property
+    def torque_noise(self) -> float:
+        """Standard deviation of the torque-sensor noise (N·m), fixed at construction."""
+        return self._torque_noise
 
     def _accumulate(self) -> None:
         """Add the torque of the physics step that ended at ``data.time`` (once;
@@ -128,14 +147,15 @@ class MujocoRobot:
         steps since the previous call, plus sensor noise (the last value again if no
         step was taken since).
         """
-        d = self.data
-        t = float(d.time)
-        actuator, gravcomp = self._d_qfrc
-        self._mean_torque(
-            t, actuator, gravcomp, self._dof_adr, self._tau_sum, self._tau_clock, self._tau_last
-        )
-        tau = self._rng.normal(0.0, self.torque_noise, size=len(self._tau_last))
-        np.add(self._tau_last, tau, out=tau)
+        t = float(self.data.time)
+        self._mean_torque(t, *self._mean_args)
+        i = self._noise_next
+        if i == len(self._noise):
+            n = len(self._tau_last)
+            self._noise = self._rng.normal(0.0, self._torque_noise, size=(NOISE_BLOCK, n))
+            i = 0
+        self._noise_next = i + 1
+        tau = self._tau_last + self._noise[i]
         return JointState(t, self._d_qpos[self._qpos].copy(), self._d_qvel[self._dof].copy(), tau)
 
     def send(self, command: JointCommand) -> None:
