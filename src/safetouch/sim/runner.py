@@ -53,6 +53,7 @@ def known_obstacles(scenario: Scenario) -> list[Sphere | Capsule]:
 
 
 _CLEARANCE_KERNELS = "safetouch.sim.clearance_kernels"
+_RECORDER_KERNELS = "safetouch.sim.recorder_kernels"
 
 #: Bounding-sphere gaps this much above the best distance so far skip the exact query (m):
 #: far above MuJoCo's distance tolerance, so the pruning never changes a clearance.
@@ -211,45 +212,99 @@ class CycleRecorder:
         self.tau = np.full((cycles, dof), np.nan)
         self.qd_cmd = np.zeros((cycles, dof))
         self.contacts: list[list[float]] = []
+        # add_cycle's destinations (rows of the arrays above, in record_row's order) and
+        # what a missing part leaves in its row (the arrays' initial values)
+        self._rows = (
+            self.q, self.q_cmd, self.hand, self.skin_force, self.clearance, self.human,
+            self.qpos, self.mocap.reshape(cycles, nmocap * 3), self.body_force,
+            self.residual, self.qd, self.tau, self.qd_cmd,
+        )  # fmt: skip
+        self._columns = (self.t, self.arm_angle, self.contact_force)
+        self._none = {
+            "clearance": np.zeros(obstacles),
+            "human": np.full(3, np.nan),
+            "body_force": np.zeros(partners),
+            "residual": np.full(dof, np.nan),
+            "tau": np.full(dof, np.nan),
+        }
+        self._residual_shape = (dof,)
+        jit.warm_up(_RECORDER_KERNELS)
+        from numba.core.errors import NumbaError  # numba is loaded by now (the warm-up)
+
+        # numba's dispatcher, not an entry point: a part of another type (a hardware
+        # robot's state) gets its own compile, or the row-by-row copy (_copy_rows)
+        self._record_row: Callable[..., None] | None = jit.kernels(_RECORDER_KERNELS).record_row
+        self._kernel_errors = (NumbaError,)
 
     def add_cycle(self, sample: CycleSample, cuff_index: dict[str, int]) -> None:
-        """Record one cycle of a :class:`Simulation` (arrays are copied into row k; the
-        fields are read straight off the sample, no per-cycle dict)."""
+        """Record one cycle of a :class:`Simulation` (arrays are copied into row k in one
+        compiled call, :func:`~safetouch.sim.recorder_kernels.record_row`; the fields are
+        read straight off the sample, no per-cycle dict).
+
+        Raises:
+            IndexError: the recorder is full (it holds as many cycles as it was made for).
+        """
         k = self.count
-        self.qd[k] = sample.qd
-        if sample.tau is not None:
-            self.tau[k] = sample.tau
-        self.qd_cmd[k] = sample.qd_cmd
+        if k >= len(self.t):
+            raise IndexError(f"the recorder is full ({len(self.t)} cycles)")
+        none = self._none
         if sample.contacts:
             self.add_contacts(sample.contacts, cuff_index)
-        if sample.body_force is not None:
-            self.body_force[k] = sample.body_force
-        self.unplanned[k] = sample.unplanned
         residual, threshold = sample.residual, sample.threshold
-        if residual is not None and residual.shape == self.residual[k].shape:
-            self.residual[k] = residual
+        if residual is not None and residual.shape == self._residual_shape:
             self.has_residual = True
+        else:
+            residual = none["residual"]
         if (
             self.threshold is None
             and threshold is not None
-            and threshold.shape == self.residual[k].shape
+            and threshold.shape == self._residual_shape
         ):
             self.threshold = threshold.copy()
-        self.t[k] = sample.t
-        self.q[k] = sample.q
-        self.q_cmd[k] = sample.q_cmd
-        self.hand[k] = sample.hand
-        self.arm_angle[k] = sample.arm_angle
-        self.skin_force[k] = sample.skin_force
-        self.contact_force[k] = sample.contact_force
-        if sample.clearance is not None:
-            self.clearance[k] = sample.clearance
-        if sample.human is not None:
-            self.human[k] = sample.human
+        clearance, human, body_force, tau = (
+            sample.clearance,
+            sample.human,
+            sample.body_force,
+            sample.tau,
+        )
+        parts = (
+            sample.q,
+            sample.q_cmd,
+            sample.hand,
+            sample.skin_force,
+            none["clearance"] if clearance is None else clearance,
+            none["human"] if human is None else human,
+            sample.qpos,
+            sample.mocap.reshape(-1),
+            none["body_force"] if body_force is None else body_force,
+            residual,
+            sample.qd,
+            none["tau"] if tau is None else tau,
+            sample.qd_cmd,
+        )
+        scalars = (sample.t, sample.arm_angle, sample.contact_force)
+        record_row = self._record_row
+        if record_row is not None:
+            try:
+                record_row(k, self._rows, parts, self._columns, *scalars)
+            except self._kernel_errors:  # parts numba cannot compile for: row by row
+                self._record_row = None
+                self._copy_rows(k, parts, scalars)
+        else:
+            self._copy_rows(k, parts, scalars)
+        self.unplanned[k] = sample.unplanned
         self.mode.append(sample.mode)
-        self.qpos[k] = sample.qpos
-        self.mocap[k] = sample.mocap
         self.count = k + 1
+
+    def _copy_rows(
+        self, k: int, parts: tuple[FloatArray, ...], scalars: tuple[float, float, float]
+    ) -> None:
+        """What :func:`~safetouch.sim.recorder_kernels.record_row` does, one numpy row
+        assignment per part (for parts of types the kernel is not compiled for)."""
+        for row, part in zip(self._rows, parts, strict=True):
+            row[k] = part
+        for column, x in zip(self._columns, scalars, strict=True):
+            column[k] = x
 
     def add_contacts(self, contacts: Sequence[SkinContact], cuff_index: dict[str, int]) -> None:
         """Record the skin contacts of the cycle :meth:`add_cycle` records next."""
