@@ -55,8 +55,8 @@ def known_obstacles(scenario: Scenario) -> list[Sphere | Capsule]:
 _CLEARANCE_KERNELS = "safetouch.sim.clearance_kernels"
 _RECORDER_KERNELS = "safetouch.sim.recorder_kernels"
 
-#: Bounding-sphere gaps this much above the best distance so far skip the exact query (m):
-#: far above MuJoCo's distance tolerance, so the pruning never changes a clearance.
+#: Lower bounds this much above the best distance so far skip the exact query (m): far
+#: above MuJoCo's distance tolerance, so the pruning never changes a clearance.
 _PRUNE_SLACK_M = 1e-4
 
 
@@ -64,12 +64,15 @@ class Clearances:
     """Signed distance of the robot's geometry to each obstacle (m; at most 0.5, the
     query's range), :meth:`of` a state of ``world``.
 
-    The robot's geoms are queried nearest bounding sphere first; one whose bounding
-    spheres are further apart than the best distance so far cannot be nearer (its
-    distance is at least that gap), so the scan stops there. The gaps and their order
-    are compiled (:func:`~safetouch.sim.clearance_kernels.nearest_first`), the exact
-    distances are MuJoCo's (``mj_geomDistance``); the world's constant parts (geom ids,
-    bounding radii, which geoms can be pruned) are fetched once.
+    The robot's geoms are queried nearest first by a lower bound of their distance: the
+    gap between the obstacle's bounding ball and the capsule around each geom's segment
+    (a capsule or cylinder: its own; any other geom: its bounding sphere) or its
+    bounding sphere, whichever is larger. One whose
+    bound is above the best distance so far cannot be nearer, so the scan stops there.
+    The bounds and their order are compiled
+    (:func:`~safetouch.sim.clearance_kernels.nearest_first`), the exact distances are
+    MuJoCo's (``mj_geomDistance``); the world's constant parts (geom ids, segments,
+    radii, which geoms can be pruned) are fetched once.
     """
 
     def __init__(self, world: World) -> None:
@@ -79,32 +82,39 @@ class Clearances:
         self._geom_ids = self.geoms.tolist()
         self.rbound = np.ascontiguousarray(m.geom_rbound[self.geoms], dtype=np.float64)
         self.unprunable = ~(self.rbound > 0.0)  # 0: an unbounded geom (plane), always queried
+        # the segment capsule around each geom: half-length (m) along its z axis, radius (m)
+        kinds = m.geom_type[self.geoms]
+        segment = (kinds == mujoco.mjtGeom.mjGEOM_CAPSULE) | (
+            kinds == mujoco.mjtGeom.mjGEOM_CYLINDER
+        )
+        size = m.geom_size[self.geoms]
+        self.half = np.ascontiguousarray(np.where(segment, size[:, 1], 0.0), dtype=np.float64)
+        self.radius = np.ascontiguousarray(np.where(segment, size[:, 0], self.rbound))
         self.obstacles = [(int(og), float(m.geom_rbound[og])) for og in world.obstacle_geoms]
         self._gap = np.empty(len(self._geom_ids))
         self._fromto = np.zeros(6)
         jit.warm_up(_CLEARANCE_KERNELS)
-        # its arguments always have these types (MjData's geom_xpos, the arrays above, a
-        # Python int and float): the compiled entry point skips numba's dispatch
-        self._nearest_first = jit.entry_point(
-            jit.kernels(_CLEARANCE_KERNELS).nearest_first,
-            np.zeros((max(m.ngeom, 1), 3)), self.geoms, self.rbound, self.unprunable, 0, 1.0,
-            self._gap,
-        )  # fmt: skip
-        self._xpos_of: mujoco.MjData | None = None  # the MjData of _xpos
-        self._xpos = np.zeros((0, 3))
+        k = jit.kernels(_CLEARANCE_KERNELS)
+        # its arguments always have the example's types (MjData's geom_xpos and geom_xmat,
+        # the arrays above, a Python int and float): the entry point skips the dispatch
+        self._nearest_first = jit.entry_point(k.nearest_first, *k.example(max(m.ngeom, 1)))
+        self._views_of: mujoco.MjData | None = None  # the MjData of _args
+        self._args: tuple[object, ...] = ()
 
     def of(self, data: mujoco.MjData) -> np.ndarray:
         """(obstacles,) clearances (m) in the state of ``data``."""
         m, geoms, fromto, gap = self.model, self._geom_ids, self._fromto, self._gap
         nearest_first = self._nearest_first
-        if self._xpos_of is not data:  # MjData's array, fetched once (a wrapper per read)
-            self._xpos, self._xpos_of = data.geom_xpos, data
-        xpos = self._xpos
+        if self._views_of is not data:  # MjData's arrays, fetched once (a wrapper per read)
+            self._args = (
+                data.geom_xpos, data.geom_xmat, self.geoms, self.half, self.radius,
+                self.rbound, self.unprunable,
+            )  # fmt: skip
+            self._views_of = data
+        args = self._args
         out = np.empty(len(self.obstacles))
         for k, (og, og_rbound) in enumerate(self.obstacles):
-            order = nearest_first(
-                xpos, self.geoms, self.rbound, self.unprunable, og, og_rbound, gap
-            )
+            order = nearest_first(*args, og, og_rbound, gap)
             gaps = gap.tolist()
             best = math.inf
             for i in order.tolist():
