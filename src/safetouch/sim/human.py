@@ -93,6 +93,7 @@ class HumanScript:
         self._spot6 = np.zeros(6)  # spot (3,) m and inward normal (3,), world frame
         self._views_of: mujoco.MjData | None = None  # the MjData of _views
         self._views: tuple[np.ndarray, ...] = ()
+        self._scripted = spec.scripted_press  # (a property of the spec: read once)
         self._place_args: tuple[object, ...] = ()
 
     def force_at(self, t: float) -> float:
@@ -145,8 +146,9 @@ class HumanScript:
         """Place the hand and set the push force for the next physics step."""
         s, w = self.spec, self.world
         t = float(data.time)
-        _, _, mocap_pos, mocap_quat, ctrl, qpos, _, _ = self._data_views(data)
-        if not s.scripted_press:
+        views = self._views if self._views_of is data else self._data_views(data)
+        _, _, mocap_pos, mocap_quat, ctrl, qpos, _, _ = views
+        if not self._scripted:
             travel = s.speed * min(max(t - s.press_start, 0.0), s.hold) if s.moving else 0.0
             mocap_pos[w.human_mocap] = self._start + self.direction * travel
             mocap_quat[w.human_mocap] = self._quat

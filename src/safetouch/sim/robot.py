@@ -110,6 +110,7 @@ class MujocoRobot:
             self._tau_clock, self._acc_full,
         )  # fmt: skip
         self._saturate_args = (self._tau_full, self._dof_adr, EFFORT, self._act_adr, self._d_ctrl)
+        self._mul_m_args = (world.model, data, self._tau_full, self._acc_full)
         self._mean_args = (
             *self._d_qfrc,
             self._dof_adr,
@@ -191,7 +192,7 @@ class MujocoRobot:
         # a = q̈_ff + ω²(q_cmd + q̇_cmd·(t − t_cmd) − q) + 2ζω(q̇_cmd − q̇) on the robot's dofs
         self._servo_error(float(d.time), self._cmd_t, *self._servo_args)
         # M[dof, dof] @ a is (M @ a)[dof] for a = acc on the robot's dofs, 0 elsewhere.
-        mujoco.mj_mulM(self.world.model, d, self._tau_full, self._acc_full)
+        mujoco.mj_mulM(*self._mul_m_args)
         # τ = clip(M a, −τ_max, τ_max) into the motors' ctrl
         self._saturate(*self._saturate_args)
 

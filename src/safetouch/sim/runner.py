@@ -539,20 +539,27 @@ class Simulation:
         if self.after_send is not None:
             self.after_send()
         scan.begin()
+        mj_step, hand, servo, sense, scan_step = (
+            mujoco.mj_step,
+            None if human is None else human.apply,
+            arm.apply,
+            skin.sense,
+            scan.step,
+        )
         for _ in range(self.steps_per_cycle):
             c0 = clock()
-            if human is not None:
-                human.apply(d)
-            arm.apply()
+            if hand is not None:
+                hand(d)
+            servo()
             c1 = clock()
-            mujoco.mj_step(m, d)
+            mj_step(m, d)
             c2 = clock()
-            skin.sense(d)
+            sense(d)
             c3 = clock()
             w_drive += c1 - c0
             w_phys += c2 - c1
             w_board += c3 - c2
-            scan.step(d)
+            scan_step(d)
         if any(self._warnings.tolist()):  # (a Python any: numpy's costs µs on 8 counters)
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
@@ -575,28 +582,14 @@ class Simulation:
         wall["skin_host"] += w_host
         wall["controller"] += w_ctl
         wall["person_servo"] += w_drive
+        # positional (a NamedTuple's keywords cost a µs): the fields' order, t … contacts
         return CycleSample(
-            t=t,
-            q=state.q,
-            q_cmd=cmd.q,
-            hand=self._tool_xpos,
-            arm_angle=ctl.arm_angle,
-            skin_force=per_cuff,
-            contact_force=scan.peak,
-            clearance=clearance,
-            human=hand_pos,
-            mode=ctl.mode,
-            qpos=self._qpos,
-            mocap=self._mocap_pos,
-            body_force=body_force,
-            unplanned=scan.unplanned,
-            residual=residual,
-            threshold=self._threshold,  # fixed at the start: nothing to read
-            qd=state.qd,
-            tau=state.tau,
-            qd_cmd=cmd.qd,
-            contacts=contacts,
-        )
+            t, state.q, cmd.q, self._tool_xpos, ctl.arm_angle, per_cuff, scan.peak,
+            clearance, hand_pos, ctl.mode, self._qpos, self._mocap_pos, body_force,
+            scan.unplanned, residual,
+            self._threshold,  # fixed at the start: nothing to read
+            state.qd, state.tau, cmd.qd, contacts,
+        )  # fmt: skip
 
 
 def run_scenario(
