@@ -105,10 +105,13 @@ class ContactScan:
                 self.unplanned = True
             if frame is None:
                 frame = con.frame
-            fr = frame[i].tolist()
-            acc = totals.setdefault(p, [0.0, 0.0, 0.0])
-            for a in range(3):
-                acc[a] += fn * fr[a] + ft1 * fr[3 + a] + ft2 * fr[6 + a]
+            n0, n1, n2, s0, s1, s2, u0, u1, u2 = frame[i].tolist()  # normal, tangents
+            acc = totals.get(p)
+            if acc is None:
+                acc = totals[p] = [0.0, 0.0, 0.0]
+            acc[0] += fn * n0 + ft1 * s0 + ft2 * u0
+            acc[1] += fn * n1 + ft1 * s1 + ft2 * u1
+            acc[2] += fn * n2 + ft1 * s2 + ft2 * u2
         self.peak = peak
         peaks = self.body_peak
         for p, (fx, fy, fz) in totals.items():
