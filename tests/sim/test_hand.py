@@ -41,12 +41,12 @@ def test_spot_and_wrist_pose_equal_the_python_formulation() -> None:
         t = float(rng.uniform(0.0, 0.8))
         cuff = (body, direction, axis, spot_axis, radius)
         out = np.zeros(6)
-        k.spot_into(xmat, xpos, *cuff, out)
+        k.spot_into(xmat, xpos, cuff, out)
         args = (direction.tolist(), axis.tolist(), spot_axis.tolist(), radius)
         p, inward = spot(xmat[body], xpos[body], *args)
         assert out.tolist() == [*p, *inward]
         mocap_pos, mocap_quat = np.full((nmocap, 3), 9.0), np.full((nmocap, 4), 9.0)
-        k.place_hand(t, xmat, xpos, *cuff, off, approach, mocap, mocap_pos, mocap_quat, np.zeros(6))
+        k.place_hand(t, xmat, xpos, cuff, off, approach, mocap, mocap_pos, mocap_quat, np.zeros(6))
         assert mocap_pos[mocap].tolist() == list(wrist(p, inward, off, t, approach))
         assert mocap_quat[mocap].tolist() == quat_z_to(inward).tolist()
         if i % 50 == 0:

@@ -39,8 +39,9 @@ def test_servo_error_and_saturation_equal_the_numpy_formulation() -> None:
         want_sum = accumulate_numpy(tau_sum, actuator[dof], gravcomp[dof])
         clock = np.array([t - 1e-3, 3.0])
         acc_full = np.full(nv, 7.0)
-        args = (t, cmd_t, cmd_q, cmd_qd, acc, kp, kd, qpos, qvel, qpos_adr, dof)
-        k.servo_error(*args, actuator, gravcomp, tau_sum, clock, acc_full)
+        args = (t, cmd_t, cmd_q, cmd_qd, acc, kp, kd, qpos, qvel, qpos_adr)
+        torques = (actuator, gravcomp, dof, tau_sum, clock)
+        k.servo_error(*args, torques, acc_full)
         want = servo_error_numpy(t, cmd_t, cmd_q, cmd_qd, acc, kp, kd, qpos[qpos_adr], qvel[dof])
         np.testing.assert_array_equal(acc_full[dof], want)
         others = np.setdiff1d(np.arange(nv), dof)
@@ -48,7 +49,7 @@ def test_servo_error_and_saturation_equal_the_numpy_formulation() -> None:
         np.testing.assert_array_equal(tau_sum, want_sum)
         assert clock.tolist() == [t, 4.0]
         # the same time again adds nothing
-        k.servo_error(*args, actuator, gravcomp, tau_sum, clock, acc_full)
+        k.servo_error(*args, torques, acc_full)
         np.testing.assert_array_equal(tau_sum, want_sum)
         assert clock.tolist() == [t, 4.0]
         # saturation, NaN passing as numpy's minimum/maximum pass it
@@ -73,18 +74,18 @@ def test_mean_torque_is_the_mean_over_the_steps_added(steps: int) -> None:
     want = np.zeros(n)
     for s in range(steps):
         actuator, gravcomp = rng.normal(size=8), rng.normal(size=8)
-        k.accumulate(0.001 * s, actuator, gravcomp, dof, tau_sum, clock)
+        k.accumulate(0.001 * s, (actuator, gravcomp, dof, tau_sum, clock))
         want = accumulate_numpy(want, actuator[dof], gravcomp[dof])
     # mean_torque adds the step ending now too, unless it was added already
     last = 0.001 * (steps - 1) if steps else -1.0
-    k.mean_torque(last, np.ones(8), np.ones(8), dof, tau_sum, clock, mean)
+    k.mean_torque(last, (np.ones(8), np.ones(8), dof, tau_sum, clock), mean)
     if steps:
         np.testing.assert_array_equal(mean, want / steps)
     else:  # t = -1 s is later than -inf: the one step of ones is the mean
         np.testing.assert_array_equal(mean, np.full(n, 2.0))
     assert (tau_sum == 0.0).all() and clock[1] == 0.0
     # nothing added since: the mean stays
-    k.mean_torque(last, np.ones(8), np.ones(8), dof, tau_sum, clock, mean)
+    k.mean_torque(last, (np.ones(8), np.ones(8), dof, tau_sum, clock), mean)
     assert (mean == (want / steps if steps else 2.0)).all()
 
 

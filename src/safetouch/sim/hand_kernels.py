@@ -26,22 +26,18 @@ APPROACH_FROM_M = 0.4
 """How far off its spot (m, along the normal) the person's hand starts its approach."""
 
 
+Cuff = tuple[int, np.ndarray, np.ndarray, np.ndarray, float]
+"""A cuff and the push on it: ``(body, direction, axis, spot_axis, radius)`` — the
+cuff's body id, the push direction (3,) unit, world frame; the cuff's axis (3,) unit and
+the point on it (3,) m, link frame; its radius (m)."""
+
+
 @kernel
-def spot_into(
-    xmat: np.ndarray,
-    xpos: np.ndarray,
-    body: int,
-    direction: np.ndarray,
-    axis: np.ndarray,
-    spot_axis: np.ndarray,
-    radius: float,
-    out: np.ndarray,
-) -> None:
+def spot_into(xmat: np.ndarray, xpos: np.ndarray, cuff: Cuff, out: np.ndarray) -> None:
     """The spot (m) into ``out[:3]`` and the inward normal (unit) into ``out[3:]``, world
-    frame, of the cuff of ``radius`` m on body ``body`` (its rotation ``xmat[body]``
-    (9,) row-major, origin ``xpos[body]`` (3,) m) for the push ``direction`` (3,) unit,
-    world frame; ``axis`` (3,) unit and ``spot_axis`` (3,) m, the cuff's axis and the
-    point on it, link frame."""
+    frame, for the push on ``cuff`` (a :data:`Cuff`; its body's rotation ``xmat[body]``
+    (9,) row-major, origin ``xpos[body]`` (3,) m)."""
+    body, direction, axis, spot_axis, radius = cuff
     r00, r01, r02 = xmat[body, 0], xmat[body, 1], xmat[body, 2]
     r10, r11, r12 = xmat[body, 3], xmat[body, 4], xmat[body, 5]
     r20, r21, r22 = xmat[body, 6], xmat[body, 7], xmat[body, 8]
@@ -83,11 +79,7 @@ def place_hand(
     t: float,
     xmat: np.ndarray,
     xpos: np.ndarray,
-    body: int,
-    direction: np.ndarray,
-    axis: np.ndarray,
-    spot_axis: np.ndarray,
-    radius: float,
+    cuff: Cuff,
     off: float,
     approach: float,
     mocap: int,
@@ -99,7 +91,7 @@ def place_hand(
     ``mocap`` into ``mocap_pos`` (nmocap, 3) m and ``mocap_quat`` (nmocap, 4): ``off`` m
     back from the spot along the normal, before ``approach`` s blended in from
     :data:`APPROACH_FROM_M` off; its +z along the normal."""
-    spot_into(xmat, xpos, body, direction, axis, spot_axis, radius, spot)
+    spot_into(xmat, xpos, cuff, spot)
     sx, sy, sz = spot[0], spot[1], spot[2]
     nx, ny, nz = spot[3], spot[4], spot[5]
     rx, ry, rz = sx - nx * off, sy - ny * off, sz - nz * off
@@ -125,10 +117,10 @@ def example() -> tuple[tuple[object, ...], tuple[object, ...]]:
     xmat = np.eye(3).reshape(1, 9)
     xpos, v = np.zeros((1, 3)), np.array([1.0, 0.0, 0.0])
     axis = np.array([0.0, 0.0, 1.0])
-    cuff = (xmat, xpos, 0, v, axis, np.zeros(3), 0.05)
+    cuff = (0, v, axis, np.zeros(3), 0.05)
     return (
-        (*cuff, np.zeros(6)),
-        (0.0, *cuff, 0.08, 1.0, 0, np.zeros((1, 3)), np.zeros((1, 4)), np.zeros(6)),
+        (xmat, xpos, cuff, np.zeros(6)),
+        (0.0, xmat, xpos, cuff, 0.08, 1.0, 0, np.zeros((1, 3)), np.zeros((1, 4)), np.zeros(6)),
     )
 
 

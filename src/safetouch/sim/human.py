@@ -127,7 +127,7 @@ class HumanScript:
             self._views_of = data
             # place_hand's arguments after the time
             self._place_args = (
-                d.xmat, d.xpos, *self._cuff_args, HUMAN_RADIUS + _STANDOFF, self.spec.approach,
+                d.xmat, d.xpos, self._cuff_args, HUMAN_RADIUS + _STANDOFF, self.spec.approach,
                 w.human_mocap, d.mocap_pos, d.mocap_quat, self._spot6,
             )  # fmt: skip
         return self._views
@@ -138,7 +138,7 @@ class HumanScript:
         assert self.cuff is not None
         xmat, xpos = self._data_views(data)[:2]
         out = self._spot6
-        self._spot_into(xmat, xpos, *self._cuff_args, out)
+        self._spot_into(xmat, xpos, self._cuff_args, out)
         sx, sy, sz, nx, ny, nz = out.tolist()
         return (sx, sy, sz), (nx, ny, nz)
 

@@ -103,21 +103,16 @@ class MujocoRobot:
         self._saturate = jit.entry_point(k.saturate, *saturate)
         self._mean_torque = jit.entry_point(k.mean_torque, *mean_torque)
         self._accumulate_into = jit.entry_point(k.accumulate, *accumulate)
-        # the arguments after the times, the same arrays every step
+        # the torque sum (servo_kernels.Torques) and the arguments after the times: the
+        # same arrays every step
+        self._torques = (*self._d_qfrc, self._dof_adr, self._tau_sum, self._tau_clock)
         self._servo_args = (
             self._cmd_q, self._cmd_qd, self._acc, self.kp, self.kd, self._d_qpos,
-            self._d_qvel, self._qpos_adr, self._dof_adr, *self._d_qfrc, self._tau_sum,
-            self._tau_clock, self._acc_full,
+            self._d_qvel, self._qpos_adr, self._torques, self._acc_full,
         )  # fmt: skip
         self._saturate_args = (self._tau_full, self._dof_adr, EFFORT, self._act_adr, self._d_ctrl)
         self._mul_m_args = (world.model, data, self._tau_full, self._acc_full)
-        self._mean_args = (
-            *self._d_qfrc,
-            self._dof_adr,
-            self._tau_sum,
-            self._tau_clock,
-            self._tau_last,
-        )
+        self._mean_args = (self._torques, self._tau_last)
         # the sensor noise of NOISE_BLOCK reads drawn at once: the same numbers as one
         # draw per read (the generator fills a block in order; nothing else draws from it)
         self._noise = np.zeros((0, n))
@@ -136,10 +131,7 @@ class MujocoRobot:
         ``qfrc_gravcomp`` are the values computed at the start of that step: the torque
         that acted over it.
         """
-        actuator, gravcomp = self._d_qfrc
-        self._accumulate_into(
-            float(self.data.time), actuator, gravcomp, self._dof_adr, self._tau_sum, self._tau_clock
-        )
+        self._accumulate_into(float(self.data.time), self._torques)
 
     def read_state(self) -> JointState:
         """Measured joint positions, velocities now and the torques of the last period.

@@ -21,19 +21,19 @@ import numpy as np
 
 from safetouch.jit import kernel, warm_up_hook
 
+Torques = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""The torque sum of the steps since the last read: ``(actuator, gravcomp, dof,
+tau_sum, tau_clock)`` — MjData's ``qfrc_actuator`` and ``qfrc_gravcomp`` (nv,) N·m, the
+robot's dof addresses (n,), the sum (n,) N·m and [time of the last step added (s),
+steps added]."""
+
 
 @kernel
-def accumulate(
-    t: float,
-    actuator: np.ndarray,
-    gravcomp: np.ndarray,
-    dof: np.ndarray,
-    tau_sum: np.ndarray,
-    tau_clock: np.ndarray,
-) -> None:
-    """Add ``actuator[dof] + gravcomp[dof]`` (nv,) N·m into ``tau_sum`` (n,) once per time:
-    only if t (s) is later than ``tau_clock[0]``, the last time added, which becomes t;
-    ``tau_clock[1]`` counts the steps added."""
+def accumulate(t: float, torques: Torques) -> None:
+    """Add ``actuator[dof] + gravcomp[dof]`` N·m into ``tau_sum`` (the :data:`Torques`)
+    once per time: only if t (s) is later than ``tau_clock[0]``, the last time added,
+    which becomes t; ``tau_clock[1]`` counts the steps added."""
+    actuator, gravcomp, dof, tau_sum, tau_clock = torques
     if t > tau_clock[0]:
         for i in range(dof.shape[0]):
             tau_sum[i] = tau_sum[i] + actuator[dof[i]]
@@ -54,18 +54,16 @@ def servo_error(
     qpos: np.ndarray,
     qvel: np.ndarray,
     qpos_adr: np.ndarray,
-    dof: np.ndarray,
-    actuator: np.ndarray,
-    gravcomp: np.ndarray,
-    tau_sum: np.ndarray,
-    tau_clock: np.ndarray,
+    torques: Torques,
     acc_full: np.ndarray,
 ) -> None:
-    """:func:`accumulate` at time t (s), then ``acc_full[dof] = q̈_ff + kp·(q_cmd +
+    """:func:`accumulate` of ``torques`` at time t (s), then ``acc_full[dof] = q̈_ff + kp·(q_cmd +
     q̇_cmd·(t − t_cmd) − q) + kd·(q̇_cmd − q̇)`` (rad/s²): command ``cmd_q`` (n,) rad,
     ``cmd_qd`` (n,) rad/s of time ``cmd_t`` s, feed-forward ``acc`` (n,) rad/s², the
-    joints at ``qpos[qpos_adr]`` rad, ``qvel[dof]`` rad/s; ``kp`` 1/s², ``kd`` 1/s."""
-    accumulate(t, actuator, gravcomp, dof, tau_sum, tau_clock)
+    joints at ``qpos[qpos_adr]`` rad, ``qvel[dof]`` rad/s (``dof`` the torques'); ``kp``
+    1/s², ``kd`` 1/s."""
+    accumulate(t, torques)
+    dof = torques[2]
     dt = t - cmd_t
     for i in range(dof.shape[0]):
         e = cmd_qd[i] * dt
@@ -96,21 +94,15 @@ def saturate(
 
 
 @kernel
-def mean_torque(
-    t: float,
-    actuator: np.ndarray,
-    gravcomp: np.ndarray,
-    dof: np.ndarray,
-    tau_sum: np.ndarray,
-    tau_clock: np.ndarray,
-    tau_mean: np.ndarray,
-) -> None:
-    """:func:`accumulate` at time t (s), then, if any step was added, ``tau_mean`` (n,)
-    N·m = ``tau_sum`` / their count, the sum and count reset to 0 (else it is left)."""
-    accumulate(t, actuator, gravcomp, dof, tau_sum, tau_clock)
+def mean_torque(t: float, torques: Torques, tau_mean: np.ndarray) -> None:
+    """:func:`accumulate` of ``torques`` at time t (s), then, if any step was added,
+    ``tau_mean`` (n,) N·m = ``tau_sum`` / their count, the sum and count reset to 0 (else
+    it is left)."""
+    accumulate(t, torques)
+    tau_sum, tau_clock = torques[3], torques[4]
     count = tau_clock[1]
     if count:
-        for i in range(dof.shape[0]):
+        for i in range(tau_sum.shape[0]):
             tau_mean[i] = tau_sum[i] / count
             tau_sum[i] = 0.0
         tau_clock[1] = 0.0
@@ -121,12 +113,12 @@ def example() -> tuple[tuple[object, ...], ...]:
     float64 vectors, int64 addresses, Python floats): ``(servo_error, saturate,
     mean_torque, accumulate)``'s."""
     v, i = np.zeros(1), np.zeros(1, np.int64)
-    clock = np.array([-np.inf, 0.0])
+    torques = (v, v, i, v.copy(), np.array([-np.inf, 0.0]))
     return (
-        (0.0, 0.0, v, v, v, 1.0, 1.0, v, v, i, i, v, v, v.copy(), clock, v.copy()),
+        (0.0, 0.0, v, v, v, 1.0, 1.0, v, v, i, torques, v.copy()),
         (v, i, 1.0, i, v.copy()),
-        (0.0, v, v, i, v.copy(), clock, v.copy()),
-        (0.0, v, v, i, v.copy(), clock),
+        (0.0, torques, v.copy()),
+        (0.0, torques),
     )
 
 
