@@ -113,3 +113,25 @@ def test_torque_noise_drawn_in_blocks_is_one_draw_per_read() -> None:
         tau = arm.read_state().tau
         assert tau is not None
         np.testing.assert_array_equal(tau, mean + rng.normal(0.0, 0.2, size=robot.dof))
+
+
+def test_a_command_of_the_wrong_size_is_refused() -> None:
+    import mujoco
+
+    from safetouch.control.types import JointCommand
+    from safetouch.errors import ConfigError
+    from safetouch.model.robot import load_robot
+    from safetouch.sim.robot import MujocoRobot
+    from safetouch.sim.scenario import load_scenario
+    from safetouch.sim.world import build_world
+
+    scenario = load_scenario("pinch")
+    robot = load_robot(scenario.robot)
+    world = build_world(robot, scenario)
+    arm = MujocoRobot(world, mujoco.MjData(world.model))
+    n = robot.dof
+    with pytest.raises(ConfigError, match=f"the robot has {n} joints"):
+        arm.send(JointCommand(0.0, np.zeros(n - 1), np.zeros(n)))
+    with pytest.raises(ConfigError, match=f"the robot has {n} joints"):
+        arm.send(JointCommand(0.0, np.zeros(n), 0.0))  # type: ignore[arg-type]
+    arm.send(JointCommand(0.0, np.zeros(n), np.zeros(n)))  # the right size is taken

@@ -158,7 +158,7 @@ class MujocoRobot:
             ConfigError: the command's q or q̇ is not one value per robot joint.
         """
         q, qd, shape = command.q, command.qd, self._cmd_q.shape
-        if np.shape(q) != shape or np.shape(qd) != shape:
+        if getattr(q, "shape", None) != shape or getattr(qd, "shape", None) != shape:
             raise ConfigError(
                 f"joint command of shapes {np.shape(q)}, {np.shape(qd)}: the robot has "
                 f"{shape[0]} joints"

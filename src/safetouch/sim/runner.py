@@ -320,9 +320,10 @@ class CycleRecorder:
         """Record the skin contacts of the cycle :meth:`add_cycle` records next."""
         k = float(self.count)
         for c in contacts:
-            f = c.force_vector
-            p = c.point
-            self.contacts.append([k, cuff_index[c.cuff], p[0], p[1], p[2], f[0], f[1], f[2], c.pad])
+            px, py, pz = c.point.tolist()
+            nx, ny, nz = c.normal.tolist()
+            f = c.force  # the force vector force·normal (SkinContact.force_vector), by element
+            self.contacts.append([k, cuff_index[c.cuff], px, py, pz, f * nx, f * ny, f * nz, c.pad])
 
     def recording(
         self, sim: Simulation, wall: float, split: dict[str, float], snapshots: int = 4

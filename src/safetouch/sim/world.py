@@ -246,7 +246,8 @@ def drive_gripper(world: World, data: mujoco.MjData, target: np.ndarray | None) 
         gap = data.site_xpos[world.tool_site] - target
         if not math.sqrt(gap.dot(gap)) <= GRASP_DISTANCE:  # np.linalg.norm's arithmetic
             return
-    ctrl[list(act)] = FINGER_TRAVEL
+    for a in act:  # (two scalar stores: cheaper than a fancy-indexed one)
+        ctrl[a] = FINGER_TRAVEL
 
 
 def _slide(
