@@ -74,7 +74,9 @@ class HumanScript:
         self._colliding: bool | None = None  # the hand geom's collision flags, once set
         self._touched = False  # a pressing fingertip has arrived on the cuff
         self._push = 0.0  # N, the press force of the last step once touched
-        self._dt = float(world.model.opt.timestep)
+        self._dt = dt = float(world.model.opt.timestep)
+        # the press force's largest rise per step once touched, force / ramp · dt (N)
+        self._rise = spec.force / max(spec.ramp, dt) * dt
         # the spot's inputs (spot_into): push direction (world frame), cuff axis and the
         # point on the axis at ``along`` (link frame), radius
         c = self.cuff
@@ -195,9 +197,8 @@ class HumanScript:
         if f <= 0.0:
             self._push = 0.0
             return -3.0  # let go
-        rate = s.force / max(s.ramp, self._dt)
-        self._push = min(f, self._push + rate * self._dt)
-        return self._push
+        self._push = push = min(f, self._push + self._rise)
+        return push
 
     def position(self, data: mujoco.MjData) -> FloatArray:
         """Fingertip position (m)."""

@@ -103,26 +103,28 @@ class Clearances:
 
     def of(self, data: mujoco.MjData) -> np.ndarray:
         """(obstacles,) clearances (m) in the state of ``data``."""
-        m, geoms, fromto, gap = self.model, self._geom_ids, self._fromto, self._gap
-        nearest_first = self._nearest_first
         if self._views_of is not data:  # MjData's arrays, fetched once (a wrapper per read)
             self._args = (
                 data.geom_xpos, data.geom_xmat, self.geoms, self.half, self.radius,
                 self.rbound, self.unprunable,
             )  # fmt: skip
             self._views_of = data
-        args = self._args
-        out = np.empty(len(self.obstacles))
-        for k, (og, og_rbound) in enumerate(self.obstacles):
+        m, geoms, fromto, gap = self.model, self._geom_ids, self._fromto, self._gap
+        args, nearest_first, distance = self._args, self._nearest_first, mujoco.mj_geomDistance
+        slack = _PRUNE_SLACK_M
+        out = []
+        for og, og_rbound in self.obstacles:
             order = nearest_first(*args, og, og_rbound, gap)
             gaps = gap.tolist()
             best = math.inf
             for i in order.tolist():
-                if gaps[i] > best + _PRUNE_SLACK_M:
+                if gaps[i] > best + slack:
                     break
-                best = min(best, mujoco.mj_geomDistance(m, data, geoms[i], og, 0.5, fromto))
-            out[k] = best
-        return out
+                d = distance(m, data, geoms[i], og, 0.5, fromto)
+                if d < best:
+                    best = d
+            out.append(best)
+        return np.array(out)
 
 
 def _array_or_none(value: object) -> FloatArray | None:
