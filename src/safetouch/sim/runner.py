@@ -562,7 +562,8 @@ class Simulation:
             w_drive += c1 - c0
             w_phys += c2 - c1
             w_board += c3 - c2
-            scan_step(d)
+            if d.ncon:  # (no contact, the common case: nothing to scan, no call)
+                scan_step(d)
         if any(self._warnings.tolist()):  # (a Python any: numpy's costs µs on 8 counters)
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
