@@ -53,9 +53,10 @@ def known_obstacles(scenario: Scenario) -> list[Sphere | Capsule]:
 
 
 _CLEARANCE_KERNELS = "safetouch.sim.clearance_kernels"
+_RECORDER_KERNELS = "safetouch.sim.recorder_kernels"
 
-#: Bounding-sphere gaps this much above the best distance so far skip the exact query (m):
-#: far above MuJoCo's distance tolerance, so the pruning never changes a clearance.
+#: Lower bounds this much above the best distance so far skip the exact query (m): far
+#: above MuJoCo's distance tolerance, so the pruning never changes a clearance.
 _PRUNE_SLACK_M = 1e-4
 
 
@@ -63,12 +64,15 @@ class Clearances:
     """Signed distance of the robot's geometry to each obstacle (m; at most 0.5, the
     query's range), :meth:`of` a state of ``world``.
 
-    The robot's geoms are queried nearest bounding sphere first; one whose bounding
-    spheres are further apart than the best distance so far cannot be nearer (its
-    distance is at least that gap), so the scan stops there. The gaps and their order
-    are compiled (:func:`~safetouch.sim.clearance_kernels.nearest_first`), the exact
-    distances are MuJoCo's (``mj_geomDistance``); the world's constant parts (geom ids,
-    bounding radii, which geoms can be pruned) are fetched once.
+    The robot's geoms are queried nearest first by a lower bound of their distance: the
+    gap between the obstacle's bounding ball and the capsule around each geom's segment
+    (a capsule or cylinder: its own; any other geom: its bounding sphere) or its
+    bounding sphere, whichever is larger. One whose
+    bound is above the best distance so far cannot be nearer, so the scan stops there.
+    The bounds and their order are compiled
+    (:func:`~safetouch.sim.clearance_kernels.nearest_first`), the exact distances are
+    MuJoCo's (``mj_geomDistance``); the world's constant parts (geom ids, segments,
+    radii, which geoms can be pruned) are fetched once.
     """
 
     def __init__(self, world: World) -> None:
@@ -78,29 +82,49 @@ class Clearances:
         self._geom_ids = self.geoms.tolist()
         self.rbound = np.ascontiguousarray(m.geom_rbound[self.geoms], dtype=np.float64)
         self.unprunable = ~(self.rbound > 0.0)  # 0: an unbounded geom (plane), always queried
+        # the segment capsule around each geom: half-length (m) along its z axis, radius (m)
+        kinds = m.geom_type[self.geoms]
+        segment = (kinds == mujoco.mjtGeom.mjGEOM_CAPSULE) | (
+            kinds == mujoco.mjtGeom.mjGEOM_CYLINDER
+        )
+        size = m.geom_size[self.geoms]
+        self.half = np.ascontiguousarray(np.where(segment, size[:, 1], 0.0), dtype=np.float64)
+        self.radius = np.ascontiguousarray(np.where(segment, size[:, 0], self.rbound))
         self.obstacles = [(int(og), float(m.geom_rbound[og])) for og in world.obstacle_geoms]
         self._gap = np.empty(len(self._geom_ids))
         self._fromto = np.zeros(6)
         jit.warm_up(_CLEARANCE_KERNELS)
+        k = jit.kernels(_CLEARANCE_KERNELS)
+        # its arguments always have the example's types (MjData's geom_xpos and geom_xmat,
+        # the arrays above, a Python int and float): the entry point skips the dispatch
+        self._nearest_first = jit.entry_point(k.nearest_first, *k.example(max(m.ngeom, 1)))
+        self._views_of: mujoco.MjData | None = None  # the MjData of _args
+        self._args: tuple[object, ...] = ()
 
     def of(self, data: mujoco.MjData) -> np.ndarray:
         """(obstacles,) clearances (m) in the state of ``data``."""
+        if self._views_of is not data:  # MjData's arrays, fetched once (a wrapper per read)
+            self._args = (
+                data.geom_xpos, data.geom_xmat, self.geoms, self.half, self.radius,
+                self.rbound, self.unprunable,
+            )  # fmt: skip
+            self._views_of = data
         m, geoms, fromto, gap = self.model, self._geom_ids, self._fromto, self._gap
-        nearest_first = jit.kernels(_CLEARANCE_KERNELS).nearest_first
-        xpos = data.geom_xpos
-        out = np.empty(len(self.obstacles))
-        for k, (og, og_rbound) in enumerate(self.obstacles):
-            order = nearest_first(
-                xpos, self.geoms, self.rbound, self.unprunable, og, og_rbound, gap
-            )
+        args, nearest_first, distance = self._args, self._nearest_first, mujoco.mj_geomDistance
+        slack = _PRUNE_SLACK_M
+        out = []
+        for og, og_rbound in self.obstacles:
+            order = nearest_first(*args, og, og_rbound, gap)
             gaps = gap.tolist()
             best = math.inf
             for i in order.tolist():
-                if gaps[i] > best + _PRUNE_SLACK_M:
+                if gaps[i] > best + slack:
                     break
-                best = min(best, mujoco.mj_geomDistance(m, data, geoms[i], og, 0.5, fromto))
-            out[k] = best
-        return out
+                d = distance(m, data, geoms[i], og, 0.5, fromto)
+                if d < best:
+                    best = d
+            out.append(best)
+        return np.array(out)
 
 
 def _array_or_none(value: object) -> FloatArray | None:
@@ -200,53 +224,108 @@ class CycleRecorder:
         self.tau = np.full((cycles, dof), np.nan)
         self.qd_cmd = np.zeros((cycles, dof))
         self.contacts: list[list[float]] = []
+        # add_cycle's destinations (rows of the arrays above, in record_row's order) and
+        # what a missing part leaves in its row (the arrays' initial values)
+        self._rows = (
+            self.q, self.q_cmd, self.hand, self.skin_force, self.clearance, self.human,
+            self.qpos, self.mocap.reshape(cycles, nmocap * 3), self.body_force,
+            self.residual, self.qd, self.tau, self.qd_cmd,
+        )  # fmt: skip
+        self._columns = (self.t, self.arm_angle, self.contact_force)
+        self._none = {
+            "clearance": np.zeros(obstacles),
+            "human": np.full(3, np.nan),
+            "body_force": np.zeros(partners),
+            "residual": np.full(dof, np.nan),
+            "tau": np.full(dof, np.nan),
+        }
+        self._residual_shape = (dof,)
+        jit.warm_up(_RECORDER_KERNELS)
+        from numba.core.errors import NumbaError  # numba is loaded by now (the warm-up)
+
+        # numba's dispatcher, not an entry point: a part of another type (a hardware
+        # robot's state) gets its own compile, or the row-by-row copy (_copy_rows)
+        self._record_row: Callable[..., None] | None = jit.kernels(_RECORDER_KERNELS).record_row
+        self._kernel_errors = (NumbaError,)
 
     def add_cycle(self, sample: CycleSample, cuff_index: dict[str, int]) -> None:
-        """Record one cycle of a :class:`Simulation` (arrays are copied into row k; the
-        fields are read straight off the sample, no per-cycle dict)."""
+        """Record one cycle of a :class:`Simulation` (arrays are copied into row k in one
+        compiled call, :func:`~safetouch.sim.recorder_kernels.record_row`; the fields are
+        read straight off the sample, no per-cycle dict).
+
+        Raises:
+            IndexError: the recorder is full (it holds as many cycles as it was made for).
+        """
         k = self.count
-        self.qd[k] = sample.qd
-        if sample.tau is not None:
-            self.tau[k] = sample.tau
-        self.qd_cmd[k] = sample.qd_cmd
+        if k >= len(self.t):
+            raise IndexError(f"the recorder is full ({len(self.t)} cycles)")
+        none = self._none
         if sample.contacts:
             self.add_contacts(sample.contacts, cuff_index)
-        if sample.body_force is not None:
-            self.body_force[k] = sample.body_force
-        self.unplanned[k] = sample.unplanned
         residual, threshold = sample.residual, sample.threshold
-        if residual is not None and residual.shape == self.residual[k].shape:
-            self.residual[k] = residual
+        if residual is not None and residual.shape == self._residual_shape:
             self.has_residual = True
+        else:
+            residual = none["residual"]
         if (
             self.threshold is None
             and threshold is not None
-            and threshold.shape == self.residual[k].shape
+            and threshold.shape == self._residual_shape
         ):
             self.threshold = threshold.copy()
-        self.t[k] = sample.t
-        self.q[k] = sample.q
-        self.q_cmd[k] = sample.q_cmd
-        self.hand[k] = sample.hand
-        self.arm_angle[k] = sample.arm_angle
-        self.skin_force[k] = sample.skin_force
-        self.contact_force[k] = sample.contact_force
-        if sample.clearance is not None:
-            self.clearance[k] = sample.clearance
-        if sample.human is not None:
-            self.human[k] = sample.human
+        clearance, human, body_force, tau = (
+            sample.clearance,
+            sample.human,
+            sample.body_force,
+            sample.tau,
+        )
+        parts = (
+            sample.q,
+            sample.q_cmd,
+            sample.hand,
+            sample.skin_force,
+            none["clearance"] if clearance is None else clearance,
+            none["human"] if human is None else human,
+            sample.qpos,
+            sample.mocap.reshape(-1),
+            none["body_force"] if body_force is None else body_force,
+            residual,
+            sample.qd,
+            none["tau"] if tau is None else tau,
+            sample.qd_cmd,
+        )
+        scalars = (sample.t, sample.arm_angle, sample.contact_force)
+        record_row = self._record_row
+        if record_row is not None:
+            try:
+                record_row(k, self._rows, parts, self._columns, *scalars)
+            except self._kernel_errors:  # parts numba cannot compile for: row by row
+                self._record_row = None
+                self._copy_rows(k, parts, scalars)
+        else:
+            self._copy_rows(k, parts, scalars)
+        self.unplanned[k] = sample.unplanned
         self.mode.append(sample.mode)
-        self.qpos[k] = sample.qpos
-        self.mocap[k] = sample.mocap
         self.count = k + 1
+
+    def _copy_rows(
+        self, k: int, parts: tuple[FloatArray, ...], scalars: tuple[float, float, float]
+    ) -> None:
+        """What :func:`~safetouch.sim.recorder_kernels.record_row` does, one numpy row
+        assignment per part (for parts of types the kernel is not compiled for)."""
+        for row, part in zip(self._rows, parts, strict=True):
+            row[k] = part
+        for column, x in zip(self._columns, scalars, strict=True):
+            column[k] = x
 
     def add_contacts(self, contacts: Sequence[SkinContact], cuff_index: dict[str, int]) -> None:
         """Record the skin contacts of the cycle :meth:`add_cycle` records next."""
         k = float(self.count)
         for c in contacts:
-            f = c.force_vector
-            p = c.point
-            self.contacts.append([k, cuff_index[c.cuff], p[0], p[1], p[2], f[0], f[1], f[2], c.pad])
+            px, py, pz = c.point.tolist()
+            nx, ny, nz = c.normal.tolist()
+            f = c.force  # the force vector force·normal (SkinContact.force_vector), by element
+            self.contacts.append([k, cuff_index[c.cuff], px, py, pz, f * nx, f * ny, f * nz, c.pad])
 
     def recording(
         self, sim: Simulation, wall: float, split: dict[str, float], snapshots: int = 4
@@ -414,6 +493,11 @@ class Simulation:
         self.press = press_window(scenario)
         self.contact_scan = ContactScan(world, self.press)
         self._tool_site = m.site(robot.description.tool_name).id
+        # MjData's arrays the cycle reads, fetched once (each attribute read builds a numpy
+        # wrapper): the warning counters, the tool's position (a row), qpos, mocap_pos
+        self._warnings = d.warning.number
+        self._tool_xpos = d.site_xpos[self._tool_site]
+        self._qpos, self._mocap_pos = d.qpos, d.mocap_pos
         self._state = arm.read_state()
         # The collision monitor's thresholds (constant), recorded beside its residuals; the
         # residual itself is read straight from the monitor each cycle (no status snapshot).
@@ -458,21 +542,29 @@ class Simulation:
         if self.after_send is not None:
             self.after_send()
         scan.begin()
+        mj_step, hand, servo, sense, scan_step = (
+            mujoco.mj_step,
+            None if human is None else human.apply,
+            arm.apply,
+            skin.sense,
+            scan.step,
+        )
         for _ in range(self.steps_per_cycle):
             c0 = clock()
-            if human is not None:
-                human.apply(d)
-            arm.apply()
+            if hand is not None:
+                hand(d)
+            servo()
             c1 = clock()
-            mujoco.mj_step(m, d)
+            mj_step(m, d)
             c2 = clock()
-            skin.sense(d)
+            sense(d)
             c3 = clock()
             w_drive += c1 - c0
             w_phys += c2 - c1
             w_board += c3 - c2
-            scan.step(d)
-        if d.warning.number.any():
+            if d.ncon:  # (no contact, the common case: nothing to scan, no call)
+                scan_step(d)
+        if any(self._warnings.tolist()):  # (a Python any: numpy's costs µs on 8 counters)
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
         per_cuff = np.zeros(len(self.cuff_index))
@@ -494,28 +586,14 @@ class Simulation:
         wall["skin_host"] += w_host
         wall["controller"] += w_ctl
         wall["person_servo"] += w_drive
+        # positional (a NamedTuple's keywords cost a µs): the fields' order, t … contacts
         return CycleSample(
-            t=t,
-            q=state.q,
-            q_cmd=cmd.q,
-            hand=d.site_xpos[self._tool_site],
-            arm_angle=ctl.arm_angle,
-            skin_force=per_cuff,
-            contact_force=scan.peak,
-            clearance=clearance,
-            human=hand_pos,
-            mode=ctl.mode,
-            qpos=d.qpos,
-            mocap=d.mocap_pos,
-            body_force=body_force,
-            unplanned=scan.unplanned,
-            residual=residual,
-            threshold=self._threshold,  # fixed at the start: nothing to read
-            qd=state.qd,
-            tau=state.tau,
-            qd_cmd=cmd.qd,
-            contacts=contacts,
-        )
+            t, state.q, cmd.q, self._tool_xpos, ctl.arm_angle, per_cuff, scan.peak,
+            clearance, hand_pos, ctl.mode, self._qpos, self._mocap_pos, body_force,
+            scan.unplanned, residual,
+            self._threshold,  # fixed at the start: nothing to read
+            state.qd, state.tau, cmd.qd, contacts,
+        )  # fmt: skip
 
 
 def run_scenario(
