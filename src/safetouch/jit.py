@@ -83,6 +83,19 @@ def entry_point(dispatcher: Any, *example: object) -> Any:
         return dispatcher
 
 
+def has_code_for(dispatcher: Any, *args: object) -> bool:
+    """Whether ``dispatcher`` (a kernel) already has compiled code in this process for the
+    types of ``args``: calling it with them then neither compiles nor loads from the
+    cache (a new signature costs a compile, or ~10–20 ms of cache loading — never inside
+    a real-time loop). False on another numba version."""
+    from numba import typeof
+
+    try:
+        return tuple(typeof(a) for a in args) in dispatcher.overloads
+    except (AttributeError, ValueError):  # pragma: no cover - another numba version
+        return False
+
+
 def warm_up_hook(fn: Callable[[], None]) -> Callable[[], None]:
     """Register ``fn`` as the warm-up of the kernel module that defines it.
 

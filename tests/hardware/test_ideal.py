@@ -92,3 +92,60 @@ def test_drive_decodes_the_shadows_skin_ahead_with_the_same_contacts() -> None:
     assert timing.cycles == len(a.t) + 1 and timing.missed_cycles == 0
     assert timing.compute_ms["p50"] <= timing.busy_ms["p50"]
     assert gc.get_freeze_count() == 0
+
+
+_NOTHING_LOADS_IN_THE_LOOP = """
+import sys
+import safetouch
+from safetouch import jit
+from safetouch.hardware.ideal import PacedRobot
+from safetouch.sim.drive import drive_scenario
+from safetouch.sim.scenario import load_scenario
+
+
+def loaded():
+    signatures = {}
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("safetouch.") and name.endswith("_kernels"):
+            for attr, v in vars(mod).items():
+                if isinstance(getattr(v, "overloads", None), dict):
+                    signatures[f"{name}.{attr}"] = len(v.overloads)
+    return sorted(jit._WARMED), signatures
+
+
+marks = {}
+restart = PacedRobot.restart_timing
+
+
+def mark(self):
+    marks["loop"] = loaded()
+    restart(self)
+
+
+PacedRobot.restart_timing = mark
+scenario = load_scenario("panda-elbow")
+panda = safetouch.load_robot("panda")
+drive_scenario(scenario, PacedRobot(panda, scenario.start, None), robot=panda)
+(warmed, before), (warmed_after, after) = marks["loop"], loaded()
+print("new kernel modules:", sorted(set(warmed_after) - set(warmed)))
+print("new signatures:", {k: v for k, v in after.items() if v != before.get(k, 0)})
+"""
+
+
+def test_no_kernel_loads_or_compiles_once_the_robots_loop_runs() -> None:
+    """Every kernel a drive needs is loaded before its first robot cycle: from the timing
+    restart at the scenario's start to the end of the run (the press, the recorder, the
+    shadow's physics and person) no kernel module is warmed and no kernel gains a
+    signature — a cache load there was a ~15 ms stall and a dozen missed robot cycles. In
+    a fresh process, so that no earlier test has loaded them already."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _NOTHING_LOADS_IN_THE_LOOP],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    ).stdout
+    assert "new kernel modules: []" in out and "new signatures: {}" in out, out

@@ -243,8 +243,9 @@ class CycleRecorder:
         jit.warm_up(_RECORDER_KERNELS)
         from numba.core.errors import NumbaError  # numba is loaded by now (the warm-up)
 
-        # numba's dispatcher, not an entry point: a part of another type (a hardware
-        # robot's state) gets its own compile, or the row-by-row copy (_copy_rows)
+        # numba's dispatcher, not an entry point: parts of a type the warm-up did not
+        # compile for (a hardware robot's state) take the row-by-row copy (_copy_rows),
+        # decided at the first cycle so that no compile lands inside the loop
         self._record_row: Callable[..., None] | None = jit.kernels(_RECORDER_KERNELS).record_row
         self._kernel_errors = (NumbaError,)
 
@@ -296,6 +297,10 @@ class CycleRecorder:
         )
         scalars = (sample.t, sample.arm_angle, sample.contact_force)
         record_row = self._record_row
+        if record_row is not None and k == 0:  # parts of other types (a hardware robot's
+            # state) would compile a signature inside the loop: row by row instead
+            if not jit.has_code_for(record_row, k, self._rows, parts, self._columns, *scalars):
+                record_row = self._record_row = None
         if record_row is not None:
             try:
                 record_row(k, self._rows, parts, self._columns, *scalars)
@@ -485,6 +490,9 @@ class Simulation:
         self.cfg = cfg = controller_config(scenario)
         self.ctl = ctl = HapticController(robot, cfg, obstacles=known_obstacles(scenario))
         ctl.reset(arm.read_state())
+        # run_scenario's recorder: loaded here, not when the run starts (on a hardware
+        # robot that is inside its first cycle: a ~15 ms stall, a dozen missed cycles)
+        jit.warm_up(_RECORDER_KERNELS)
         self.steps_per_cycle = max(1, round(cfg.cycle.dt / scenario.physics_dt))
         self.clearances = Clearances(world) if world.obstacle_geoms else None
         self._target = None if scenario.target is None else np.asarray(scenario.target, float)
