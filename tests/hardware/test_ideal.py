@@ -89,7 +89,9 @@ def test_drive_decodes_the_shadows_skin_ahead_with_the_same_contacts() -> None:
     for field in ("skin_contacts", "skin_force", "q", "q_cmd", "mode"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
     assert a.events == b.events and any("pad 0" in e["reason"] for e in a.events), a.events
-    assert timing.cycles == len(a.t) + 1 and timing.missed_cycles == 0
+    # the reads: the last hold cycle's (the first period's start), the run's first state
+    # and one more after each recorded cycle
+    assert timing.cycles == len(a.t) + 2 and timing.missed_cycles == 0
     assert timing.compute_ms["p50"] <= timing.busy_ms["p50"]
     assert gc.get_freeze_count() == 0
 

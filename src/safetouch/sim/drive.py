@@ -199,10 +199,16 @@ class SerialSkin:
         self.reader.__exit__(None, None, None)
 
 
-def move_to(hardware: RobotInterface, robot: Robot, goal: Sequence[float] | FloatArray) -> None:
+def move_to(
+    hardware: RobotInterface, robot: Robot, goal: Sequence[float] | FloatArray
+) -> JointState:
     """Bring the arm from where it is to ``goal`` (rad) on a straight joint path with a
     cosine speed profile: peak speed ≤ ``MOVE_SPEED`` and peak acceleration ≤
     ``MOVE_ACCEL`` of every joint's limits, one command per robot cycle.
+
+    Returns:
+        The robot's last state, read and not answered yet (the caller's next command is
+        this cycle's).
 
     Raises:
         RobotConnectionError: the robot stopped answering.
@@ -212,7 +218,7 @@ def move_to(hardware: RobotInterface, robot: Robot, goal: Sequence[float] | Floa
     q0 = np.array(state.q, dtype=float)
     dq = q_goal - q0
     if np.abs(dq).max() < START_TOLERANCE:
-        return
+        return state
     # s(τ) = (1 − cos πτ)/2: peak speed π/2·|Δq|/T, peak acceleration π²/2·|Δq|/T².
     T = max(
         float(np.max(math.pi / 2 * np.abs(dq) / (MOVE_SPEED * robot.velocity_limit))),
@@ -229,6 +235,12 @@ def move_to(hardware: RobotInterface, robot: Robot, goal: Sequence[float] | Floa
         sd = 0.5 * math.pi / T * math.sin(math.pi * tau)
         hardware.send(JointCommand(state.t + dt, q0 + s * dq, sd * dq))
         state = hardware.read_state()
+    return state
+
+
+def _hold(hardware: RobotInterface, state: JointState) -> None:
+    """Answer the cycle of ``state`` with a command to stay where the arm is."""
+    hardware.send(JointCommand(state.t + 1e-3, np.array(state.q, float), np.zeros(len(state.q))))
 
 
 def drive_scenario(
@@ -287,16 +299,22 @@ def drive_scenario(
         gc.freeze()
     try:
         hardware.start()
-        move_to(hardware, sim.robot, scenario.start)
-        hardware.restart_timing()  # the loop figures speak of the scenario's cycles
-        state = hardware.read_state()
+        state = move_to(hardware, sim.robot, scenario.start)
+        # The loop's set-up runs after the answers of two cycles that hold the arm where
+        # it is, before their next states: between one cycle's read and its write it
+        # took ~1.5 ms (the shadow following the arm, the controller's reset), a missed
+        # robot cycle at every start.
         d = sim.data
+        _hold(hardware, state)
         arm = HardwareArm(sim.world, d, hardware, state, ahead.decode if ahead else None)
         arm.apply()
         mujoco.mj_forward(sim.model, d)
         sim.arm = arm  # type: ignore[assignment]
+        state = arm.read_state()
+        _hold(hardware, state)
         sim.ctl.reset(state)
-        sim._state = state
+        hardware.restart_timing()  # the loop figures speak of the scenario's cycles
+        sim._state = arm.read_state()
         return run_scenario(scenario, simulation=sim)
     except (SafetouchError, KeyboardInterrupt) as e:
         why = "operator: Ctrl-C" if isinstance(e, KeyboardInterrupt) else f"robot: {e}"
