@@ -22,7 +22,7 @@ import numpy as np
 
 from safetouch.skin.calibration import SkinCalibration
 from safetouch.skin.fitting import fit_calibration, simulate_reference_samples
-from safetouch.skin.pad_model import N_CHANNELS, SimulatedSkin
+from safetouch.skin.pad_model import N_CHANNELS
 from safetouch.skin.paper_readout import (
     READOUTS,
     PaperSkin,
@@ -30,6 +30,7 @@ from safetouch.skin.paper_readout import (
     make_skin,
     nominal_calibration,
 )
+from safetouch.skin.simulated_skin import SimulatedSkin
 from safetouch.skin.touch import TouchDecoder
 
 GRID = 5

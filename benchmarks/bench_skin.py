@@ -102,9 +102,10 @@ def bench_calls(quick: bool) -> list[tuple[str, float, float, float | None]]:
 
     import safetouch
     from safetouch.skin.cuff import SkinLayout, surface_to_pad
-    from safetouch.skin.pad_model import SimulatedSkin
     from safetouch.skin.protocol import Frame
-    from safetouch.skin.touch import PadArrays, TouchDecoder
+    from safetouch.skin.readings import PadArrays
+    from safetouch.skin.simulated_skin import SimulatedSkin
+    from safetouch.skin.touch import TouchDecoder
 
     layout = SkinLayout.from_cuffs(safetouch.load_robot("cora").description.cuffs)
     p = layout.pad_count
@@ -251,7 +252,7 @@ def bench_decoding(quick: bool) -> list[tuple[str, int, float, float]]:
 
 
 def bench_touch(quick: bool) -> list[tuple[str, int, int, float, float]]:
-    from safetouch.skin.pad_model import SimulatedSkin
+    from safetouch.skin.simulated_skin import SimulatedSkin
     from safetouch.skin.touch import TouchDecoder
 
     rows = []

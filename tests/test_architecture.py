@@ -57,6 +57,17 @@ def _violations() -> list[str]:
     return bad
 
 
+#: The largest a module of src/ may grow (lines): one concept per file (issue 10).
+MAX_MODULE_LINES = 600
+
+
+def test_no_module_is_larger_than_the_limit() -> None:
+    sizes = {p.relative_to(SRC): len(p.read_text().splitlines()) for p in SRC.rglob("*.py")}
+    assert len(sizes) > 100  # the tree was found
+    too_large = {str(p): n for p, n in sizes.items() if n > MAX_MODULE_LINES}
+    assert not too_large, f"modules over {MAX_MODULE_LINES} lines (split them): {too_large}"
+
+
 def test_no_package_imports_a_layer_above_it() -> None:
     assert _violations() == []
 

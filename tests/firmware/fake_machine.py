@@ -25,14 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from safetouch.skin.pad_model import (
-    ADC_MAX,
-    ADC_SCALE,
-    SimulatedSkin,
-    contact_resistance,
-    ideal_channels,
-)
+from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, contact_resistance, ideal_channels
 from safetouch.skin.paper_readout import PaperSkin
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 
 @dataclass

@@ -25,7 +25,7 @@ sys.path.insert(0, str(HERE))
 import fake_machine  # noqa: E402
 
 from safetouch.skin.calibration import SkinCalibration  # noqa: E402
-from safetouch.skin.pad_model import ElectricalParameters, SimulatedSkin  # noqa: E402
+from safetouch.skin.pad_model import ElectricalParameters  # noqa: E402
 from safetouch.skin.paper_readout import (  # noqa: E402
     PaperSkin,
     SweepParameters,
@@ -33,8 +33,10 @@ from safetouch.skin.paper_readout import (  # noqa: E402
     report_channels,
 )
 from safetouch.skin.protocol import Frame, FrameDecoder, frame_size  # noqa: E402
+from safetouch.skin.readings import PadBatch  # noqa: E402
 from safetouch.skin.serial_link import SerialReader  # noqa: E402
-from safetouch.skin.touch import PadBatch, TouchConfig, TouchDecoder  # noqa: E402
+from safetouch.skin.simulated_skin import SimulatedSkin  # noqa: E402
+from safetouch.skin.touch import TouchConfig, TouchDecoder  # noqa: E402
 
 FIRMWARE = HERE.parents[1] / "firmware" / "safetouch_board.py"
 PADS = 2

@@ -8,7 +8,8 @@ import time
 import safetouch
 from safetouch.sim.drive import SerialSkin
 from safetouch.skin.board import SimulatedBoard, demo_script
-from safetouch.skin.pad_model import PadFault, SimulatedSkin
+from safetouch.skin.pad_model import PadFault
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 
 def test_serial_skin_turns_board_frames_into_cuff_contacts() -> None:

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from safetouch.sim import ScenarioError, compute_metrics, load_scenario, run_scenario
+from safetouch.sim.cycle_record import _residuals
 from safetouch.sim.metrics import RunMetrics, body_peak_key, contact_metrics, metric_unit
 from safetouch.sim.recording import Recording
-from safetouch.sim.runner import _residuals
 from safetouch.sim.scenario import parse_scenario
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from safetouch.sim import load_scenario
-from safetouch.sim.runner import CycleRecorder, CycleSample, Simulation
+from safetouch.sim.cycle_record import CycleRecorder, CycleSample
+from safetouch.sim.runner import Simulation
 
 FIELDS = ("t", "q", "q_cmd", "hand", "arm_angle", "skin_force", "contact_force", "clearance")
 FIELDS += ("human", "qpos", "mocap", "qd", "tau", "qd_cmd", "unplanned")

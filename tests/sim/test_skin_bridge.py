@@ -66,7 +66,8 @@ def test_the_record_after_the_next_command_is_the_record_of_each_cycle() -> None
 
     import numpy as np
 
-    from safetouch.sim.runner import CycleRecorder, Simulation, run_scenario
+    from safetouch.sim.cycle_record import CycleRecorder
+    from safetouch.sim.runner import Simulation, run_scenario
 
     scenario = dataclasses.replace(load_scenario("fig8"), duration=0.9)  # the press: 0.6 s on
     got = run_scenario(scenario, seed=2)

@@ -14,7 +14,7 @@ import numpy.typing as npt
 from safetouch.errors import SkinError
 from safetouch.model.description import CuffSpec
 from safetouch.skin.cuff import SkinContact, SkinLayout
-from safetouch.skin.touch import PadArrays
+from safetouch.skin.readings import PadArrays
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -1,6 +1,6 @@
 """Test oracle: the numpy pad model (``SimulatedSkin``) as it was before the kernel.
 
-A frozen copy of ``safetouch.skin.pad_model.SimulatedSkin`` and ``ideal_channels`` at
+A frozen copy of ``safetouch.skin.simulated_skin.SimulatedSkin`` and ``ideal_channels`` at
 commit 931ca4b: per-sample numpy arithmetic and one ``rng.normal`` draw per sample. Only
 the unchanged value types and constants are imported. ``test_pad_model.py`` checks the
 compiled model against it (noise off, and noise on with the same seed: the compiled

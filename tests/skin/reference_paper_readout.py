@@ -13,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, SimulatedSkin
+from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE
 from safetouch.skin.paper_readout import PaperSkin, SweepParameters
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
 R_T_MAX = 1.0e9

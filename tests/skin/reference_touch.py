@@ -20,7 +20,8 @@ from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration
 from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, N_CHANNELS, ElectricalParameters
 from safetouch.skin.protocol import PAD_ADC_ERROR, PAD_OVERCURRENT, Frame
-from safetouch.skin.touch import PadArrays, PadBatch, PadReading, TouchConfig
+from safetouch.skin.readings import PadArrays, PadBatch, PadReading
+from safetouch.skin.touch import TouchConfig
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

@@ -22,7 +22,7 @@ from safetouch.skin.calibration import (
     simulate_reference_samples,
     write_samples_csv,
 )
-from safetouch.skin.pad_model import SimulatedSkin
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 increasing = arrays(np.float64, st.integers(2, 12), elements=st.floats(-100, 100), unique=True).map(
     np.sort

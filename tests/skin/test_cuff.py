@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import safetouch
 from safetouch.errors import SkinError
 from safetouch.skin.cuff import SkinLayout, contacts_at_configuration, pad_surface, surface_to_pad
-from safetouch.skin.touch import PadArrays
+from safetouch.skin.readings import PadArrays
 
 ROBOTS = {name: safetouch.load_robot(name) for name in ("cora", "iiwa14")}
 CUFFS = [(name, i) for name, r in ROBOTS.items() for i in range(len(r.description.cuffs))]

@@ -25,10 +25,10 @@ from safetouch.skin.calibration import eval_piecewise_linear, raw_features
 from safetouch.skin.pad_model import (
     ElectricalParameters,
     FoamParameters,
-    SimulatedSkin,
     contact_resistance,
     ideal_channels,
 )
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 EL = ElectricalParameters()
 KERNEL_MODULES = (

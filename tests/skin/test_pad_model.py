@@ -16,12 +16,12 @@ from safetouch.skin.pad_model import (
     ElectricalParameters,
     FoamParameters,
     PadFault,
-    SimulatedSkin,
     Touch,
     contact_resistance,
     force_for_resistance,
     ideal_channels,
 )
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 EL = ElectricalParameters()
 FOAM = FoamParameters()

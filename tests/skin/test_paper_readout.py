@@ -14,11 +14,7 @@ from hypothesis import strategies as st
 
 from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration, raw_features
-from safetouch.skin.pad_model import (
-    PadFault,
-    SimulatedSkin,
-    contact_resistance,
-)
+from safetouch.skin.pad_model import PadFault, contact_resistance
 from safetouch.skin.paper_readout import (
     DEFAULT_READOUT,
     PaperSkin,
@@ -28,8 +24,10 @@ from safetouch.skin.paper_readout import (
     nominal_calibration,
     report_channels,
 )
+from safetouch.skin.readings import FAULT_REASONS
 from safetouch.skin.serial_link import BoardSpec
-from safetouch.skin.touch import FAULT_REASONS, TouchConfig, TouchDecoder
+from safetouch.skin.simulated_skin import SimulatedSkin
+from safetouch.skin.touch import TouchConfig, TouchDecoder
 
 P = 4
 U = np.array([0.1, 0.35, 0.6, 0.95])

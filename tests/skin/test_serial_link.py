@@ -14,7 +14,6 @@ import safetouch
 from safetouch.errors import SerialLinkError
 from safetouch.skin.calibration import SkinCalibration
 from safetouch.skin.cuff import SkinLayout
-from safetouch.skin.pad_model import SimulatedSkin
 from safetouch.skin.protocol import encode_frame
 from safetouch.skin.serial_link import (
     BoardProcess,
@@ -23,6 +22,7 @@ from safetouch.skin.serial_link import (
     SimulatedBoard,
     demo_script,
 )
+from safetouch.skin.simulated_skin import SimulatedSkin
 from safetouch.skin.touch import TouchDecoder
 
 LAYOUT = SkinLayout.from_cuffs(safetouch.load_robot("cora").description.cuffs)

@@ -21,10 +21,12 @@ from safetouch.skin.calibration import (
     simulate_reference_samples,
 )
 from safetouch.skin.cuff import pad_surface
-from safetouch.skin.pad_model import CHANNELS, PadFault, SimulatedSkin
+from safetouch.skin.pad_model import CHANNELS, PadFault
 from safetouch.skin.protocol import Frame
+from safetouch.skin.readings import FAULT_REASONS, PadArrays
 from safetouch.skin.serial_link import demo_script
-from safetouch.skin.touch import FAULT_REASONS, PadArrays, TouchConfig, TouchDecoder
+from safetouch.skin.simulated_skin import SimulatedSkin
+from safetouch.skin.touch import TouchConfig, TouchDecoder
 
 CUFF = safetouch.load_robot("cora").description.cuffs[0]  # the default cuff
 P = CUFF.pad_count

@@ -14,9 +14,11 @@ import pytest
 from reference_touch import ReferenceTouchDecoder
 
 from safetouch.skin.calibration import SkinCalibration, fit_calibration, simulate_reference_samples
-from safetouch.skin.pad_model import CHANNELS, PadFault, SimulatedSkin
+from safetouch.skin.pad_model import CHANNELS, PadFault
 from safetouch.skin.protocol import Frame
-from safetouch.skin.touch import FAULT_REASONS, PadBatch, TouchConfig, TouchDecoder
+from safetouch.skin.readings import FAULT_REASONS, PadBatch
+from safetouch.skin.simulated_skin import SimulatedSkin
+from safetouch.skin.touch import TouchConfig, TouchDecoder
 
 FAULTS = [
     "open:x",
@@ -196,7 +198,7 @@ def test_idle_and_touched_batches_of_two_like_the_sim() -> None:
 
 
 def test_fault_codes_match_their_reasons() -> None:
-    from safetouch.skin import touch as t
+    from safetouch.skin import readings as t
 
     assert FAULT_REASONS[t.FAULT_SATURATED] == "saturated channel x"
     assert FAULT_REASONS[t.FAULT_STUCK] == "stuck channel x"

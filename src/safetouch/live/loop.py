@@ -14,7 +14,7 @@ goes to the cycles: a frame is published at most :data:`FRAME_HZ` times a second
 after every command), so a faster control cycle is all gain for the pace.
 
 Recording: :meth:`LiveLoop.record` keeps every cycle (the rows of ``safetouch run``'s
-recording, :class:`~safetouch.sim.runner.CycleRecorder`) until it is called again, at
+recording, :class:`~safetouch.sim.cycle_record.CycleRecorder`) until it is called again, at
 most :data:`RECORD_MAX_S`; then the run's report and bag are written into a folder in a
 thread of their own (:func:`~safetouch.live.record.write_live_run`).
 """
@@ -36,7 +36,8 @@ from safetouch.errors import SafetouchError
 from safetouch.live.hand import MouseHand, idle_spec
 from safetouch.model.lie import FloatArray
 from safetouch.model.robot import Robot, load_robot
-from safetouch.sim.runner import CycleRecorder, CycleSample, Simulation
+from safetouch.sim.cycle_record import CycleRecorder, CycleSample
+from safetouch.sim.runner import Simulation
 from safetouch.sim.scenario import ObstacleSpec, Scenario, load_scenario
 
 #: Falling further behind the wall clock than this (s) drops the backlog.

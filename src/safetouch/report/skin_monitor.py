@@ -11,8 +11,9 @@ from rich.table import Table
 
 from safetouch.skin.calibration import SkinCalibration
 from safetouch.skin.cuff import SkinLayout
+from safetouch.skin.readings import FAULT_REASONS
 from safetouch.skin.serial_link import SerialReader
-from safetouch.skin.touch import FAULT_REASONS, TouchDecoder
+from safetouch.skin.touch import TouchDecoder
 
 
 def pad_table(

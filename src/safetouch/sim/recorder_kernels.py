@@ -1,5 +1,5 @@
 """Compiled (numba) copy of one control cycle into the run's recording
-(:class:`~safetouch.sim.runner.CycleRecorder`): row k of each recorded array at once.
+(:class:`~safetouch.sim.cycle_record.CycleRecorder`): row k of each recorded array at once.
 
 ``rows[i][k, :] = parts[i]`` for every recorded vector and ``columns[j][k] = x_j`` for
 the three recorded numbers — what a row assignment per array did, in one call instead of

@@ -28,7 +28,6 @@ from safetouch.skin.pad_model import (
     ElectricalParameters,
     FoamParameters,
     PadFault,
-    SimulatedSkin,
     Touch,
     contact_resistance,
     force_for_resistance,
@@ -52,6 +51,7 @@ from safetouch.skin.protocol import (
     encode_frames,
     frame_size,
 )
+from safetouch.skin.readings import FAULT_REASONS, PadArrays, PadReading
 from safetouch.skin.serial_link import (
     BoardProcess,
     BoardSpec,
@@ -61,7 +61,8 @@ from safetouch.skin.serial_link import (
     TimedFrame,
     demo_script,
 )
-from safetouch.skin.touch import FAULT_REASONS, PadArrays, PadReading, TouchConfig, TouchDecoder
+from safetouch.skin.simulated_skin import SimulatedSkin
+from safetouch.skin.touch import TouchConfig, TouchDecoder
 
 __all__ = [
     "CHANNELS",

@@ -2,7 +2,7 @@
 in a child process (paper §2.1 hardware, ``docs/skin.md``).
 
 :class:`SimulatedBoard` is the board's firmware in a thread: every sample period it
-samples a :class:`~safetouch.skin.pad_model.SimulatedSkin` under a touch script,
+samples a :class:`~safetouch.skin.simulated_skin.SimulatedSkin` under a touch script,
 encodes a frame and writes it to the master side of a pty; the slave side is the "cable"
 a :class:`~safetouch.skin.serial_link.SerialReader` opens. It keeps the schedule: frames
 a stalled writer could not deliver are dropped and counted, never queued without bound.
@@ -31,13 +31,14 @@ import numpy.typing as npt
 from safetouch import jit
 from safetouch.errors import SerialLinkError, SkinError
 from safetouch.skin.background import Background, Threaded
-from safetouch.skin.pad_model import PadFault, SimulatedSkin
+from safetouch.skin.pad_model import PadFault
 from safetouch.skin.paper_readout import DEFAULT_READOUT, PaperSkin, check_readout, make_skin
 from safetouch.skin.protocol import (
     PAD_OVERCURRENT,
     STATUS_OVERRUN,
     encode_frame,
 )
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
 TouchScript = Callable[[float], tuple[FloatArray, FloatArray, FloatArray]]

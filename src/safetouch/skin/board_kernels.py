@@ -1,5 +1,5 @@
 """Compiled (numba): the simulated board's samples straight to their frames, in one call
-(:meth:`~safetouch.skin.pad_model.SimulatedSkin.sample_frames`).
+(:meth:`~safetouch.skin.simulated_skin.SimulatedSkin.sample_frames`).
 
 A simulation gathers, per sample and pad, the force-weighted sums of its contacts
 (Σ N, Σ N·u, Σ N·v). :func:`sample_frames` turns k such samples into the bytes the board
@@ -7,9 +7,10 @@ sends: each pad's touch position is the force-weighted mean ``u = Σ N·u / Σ N
 centre 0.5 where Σ N = 0), the pad model samples the board
 (:func:`~safetouch.skin.pad_model_kernels.step`) and the frame encoder writes their
 frames (:func:`~safetouch.skin.protocol_kernels.encode_many`, frame status and pad
-status 0) — the same counts and bytes as :meth:`~safetouch.skin.pad_model.SimulatedSkin.step_many`
-followed by :func:`~safetouch.skin.protocol.encode_frames`, without the Python between
-them. Loaded through :func:`safetouch.jit.kernels`; ``SimulatedSkin.sample_frames`` runs
+status 0) — the same counts and bytes as
+:meth:`~safetouch.skin.simulated_skin.SimulatedSkin.step_many` followed by
+:func:`~safetouch.skin.protocol.encode_frames`, without the Python between them. Loaded
+through :func:`safetouch.jit.kernels`; ``SimulatedSkin.sample_frames`` runs
 the warm-up.
 """
 
@@ -135,6 +136,6 @@ def sample_frames_example(
 @warm_up_hook
 def _warm_up() -> None:
     """Compile (or load from the cache) :func:`sample_frames` for the argument types
-    :meth:`~safetouch.skin.pad_model.SimulatedSkin.sample_frames` passes."""
+    :meth:`~safetouch.skin.simulated_skin.SimulatedSkin.sample_frames` passes."""
     pad, board, state = warm_up_arguments()
     sample_frames(*sample_frames_example((tuple(pad), tuple(board), tuple(state)), 1, 0.001))

@@ -32,7 +32,8 @@ import numpy.typing as npt
 from safetouch import jit
 from safetouch.errors import CalibrationError
 from safetouch.skin.kernel_records import float_fields
-from safetouch.skin.pad_model import N_CHANNELS, ElectricalParameters, SimulatedSkin
+from safetouch.skin.pad_model import N_CHANNELS, ElectricalParameters
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
 FILE_FORMAT = "safetouch-skin-calibration"

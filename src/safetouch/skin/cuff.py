@@ -30,7 +30,7 @@ import numpy.typing as npt
 from safetouch import jit
 from safetouch.errors import SkinError
 from safetouch.model.description import CuffSpec
-from safetouch.skin.touch import PadArrays
+from safetouch.skin.readings import PadArrays
 
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot

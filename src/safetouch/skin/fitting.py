@@ -26,7 +26,8 @@ from safetouch.skin.calibration import (
     fit_piecewise_linear,
     raw_features,
 )
-from safetouch.skin.pad_model import CHANNELS, N_CHANNELS, ElectricalParameters, SimulatedSkin
+from safetouch.skin.pad_model import CHANNELS, N_CHANNELS, ElectricalParameters
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
 SAMPLE_COLUMNS = ("pad", "u", "v", "force_n", "branch", *CHANNELS)

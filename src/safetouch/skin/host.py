@@ -27,7 +27,8 @@ from safetouch import jit
 from safetouch.errors import SkinError
 from safetouch.skin.cuff import SkinContact, SkinLayout
 from safetouch.skin.protocol import FrameDecoder
-from safetouch.skin.touch import _MAX_BATCH, TouchDecoder, fault_texts
+from safetouch.skin.readings import fault_texts
+from safetouch.skin.touch import _MAX_BATCH, TouchDecoder
 
 HOST_FRAMES = _MAX_BATCH
 """Frames one :meth:`BoardHost.read` decodes in one compiled call (the touch decoder's

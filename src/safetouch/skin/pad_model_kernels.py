@@ -16,11 +16,11 @@ Parameters are the NamedTuples of :mod:`safetouch.skin.pad_model`
 :class:`~safetouch.skin.pad_model.SkinState`), passed as plain tuples of their fields
 and rebuilt inside the kernels. The helpers for hysteresis and creep, the
 foam curve and the dividers also serve the public
-:meth:`~safetouch.skin.pad_model.SimulatedSkin.effective_force`,
+:meth:`~safetouch.skin.simulated_skin.SimulatedSkin.effective_force`,
 :func:`~safetouch.skin.pad_model.contact_resistance` and
 :func:`~safetouch.skin.pad_model.ideal_channels` (the numpy formulation is the test oracle
 in ``tests/skin/reference_pad_model.py``). Loaded through :func:`safetouch.jit.kernels`;
-the constructor of :class:`~safetouch.skin.pad_model.SimulatedSkin` runs the warm-up.
+the constructor of :class:`~safetouch.skin.simulated_skin.SimulatedSkin` runs the warm-up.
 """
 
 from __future__ import annotations

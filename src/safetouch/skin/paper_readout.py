@@ -66,13 +66,8 @@ from safetouch.errors import SkinError
 from safetouch.skin.calibration import SkinCalibration
 from safetouch.skin.fitting import fit_calibration, simulate_reference_samples
 from safetouch.skin.kernel_records import float_fields
-from safetouch.skin.pad_model import (
-    ADC_SCALE,
-    N_CHANNELS,
-    ElectricalParameters,
-    FoamParameters,
-    SimulatedSkin,
-)
+from safetouch.skin.pad_model import ADC_SCALE, N_CHANNELS, ElectricalParameters, FoamParameters
+from safetouch.skin.simulated_skin import SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
 _KERNELS = "safetouch.skin.paper_readout_kernels"

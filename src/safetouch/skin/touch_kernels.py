@@ -33,15 +33,13 @@ from safetouch.jit import kernel, warm_up_hook
 from safetouch.skin.calibration import FeatureParams, StackedCalibration
 from safetouch.skin.pad_model import ADC_MAX, ADC_SCALE, N_CHANNELS
 from safetouch.skin.protocol import PAD_ADC_ERROR, PAD_OVERCURRENT
-from safetouch.skin.touch import (
+from safetouch.skin.readings import (
     FAULT_BOARD_ADC,
     FAULT_BOARD_OVERCURRENT,
     FAULT_SATURATED,
     FAULT_STUCK,
-    RAIL_BAND,
-    TouchParams,
-    TouchState,
 )
+from safetouch.skin.touch import RAIL_BAND, TouchParams, TouchState
 
 
 @kernel(inline="always")
