@@ -319,6 +319,7 @@ class Live:
             # the page's handling of the mouse-up, on its clock mapped onto perf_counter
             handled = float(self.page.evaluate("window.__safetouchUp")) / 1e3
             PAGE_CLICKS_MS.append(1e3 * (loop.released_at - handled - clock_offset(self.page)))
+            CLICK_LOADS.append(os.getloadavg()[0])
         return d
 
     def settle(self, timeout: float = 120.0) -> None:
@@ -565,6 +566,8 @@ CLICKS_MS: list[float] = []
 #: This is what :func:`click_bounds_ms` bounds; the time before it is Chromium's input queue
 #: behind a software-drawn frame (up to 0.9–1.3 s at load 6–11 on 2 cores).
 PAGE_CLICKS_MS: list[float] = []
+#: The 1-minute load average as each of those mouse-ups reached the loop.
+CLICK_LOADS: list[float] = []
 #: The bound on that with a core to spare (ms; the issue asks ≤ 50 ms).
 CLICK_MS = 50.0
 
@@ -577,9 +580,12 @@ def click_bounds_ms() -> tuple[float, float]:
     every one r² × — the slow mouse-ups of ``benchmarks/bench_live.py`` are those whose
     threads waited for a core (their run-queue waits), not a garbage collection nor a
     queue of the app's, and that wait has a long tail: 516 ms once at r = 4.6 while the
-    other two took 71 and 17 ms, 425 ms once at r = 5.5."""
+    other two took 71 and 17 ms, 425 ms once at r = 5.5. r is the load when the mouse-ups
+    happened (the highest of :data:`CLICK_LOADS` and now): by the end of the test the
+    other workers' load may have passed (a 121.35 ms mouse-up failed a 121.27 ms bound
+    computed from the load at the end)."""
     cores = os.cpu_count() or 1
-    r = max(1.0, os.getloadavg()[0] / cores)
+    r = max(1.0, max([os.getloadavg()[0], *CLICK_LOADS]) / cores)
     return CLICK_MS * r, CLICK_MS * r * r
 
 
@@ -605,3 +611,4 @@ def test_live_app_in_a_browser(live: Live) -> None:
         print("\n".join(f"live app: {k}: {v:.3g}" for k, v in FIGURES.items()))
         print(f"live app: mouse-up sent → simulation (ms): {CLICKS_MS}")
         print(f"live app: mouse-up in the page → simulation (ms): {PAGE_CLICKS_MS}")
+        print(f"live app: load average at each mouse-up: {CLICK_LOADS}")
