@@ -64,8 +64,9 @@ class MujocoRobot:
             )
         self.world = world
         self.data = data
-        self.kp = omega * omega
-        self.kd = 2.0 * zeta * omega
+        # Python floats: the servo kernel's entry point takes exactly those (an int omega)
+        self.kp = float(omega) * float(omega)
+        self.kd = 2.0 * float(zeta) * float(omega)
         self._cmd: JointCommand | None = None
         self._acc = np.zeros(len(world.robot_dof))
         self._dof = _as_index(world.robot_dof)
