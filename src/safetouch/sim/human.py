@@ -129,8 +129,9 @@ class HumanScript:
             self._views_of = data
             # place_hand's arguments after the time
             self._place_args = (
-                d.xmat, d.xpos, self._cuff_args, HUMAN_RADIUS + _STANDOFF, self.spec.approach,
-                w.human_mocap, d.mocap_pos, d.mocap_quat, self._spot6,
+                d.xmat, d.xpos, self._cuff_args, HUMAN_RADIUS + _STANDOFF,
+                float(self.spec.approach), int(w.human_mocap), d.mocap_pos, d.mocap_quat,
+                self._spot6,
             )  # fmt: skip
         return self._views
 
