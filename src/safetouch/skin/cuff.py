@@ -390,13 +390,14 @@ class SkinLayout:
             raise SkinError(f"cuff {cuff.name!r}: pad index outside 0…{cuff.pad_count - 1}")
         pads = order[:m].tolist()
         forces = force[order[:m]].tolist()
-        pts, nrm = points, normals
         cuffs = self.cuffs
         cuff_of = self.cuff_of_pad
         out = []
         for j, bp in enumerate(pads):
             cuff = cuffs[cuff_of[bp]]
-            out.append(SkinContact(cuff.name, cuff.link, pts[j], nrm[j], forces[j], bp, stamp))
+            out.append(
+                SkinContact(cuff.name, cuff.link, points[j], normals[j], forces[j], bp, stamp)
+            )
         return out
 
 

@@ -349,15 +349,11 @@ class FrameDecoder:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Feed bytes; return the frames completed by them, in order."""
-        return [frame for batch in self._feed(data) for frame in batch.frames()]
+        return [frame for batch in self.feed_batch(data) for frame in batch.frames()]
 
     def feed_batch(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
-        """Like :meth:`feed` but return stacked :class:`FrameBatch` es (one per pad count)."""
-        return self._feed(data)
-
-    def _feed(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
-        """Scan the bytes; the valid frames as one :class:`FrameBatch` per run of frames
-        with the same pad count."""
+        """Like :meth:`feed` but return the frames stacked: one :class:`FrameBatch` per
+        run of frames with the same pad count."""
         if not isinstance(data, bytes | bytearray | memoryview):
             return []  # not bytes at all: nothing to decode (and never an exception)
         try:
