@@ -9,12 +9,12 @@ import pytest
 
 from safetouch.sweep.campaign import SweepOptions, run_sweep
 
-ray = pytest.importorskip("ray")
-
 
 @pytest.fixture(scope="module")
 def local_ray() -> Iterator[None]:
-    """One Ray session for the module (its start-up is slow)."""
+    """One Ray session for the module (its start-up is slow). Ray is imported here, not at
+    collection: its import costs ~1.5 s of CPU in every test worker otherwise."""
+    ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
