@@ -3,6 +3,7 @@ against the same chain as a plain in-process call.
 
     python benchmarks/bench_zenoh.py [--quick] [--seconds S] [--rate HZ] [--mode peer]
                                      [--realtime [PRIORITY]] [--up [--bag]] [--trace DIR]
+                                     [--probe]
 
 **The driver (default).** This process plays the robot and its skin board at ``--rate``
 (500 Hz), a light stand-in for the sim node that runs no physics (so the physics does not
@@ -25,6 +26,19 @@ nodes, the router and the driver under ``SCHED_FIFO`` (``safetouch up --realtime
 The baseline does the same work as one in-process call per period: frame decoding, touch
 decoding, contacts, ``HapticController.step``.
 
+Beside the end-to-end "lost" (a period whose command never came back), each node and the
+driver print per input topic the messages that came, those missing from their
+publishers' sequence numbers (the attachment's: lost in transport) and those the node
+had but passed over for a newer one (superseded: the skin node decodes a backlog as one
+chunk and publishes the newest frame's contacts; the controller drops stale states).
+
+``--probe``: the machine's own stalls beside the run — a process of its own at
+``SCHED_FIFO`` 99, above every node, that sleeps to each 2 ms deadline and records how
+late it woke (a cyclictest): what holds back every thread of the machine (the
+hypervisor, the kernel, other work's I/O), not the chain. The benchmark prints its
+figures and, for each burst of lost periods, the longest stall of the probe within
+three periods of it.
+
 Targets (issue 12): median ≤ 1 ms, p99 ≤ 5 ms at 500 Hz, 0 lost in 60 s (``--quick``:
 5 s). On a shared 2-core machine the figures depend on the load: the table prints it.
 """
@@ -35,6 +49,7 @@ import argparse
 import gc
 import itertools
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -69,6 +84,9 @@ SCENARIO = "fig6"
 MEDIAN_MS, P99_MS = 1.0, 5.0
 #: Wall-clock seconds after the last period in which a command still counts.
 GRACE = 0.2
+#: The machine probe (``--probe``): its ``SCHED_FIFO`` priority (above the nodes'), its
+#: period (s) and the lateness (s) of a wake-up that counts as a stall.
+PROBE_PRIORITY, PROBE_PERIOD, STALL = 99, 0.002, 0.001
 
 
 def _free_endpoint() -> str:
@@ -171,15 +189,108 @@ def _hops(at: Marks) -> None:
             print(f"{name:44s} {np.median(v):10.3f} {np.percentile(v, 99):8.3f}")
 
 
-def _bursts(ts: list[float], dt: float) -> str:
-    """Sorted stamps as runs of consecutive periods: ``0.002–0.034 s (17)``."""
+def _runs(ts: list[float], dt: float) -> list[list[float]]:
+    """Sorted period stamps (s) as runs of consecutive periods."""
     runs: list[list[float]] = []
     for t in ts:
         if runs and t - runs[-1][-1] < 1.5 * dt:
             runs[-1].append(t)
         else:
             runs.append([t])
-    return ", ".join(f"{r[0]:.3f}–{r[-1]:.3f} s ({len(r)})" for r in runs[:8])
+    return runs
+
+
+def _bursts(ts: list[float], dt: float) -> str:
+    """Sorted stamps as runs of consecutive periods: ``0.002–0.034 s (17)``."""
+    return ", ".join(f"{r[0]:.3f}–{r[-1]:.3f} s ({len(r)})" for r in _runs(ts, dt)[:8])
+
+
+def _probe(out: str, cpu: int) -> None:
+    """A machine probe's process (``--probe``): pinned to ``cpu`` at
+    :data:`PROBE_PRIORITY`, sleep to each :data:`PROBE_PERIOD` deadline until SIGINT (at
+    most an hour), then save (deadline, lateness) of every wake-up (s, ``perf_counter``:
+    the machine's monotonic clock, as in the nodes' traces) as an (n, 2) array in
+    ``out``. Nothing of the chain can hold it back (it preempts every node), so a late
+    wake-up is that CPU taken from the machine: the hypervisor, the kernel."""
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    os.sched_setaffinity(0, {cpu})
+    print(f"machine probe on CPU {cpu}: {set_realtime(PROBE_PRIORITY)}", flush=True)
+    gc.disable()
+    rows = np.empty((round(3600 / PROBE_PERIOD), 2))
+    t0 = time.perf_counter()
+    k = 0
+    while k < len(rows) and not stop.is_set():
+        due = t0 + (k + 1) * PROBE_PERIOD
+        if (lag := due - time.perf_counter()) > 0:
+            time.sleep(lag)
+        rows[k] = due, time.perf_counter() - due
+        k += 1
+    np.save(out, rows[:k])
+
+
+def _start_probes(folder: str) -> dict[int, subprocess.Popen[str]]:
+    """Start one machine probe (:func:`_probe`) per CPU; their rows go to ``folder``."""
+    cmd = [sys.executable, __file__, "--probe-child"]
+    return {
+        cpu: subprocess.Popen([*cmd, os.path.join(folder, f"probe{cpu}.npy"), str(cpu)], text=True)
+        for cpu in sorted(os.sched_getaffinity(0))
+    }
+
+
+def _stop_probes(
+    procs: dict[int, subprocess.Popen[str]], folder: str, a: float, b: float
+) -> dict[int, np.ndarray]:
+    """Stop the probes; each CPU's rows with a deadline from ``a`` to ``b`` (s)."""
+    for proc in procs.values():
+        proc.send_signal(signal.SIGINT)
+    out = {}
+    for cpu, proc in procs.items():
+        proc.wait(30.0)
+        rows = np.load(os.path.join(folder, f"probe{cpu}.npy"))
+        out[cpu] = rows[(rows[:, 0] >= a) & (rows[:, 0] <= b)]
+    return out
+
+
+def _stalls(rows: np.ndarray) -> np.ndarray:
+    """A probe's stalls, (m, 2): start and length (s) — a wake-up more than
+    :data:`STALL` later than what the one before it leaves over (a 13 ms stall makes the
+    next wake-ups late by 11, 9, … ms too: one stall)."""
+    due, late = rows[:, 0], rows[:, 1]
+    carried = np.maximum(np.r_[0.0, late[:-1]] - PROBE_PERIOD, 0.0)
+    new = late > carried + STALL
+    return np.stack([due[new], late[new]], 1)
+
+
+def _probe_report(
+    probes: dict[int, np.ndarray], sent: dict[float, float], lost: list[float], dt: float
+) -> str:
+    """The probes' figures and, per burst of lost periods, the longest stall of a CPU
+    within three periods of it (``sent``: period stamp → when its board bytes went out)."""
+    lines, every = [], []
+    for cpu, rows in probes.items():
+        late_ms, st = rows[:, 1] * 1e3, _stalls(rows)
+        every.append(st)
+        lines.append(
+            f"  CPU {cpu}: {len(rows)} wake-ups, late median {np.median(late_ms):.3f} ms, p99 "
+            f"{np.percentile(late_ms, 99):.3f}, max {late_ms.max():.3f} ms; stalls > "
+            f"{STALL * 1e3:g} ms: {len(st)}, > 3 periods ({3 * dt * 1e3:g} ms): "
+            f"{int(np.sum(st[:, 1] > 3 * dt))}"
+        )
+    st = np.concatenate(every)
+    parts = []
+    for r in _runs(lost, dt):
+        a, b = sent[r[0]] - 3 * dt, sent[r[-1]] + 3 * dt
+        near = st[(st[:, 0] <= b) & (st[:, 0] + st[:, 1] >= a), 1]
+        what = f"stall {near.max() * 1e3:.1f} ms" if near.size else "no stall"
+        parts.append(f"{r[0]:.3f} s ({len(r)}): {what}")
+    head = f"machine probes (SCHED_FIFO {PROBE_PRIORITY}, {PROBE_PERIOD * 1e3:g} ms sleeps)"
+    text = "\n".join([head, *lines])
+    if parts:
+        hit = sum(not p.endswith("no stall") for p in parts)
+        text += f"\n  lost bursts beside a machine stall: {hit} of {len(parts)}: "
+        text += ", ".join(parts[:12])
+    return text
 
 
 def _where_lost(at: Marks, lost: list[float]) -> str:
@@ -207,6 +318,9 @@ class _Run:
         self.sent: dict[float, float] = {}
         self.arrived: dict[float, float] = {}
         self.lines: list[str] = []
+        #: how late (s) the driver put each period's bytes after its due time (the
+        #: harness's own delays; empty with ``--up``)
+        self.late: list[float] = []
 
     def collect(self, proc: subprocess.Popen[str]) -> None:
         """Gather ``proc``'s output lines on a thread."""
@@ -250,7 +364,7 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
         latest[0] = cmd
 
     hj = wire.type_hash(wire.JOINT_STATE)
-    node.subscription(wire.COMMAND_TOPIC, wire.JOINT_STATE, hj, on_cmd)
+    commands = node.subscription(wire.COMMAND_TOPIC, wire.JOINT_STATE, hj, on_cmd)
     h8 = wire.type_hash(wire.UINT8_ARRAY)
     board_pub = node.publisher(wire.BOARD_TOPIC, wire.UINT8_ARRAY, h8)
     state_pub = node.publisher(wire.JOINT_STATES_TOPIC, wire.JOINT_STATE, hj)
@@ -278,7 +392,8 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
     for k in range(periods):
         t = k * dt
         js = wire.joint_state_cdr(t, names, q, qd)
-        run.sent[round(t, 6)] = time.perf_counter()
+        run.sent[round(t, 6)] = now = time.perf_counter()
+        run.late.append(now - (wall0 + k * dt))
         board_pub.put(boards[k])
         state_pub.put(js)
         cmd = latest[0]
@@ -290,6 +405,7 @@ def _drive(seconds: float, rate: float, opts: NodeOptions, env: dict[str, str]) 
     time.sleep(GRACE)
     gc.enable()
     run.arrived = dict(run.arrived)  # a copy: later arrivals do not count
+    run.lines.append(f"[driver] input {wire.COMMAND_TOPIC}: {commands.gaps}")
     node.close()
     session.close()
     stop_nodes(procs)
@@ -348,19 +464,32 @@ def main() -> int:
     ap.add_argument("--bag", action="store_true", help="--up with the recorder node")
     ap.add_argument("--trace", metavar="DIR", help="keep the nodes' traces in DIR")
     ap.add_argument("--no-baseline", action="store_true", help="skip the in-process call")
+    ap.add_argument(
+        "--probe", action="store_true", help="the machine's own stalls beside the run (a probe)"
+    )
+    ap.add_argument("--probe-child", nargs=2, metavar=("OUT", "CPU"), help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.probe_child:
+        _probe(a.probe_child[0], int(a.probe_child[1]))
+        return 0
     seconds = a.seconds or (5.0 if a.quick else 60.0)
     load = os.getloadavg()[0]
     folder = a.trace or tempfile.mkdtemp(prefix="bench_zenoh_")
+    os.makedirs(folder, exist_ok=True)
     env = {**os.environ, TRACE_ENV: folder}
     opts = NodeOptions(
         SCENARIO, connect=(_free_endpoint(),), rate=a.rate, mode=a.mode, realtime=a.realtime
     )
     base = None if a.no_baseline else _baseline(min(2000, round(seconds * a.rate)), a.rate) * 1e3
+    probes = _start_probes(folder) if a.probe else None
     if a.up:
         run = _up(seconds, a.rate, opts, env, a.bag)
     else:
         run = _drive(seconds, a.rate, opts, env)
+    probed = None
+    if probes is not None:
+        sent = run.sent.values()
+        probed = _stop_probes(probes, folder, min(sent), max(sent) + GRACE)
     what = "driver → skin + controller nodes"
     if a.up:
         what = "safetouch up, recorder" if a.bag else "safetouch up --no-bag"
@@ -373,6 +502,9 @@ def main() -> int:
     lost_at = sorted(t for t in run.sent if t not in run.arrived)
     lost = f"{len(lost_at)}/{len(run.sent)}"
     at = _marks(folder, {"board put": run.sent, "command": run.arrived})
+    # the driver's own marks beside the nodes' (stamp, board put, command back or NaN)
+    rows = [(t, s, run.arrived.get(t, np.nan)) for t, s in run.sent.items()]
+    np.save(os.path.join(folder, "driver.npy"), np.array(rows, float).reshape(-1, 3))
     # the chain inside the nodes: the skin node has the frame → the command leaves the
     # controller node (what the driver adds: its two Zenoh hops, board in and command out)
     inner = _span_ms(at, ("skin", "received"), ("controller", "sent"))
@@ -384,9 +516,17 @@ def main() -> int:
     if lost_at:
         print(f"lost periods at t = {_bursts(lost_at, 1.0 / a.rate)} …")
         print(f"  where: {_where_lost(at, lost_at)}")
+    if probed is not None:
+        print(_probe_report(probed, run.sent, lost_at, 1.0 / a.rate))
+    if run.late:
+        late = np.array(run.late) * 1e3
+        print(
+            f"driver's puts after their due time: median {np.median(late):.3f} ms, p99 "
+            f"{np.percentile(late, 99):.3f}, max {late.max():.3f} ms"
+        )
     _hops(at)
     for ln in run.lines:
-        if " done at " in ln or "real-time" in ln or "stopped: CPU" in ln:
+        if any(w in ln for w in (" done at ", "real-time", "stopped: CPU", "] input /")):
             print(ln.strip())
     end = max(run.sent, default=0.0)
     stops = [ln.strip() for ln in run.lines if " stop at t=" in ln]

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from safetouch.cli import main
-from safetouch.control.types import JointState
+from safetouch.control.types import JointState, SkinInput
 from safetouch.errors import SafetouchError
 from safetouch.model.robot import load_robot
 from safetouch.ros import messages, rmw_zenoh
@@ -292,6 +292,27 @@ def test_the_joint_state_gap_is_the_streams_not_a_late_loops() -> None:
     arrive(STATE_QUEUE)
     got = inputs.next_state(0.0, stale=1.0)
     assert got is not None and got[1] == pytest.approx(10 * dt)
+
+
+def test_inputs_passed_over_for_newer_ones_are_counted_as_superseded() -> None:
+    """States dropped as stale or from a full queue, and skin messages replaced before a
+    cycle took them, are counted (what the node logs beside the transport's gaps)."""
+    inputs, dt = StateInputs(warm=1, clock=lambda: 0.0), 0.002
+    q = np.zeros(2)
+    for k in range(5):
+        inputs.add_state(JointState(k * dt, q, q))
+    got = inputs.next_state(0.0, stale=1.5 * dt)  # 0, 1 and 2 are stale next to 4
+    assert got is not None and got[0].t == 3 * dt and inputs.states_superseded == 3
+    for k in range(5, 5 + STATE_QUEUE + 2):  # 4 is waiting: three go from the full queue
+        inputs.add_state(JointState(k * dt, q, q))
+    assert inputs.states_superseded == 3 + 3
+    assert inputs.take_skin() is None
+    for k in range(3):  # none taken: the first two replaced unused
+        inputs.put_skin(SkinInput(k * dt))
+    taken = inputs.take_skin()
+    assert taken is not None and taken.stamp == 2 * dt and inputs.skins_superseded == 2
+    inputs.put_skin(SkinInput(3 * dt))  # the one a cycle took is not superseded
+    assert inputs.skins_superseded == 2 and inputs.wait_skin(2.5 * dt, 0.0)
 
 
 def test_skin_contacts_survive_the_wire() -> None:

@@ -165,3 +165,52 @@ def test_publish_and_subscribe_across_two_sessions(mode: str) -> None:
         a.close()
         b.close()
         router.close()
+
+
+def test_sequence_gaps_count_what_the_publishers_numbers_miss() -> None:
+    """A subscription (callback or queued) counts every sample and, per publisher GID, the
+    sequence numbers its attachments skip: samples lost on the way. Two publishers are
+    counted apart; an older or repeated number neither adds nor fills a gap; a sample
+    without a (well-formed) attachment is received with nothing to compare."""
+    endpoint = free_endpoint()
+    router = rz.start_router(endpoint)
+    a, b = rz.open_session([endpoint]), rz.open_session([endpoint])
+    try:
+        listener = rz.Node(b, "listener")
+        got = threading.Event()
+        seen: list[rz.Attachment | None] = []
+
+        def on(_cdr: bytes, att: rz.Attachment | None) -> None:
+            seen.append(att)
+            if len(seen) == 9:
+                got.set()
+
+        sub = listener.subscription("chatter", STRING, STRING_HASH, on)
+        queued = listener.queued_subscription("chatter", STRING, STRING_HASH)
+        assert sub.gaps.received == queued.gaps.received == 0 and str(sub.gaps).startswith("0 ")
+        key = rz.topic_key(0, "chatter", STRING, STRING_HASH)
+        raw = a.declare_publisher(key)  # the wire as another rmw would write it
+        assert _graph_until(a, lambda g: bool(rz.entities_on(g, "MS", "/chatter")))
+        time.sleep(0.3)  # the subscribers' routes
+        g1, g2 = bytes(range(16)), bytes(range(1, 17))
+        # publisher 1: 1, 2, 5 (3 and 4 lost), 4 (late: no change), 9 (three more lost);
+        # publisher 2: 3 (the first seen: it published before the match), 4
+        for seq, gid in ((1, g1), (2, g1), (5, g1), (4, g1), (9, g1), (3, g2), (4, g2)):
+            raw.put(b"\x00\x01\x00\x00", attachment=rz.Attachment(seq, 0, gid).encode())
+        raw.put(b"\x00\x01\x00\x00")  # no attachment
+        raw.put(b"\x00\x01\x00\x00", attachment=b"short")  # malformed
+        assert got.wait(5.0)
+        assert seen[-2:] == [None, None]
+        assert (sub.gaps.received, sub.gaps.lost) == (9, 2 + 3)
+        assert str(sub.gaps) == "9 received, 5 lost in transport (sequence gaps)"
+        taken = [queued.receive()]
+        deadline = time.monotonic() + 5.0
+        while len(taken) < 9 and time.monotonic() < deadline:
+            taken += queued.waiting()
+            time.sleep(0.01)
+        assert len(taken) == 9 and (queued.gaps.received, queued.gaps.lost) == (9, 5)
+        raw.undeclare()
+    finally:
+        a.close()
+        b.close()
+        router.close()

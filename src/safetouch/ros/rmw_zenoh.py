@@ -325,8 +325,57 @@ class Publisher:
         self._pub.undeclare()
 
 
+class SequenceGaps:
+    """What a subscription knows of the samples it never got: every publisher numbers
+    its samples from 1 in their attachment (:class:`Attachment`), so a jump from ``n``
+    to ``m > n + 1`` in one publisher's (GID's) numbers is ``m - n - 1`` samples lost on
+    the way — dropped by the publisher's congested link queue or by the network —, not
+    ones the subscriber passed over. Counted from each publisher's first sample seen
+    (one that was publishing before this subscription matched it misses nothing).
+    Thread-safe (Zenoh's receiving threads count).
+
+    Attributes:
+        received: samples counted.
+        lost: samples missing from the publishers' sequences (transport loss).
+    """
+
+    def __init__(self) -> None:
+        self.received = 0
+        self.lost = 0
+        self._last: dict[bytes, int] = {}
+        self._lock = threading.Lock()
+
+    def count(self, attachment: Attachment | None) -> None:
+        """Count one sample by its attachment (None: none or a malformed one — counted
+        as received, with no sequence to compare)."""
+        with self._lock:
+            self.received += 1
+            if attachment is None:
+                return
+            seq, last = attachment.sequence, self._last.get(attachment.gid)
+            if last is None:  # a publisher's first sample here: what came before it
+                self._last[attachment.gid] = seq  # was not meant for this subscription
+            elif seq > last:  # an older one (reordered, repeated) neither adds nor fills
+                self.lost += seq - last - 1
+                self._last[attachment.gid] = seq
+
+    def __str__(self) -> str:
+        return f"{self.received} received, {self.lost} lost in transport (sequence gaps)"
+
+
+def _attachment_of(sample: zenoh.Sample) -> Attachment | None:
+    """A sample's attachment; None if it has none or a malformed one."""
+    if sample.attachment is None:
+        return None
+    try:
+        return Attachment.decode(sample.attachment.to_bytes())
+    except RosLinkError:
+        return None
+
+
 class Subscription:
-    """A ROS 2 subscription on rmw_zenoh: a Zenoh subscriber plus its ``MS`` token."""
+    """A ROS 2 subscription on rmw_zenoh: a Zenoh subscriber plus its ``MS`` token; its
+    :attr:`gaps` count the samples that came and those its publishers' sequences miss."""
 
     def __init__(
         self, node: Node, topic: str, ros_type: str, type_hash: str, callback: Callback, qos: Qos
@@ -335,13 +384,11 @@ class Subscription:
             SUBSCRIPTION, topic, ros_type, type_hash, qos
         )
 
+        self.gaps = SequenceGaps()
+
         def on_sample(sample: zenoh.Sample) -> None:
-            att: Attachment | None = None
-            if sample.attachment is not None:
-                try:
-                    att = Attachment.decode(sample.attachment.to_bytes())
-                except RosLinkError:
-                    att = None
+            att = _attachment_of(sample)
+            self.gaps.count(att)
             callback(sample.payload.to_bytes(), att)
 
         handler = zenoh.handlers.Callback(on_sample, indirect=not DIRECT_CALLBACKS)
@@ -361,7 +408,8 @@ class QueuedSubscription:
     handles its backlog as one chunk, and Zenoh's receiving thread never takes the GIL
     (a callback's hand-off to a thread through a condition costs a GIL round on each
     side). A full channel (:data:`QUEUE_DEPTH` samples) holds Zenoh's receiving thread back
-    rather than dropping one."""
+    rather than dropping one. :attr:`gaps` counts the samples taken (by the thread that
+    takes them) and those missing from their publishers' sequences."""
 
     def __init__(
         self, node: Node, topic: str, ros_type: str, type_hash: str, qos: Qos, depth: int
@@ -371,20 +419,24 @@ class QueuedSubscription:
         )
         self._sub = node.session.declare_subscriber(self.key, zenoh.handlers.FifoChannel(depth))
         self._rx = self._sub.handler  # its own object: recv() on it while close() undeclares
+        self.gaps = SequenceGaps()
         self._live = node.session.liveliness().declare_token(self.token)
 
     def receive(self) -> bytes | None:
         """The next sample's CDR payload, waiting for it; None once closed."""
         try:
-            return self._rx.recv().payload.to_bytes()
+            sample = self._rx.recv()
         except zenoh.ZError:  # "channel is empty and closed"
             return None
+        self.gaps.count(_attachment_of(sample))
+        return sample.payload.to_bytes()
 
     def waiting(self) -> list[bytes]:
         """The payloads queued now (none: empty), without waiting."""
         out = []
         try:
             while (sample := self._rx.try_recv()) is not None:
+                self.gaps.count(_attachment_of(sample))
                 out.append(sample.payload.to_bytes())
         except zenoh.ZError:
             pass
@@ -520,6 +572,7 @@ __all__ = [
     "Publisher",
     "Qos",
     "QueuedSubscription",
+    "SequenceGaps",
     "Subscription",
     "entities_on",
     "entity_token",

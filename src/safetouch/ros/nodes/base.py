@@ -270,6 +270,7 @@ class LiveNode:
         self._cpu0, self._wall0 = time.process_time(), time.monotonic()
         self.session = rmw_zenoh.open_session(options.connect, options.mode)
         self.node = rmw_zenoh.Node(self.session, name, options.domain)
+        self._inputs: list[rmw_zenoh.Subscription | rmw_zenoh.QueuedSubscription] = []
         if options.realtime:  # Zenoh's threads are running now: they go too
             self.log(set_realtime(options.realtime))
 
@@ -295,7 +296,9 @@ class LiveNode:
         self, topic: str, ros_type: str, callback: rmw_zenoh.Callback
     ) -> rmw_zenoh.Subscription:
         """A subscription of ``ros_type`` on ``topic``."""
-        return self.node.subscription(topic, ros_type, wire.type_hash(ros_type), callback)
+        sub = self.node.subscription(topic, ros_type, wire.type_hash(ros_type), callback)
+        self._inputs.append(sub)
+        return sub
 
     def load(self) -> str:
         """The CPU time this process used since the node was made, all threads (s), and
@@ -305,7 +308,19 @@ class LiveNode:
 
     def queued_subscription(self, topic: str, ros_type: str) -> rmw_zenoh.QueuedSubscription:
         """A subscription of ``ros_type`` on ``topic`` that the node's thread reads."""
-        return self.node.queued_subscription(topic, ros_type, wire.type_hash(ros_type))
+        sub = self.node.queued_subscription(topic, ros_type, wire.type_hash(ros_type))
+        self._inputs.append(sub)
+        return sub
+
+    def log_inputs(self, superseded: dict[str, int]) -> None:
+        """One line per subscription: the messages that came, those missing from their
+        publishers' sequence numbers (lost in transport,
+        :class:`~safetouch.ros.rmw_zenoh.SequenceGaps`) and, for the topics in
+        ``superseded`` (topic → count), those the node had but passed over for a newer
+        one — two different losses, apart from a period lost end to end."""
+        for sub in self._inputs:
+            extra = f", {superseded[sub.topic]} superseded" if sub.topic in superseded else ""
+            self.log(f"input {sub.topic}: {sub.gaps}{extra}")
 
     def close(self) -> None:
         """Undeclare the node's entities and close the session."""

@@ -102,6 +102,11 @@ class StateInputs(Mailbox):
         self.states: deque[tuple[JointState, float, float, float, bool]] = deque()
         self.skin: SkinInput | None = None
         self.resume = False
+        #: states dropped as stale or from a full queue, and skin messages replaced by a
+        #: newer one before a cycle took them: the inputs the node passed over
+        self.states_superseded = 0
+        self.skins_superseded = 0
+        self._skin_taken = False
         self.arrivals = 0
         self.last_arrival = -np.inf  # wall clock of the newest state's arrival (s)
         self._answered = -np.inf  # wall clock of the loop's newest answer (s)
@@ -130,6 +135,22 @@ class StateInputs(Mailbox):
 
     def _drop(self) -> None:
         self._carry = max(self._carry, self._gap(self.states.popleft()))
+        self.states_superseded += 1
+
+    def put_skin(self, skin: SkinInput) -> None:
+        """The newest skin arrives (Zenoh's thread): it replaces the one held (counted
+        as superseded if no cycle took it) and wakes the loop."""
+        with self.cond:
+            if self.skin is not None and not self._skin_taken:
+                self.skins_superseded += 1
+            self.skin, self._skin_taken = skin, False
+            self.cond.notify_all()
+
+    def take_skin(self) -> SkinInput | None:
+        """The newest skin, for a cycle (None before the first)."""
+        with self.cond:
+            self._skin_taken = True
+            return self.skin
 
     def answered(self) -> None:
         """The loop has sent its command for the state it took (wall clock: now)."""
@@ -226,7 +247,7 @@ def run(options: NodeOptions) -> int:
 
     def on_skin(cdr: bytes, _a: object) -> None:
         skin = wire.skin_input_of(cdr, cuffs)
-        inputs.put(skin=skin)
+        inputs.put_skin(skin)
         trace.mark("skin", skin.stamp)
 
     def on_state(cdr: bytes, _a: object) -> None:
@@ -282,7 +303,7 @@ def run(options: NodeOptions) -> int:
             else:
                 inputs.wait_skin(t - 0.5 * dt, timeout)
                 trace.mark("skin ready", t)
-                skin = inputs.skin or SkinInput(0.0)  # never started: the watchdog stops
+                skin = inputs.take_skin() or SkinInput(0.0)  # never started: watchdog stops
                 if t >= target_time and target is not None:
                     ctl.set_target(target)
                     target = None
@@ -303,5 +324,11 @@ def run(options: NodeOptions) -> int:
             time.sleep(0.01)
         node.close()
         trace.save()
+    node.log_inputs(
+        {
+            wire.JOINT_STATES_TOPIC: inputs.states_superseded,
+            wire.CONTACTS_TOPIC: inputs.skins_superseded,
+        }
+    )
     node.log(f"stopped: {node.load()}")
     return 0

@@ -127,12 +127,15 @@ def run(options: NodeOptions) -> int:
 
     failed: list[BaseException] = []
     malformed = [0]  # /skin/board messages skipped
+    superseded = [0]  # decoded in a chunk with later ones: no contacts of their own
 
     def decode() -> None:
         try:
             while (first := board.receive()) is not None:
                 received = time.perf_counter()
-                chunk, bad = board_chunk([first, *board.waiting()])  # a backlog: one chunk
+                messages = [first, *board.waiting()]  # a backlog: one chunk
+                superseded[0] += len(messages) - 1
+                chunk, bad = board_chunk(messages)
                 if bad:
                     malformed[0] += bad
                     if malformed[0] == bad:  # the first: say so once (the count at stop)
@@ -164,5 +167,6 @@ def run(options: NodeOptions) -> int:
         raise failed[0]
     if malformed[0]:
         node.log(f"skipped {malformed[0]} malformed {wire.BOARD_TOPIC} messages")
+    node.log_inputs({wire.BOARD_TOPIC: superseded[0]})
     node.log(f"stopped: {node.load()}")
     return 0
