@@ -35,7 +35,10 @@ long triggers the same protective stop and publishes a zero-velocity command (wh
 keeps a velocity interface from running on); the stop stays until released and
 ``/safetouch/resume`` —
 a node that comes back never restarts the motion by itself. On SIGINT / SIGTERM the
-node sends a zero-velocity command before it leaves.
+node sends a zero-velocity command before it leaves, and logs per input topic the
+messages that came, those lost in transport (gaps in their publishers' sequence numbers)
+and those it superseded (states dropped as stale or from the full queue, skin messages
+replaced before a cycle took them).
 """
 
 from __future__ import annotations

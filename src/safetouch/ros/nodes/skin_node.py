@@ -15,10 +15,13 @@ through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
 decodes; no :class:`~safetouch.skin.protocol.Frame` object a frame), then publishes the
 newest frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled
 late catches up in one cycle instead of working through a backlog (decoding message by
-message in Zenoh's callback fell 0.2–1 s behind under load). Zenoh's receiving thread
-never takes the GIL for these samples. Before it declares anything the node
-decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
-subscription appears only once a message costs what every later one does.
+message in Zenoh's callback fell 0.2–1 s behind under load); at stop it logs how many
+messages came, how many their publisher's sequence numbers miss (lost in transport) and
+how many were superseded (decoded in a chunk with later ones, without contacts of their
+own). Zenoh's receiving thread never takes the GIL for these samples. Before it
+declares anything the node decodes a few simulated frames with a throwaway host
+(:func:`warm_up`), so that its subscription appears only once a message costs what
+every later one does.
 """
 
 from __future__ import annotations
