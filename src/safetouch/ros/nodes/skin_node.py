@@ -15,10 +15,13 @@ through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
 decodes; no :class:`~safetouch.skin.protocol.Frame` object a frame), then publishes the
 newest frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled
 late catches up in one cycle instead of working through a backlog (decoding message by
-message in Zenoh's callback fell 0.2–1 s behind under load). Zenoh's receiving thread
-never takes the GIL for these samples. Before it declares anything the node
-decodes a few simulated frames with a throwaway host (:func:`warm_up`), so that its
-subscription appears only once a message costs what every later one does.
+message in Zenoh's callback fell 0.2–1 s behind under load); at stop it logs how many
+messages came, how many their publisher's sequence numbers miss (lost in transport) and
+how many were superseded (decoded in a chunk with later ones, without contacts of their
+own). Zenoh's receiving thread never takes the GIL for these samples. Before it
+declares anything the node decodes a few simulated frames with a throwaway host
+(:func:`warm_up`), so that its subscription appears only once a message costs what
+every later one does.
 """
 
 from __future__ import annotations
@@ -127,12 +130,15 @@ def run(options: NodeOptions) -> int:
 
     failed: list[BaseException] = []
     malformed = [0]  # /skin/board messages skipped
+    superseded = [0]  # decoded in a chunk with later ones: no contacts of their own
 
     def decode() -> None:
         try:
             while (first := board.receive()) is not None:
                 received = time.perf_counter()
-                chunk, bad = board_chunk([first, *board.waiting()])  # a backlog: one chunk
+                messages = [first, *board.waiting()]  # a backlog: one chunk
+                superseded[0] += len(messages) - 1
+                chunk, bad = board_chunk(messages)
                 if bad:
                     malformed[0] += bad
                     if malformed[0] == bad:  # the first: say so once (the count at stop)
@@ -164,5 +170,6 @@ def run(options: NodeOptions) -> int:
         raise failed[0]
     if malformed[0]:
         node.log(f"skipped {malformed[0]} malformed {wire.BOARD_TOPIC} messages")
+    node.log_inputs({wire.BOARD_TOPIC: superseded[0]})
     node.log(f"stopped: {node.load()}")
     return 0
