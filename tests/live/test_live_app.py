@@ -523,8 +523,9 @@ def hard_drag_stops_the_arm_and_resume_works(live: Live) -> None:
 def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     """The pace is measured here, in the app's process (sim time of the loop's frames over
     the wall clock); the page's text is read only for what it says: a loaded browser
-    shows the panel late, so its sim time over the wall clock between two reads is not a
-    pace, and its real-time factor is the last second's."""
+    shows the panel late (it is read again until its sim time moves), so its sim time
+    over the wall clock between two reads is not a pace, and its real-time factor is the
+    last second's."""
 
     def shown() -> tuple[float, float, bool]:
         text = live.text()
@@ -542,6 +543,10 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     r1 = schedstat(thread.native_id)
     pace = (t1 - t0) / (w1 - w0)
     s1, rtf, warned = shown()
+    shown_by = time.monotonic() + 30.0  # a browser at load 6+ redraws the panel seconds late
+    while s1 <= s0 and time.monotonic() < shown_by:
+        time.sleep(0.25)
+        s1, rtf, warned = shown()
     FIGURES["real-time factor (panel)"] = rtf
     FIGURES["real-time factor (measured)"] = pace
     # why a pace falls short: the simulation's thread's CPU per sim second (its own
