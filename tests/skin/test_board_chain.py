@@ -133,11 +133,13 @@ def test_board_host_reads_what_the_chain_of_calls_reads() -> None:
     host = BoardHost(layout, FrameDecoder(p), TouchDecoder(cal, config))
     framed = BoardHost(layout, FrameDecoder(p), TouchDecoder(cal, config))  # read_frame
     twin_dec, twin_touch = FrameDecoder(p), TouchDecoder(cal, config)
-    touched = faulty = backlog = 0
+    touched = faulty = backlog = cut = 0
     for chunk in _board_bytes(layout, 1200, seed=5):
         got = host.read(chunk)
         frame = framed.read_frame(chunk)
         frames = twin_dec.feed_batch(chunk)
+        cut += host.decoder.buffered > 0  # the bytes of a frame cut in two, held back
+        assert host.decoder.buffered == twin_dec.buffered
         if not frames:
             assert got == ([], ()) and frame is None
             continue
@@ -159,11 +161,60 @@ def test_board_host_reads_what_the_chain_of_calls_reads() -> None:
             np.testing.assert_array_equal(a.normal, b.normal)
         touched += bool(want)
         faulty += bool(got[1])
-    assert touched > 5 and faulty > 5 and backlog >= 1
+    assert touched > 5 and faulty > 5 and backlog >= 1 and cut >= 1
     assert host.decoder.stats == twin_dec.stats
+    assert host.touch._last_stamp == twin_touch._last_stamp
     assert host.decoder.stats.crc_errors > 0 and host.decoder.stats.bytes_skipped > 0
     for name in ("baseline", "noise_g", "touched", "fault", "frames", "ready"):
         np.testing.assert_array_equal(getattr(host.touch, name), getattr(twin_touch, name))
+    for a, b in zip(host.touch._state, twin_touch._state, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_board_host_reads_in_one_compiled_call_once_steady() -> None:
+    """After the start baseline, a read of frames at the step of the last ones is one
+    compiled call (scan, unpack, decode, contacts); a changed step (frames lost to a
+    corrupted CRC, or another rate) takes a second one after the touch decoder's
+    bookkeeping — and reads what the chain of calls reads either way."""
+    layout = _layout()
+    p = layout.pad_count
+    cal = SkinCalibration.nominal(p)
+    host = BoardHost(layout, FrameDecoder(p), TouchDecoder(cal))
+    twin_dec, twin_touch = FrameDecoder(p), TouchDecoder(cal)
+    read = host._read
+    calls = []
+
+    def counted(*args: object) -> object:
+        calls.append(args[4])  # ``unpacked``: False for the first call of a read
+        return read(*args)
+
+    host._read = counted
+    skin = SimulatedSkin(p, seed=3)
+    force = np.zeros((2, p))
+    force[:, 4] = 6.0
+    u = np.full((2, p), 0.4)
+    seen = []
+    t_us = 0
+    for j in range(0, 1400, 2):
+        step = 1000 if j < 1000 else 2000  # the board slows down
+        stamps = t_us + step * np.arange(1, 3, dtype=np.int64)
+        t_us = int(stamps[-1])
+        data = encode_frames(j, stamps, skin.step_many(u, u, force if j > 600 else 0 * force))
+        calls.clear()
+        got = host.read(data)
+        frames = twin_dec.feed_batch(data)
+        row = twin_touch.update_frame_batch(frames[0]).row(-1)
+        want = layout.contacts(row, int(stamps[-1]) * 1e-6) if row.ready else []
+        assert [(c.pad, c.force, c.stamp) for c in got[0]] == [
+            (c.pad, c.force, c.stamp) for c in want
+        ]
+        seen.append((j, len(calls)))
+    ready = TouchConfig().baseline_frames
+    assert 0 < ready < 600
+    assert all(n == 2 for j, n in seen if 0 < j and j + 2 <= ready)  # the start baseline
+    assert all(n == 1 for j, n in seen if ready < j < 1000 or j > 1000)
+    assert [n for j, n in seen if j in (0, 1000)] == [2, 2]  # a first or a new step
+    assert got[0]  # the press is read
     for a, b in zip(host.touch._state, twin_touch._state, strict=True):
         np.testing.assert_array_equal(a, b)
 

@@ -1,14 +1,15 @@
 """The host side of one board: the bytes it sent → its newest contacts and pad faults.
 
 :class:`BoardHost` runs the chain a host runs against a real board — the frame decoder
-(:meth:`~safetouch.skin.protocol.FrameDecoder.feed_batch`: sync, CRC, malformed frames
-counted and skipped), the touch decoder (:class:`~safetouch.skin.touch.TouchDecoder`) and
-the cuffs (:meth:`~safetouch.skin.cuff.SkinLayout.contacts`) — as two compiled calls: the
-frame decoder's, and :func:`~safetouch.skin.host_kernels.decode_contacts` (the touch
-decoder and the contact points of the newest frame, into buffers kept from call to
-call). Between them only the touch decoder's bookkeeping runs (the time step from the
-frames' stamps, the start baseline's count), and
-:class:`~safetouch.skin.cuff.SkinContact` values are built for the touched pads only.
+(:class:`~safetouch.skin.protocol.FrameDecoder`: sync, CRC, malformed frames counted and
+skipped), the touch decoder (:class:`~safetouch.skin.touch.TouchDecoder`) and the cuffs
+(:meth:`~safetouch.skin.cuff.SkinLayout.contacts`) — as two compiled calls: the frame
+decoder's scan (:meth:`~safetouch.skin.protocol.FrameDecoder.scan`) and
+:func:`~safetouch.skin.host_kernels.read_newest` (the unpacking, the touch decoder and
+the contact points of the newest frame, into buffers kept from call to call). Around
+them only the decoders' bookkeeping runs (the bytes held back, the frame count, the
+touch decoder's fresh state arrays), and :class:`~safetouch.skin.cuff.SkinContact`
+values are built for the touched pads only.
 The readings, the decoders' state and statistics and the contacts are those of
 ``FrameDecoder.feed_batch`` → ``TouchDecoder.update_frame_batch`` →
 ``SkinLayout.contacts`` of the newest frame, which it runs for more than
@@ -18,7 +19,6 @@ The readings, the decoders' state and statistics and the contacts are those of
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,7 @@ import numpy.typing as npt
 from safetouch import jit
 from safetouch.errors import SkinError
 from safetouch.skin.cuff import SkinContact, SkinLayout
-from safetouch.skin.protocol import FrameDecoder
+from safetouch.skin.protocol import FrameDecoder, frame_size, scan_capacity
 from safetouch.skin.readings import fault_texts
 from safetouch.skin.touch import _MAX_BATCH, TouchDecoder
 
@@ -76,20 +76,16 @@ class BoardHost:
         self.layout, self.decoder, self.touch = layout, decoder, touch
         jit.warm_up(_KERNELS)
         k = jit.kernels(_KERNELS)
-        geometry = layout.kernels().geometry
         ids = (
             np.array(layout.cuff_of_pad, dtype=np.int64),
             np.array(layout.local_pad, dtype=np.int64),
         )
-        example = k.decode_contacts_example(
-            HOST_FRAMES, touch._packed, tuple(touch._state), ids, geometry
+        self._bufs = bufs = k.host_buffers(HOST_FRAMES, p, ids, layout.kernels().geometry)
+        self._read = jit.entry_point(
+            k.read_newest, *k.read_newest_example(bufs, touch._packed, tuple(touch._state))
         )
-        self._decode = jit.entry_point(k.decode_contacts, *example)
-        # the scratch the calls reuse: the example's own arrays
-        _, _, _, ch_f, ch_i, _, *outs, _, _, cuff_of, local, order, points, normals, _ = example
-        self._ch = (ch_f, ch_i)
-        self._out: tuple[Any, ...] = tuple(outs)  # touched, u, v, force, fault, ready
-        self._layout_args = (cuff_of, local, order, points, normals, geometry)
+        self._starts = np.empty(2 * scan_capacity(HOST_FRAMES * frame_size(p)), dtype=np.int64)
+        self._rate_step = 1.0 / touch.rate_hz
 
     def read(
         self, data: bytes | bytearray | memoryview
@@ -120,31 +116,56 @@ class BoardHost:
     ) -> tuple[float, list[SkinContact], npt.NDArray[np.int64], int] | None:
         """The newest frame's stamp (s), contacts, (P,) fault codes (a view of the host's
         buffer, valid until the next call) and how many pads are faulty; None without a
-        frame."""
-        frames = self.decoder.feed_batch(data)  # one batch: the pad count is fixed
-        if not frames:
+        frame.
+
+        Two compiled calls: the frame decoder's scan, then
+        :func:`~safetouch.skin.host_kernels.read_newest`, which unpacks and decodes the
+        frames in the steady state (the touch decoder's start baseline measured, the
+        frames' time step that of its filter constants); where not, a second one
+        decodes them after the touch decoder's own bookkeeping. More than
+        :data:`HOST_FRAMES` frames take ``TouchDecoder.update_frame_batch``."""
+        decoder, touch = self.decoder, self.touch
+        buf = decoder.take(data)
+        if buf is None:
             return None
-        batch = frames[0]
-        m = len(batch)
-        touch = self.touch
+        raw, self._starts, m = decoder.scan(buf, self._starts)
+        if not m:
+            return None
         if m > HOST_FRAMES:  # the touch decoder splits them into batches
+            batch = decoder.batches(raw, self._starts, m)[0]
             row = touch.update_frame_batch(batch).row(-1)
             stamp = int(batch.stamp_us[-1]) * 1e-6
             contacts = self.layout.contacts(row, stamp) if row.ready else []
             return stamp, contacts, row.fault, int(np.count_nonzero(row.fault))
-        stamps = batch.stamp_us.tolist()
-        head, state = touch._begin(m, touch._frame_step(stamps))
-        n, faulty = self._decode(
-            batch.channels, batch.pad_status, m, *self._ch, head, *self._out, touch._packed,
-            tuple(state), *self._layout_args,
+        last = touch._last_stamp
+        steady = last is not None and touch.ready and touch.config is touch._alpha_cfg
+        state = tuple(touch._fresh_state())
+        head = (0, touch._n_start, False, touch.frames == 0, touch._alpha, touch._alpha_b)
+        bufs = self._bufs
+        n, faults, decoded = self._read(
+            raw, self._starts, m, bufs.frames, False,
+            (last, self._rate_step, touch._alpha_step) if steady else (-1, 0.0, np.nan),
+            head, bufs.scratch, bufs.outs, touch._packed, state, bufs.layout,
         )  # fmt: skip
-        force, fault, ready = self._out[3:]
-        last = m - 1
-        stamp = stamps[-1] * 1e-6
-        if n == 0 or not ready[last]:
-            return stamp, [], fault[last], faulty
-        _, _, order, points, normals, _ = self._layout_args
+        stamps = bufs.frames[3]
+        if decoded:  # the touch decoder's bookkeeping of the steady state (_begin's)
+            touch.frames += m
+            touch._last_stamp = last_stamp = int(stamps[m - 1])
+        else:
+            stamp_list = stamps[:m].tolist()
+            last_stamp = stamp_list[-1]
+            head, touch_state = touch._begin(m, touch._frame_step(stamp_list))
+            n, faults, _ = self._read(
+                raw, self._starts, m, bufs.frames, True, (-1, 0.0, np.nan), head,
+                bufs.scratch, bufs.outs, touch._packed, tuple(touch_state), bufs.layout,
+            )  # fmt: skip
+        _, _, _, force, fault, ready = bufs.outs
+        last_row = m - 1
+        stamp = last_stamp * 1e-6
+        if n == 0 or not ready[last_row]:
+            return stamp, [], fault[last_row], faults
+        _, _, order, points, normals, _ = bufs.layout
         contacts = self.layout.contacts_at(
-            n, order, points[:n].copy(), normals[:n].copy(), force[last], stamp
+            n, order, points[:n].copy(), normals[:n].copy(), force[last_row], stamp
         )
-        return stamp, contacts, fault[last], faulty
+        return stamp, contacts, fault[last_row], faults

@@ -45,6 +45,14 @@ _U8 = np.dtype(np.uint8)
 _U16 = np.dtype(np.uint16)
 _NO_PAD_STATUS = np.zeros(MAX_PADS, dtype=np.uint8)
 _MIN_FRAME = HEADER_SIZE + PAD_BYTES + CRC_SIZE  # one pad
+
+
+def scan_capacity(n_bytes: int) -> int:
+    """The length of the ``starts`` array a scan of ``n_bytes`` bytes needs (a frame
+    takes at least ``_MIN_FRAME`` bytes)."""
+    return n_bytes // _MIN_FRAME + 1
+
+
 _KERNELS = "safetouch.skin.protocol_kernels"
 
 
@@ -354,27 +362,60 @@ class FrameDecoder:
     def feed_batch(self, data: bytes | bytearray | memoryview) -> list[FrameBatch]:
         """Like :meth:`feed` but return the frames stacked: one :class:`FrameBatch` per
         run of frames with the same pad count."""
+        buf = self.take(data)
+        if buf is None:
+            return []
+        raw, starts, m = self.scan(buf)
+        return self.batches(raw, starts, m) if m else []
+
+    def take(self, data: bytes | bytearray | memoryview) -> bytes | None:
+        """The bytes to scan, the held-back ones followed by ``data`` (counted as fed),
+        or None if there are none or ``data`` is not bytes (which :meth:`feed_batch`
+        ignores): a feed is ``take``, :meth:`scan`, :meth:`batches`."""
         if not isinstance(data, bytes | bytearray | memoryview):
-            return []  # not bytes at all: nothing to decode (and never an exception)
+            return None  # not bytes at all: nothing to decode (and never an exception)
         try:
             chunk = bytes(data)
         except (TypeError, ValueError, BufferError):
-            return []
+            return None
         self._bytes_in += len(chunk)
         buf = self._pending + chunk if self._pending else chunk
-        if not buf:
-            return []
+        return buf or None
+
+    def scan(
+        self, buf: bytes, starts: npt.NDArray[np.int64] | None = None
+    ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64], int]:
+        """Find the valid frames in :meth:`take`'s ``buf`` (one compiled call,
+        :func:`~safetouch.skin.protocol_kernels.scan`; the counters updated, the bytes
+        after the last complete frame held back for the next feed).
+
+        Args:
+            buf: the bytes.
+            starts: an int64 array for the frames' start offsets, used if it is long
+                enough (:func:`scan_capacity`), else a new one.
+
+        Returns:
+            ``buf`` as a read-only uint8 array, the starts array used and the number m
+            of frames (their offsets in its first m entries).
+        """
         raw = np.frombuffer(buf, dtype=np.uint8)
-        starts = np.empty(len(buf) // _MIN_FRAME + 1, dtype=np.int64)
+        need = scan_capacity(len(buf))
+        if starts is None or len(starts) < need:
+            starts = np.empty(need, dtype=np.int64)
         m, pos = self._scan(raw, self._fixed, self._max, starts, *self._counts)
         self._pending = buf[pos:]
-        if not m:
-            return []
         self._frames += m
+        return raw, starts, m
+
+    def batches(
+        self, raw: npt.NDArray[np.uint8], starts: npt.NDArray[np.int64], m: int
+    ) -> list[FrameBatch]:
+        """The ``m`` frames a scan of ``raw`` found at ``starts``, unpacked: one
+        :class:`FrameBatch` per run of frames with the same pad count, in stream order."""
         if self.pad_count:
             runs = [(0, m, self.pad_count)]
         else:  # consecutive runs of one pad count, in stream order
-            sizes = [buf[i + 3] for i in starts[:m].tolist()]
+            sizes = [int(raw[i + 3]) for i in starts[:m].tolist()]
             runs = []
             first = 0
             for j in range(1, m + 1):

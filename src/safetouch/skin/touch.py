@@ -475,6 +475,16 @@ class TouchDecoder:
                 self.noise_g = self.noise_g.copy()
         first = self.frames == 0
         self.frames += k
+        state = self._fresh_state()
+        return (j0, n_start, finish, first, float(self._alpha), float(self._alpha_b)), state
+
+    def _fresh_state(self) -> TouchState:
+        """The part of :meth:`_begin` every batch runs: fresh state arrays for the public
+        attributes (``baseline``, ``touched``, ``fault``: a reference someone kept is a
+        snapshot) and the kernel's parameters (:attr:`_packed`, rebuilt if they changed).
+
+        Returns:
+            The state the decode kernel updates."""
         self.baseline = baseline = np.array(self.baseline, dtype=np.float64)
         self.touched = touched = np.array(self.touched, dtype=np.bool_)
         self.fault = fault = np.array(self.fault, dtype=np.int64)
@@ -482,7 +492,7 @@ class TouchDecoder:
         self._state = state = TouchState(
             baseline, self.noise_g, self._g_press, touched, fault, *self._state[5:]
         )
-        return (j0, n_start, finish, first, float(self._alpha), float(self._alpha_b)), state
+        return state
 
     def _channels(self, channels: npt.ArrayLike, batch: bool) -> np.ndarray:
         """``channels`` as an array of shape (P, 6), or (k, P, 6) for a ``batch``.
