@@ -276,6 +276,11 @@ class Simulation:
             w_board += c3 - c2
             if d.ncon:  # (no contact, the common case: nothing to scan, no call)
                 scan_step(d)
+        # the period's board frames, pad model and encoding, now (the board's time), not
+        # in the next cycle's host read: the same samples, noise and bytes
+        c0 = clock()
+        skin.flush()
+        w_board += clock() - c0
         if any(self._warnings.tolist()):  # (a Python any: numpy's costs µs on 8 counters)
             kinds = [mujoco.mjtWarning(i).name for i in np.nonzero(d.warning.number)[0]]
             raise SimulationWarning(f"{scenario.name}: MuJoCo warning {kinds} at t = {t:.3f} s")
