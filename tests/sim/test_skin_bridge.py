@@ -23,9 +23,10 @@ def test_a_board_decoded_elsewhere_fits_no_calibration() -> None:
 
 
 def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
-    """The bridge computes its pending samples' frames in one call per read: the byte
-    stream equals a twin's that computes each frame at its physics step (the path of one
-    kernel call per sample), through a press and a fault injected mid-run."""
+    """The bridge computes its pending samples' frames in one call per control period
+    (the runner's flush): the byte stream the host reads equals a twin's that computes
+    each frame at its physics step (the path of one kernel call per sample), through a
+    press and a fault injected mid-run."""
     import numpy as np
 
     from safetouch.sim.runner import Simulation
@@ -34,7 +35,7 @@ def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
     sim = Simulation(load_scenario("fig8"), seed=3)
     bridge = sim.skin
     twin = SkinBridge(sim.robot, sim.world, seed=3, host=False)
-    sense, feed = bridge.sense, bridge.decoder.feed_batch
+    sense, take = bridge.sense, bridge.decoder.take
     got: list[bytes] = []
 
     def both(data: object) -> None:
@@ -43,7 +44,7 @@ def test_pending_samples_give_the_bytes_of_one_frame_per_step() -> None:
         twin.flush()
 
     bridge.sense = both  # type: ignore[method-assign]
-    bridge.decoder.feed_batch = lambda data: (got.append(bytes(data)), feed(data))[1]  # type: ignore[method-assign]
+    bridge.decoder.take = lambda data: (got.append(bytes(data)), take(data))[1]  # type: ignore[method-assign]
     want: list[bytes] = []
     touched = 0
     for k in range(450):  # 0.9 s: the press starts at 0.6 s
@@ -93,7 +94,7 @@ def test_the_board_builds_its_compiled_calls_before_the_first_sample() -> None:
     scenario = load_scenario("fig6")
     robot = load_robot(scenario.robot)
     bridge = SkinBridge(robot, build_world(robot, scenario), seed=1)
-    built = bridge.skin._frames, bridge.host._decode
+    built = bridge.skin._frames, bridge.host._read
     assert built[0] is not None
     import mujoco
 
@@ -102,4 +103,4 @@ def test_the_board_builds_its_compiled_calls_before_the_first_sample() -> None:
         mujoco.mj_step(bridge.world.model, data)
         bridge.sense(data)
     bridge.read()
-    assert (bridge.skin._frames, bridge.host._decode) == built
+    assert (bridge.skin._frames, bridge.host._read) == built
