@@ -208,27 +208,6 @@ def test_fault_codes_match_their_reasons() -> None:
     assert len(FAULT_REASONS) == t.FAULT_BOARD_ADC + 1
 
 
-def test_state_nobody_else_holds_is_reused_and_held_state_is_not() -> None:
-    """The per-batch copies of the public state arrays are made only where someone holds
-    one (a reference or a view): the decoder's own arrays are reused, and the readings
-    are those of a decoder whose arrays are all held (copied every batch)."""
-    pads = 4
-    chans, _ = stream(pads, 300, seed=5, idle=200)
-    dec = TouchDecoder(SkinCalibration.nominal(pads), TouchConfig(baseline_frames=20))
-    twin = TouchDecoder(SkinCalibration.nominal(pads), TouchConfig(baseline_frames=20))
-    dec.update_batch(chans[:30])
-    twin.update_batch(chans[:30])
-    ids = [id(a) for a in (dec.baseline, dec.touched, dec.fault)]
-    for j in range(30, 300, 10):
-        held = (twin.baseline, twin.touched[:1], twin.fault)  # a reference, a view
-        assert_same(dec.update_batch(chans[j : j + 10]), twin.update_batch(chans[j : j + 10]))
-        assert held[0] is not twin.baseline and held[2] is not twin.fault
-        assert twin.touched is not held[1].base
-    assert [id(a) for a in (dec.baseline, dec.touched, dec.fault)] == ids
-    for a, b in zip(dec._state, twin._state, strict=True):
-        np.testing.assert_array_equal(a, b)
-
-
 def test_public_state_is_a_snapshot_and_assignable() -> None:
     """As with the numpy decoder: arrays read from the decoder do not change under later
     frames, and assigned state (as the accuracy test does) is used."""

@@ -139,7 +139,7 @@ class BoardHost:
             return stamp, contacts, row.fault, int(np.count_nonzero(row.fault))
         last = touch._last_stamp
         steady = last is not None and touch.ready and touch.config is touch._alpha_cfg
-        state = touch._fresh_state()
+        state = tuple(touch._fresh_state())
         head = (0, touch._n_start, False, touch.frames == 0, touch._alpha, touch._alpha_b)
         bufs = self._bufs
         n, faults, decoded = self._read(
@@ -157,7 +157,7 @@ class BoardHost:
             head, touch_state = touch._begin(m, touch._frame_step(stamp_list))
             n, faults, _ = self._read(
                 raw, self._starts, m, bufs.frames, True, (-1, 0.0, np.nan), head,
-                bufs.scratch, bufs.outs, touch._packed, touch_state, bufs.layout,
+                bufs.scratch, bufs.outs, touch._packed, tuple(touch_state), bufs.layout,
             )  # fmt: skip
         _, _, _, force, fault, ready = bufs.outs
         last_row = m - 1

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from sys import getrefcount
 from typing import NamedTuple
 
 import numpy as np
@@ -46,10 +45,6 @@ RAIL_BAND = 12
 _MAX_BATCH = 64  # frames per update_batch call in update_frames
 _U8 = np.dtype(np.uint8)
 _NO_STATUS = np.zeros((1, 1), dtype=np.uint8)  # pad_status=None: never read
-
-_UNSHARED = 4
-"""``sys.getrefcount`` of a state array only the decoder holds: its attribute,
-``_state``, ``_state_args`` and the count's own argument (``TouchDecoder._fresh_state``)."""
 
 
 @dataclass(frozen=True)
@@ -287,7 +282,6 @@ class TouchDecoder:
         jit.warm_up(_KERNELS)  # compile or load the decoder now, not at the first frame
         self._kernel_params()
         self._decode = jit.kernels(_KERNELS).decode_entry(self._packed, self._state)
-        self._state_args = tuple(self._state)  # what the kernels take (``_fresh_state``)
 
     @property
     def ready(self) -> bool:
@@ -452,7 +446,7 @@ class TouchDecoder:
 
     def _begin(
         self, k: int, step: float
-    ) -> tuple[tuple[int, int, bool, bool, float, float], tuple[np.ndarray, ...]]:
+    ) -> tuple[tuple[int, int, bool, bool, float, float], TouchState]:
         """The bookkeeping before k frames ``step`` s apart are decoded: the filter
         constants (recomputed when the step or the config changes), the start baseline's
         count, the frame count, fresh state arrays for the public attributes (a reference
@@ -484,40 +478,21 @@ class TouchDecoder:
         state = self._fresh_state()
         return (j0, n_start, finish, first, float(self._alpha), float(self._alpha_b)), state
 
-    def _fresh_state(self) -> tuple[np.ndarray, ...]:
+    def _fresh_state(self) -> TouchState:
         """The part of :meth:`_begin` every batch runs: fresh state arrays for the public
-        attributes ``baseline``, ``touched`` and ``fault`` (a reference someone kept is a
-        snapshot; an assigned value is taken) and the kernel's parameters
-        (:attr:`_packed`, rebuilt if they changed).
-
-        An array nobody but the decoder holds (its attribute, :attr:`_state` and the
-        kernel's argument tuple: ``sys.getrefcount`` says so, views count as holders) is
-        reused: no one can see it change, and the copy, ``TouchState`` and tuple per
-        batch were most of the host read's Python.
+        attributes (``baseline``, ``touched``, ``fault``: a reference someone kept is a
+        snapshot) and the kernel's parameters (:attr:`_packed`, rebuilt if they changed).
 
         Returns:
-            The state the decode kernel updates, as its plain argument tuple (the
-            :class:`TouchState` fields in order; the same object while it is reused)."""
-        st = self._state
-        if not (
-            st[0] is self.baseline
-            and st[3] is self.touched
-            and st[4] is self.fault
-            and st[1] is self.noise_g
-            and st[2] is self._g_press
-            and getrefcount(self.baseline) == _UNSHARED
-            and getrefcount(self.touched) == _UNSHARED
-            and getrefcount(self.fault) == _UNSHARED
-        ):
-            self.baseline = baseline = np.array(self.baseline, dtype=np.float64)
-            self.touched = touched = np.array(self.touched, dtype=np.bool_)
-            self.fault = fault = np.array(self.fault, dtype=np.int64)
-            self._state = st = TouchState(
-                baseline, self.noise_g, self._g_press, touched, fault, *st[5:]
-            )
-            self._state_args = tuple(st)
+            The state the decode kernel updates."""
+        self.baseline = baseline = np.array(self.baseline, dtype=np.float64)
+        self.touched = touched = np.array(self.touched, dtype=np.bool_)
+        self.fault = fault = np.array(self.fault, dtype=np.int64)
         self._kernel_params()  # (re)builds self._packed
-        return self._state_args
+        self._state = state = TouchState(
+            baseline, self.noise_g, self._g_press, touched, fault, *self._state[5:]
+        )
+        return state
 
     def _channels(self, channels: npt.ArrayLike, batch: bool) -> np.ndarray:
         """``channels`` as an array of shape (P, 6), or (k, P, 6) for a ``batch``.
