@@ -10,10 +10,11 @@ controller's watchdog sees the skin go quiet.
 The ``/skin/board`` samples wait in a Zenoh FIFO channel
 (:class:`~safetouch.ros.rmw_zenoh.QueuedSubscription`); the node's decode thread blocks
 for one, takes *every* sample that came meanwhile and decodes their bytes as one chunk
-through the batch path (:meth:`~safetouch.skin.FrameDecoder.feed_batch` →
-:meth:`~safetouch.skin.TouchDecoder.update_frame_batch`, as the in-process skin bridge
-decodes; no :class:`~safetouch.skin.protocol.Frame` object a frame), then publishes the
-newest frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled
+through the board host (:meth:`~safetouch.skin.BoardHost.read_frame`: the frame
+decoder's scan and one compiled call for the unpacking, the touch decoder and the newest
+frame's contact points, as the in-process skin bridge decodes; no
+:class:`~safetouch.skin.protocol.Frame` object a frame), then publishes the newest
+frame's contacts. Idle, that is one message a cycle; a node that the OS scheduled
 late catches up in one cycle instead of working through a backlog (decoding message by
 message in Zenoh's callback fell 0.2–1 s behind under load); at stop it logs how many
 messages came, how many their publisher's sequence numbers miss (lost in transport) and
