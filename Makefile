@@ -37,10 +37,12 @@ demo: $(STAMP)
 	$(BIN)/safetouch demo --out out
 	$(BIN)/safetouch run fig8 fig8-no-human --out out
 
-## test: the whole test suite, examples and the clean-venv wheel test included, on every
-## core (pytest-xdist; SAFETOUCH_SKIP_PACKAGING=1 skips the wheel test; docs/development.md)
+## test: the whole test suite, examples and the clean-venv wheel test included, on one
+## worker more than cores (pytest-xdist; the extra one fills the cores while the real-time
+## tests wait; SAFETOUCH_SKIP_PACKAGING=1 skips the wheel test; docs/development.md)
+TEST_WORKERS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 1) + 1 )))
 test: $(STAMP)
-	$(BIN)/python -m pytest -n auto --dist worksteal
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal
 
 ## lint: ruff (lint + format check) and mypy on src/
 lint: $(STAMP)

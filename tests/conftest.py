@@ -30,7 +30,7 @@ def robot(request: pytest.FixtureRequest) -> safetouch.Robot:
 
 
 #: The slowest tests (node-id prefixes) and their rough seconds in an idle ``make test``
-#: (two workers; ``--durations`` of full runs): only their order matters.
+#: (two or three workers; ``--durations`` of full runs): only their order matters.
 SLOW_TESTS: tuple[tuple[str, float], ...] = (
     ("tests/test_packaging.py::test_wheel_installs_into_a_clean_venv_and_runs", 63.0),
     ("tests/live/test_live_app.py::test_live_app_in_a_browser", 50.0),

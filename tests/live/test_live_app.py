@@ -538,7 +538,10 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     assert thread is not None and thread.native_id is not None
     r0 = schedstat(thread.native_id)
     t0, w0 = live.frame.t, time.monotonic()
-    time.sleep(3.0)
+    lagged = False  # whether a frame of the loop's said it cannot keep up (the panel's text)
+    while (now := time.monotonic()) < w0 + 3.0:
+        lagged |= live.frame.lagging
+        time.sleep(min(0.05, w0 + 3.0 - now))
     t1, w1 = live.frame.t, time.monotonic()
     r1 = schedstat(thread.native_id)
     pace = (t1 - t0) / (w1 - w0)
@@ -546,7 +549,8 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     shown_by = time.monotonic() + 30.0  # a browser at load 6+ redraws the panel seconds late
     while s1 <= s0 and time.monotonic() < shown_by:
         time.sleep(0.25)
-        s1, rtf, warned = shown()
+        s1, rtf, more = shown()
+        warned |= more
     FIGURES["real-time factor (panel)"] = rtf
     FIGURES["real-time factor (measured)"] = pace
     # why a pace falls short: the simulation's thread's CPU per sim second (its own
@@ -557,8 +561,10 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     assert t1 > t0, "sim time does not advance"
     assert pace <= 1.05, f"faster than real time: {pace:.2f}×"
     assert 0.0 < rtf <= 1.1, f"the panel says {rtf}× real time"
-    # either it keeps up, or the panel says it cannot (a loaded machine)
-    assert pace >= 0.95 or warned, f"{pace:.2f}× and no warning on the panel"
+    # either it keeps up, or it says it cannot (a loaded machine): on the panel, or in the
+    # frames the panel shows (the loop's last second; a browser that draws late can show
+    # the panel after a short lag is over, when the warning has gone again)
+    assert pace >= 0.95 or warned or lagged, f"{pace:.2f}× and no frame or panel warned"
 
 
 #: What the test measured (printed at its end: ``pytest -s`` shows them).
