@@ -35,6 +35,11 @@ HOST_FRAMES = _MAX_BATCH
 batch limit); more arrive only when the host fell behind, and take the general path."""
 
 _KERNELS = "safetouch.skin.host_kernels"
+#: ``read_newest``'s ``steady`` without a steady state (no last stamp: a call that
+#: unpacks returns before decoding), and a head of the decode kernel's types for that
+#: call, never used.
+_NO_STEADY = (-1, 0.0, np.nan)
+_UNPACK_HEAD = (0, 0, False, False, 0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,7 +90,6 @@ class BoardHost:
             k.read_newest, *k.read_newest_example(bufs, touch._packed, tuple(touch._state))
         )
         self._starts = np.empty(2 * scan_capacity(HOST_FRAMES * frame_size(p)), dtype=np.int64)
-        self._rate_step = 1.0 / touch.rate_hz
 
     def read(
         self, data: bytes | bytearray | memoryview
@@ -137,26 +141,26 @@ class BoardHost:
             stamp = int(batch.stamp_us[-1]) * 1e-6
             contacts = self.layout.contacts(row, stamp) if row.ready else []
             return stamp, contacts, row.fault, int(np.count_nonzero(row.fault))
-        last = touch._last_stamp
-        steady = last is not None and touch.ready and touch.config is touch._alpha_cfg
-        state = tuple(touch._fresh_state())
-        head = (0, touch._n_start, False, touch.frames == 0, touch._alpha, touch._alpha_b)
+        steady = touch._steady()
+        if steady is None:  # the first call only unpacks: _begin below needs the stamps
+            head, check, state = _UNPACK_HEAD, _NO_STEADY, tuple(touch._state)
+        else:
+            (head, check), state = steady, tuple(touch._fresh_state())
         bufs = self._bufs
         n, faults, decoded = self._read(
-            raw, self._starts, m, bufs.frames, False,
-            (last, self._rate_step, touch._alpha_step) if steady else (-1, 0.0, np.nan),
-            head, bufs.scratch, bufs.outs, touch._packed, state, bufs.layout,
+            raw, self._starts, m, bufs.frames, False, check, head,
+            bufs.scratch, bufs.outs, touch._packed, state, bufs.layout,
         )  # fmt: skip
         stamps = bufs.frames[3]
-        if decoded:  # the touch decoder's bookkeeping of the steady state (_begin's)
-            touch.frames += m
-            touch._last_stamp = last_stamp = int(stamps[m - 1])
+        if decoded:
+            last_stamp = int(stamps[m - 1])
+            touch._steady_decoded(m, last_stamp)
         else:
             stamp_list = stamps[:m].tolist()
             last_stamp = stamp_list[-1]
             head, touch_state = touch._begin(m, touch._frame_step(stamp_list))
             n, faults, _ = self._read(
-                raw, self._starts, m, bufs.frames, True, (-1, 0.0, np.nan), head,
+                raw, self._starts, m, bufs.frames, True, _NO_STEADY, head,
                 bufs.scratch, bufs.outs, touch._packed, tuple(touch_state), bufs.layout,
             )  # fmt: skip
         _, _, _, force, fault, ready = bufs.outs

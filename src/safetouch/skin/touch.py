@@ -478,6 +478,29 @@ class TouchDecoder:
         state = self._fresh_state()
         return (j0, n_start, finish, first, float(self._alpha), float(self._alpha_b)), state
 
+    def _steady(
+        self,
+    ) -> tuple[tuple[int, int, bool, bool, float, float], tuple[int, float, float]] | None:
+        """In the steady state — a frame decoded before, the start baseline measured, the
+        filter constants those of this config — the decode kernel's head (what
+        :meth:`_begin` gives for frames at the step of those constants) and
+        ``(last_stamp, 1/rate_hz, alpha_step)``: what a compiled caller needs to take
+        :meth:`_frame_step` itself and to decode only if that step is the constants'
+        (:func:`~safetouch.skin.host_kernels.read_newest`; it then calls
+        :meth:`_steady_decoded`). None otherwise: :meth:`_begin` first."""
+        last = self._last_stamp
+        if last is None or not self.ready or self.config is not self._alpha_cfg:
+            return None
+        head = (0, int(self._n_start), False, self.frames == 0, self._alpha, self._alpha_b)
+        return head, (last, 1.0 / self.rate_hz, self._alpha_step)
+
+    def _steady_decoded(self, k: int, last_stamp: int) -> None:
+        """The bookkeeping of k frames a compiled caller decoded in the steady state
+        (:meth:`_steady`), the newest stamped ``last_stamp`` (µs): all that
+        :meth:`_frame_step` and :meth:`_begin` would have changed there."""
+        self.frames += k
+        self._last_stamp = last_stamp
+
     def _fresh_state(self) -> TouchState:
         """The part of :meth:`_begin` every batch runs: fresh state arrays for the public
         attributes (``baseline``, ``touched``, ``fault``: a reference someone kept is a
