@@ -223,7 +223,7 @@ def read_newest_example(
 
 @warm_up_hook
 def _warm_up() -> None:
-    """Compile (or load from the cache) :func:`decode_contacts` for the argument types
+    """Compile (or load from the cache) :func:`read_newest` for the argument types
     :class:`~safetouch.skin.host.BoardHost` passes (one pad on one cuff)."""
     from safetouch.skin.calibration import StackedCalibration
     from safetouch.skin.pad_model import ElectricalParameters
