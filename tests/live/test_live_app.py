@@ -559,8 +559,14 @@ def sim_time_keeps_wall_clock_pace(live: Live) -> None:
     FIGURES["simulation thread: waiting for a core, share of wall"] = (r1[1] - r0[1]) / (w1 - w0)
     assert s1 > s0, "the panel's sim time does not advance"
     assert t1 > t0, "sim time does not advance"
-    assert pace <= 1.05, f"faster than real time: {pace:.2f}×"
-    assert 0.0 < rtf <= 1.1, f"the panel says {rtf}× real time"
+    # never faster than real time, but a loop that fell behind by up to MAX_LAG_S runs its
+    # cycles back to back until it is on time again (beyond that it drops the backlog):
+    # over a window of w seconds that catch-up is up to (MAX_LAG_S + a frame or two) / w
+    from safetouch.live.loop import FRAME_HZ, MAX_LAG_S
+
+    catch_up = MAX_LAG_S + 2.0 / FRAME_HZ
+    assert pace <= 1.0 + catch_up / (w1 - w0), f"faster than real time: {pace:.2f}×"
+    assert 0.0 < rtf <= 1.0 + catch_up, f"the panel says {rtf}× real time"  # its last 1 s
     # either it keeps up, or it says it cannot (a loaded machine): on the panel, or in the
     # frames the panel shows (the loop's last second; a browser that draws late can show
     # the panel after a short lag is over, when the warning has gone again)
