@@ -31,7 +31,10 @@ from typing import Any, TypeVar
 F = TypeVar("F", bound=Callable[..., Any])
 
 JIT_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
-"""numba ``njit`` options every kernel uses (a kernel may add ``inline="always"``)."""
+"""numba ``njit`` options every kernel uses. No kernel asks numba to inline a helper
+(``inline="always"``): LLVM inlines small callees into their callers anyway, and numba's own
+inlining types the helper again inside every caller — 14 % of the whole compile (every kernel
+module cold in one process) for no speed the benchmarks can tell apart."""
 
 _MODULES: dict[str, ModuleType] = {}
 _WARM_UPS: dict[str, Callable[[], None]] = {}
@@ -42,9 +45,8 @@ _LOCK = threading.Lock()
 def kernel(fn: F | None = None, **options: Any) -> Any:
     """Compile ``fn`` with the project's JIT settings (``@kernel`` or ``@kernel(...)``).
 
-    ``options`` override or extend :data:`JIT_OPTIONS` (for instance
-    ``inline="always"`` for a small helper). numba is imported here, so only kernel
-    modules pay for it.
+    ``options`` override or extend :data:`JIT_OPTIONS`. numba is imported here, so only
+    kernel modules pay for it.
     """
     from numba import njit
 

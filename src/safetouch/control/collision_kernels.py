@@ -15,7 +15,7 @@ from safetouch.model.dynamics import ObserverTerms
 from safetouch.model.lie import FloatArray
 
 
-@kernel(inline="always")
+@kernel
 def _momentum_beta(
     M: FloatArray, C: FloatArray, g: FloatArray, qd: FloatArray, i: int
 ) -> tuple[float, float]:

@@ -51,7 +51,7 @@ def _fma_typed(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
 _fma: Callable[[float, float, float], float] = cast(Any, intrinsic(_fma_typed))
 
 
-@kernel(inline="always")
+@kernel
 def _row_times(R: FloatArray, r: int, x: FloatArray) -> float:
     """(R x)_r for a 3 × 3 block R with the rounding of numpy's ``R @ x`` here
     (OpenBLAS's small ``dgemv``: fma(r₂, x₂, fma(r₀, x₀, r₁ x₁))), so that the cycle's
@@ -61,7 +61,7 @@ def _row_times(R: FloatArray, r: int, x: FloatArray) -> float:
     return _fma(R[r, 2], x[2], _fma(R[r, 0], x[0], R[r, 1] * x[1]))
 
 
-@kernel(inline="always")
+@kernel
 def _sum(a: FloatArray, start: float) -> float:
     """``start`` + a₀ + a₁ + … of a 1-D array, left to right (Python's ``sum(a, start)``,
     rounded the same): finite values sum to a finite number (but for an overflow), one

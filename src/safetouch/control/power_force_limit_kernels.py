@@ -29,7 +29,7 @@ from safetouch.jit import kernel, warm_up_hook
 from safetouch.model.lie import FloatArray
 
 
-@kernel(inline="always")
+@kernel
 def _column(
     frames: FloatArray, axes: FloatArray, j: int, p0: float, p1: float, p2: float
 ) -> tuple[float, float, float]:
@@ -48,7 +48,7 @@ def _column(
     )
 
 
-@kernel(inline="always")
+@kernel
 def point_jacobian_into(
     frames: FloatArray, axes: FloatArray, link: int, point: FloatArray, J: FloatArray
 ) -> tuple[float, float, float]:
@@ -70,7 +70,7 @@ def point_jacobian_into(
     return p0, p1, p2
 
 
-@kernel(inline="always")
+@kernel
 def _times(J: FloatArray, qd: FloatArray) -> tuple[float, float, float]:
     """J q̇ for a (3, n) Jacobian."""
     v0 = 0.0
@@ -83,7 +83,7 @@ def _times(J: FloatArray, qd: FloatArray) -> tuple[float, float, float]:
     return v0, v1, v2
 
 
-@kernel(inline="always")
+@kernel
 def _cholesky_upper(M: FloatArray, L: FloatArray) -> None:
     """L (n, n) lower ← the Cholesky factor of the symmetric M, read from its upper
     triangle only (pinocchio's ``crba`` fills that one)."""
@@ -103,7 +103,7 @@ def _cholesky_upper(M: FloatArray, L: FloatArray) -> None:
             L[i, j] = 0.0
 
 
-@kernel(inline="always")
+@kernel
 def _min_eigenvalue3(A: FloatArray) -> float:
     """Smallest eigenvalue of a symmetric 3 × 3 matrix (cyclic Jacobi rotations)."""
     a = np.empty((3, 3))

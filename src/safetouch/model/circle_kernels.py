@@ -91,7 +91,7 @@ class Geometry(NamedTuple):
 # --------------------------------------------------------------------------- input checks
 
 
-@kernel(inline="always")
+@kernel
 def pose_status(T: FloatArray) -> tuple[int, float]:  # pragma: no cover - compiled
     """Finite, last row (0, 0, 0, 1) to ROW_TOL, rotation orthonormal to 1e-6 with
     det > 0: (status, |RᵀR − I|)."""
@@ -123,7 +123,7 @@ def pose_status(T: FloatArray) -> tuple[int, float]:  # pragma: no cover - compi
     return OK, 0.0
 
 
-@kernel(inline="always")
+@kernel
 def prefix_of(
     P: ArmParams, T: FloatArray, prefix: FloatArray, mode: int, near: FloatArray, out: FloatArray
 ) -> int:  # pragma: no cover - compiled
@@ -334,7 +334,7 @@ def setup(P: ArmParams, T: FloatArray, prefix: FloatArray) -> Geometry:  # pragm
     )
 
 
-@kernel(inline="always")
+@kernel
 def geometry_value(g: Geometry) -> float:  # pragma: no cover - compiled
     """The measured value of a geometry status: reach (UNREACHABLE), d (ON_SHOULDER),
     r (STRAIGHT)."""
@@ -345,7 +345,7 @@ def geometry_value(g: Geometry) -> float:  # pragma: no cover - compiled
     return g.r
 
 
-@kernel(inline="always")
+@kernel
 def wrap(x: float) -> float:  # pragma: no cover - compiled
     """x wrapped to [−π, π) (for x within 2π of that range; else by the modulo)."""
     if x >= PI:
@@ -357,7 +357,7 @@ def wrap(x: float) -> float:  # pragma: no cover - compiled
     return x
 
 
-@kernel(inline="always")
+@kernel
 def _flip(theta: float, y: float, x: float) -> float:  # pragma: no cover - compiled
     """atan2(y, x) for (y, x) = −(the arguments of θ = atan2(−y, −x)): the other
     branch σ = −1 of a tangent-type joint is θ ∓ π — one libm call saved per joint
@@ -369,7 +369,7 @@ def _flip(theta: float, y: float, x: float) -> float:  # pragma: no cover - comp
     return math.atan2(y, x)
 
 
-@kernel(inline="always")
+@kernel
 def _spherical_joint(
     v: FloatArray, k: int, phi: float, Q: FloatArray, o: int
 ) -> None:  # pragma: no cover - compiled

@@ -81,7 +81,7 @@ def nearest_first(
     return order
 
 
-@kernel(inline="always")
+@kernel
 def _after(a: float, b: float) -> bool:
     """Whether ``a`` sorts strictly after ``b`` (NaN after every number)."""
     return a > b or (a != a and b == b)

@@ -62,7 +62,7 @@ def spot_into(xmat: np.ndarray, xpos: np.ndarray, cuff: Cuff, out: np.ndarray) -
     out[5] = r20 * ix + r21 * iy + r22 * iz
 
 
-@kernel(inline="always")
+@kernel
 def quat_z_to_into(dx: float, dy: float, c: float, out: np.ndarray) -> None:
     """The quaternion (w, x, y, z) rotating +z onto the unit vector (dx, dy, c) into
     ``out`` (4,): q ∝ (1 + z·d, z × d) with z × d = (−d_y, d_x, 0); (0, 1, 0, 0) for −z."""

@@ -87,7 +87,7 @@ def surface_to_pad(
     return nan_seen
 
 
-@kernel(inline="always")
+@kernel
 def _point(
     geo: CuffGeometry,
     c: int,

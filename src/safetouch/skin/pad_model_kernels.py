@@ -44,7 +44,7 @@ NAN_COUNT = 2
 _SIN_HALF_PI = math.sin(np.pi * 0.5)
 
 
-@kernel(inline="always")
+@kernel
 def _hysteresis_creep(
     force: float,
     f_hyst: np.ndarray,
@@ -82,7 +82,7 @@ def _hysteresis_creep(
     return fh * 1.0
 
 
-@kernel(inline="always")
+@kernel
 def all_finite(x: np.ndarray) -> bool:
     """Whether every value of the 1-D array ``x`` is finite (no NaN, no inf)."""
     for i in range(x.shape[0]):
@@ -91,7 +91,7 @@ def all_finite(x: np.ndarray) -> bool:
     return True
 
 
-@kernel(inline="always")
+@kernel
 def frame_state(
     pad_fields: tuple[Any, ...],
     board_fields: tuple[Any, ...],
@@ -108,7 +108,7 @@ def frame_state(
     )
 
 
-@kernel(inline="always")
+@kernel
 def foam_drive(
     force: float,
     p: int,
@@ -144,7 +144,7 @@ def foam_drive(
     return f_eff, board.g_leak
 
 
-@kernel(inline="always")
+@kernel
 def _contact_resistance(f_eff: float, r_series: float, r_c: float, beta: float) -> float:
     """Foam contact resistance ``r_series + r_c·F^(−β)`` (Ω); inf for F ≤ 0 or NaN."""
     if f_eff > 0:
@@ -152,7 +152,7 @@ def _contact_resistance(f_eff: float, r_series: float, r_c: float, beta: float) 
     return math.inf
 
 
-@kernel(inline="always")
+@kernel
 def _dividers(
     fx: float, fy: float, g: float, rx: float, ry: float, rl: float, r_in: float, raw: np.ndarray
 ) -> None:
@@ -318,7 +318,7 @@ def step(
     return u.shape[0], status, t
 
 
-@kernel(inline="always")
+@kernel
 def _electrode_faults(p: int, pad: PadConstants, state: SkinState, raw: np.ndarray) -> None:
     """Pad p's electrode faults on its channels ``raw`` (6,), in this order."""
     if state.open_x[p]:  # X+ disconnected: the X layer floats at X− (0 V); Z1 (at X+) → 0
@@ -339,7 +339,7 @@ def _electrode_faults(p: int, pad: PadConstants, state: SkinState, raw: np.ndarr
         raw[5] = pad.i_short[p]
 
 
-@kernel(inline="always")
+@kernel
 def final_count(
     raw: float,
     p: int,

@@ -2,7 +2,7 @@
 
 The circuit and the firmware's report are those of :mod:`safetouch.skin.paper_readout`
 (equations there, on the public wrappers); the foam (hysteresis, creep, contact
-resistance) is the pad model's, through the same inline helpers of
+resistance) is the pad model's, through the same helpers of
 :mod:`safetouch.skin.pad_model_kernels`. The readable numpy formulation is the test
 oracle in ``tests/skin/reference_paper_readout.py``. Loaded through
 :func:`safetouch.jit.kernels`; the :class:`~safetouch.skin.paper_readout.PaperSkin`
@@ -43,7 +43,7 @@ ZERO_ALPHA = 1.0 / 64.0
 __all__ = ["BAD_FORCE", "OK", "nodes", "report", "sample"]
 
 
-@kernel(inline="always")
+@kernel
 def _contact_node(
     g: float, fx: float, rx: float, rl: float, open_x: bool, short_x: bool
 ) -> tuple[float, float, float]:
@@ -64,7 +64,7 @@ def _contact_node(
     return v_c, g / (1.0 + g * r_c), 2.0 * rl + rx
 
 
-@kernel(inline="always")
+@kernel
 def _y_node(
     d_minus: float,
     d_plus: float,
@@ -80,7 +80,7 @@ def _y_node(
     return d_minus - r_s * (d_minus - v_y) * inv_a, d_plus - r_s * (d_plus - v_y) * inv_b
 
 
-@kernel(inline="always")
+@kernel
 def _y_branches(
     fy: float, ry: float, rl: float, r_s: float, open_y: bool, short_y: bool
 ) -> tuple[float, float]:
@@ -92,7 +92,7 @@ def _y_branches(
     return inv_a, inv_b
 
 
-@kernel(inline="always")
+@kernel
 def _fold(x: float, lo: float, hi: float) -> float:
     """``x`` reflected into ``[lo, hi]`` at its ends (a triangle wave; identity inside)."""
     w = hi - lo
@@ -100,7 +100,7 @@ def _fold(x: float, lo: float, hi: float) -> float:
     return lo + (t if t <= w else 2.0 * w - t)
 
 
-@kernel(inline="always")
+@kernel
 def _report_pad(
     a: np.ndarray, sw: SweepConstants, zero: np.ndarray, update: bool, out: np.ndarray
 ) -> None:
@@ -223,7 +223,7 @@ def nodes(
     out[2] = ADC_SCALE if open_x else ADC_SCALE * r_x_tot / (sw.r_shunt + r_x_tot)
 
 
-@kernel(inline="always")
+@kernel
 def _convert(
     volts: float,
     offset: float,

@@ -42,19 +42,19 @@ from safetouch.skin.readings import (
 from safetouch.skin.touch import RAIL_BAND, TouchParams, TouchState
 
 
-@kernel(inline="always")
+@kernel
 def _max(a: float, b: float) -> float:
     """``np.maximum`` of two floats (NaN if either is NaN)."""
     return a if (a >= b or a != a) else b
 
 
-@kernel(inline="always")
+@kernel
 def _min(a: float, b: float) -> float:
     """``np.minimum`` of two floats (NaN if either is NaN)."""
     return a if (a <= b or a != a) else b
 
 
-@kernel(inline="always")
+@kernel
 def _pwl(q: float, kx: np.ndarray, ky: np.ndarray, p: int) -> float:
     """Map ``p`` of stacked piecewise-linear maps at ``q`` (``eval_piecewise_linear``)."""
     k = kx.shape[1]
@@ -69,7 +69,7 @@ def _pwl(q: float, kx: np.ndarray, ky: np.ndarray, p: int) -> float:
     return y0 + (q - x0) * (y1 - y0) / (x1 - x0)
 
 
-@kernel(inline="always")
+@kernel
 def _features(
     x: float, y: float, z1: float, z2: float, el: FeatureParams
 ) -> tuple[float, float, float]:
