@@ -117,6 +117,35 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items[:] = [item for share in shares for item in share]
 
 
+def kernels_run_so_far() -> list[str]:
+    """The kernel modules of safetouch that this process has warmed, or one of whose
+    kernels it has compiled or loaded from the cache (a dispatcher with code)."""
+    import sys
+
+    from safetouch import jit
+
+    found = set(jit._WARMED)
+    for name, module in list(sys.modules.items()):
+        if name.startswith("safetouch.") and name.endswith("_kernels"):
+            if any(getattr(v, "overloads", None) for v in vars(module).values()):
+                found.add(name)
+    return sorted(found)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """No kernel runs while the tests are collected: module-level code of a test file
+    that builds a skin, a calibration or a layout loads its kernels in every worker — and
+    on a cold cache compiles them there, in each worker at once, before the warm-up
+    (:func:`pytest_configure`) has cached them (~15 s of CPU a worker). Build such values
+    on first use (a ``functools.cache`` function or a fixture)."""
+    ran = kernels_run_so_far()
+    if ran:
+        raise pytest.UsageError(
+            "kernels ran while the tests were collected (module-level code of a test "
+            f"file; build it on first use instead): {', '.join(ran)}"
+        )
+
+
 _WARM_DONE = "SAFETOUCH_TEST_WARM_UP_DONE"
 _WARM_UP = """
 import os, re, sys, time, traceback

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -178,7 +179,7 @@ def test_calibration_parser_only_raises_calibration_errors(data: dict) -> None: 
 
 @given(st.integers(0, 2), st.sampled_from(["pads", "electrical", "hysteresis"]), json_values)
 def test_calibration_parser_names_a_corrupted_field(pad: int, key: str, value: object) -> None:
-    data = GOOD.to_dict()
+    data = good().to_dict()
     if key == "pads":
         data["pads"][pad]["force_map"] = value  # type: ignore[index]
     else:
@@ -203,9 +204,13 @@ def test_samples_csv_parser_only_raises_calibration_errors(text: str) -> None:
             pass
 
 
-GOOD = fit_calibration(
-    simulate_reference_samples(SimulatedSkin(3, seed=12), positions=4, repeats=1)
-)
+@functools.cache
+def good() -> SkinCalibration:
+    """A fitted 3-pad calibration, made on first use: at import its pad model would load
+    (cold: compile) in every test worker during collection (tests/conftest.py)."""
+    return fit_calibration(
+        simulate_reference_samples(SimulatedSkin(3, seed=12), positions=4, repeats=1)
+    )
 
 
 @pytest.mark.parametrize(
@@ -218,7 +223,7 @@ GOOD = fit_calibration(
     ],
 )
 def test_calibration_file_values_are_validated(key: str, value: object, message: str) -> None:
-    data = GOOD.to_dict()
+    data = good().to_dict()
     data[key] = value
     with pytest.raises(CalibrationError, match=rf"c.json: {message}"):
         SkinCalibration.from_dict(data, source="c.json")

@@ -3,6 +3,7 @@ in its own process, frame loss, latency, a lost port and reconnection."""
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from pathlib import Path
@@ -25,8 +26,15 @@ from safetouch.skin.serial_link import (
 from safetouch.skin.simulated_skin import SimulatedSkin
 from safetouch.skin.touch import TouchDecoder
 
-LAYOUT = SkinLayout.from_cuffs(safetouch.load_robot("cora").description.cuffs)
-P = LAYOUT.pad_count
+CUFFS = safetouch.load_robot("cora").description.cuffs
+P = sum(c.pad_count for c in CUFFS)
+
+
+@functools.cache
+def layout() -> SkinLayout:
+    """CORA's skin layout, built on first use: not at import, where its kernels would
+    load (or, cold, compile) in every test worker during collection (tests/conftest.py)."""
+    return SkinLayout.from_cuffs(CUFFS)
 
 
 def wait_for(cond, timeout: float) -> bool:  # type: ignore[no-untyped-def]
@@ -79,7 +87,7 @@ def test_pty_end_to_end_at_1khz_no_frame_lost_and_latency() -> None:
                 batch = dec.update_frames([i.frame for i in items])
                 for j, item in enumerate(items):
                     seqs.append(item.frame.seq)
-                    found = LAYOUT.contacts(batch.row(j), item.frame.stamp_us * 1e-6)
+                    found = layout().contacts(batch.row(j), item.frame.stamp_us * 1e-6)
                     if found:
                         contacts += len(found)
                         latency.append(time.perf_counter() - board.write_times[item.frame.seq])

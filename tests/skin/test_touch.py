@@ -5,6 +5,7 @@ Figures are printed (``pytest -s``) as well as asserted.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -200,7 +201,7 @@ FAULTS = [
 def test_each_injected_fault_is_named_within_ten_frames(
     fault: str, touched: bool, reason: str
 ) -> None:
-    skin, cal = CAL_BOARD
+    skin, cal = cal_board()
     skin.clear_faults(3)
     dec = started(skin, cal)
     force = np.zeros(P)
@@ -226,7 +227,10 @@ def test_each_injected_fault_is_named_within_ten_frames(
     assert r.fault[3] == 0  # the fault clears once the pad is healthy again
 
 
-CAL_BOARD = board(seed=9)
+@functools.cache
+def cal_board() -> tuple[SimulatedSkin, SkinCalibration]:
+    """:func:`board` of seed 9, made once on first use (not at import: tests/conftest.py)."""
+    return board(seed=9)
 
 
 def test_not_ready_until_the_baseline_is_measured() -> None:

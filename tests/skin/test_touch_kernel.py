@@ -9,6 +9,8 @@ point; the readings must agree exactly (touch states, fault codes, ready flags) 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from reference_touch import ReferenceTouchDecoder
@@ -98,7 +100,11 @@ def batch_sizes(n: int, seed: int, largest: int) -> list[int]:
     return [s for s in sizes if s > 0]
 
 
-CAL16 = SkinCalibration.nominal(16)
+@functools.cache
+def cal16() -> SkinCalibration:
+    """The nominal 16-pad calibration, made on first use (at import its pad model would
+    load, cold: compile, in every test worker during collection: tests/conftest.py)."""
+    return SkinCalibration.nominal(16)
 
 
 @pytest.fixture(scope="module")
@@ -124,8 +130,8 @@ def test_update_frames_equals_the_numpy_decoder(config: str, seed: int) -> None:
     chans, status = stream(pads, n, seed)
     st = stamps(n, seed)
     frames = [Frame(k & 0xFFFF, st[k], 0, chans[k], status[k]) for k in range(n)]
-    new = TouchDecoder(CAL16, CONFIGS[config])
-    old = ReferenceTouchDecoder(CAL16, CONFIGS[config])
+    new = TouchDecoder(cal16(), CONFIGS[config])
+    old = ReferenceTouchDecoder(cal16(), CONFIGS[config])
     i = 0
     touched = faults = 0
     for size in batch_sizes(n, seed, 100):
