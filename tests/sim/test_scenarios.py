@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -125,7 +126,10 @@ def test_fig8_touch_avoids_the_unseen_obstacle() -> None:
     fingers = list(build_world(safetouch.load_robot("cora"), sc).gripper_qpos)
     assert np.all(rec.qpos[: c + 1, fingers] < 1e-3)  # open until the hand arrives …
     assert np.all(rec.qpos[-1, fingers] > 0.9 * FINGER_TRAVEL)  # … then closed on the object
-    baseline = _run("fig8-no-human", reference=False)
+    # Without the person the upper arm meets the obstacle and the arm stops before 3.4 s
+    # (test_collision_loop checks when): the rest of the 6 s run adds nothing here.
+    bare = replace(load_scenario("fig8-no-human"), duration=3.4)
+    baseline = compute_metrics(run_scenario(bare), bare, None)
     assert baseline.collision_or_stop
     assert baseline.min_unknown_obstacle_clearance_m < m.min_unknown_obstacle_clearance_m
 
@@ -172,8 +176,7 @@ def test_randomised_touches_keep_limits_and_raise_nothing() -> None:
     base = load_scenario("fig6")
     rng = np.random.default_rng(3)
     robot = safetouch.load_robot("cora")
-    from dataclasses import replace
-
+    cuffs = set()
     for k in range(12):
         h = replace(
             base.human,
@@ -184,14 +187,19 @@ def test_randomised_touches_keep_limits_and_raise_nothing() -> None:
             press_start=float(rng.uniform(0.4, 0.7)),
             hold=float(rng.uniform(0.05, 0.3)),
         )
+        cuffs.add(h.cuff)
         sc = replace(base, human=h, duration=1.0, name=f"random{k}")
-        rec = run_scenario(sc, seed=k, robot=robot)
+        # The touch is drawn anew each run; the board's seed (its variation and noise)
+        # cycles through three: each new seed fits the board's calibration, half a
+        # 1 s run's CPU, and the touches, not the noise, are what is randomised here.
+        rec = run_scenario(sc, seed=k % 3, robot=robot)
         assert np.all(rec.q_cmd >= robot.lower - 1e-9) and np.all(rec.q_cmd <= robot.upper + 1e-9)
         assert np.all(rec.q >= robot.lower - 0.01) and np.all(rec.q <= robot.upper + 0.01)
         assert np.isfinite(rec.q).all()
         split = rec.wall_split_s  # the stages account for the loop's wall time
         assert min(split.values()) >= 0.0 and split["physics"] > 0 and split["controller"] > 0
         assert sum(split.values()) == pytest.approx(rec.wall_time_s, rel=1e-6)
+    assert cuffs == {"upper_arm_cuff", "forearm_cuff"}  # both cuffs were pressed
 
 
 def test_the_person_presses_on_the_cuff_surface_along_the_push() -> None:
