@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
-import os
 import tomllib
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
+from crashing_batch import crashing_batch
 
 from safetouch.cli import main
 from safetouch.errors import SweepError
@@ -27,7 +27,10 @@ def _comparable(row: dict[str, Any]) -> dict[str, Any]:
 
 
 def test_sweep_end_to_end(
-    tmp_path: Path, tiny_family: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path,
+    tiny_family: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     out = tmp_path / "sweep"
     family = tiny_family
@@ -53,7 +56,10 @@ def test_sweep_end_to_end(
     assert (out / "plots" / "peak_contact_force_human_n.png").stat().st_size > 0
     assert "## Failing cases" in (out / "report.md").read_text()
 
-    # a case reruns alone with `safetouch run` and gives the metrics of its row
+    # a case reruns alone with `safetouch run` and gives the metrics of its row (its
+    # metrics.json is what is compared; the run report's plots, seconds of matplotlib,
+    # have their own tests in tests/report)
+    monkeypatch.setattr("safetouch.report.files.write_plots", lambda *a, **kw: [])
     assert main(["run", str(cases[1]), "--no-render", "--no-bag", "--out", str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "tiny-00001" / "metrics.json").read_text())
     for key in ("peak_contact_force_n", "peak_skin_force_n", "first_unplanned_contact_s"):
@@ -65,6 +71,11 @@ def test_sweep_end_to_end(
     log = out / "results.jsonl"
     lines = log.read_text().splitlines()
     log.write_text("\n".join(lines[:2]) + "\n" + lines[2][:20])  # a torn last write
+    # The resume is the campaign's bookkeeping, not the pool's (the first sweep ran its
+    # cases in a spawned process): its cases run in this process's threads, which spares
+    # a second interpreter's start-up and imports, and the rerun case's row must still
+    # equal the one the spawned process wrote.
+    monkeypatch.setattr(ProcessBackend, "_pool", lambda self, n: cf.ThreadPoolExecutor(n))
     seen: list[str] = []
     rows = run_sweep(
         SweepOptions(str(family), 4, out, seed=5, resume=True),
@@ -75,13 +86,6 @@ def test_sweep_end_to_end(
     assert _comparable(rows[2]) == _comparable(table[2])  # the same seed, the same row
     with pytest.raises(SweepError, match="seed 5, asked for 6"):
         run_sweep(SweepOptions(str(family), 4, out, seed=6, resume=True))
-
-
-def crashing_batch(paths: Sequence[str], timeout_s: float | None) -> list[dict[str, Any]]:
-    """run_batch, but the worker process dies on a case named like 'boom'."""
-    if any("boom" in p for p in paths):
-        os._exit(3)
-    return [{"case": Path(p).stem, "status": "passed", "passed": True} for p in paths]
 
 
 def test_a_crashing_case_is_a_row(tmp_path: Path) -> None:
