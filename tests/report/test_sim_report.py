@@ -49,14 +49,21 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + s * ab)))
 
 
-def _clearance(robot: safetouch.Robot, q: np.ndarray, centre: np.ndarray, r: float) -> float:
-    frames = robot.joint_frames(q)
-    best = math.inf
+def _clearance(robot: safetouch.Robot, q: np.ndarray, centre: np.ndarray, r: float) -> np.ndarray:
+    """(T,) the gap (m) between the sphere (``centre``, ``r``) and the nearest capsule of
+    the arm at each of the (T, n) configurations ``q``: the distance from the centre to
+    the capsule's segment a–b, less both radii."""
+    frames = np.array([robot.joint_frames(qk) for qk in q])  # (T, links, 4, 4)
+    best = np.full(len(q), math.inf)
     for i, link in enumerate(robot.description.links):
-        R, o = frames[i, :3, :3], frames[i, :3, 3]
+        R, o = frames[:, i, :3, :3], frames[:, i, :3, 3]
         for c in link.capsules:
-            d = _segment_distance(centre, R @ c.a + o, R @ c.b + o) - c.radius - r
-            best = min(best, d)
+            a, b = R @ c.a + o, R @ c.b + o  # (T, 3) the segment's ends in the base frame
+            ab = b - a
+            s = np.sum((centre - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-18)
+            s = np.clip(s, 0.0, 1.0)
+            d = np.linalg.norm(centre - (a + s[:, None] * ab), axis=1) - c.radius - r
+            best = np.minimum(best, d)
     return best
 
 
@@ -88,8 +95,7 @@ def make_recording() -> Recording:
     link = robot.link_names.index(cuff.link)
     n_cuffs = len(robot.description.cuffs)
     cols: dict[str, list] = {
-        k: []
-        for k in ("t", "q", "qc", "hand", "alpha", "skin", "contact", "clear", "human", "mode")
+        k: [] for k in ("t", "q", "qc", "hand", "alpha", "skin", "contact", "human", "mode")
     }
     steps = round(SECONDS / ctl.dt)
     for k in range(steps):
@@ -116,7 +122,6 @@ def make_recording() -> Recording:
         cols["alpha"].append(ctl.arm_angle)
         cols["skin"].append(skin)
         cols["contact"].append(f)
-        cols["clear"].append([_clearance(robot, s.q, centre, radius)])
         cols["human"].append(human if t >= 0.1 else np.full(3, np.nan))
         cols["mode"].append(ctl.status().mode)
     q = np.array(cols["q"])
@@ -132,7 +137,7 @@ def make_recording() -> Recording:
         arm_angle=np.array(cols["alpha"]),
         skin_force=np.array(cols["skin"]),
         contact_force=np.array(cols["contact"]),
-        clearance=np.array(cols["clear"]),
+        clearance=_clearance(robot, q, centre, radius)[:, None],
         human=human,
         mode=np.array(cols["mode"]),
         lower=robot.lower.copy(),
