@@ -26,7 +26,7 @@ from safetouch.skin.calibration import (
     fit_piecewise_linear,
     raw_features,
 )
-from safetouch.skin.pad_model import CHANNELS, N_CHANNELS, ElectricalParameters
+from safetouch.skin.pad_model import CHANNELS, ElectricalParameters
 from safetouch.skin.simulated_skin import SimulatedSkin
 
 FloatArray = npt.NDArray[np.float64]
@@ -102,46 +102,52 @@ def simulate_reference_samples(
     """
     p = skin.pad_count
     rng = np.random.default_rng(seed)
-    rows: list[tuple[FloatArray, FloatArray, float, bool, FloatArray]] = []
-    acc = np.zeros((p, N_CHANNELS))
-    for _ in range(10 * hold):
-        acc += skin.step(0.5, 0.5, 0.0)
-    nan = np.full(p, np.nan)
-    rows.append((nan, nan, 0.0, False, acc / (10 * hold)))
-
     ramp = max(hold // 2, 1)
+    # The procedure's samples in order, as runs of frames at one spot: (u, v, forces),
+    # then sampled in one :meth:`~SimulatedSkin.step_many` call (the same counts, noise
+    # and state as one step per frame). ``holds`` are the runs whose last half is a row.
+    runs: list[tuple[FloatArray | float, FloatArray | float, list[float]]] = []
+    holds: list[tuple[FloatArray, FloatArray, float, bool, int]] = []
 
-    def press(u: FloatArray, v: FloatArray, load: float, start: float) -> FloatArray:
-        for k in range(ramp):
-            skin.step(
-                u, v, start + (load - start) * (k + 1) / ramp if start else load * (k + 1) / ramp
-            )
-        a = np.zeros((p, N_CHANNELS))
-        for k in range(hold):
-            c = skin.step(u, v, load)
-            if k >= hold // 2:
-                a += c
-        for _ in range(ramp):
-            skin.step(u, v, 0.0)
-        return a / (hold - hold // 2)
+    def press(u: FloatArray, v: FloatArray, load: float, start: float, unloading: bool) -> None:
+        ramp_up = [
+            start + (load - start) * (k + 1) / ramp if start else load * (k + 1) / ramp
+            for k in range(ramp)
+        ]
+        runs.append((u, v, ramp_up))
+        holds.append((u, v, load, unloading, len(runs)))
+        runs.append((u, v, [load] * hold))
+        runs.append((u, v, [0.0] * ramp))
 
+    runs.append((0.5, 0.5, [0.0] * (10 * hold)))
     grid = (np.arange(positions) + 0.5) / positions
     for gu in grid:
         for gv in grid:
-            u = np.full(p, gu)
-            v = np.full(p, gv)
-            rows.append((u, v, position_load, False, press(u, v, position_load, 0.0)))
+            press(np.full(p, gu), np.full(p, gv), position_load, 0.0, False)
     for load in loads:
         for _ in range(repeats):
             u = rng.uniform(0.1, 0.9, p)
             v = rng.uniform(0.1, 0.9, p)
-            rows.append((u, v, float(load), False, press(u, v, float(load), 0.0)))
+            press(u, v, float(load), 0.0, False)
         u = rng.uniform(0.1, 0.9, p)
         v = rng.uniform(0.1, 0.9, p)
         # climb to 1.5·load, then come down to the load and hold
-        for k in range(ramp):
-            skin.step(u, v, 1.5 * load * (k + 1) / ramp)
-        rows.append((u, v, float(load), True, press(u, v, float(load), 1.5 * load)))
+        runs.append((u, v, [1.5 * load * (k + 1) / ramp for k in range(ramp)]))
+        press(u, v, float(load), 1.5 * load, True)
+    sizes = [len(f) for _, _, f in runs]
+    first = np.concatenate([[0], np.cumsum(sizes)])
+    U, V = (
+        np.concatenate([np.broadcast_to(r[i], (n, p)) for r, n in zip(runs, sizes, strict=True)])
+        for i in (0, 1)
+    )
+    F = np.repeat(np.concatenate([f for _, _, f in runs]), p).reshape(-1, p)
+    counts = skin.step_many(U, V, F).astype(np.float64)  # (frames, P, 6)
+    nan = np.full(p, np.nan)
+    rows: list[tuple[FloatArray, FloatArray, float, bool, FloatArray]] = [
+        (nan, nan, 0.0, False, counts[: first[1]].sum(axis=0) / (10 * hold))
+    ]
+    for u, v, load, unloading, k in holds:  # the hold's last half, averaged
+        rows.append((u, v, load, unloading, counts[first[k] + hold // 2 : first[k + 1]].mean(0)))
     pads = np.tile(np.arange(p), len(rows))
     return ReferenceSamples(
         pad=pads,
