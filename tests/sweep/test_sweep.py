@@ -112,3 +112,37 @@ def test_errors_and_timeouts_are_rows(tmp_path: Path) -> None:
     summary = write_report([row], tmp_path, {"family": "x"})
     assert summary["properties"]["prop_no_limit_violated"]["violations"] == 1
     assert summary["failing"][0]["rerun"].endswith("slow.toml")
+
+
+_TIMEOUTS_EVERYWHERE = """
+import json, sys
+from pathlib import Path
+from safetouch.sweep.case import run_case
+slow, short = sys.argv[1], sys.argv[2]
+# the first alarm would land in the imports, the next ones all over a case's first second
+rows = [run_case(slow, timeout_s=t) for t in (1e-4, 0.05, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9)]
+rows.append(run_case(short, timeout_s=120.0))
+print(json.dumps([(r["status"], r["error"]) for r in rows]))
+"""
+
+
+def test_a_timeout_anywhere_is_a_timeout_and_the_process_runs_on(tmp_path: Path) -> None:
+    """A fresh process (as a sweep's worker): alarms that fall in its first imports, in
+    the controller's reset, inside compiled kernels... each is that case's ``timeout``
+    row; none is swallowed, none leaves a half-imported module behind (every later case of
+    the process failed on a half-initialised numba once), and a case after them runs."""
+    import subprocess
+    import sys
+
+    start = "start = [0.0, -1.2, 0.7, 0.3, 1.2, 0.4, 0.6, 0.0]\n"
+    slow, short = tmp_path / "slow.toml", tmp_path / "short.toml"
+    slow.write_text('name = "slow"\nduration = 50.0\n' + start)
+    short.write_text('name = "short"\nduration = 0.05\n' + start)
+    proc = subprocess.run(
+        [sys.executable, "-c", _TIMEOUTS_EVERYWHERE, str(slow), str(short)],
+        capture_output=True, text=True, timeout=600, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout.splitlines()[-1])
+    assert [status for status, _ in rows[:-1]] == ["timeout"] * 8, rows
+    assert rows[-1][0] in ("passed", "failed"), rows[-1]

@@ -22,8 +22,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from safetouch.errors import SafetouchError
-
 if TYPE_CHECKING:
     from safetouch.model.robot import Robot
     from safetouch.sim.metrics import RunMetrics
@@ -40,8 +38,47 @@ PROPERTIES = ("prop_force_within_limit", "prop_no_limit_violated", "prop_stop_wh
 _MACHINE = ("realtime_factor",)
 
 
-class CaseTimeout(SafetouchError):
-    """A case ran longer than its sweep's per-case timeout."""
+class CaseTimeout(BaseException):
+    """A case ran longer than its sweep's per-case timeout.
+
+    A ``BaseException`` (like ``KeyboardInterrupt``), not a :class:`SafetouchError`: the
+    alarm lands anywhere in the run, and a handler there that takes ``Exception`` or a
+    ``SafetouchError`` (the controller's reset tolerates a singular start) would swallow
+    it and let the case run on. It never leaves :func:`run_case`, which makes it the
+    row's ``timeout`` status."""
+
+
+def _timeout_in(e: BaseException) -> CaseTimeout | None:
+    """The :class:`CaseTimeout` behind ``e`` (its cause or context chain), if any: raised
+    by the alarm's handler inside a compiled kernel's call, it reaches the caller as a
+    ``SystemError`` ("returned a result with an exception set") with it as the context."""
+    seen: set[int] = set()
+    cur: BaseException | None = e
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, CaseTimeout):
+            return cur
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return None
+
+
+_PREPARED = False
+
+
+def _prepare() -> None:
+    """Once per process, before any case's time limit: import the simulation and load
+    (cold: compile) every kernel. An alarm inside an import leaves the module half
+    initialised in ``sys.modules`` (every later case of the process then fails on it),
+    one inside numba's compiler leaves its state undefined; and neither is the case's
+    own time."""
+    global _PREPARED
+    if _PREPARED:
+        return
+    from safetouch import jit
+    from safetouch.sim import runner  # noqa: F401  (MuJoCo, the controller, the skin)
+
+    jit.warm_up_all()
+    _PREPARED = True
 
 
 @contextlib.contextmanager
@@ -174,6 +211,9 @@ def run_case(path: str | Path, timeout_s: float | None = None) -> dict[str, Any]
     row["error"] = None
     t0 = time.perf_counter()
     try:
+        if timeout_s is not None:
+            _prepare()
+            t0 = time.perf_counter()  # the case's own time, not the process's set-up
         with time_limit(timeout_s):
             scenario = load_scenario(path)
             row["seed"] = scenario.skin.seed
@@ -188,6 +228,11 @@ def run_case(path: str | Path, timeout_s: float | None = None) -> dict[str, Any]
     except CaseTimeout as e:
         row.update(status="timeout", error=str(e))
     except Exception as e:  # a crashing case is a row, never the sweep's end
+        expired = _timeout_in(e)
+        if expired is not None:  # the alarm came inside a compiled call, which wraps it
+            row.update(status="timeout", error=str(expired))
+            row["wall_s"] = time.perf_counter() - t0
+            return row
         where = traceback.extract_tb(e.__traceback__)[-1]
         row["error"] = f"{type(e).__name__}: {e} ({Path(where.filename).name}:{where.lineno})"
     row["wall_s"] = time.perf_counter() - t0
