@@ -50,6 +50,10 @@ class KinematicRobot:
         self._state = JointState(t0, q, np.zeros(robot.dof))
         self.history: list[JointCommand] = []
         self._record = record
+        tol = 1e-9
+        # The limits with the tolerance, each cycle's one check (``send``) compares against
+        self._lo, self._hi = robot.lower - tol, robot.upper + tol
+        self._v = robot.velocity_limit + tol
 
     def read_state(self) -> JointState:
         """The state the last command produced."""
@@ -58,18 +62,21 @@ class KinematicRobot:
     def send(self, command: JointCommand) -> None:
         """Apply ``command`` ideally after checking it.
 
+        A NaN fails every comparison and ±inf fails a finite limit, so the one test
+        ``lower − tol ≤ q ≤ upper + tol and |qd| ≤ v_max + tol`` (tol = 1e-9) passes only
+        finite commands inside the limits; the cause is looked up when it fails.
+
         Raises:
             CommandRejectedError: NaN/inf, or outside position or velocity limits.
         """
         q, qd = np.asarray(command.q, float), np.asarray(command.qd, float)
         if q.shape != (self.robot.dof,) or qd.shape != (self.robot.dof,):
             raise CommandRejectedError(f"command shapes {q.shape}, {qd.shape}")
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            raise CommandRejectedError("command contains NaN or inf")
-        tol = 1e-9
-        if np.any(q < self.robot.lower - tol) or np.any(q > self.robot.upper + tol):
-            raise CommandRejectedError(f"position outside limits: {q}")
-        if np.any(np.abs(qd) > self.robot.velocity_limit + tol):
+        if not ((q >= self._lo) & (q <= self._hi) & (np.abs(qd) <= self._v)).all():
+            if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+                raise CommandRejectedError("command contains NaN or inf")
+            if np.any(q < self._lo) or np.any(q > self._hi):
+                raise CommandRejectedError(f"position outside limits: {q}")
             raise CommandRejectedError(f"velocity outside limits: {qd}")
         self._state = JointState(command.t, q.copy(), qd.copy())
         if self._record:
