@@ -200,10 +200,11 @@ def test_random_cycles_never_exceed_a_limit(cora: safetouch.Robot) -> None:
     vmax, amax = cora.velocity_limit, cora.acceleration_limit
     dt = ctl.dt
     t = 0.0
-    qd_prev = np.zeros(cora.dof)
-    worst_acc = 0.0
     cuffs = [c.name for c in cora.description.cuffs]
     n_cycles = 40_000
+    # every command, checked against the limits at the end (one array test, not 4·10⁴)
+    qs, qds = np.empty((n_cycles, cora.dof)), np.empty((n_cycles + 1, cora.dof))
+    qds[0] = 0.0
     stamp = 0.0
     scenario, cuff, direction, force = "none", cuffs[0], np.ones(3), 0.0
     for k in range(n_cycles):
@@ -234,13 +235,13 @@ def test_random_cycles_never_exceed_a_limit(cora: safetouch.Robot) -> None:
             stamp = t
         faults = ("pad 0: stuck channel",) if scenario == "fault" else ()
         cmd = ctl.step(s, SkinInput(stamp, tuple(contacts), faults), t)
-        assert np.isfinite(cmd.q).all() and np.isfinite(cmd.qd).all()
-        assert np.all(cmd.q >= lower - 1e-12) and np.all(cmd.q <= upper + 1e-12)
-        assert np.all(np.abs(cmd.qd) <= vmax + 1e-12)
-        worst_acc = max(worst_acc, float(np.max(np.abs(cmd.qd - qd_prev) / (amax * dt))))
-        qd_prev = cmd.qd
+        qs[k], qds[k + 1] = cmd.q, cmd.qd
         kin.send(cmd)
         t += dt
+    assert np.isfinite(qs).all() and np.isfinite(qds).all()
+    assert np.all(qs >= lower - 1e-12) and np.all(qs <= upper + 1e-12)
+    assert np.all(np.abs(qds) <= vmax + 1e-12)
+    worst_acc = float(np.max(np.abs(np.diff(qds, axis=0)) / (amax * dt)))
     assert worst_acc <= 1.0 + 1e-9
     kinds = [e.kind for e in ctl.events]
     assert kinds.count("stop") > 20 and kinds.count("resume") > 20  # both were exercised
@@ -288,3 +289,31 @@ def test_unreachable_target_is_refused_saying_by_how_much(cora: safetouch.Robot)
     with pytest.raises(UnreachableError):
         fresh.reset(kin.read_state())
     assert fresh.target is None
+
+
+@pytest.mark.parametrize(
+    ("joint", "q", "qd", "why"),
+    [
+        (2, np.nan, 0.0, "NaN or inf"),
+        (5, 0.0, np.inf, "NaN or inf"),
+        (0, 10.0, 0.0, "position outside"),
+        (7, -10.0, 0.0, "position outside"),
+        (3, 0.0, -100.0, "velocity outside"),
+    ],
+)
+def test_kinematic_robot_refuses_a_bad_command(
+    cora: safetouch.Robot, joint: int, q: float, qd: float, why: str
+) -> None:
+    """The ideal robot's one combined limit test still names each kind of bad command
+    and keeps its last state."""
+    from safetouch.control.types import JointCommand
+    from safetouch.errors import CommandRejectedError
+
+    kin = KinematicRobot(cora, CORA_Q0)
+    bad_q, bad_qd = CORA_Q0.copy(), np.zeros(cora.dof)
+    bad_q[joint] += q
+    bad_qd[joint] = qd
+    with pytest.raises(CommandRejectedError, match=why):
+        kin.send(JointCommand(0.001, bad_q, bad_qd))
+    np.testing.assert_array_equal(kin.read_state().q, CORA_Q0)
+    kin.send(JointCommand(0.001, CORA_Q0, np.zeros(cora.dof)))  # a good one passes
