@@ -43,16 +43,16 @@ def test_random_wanted_velocities_never_break_a_limit(seed: int) -> None:
     n = 4
     lower, upper = -rng.uniform(0.5, 3, n), rng.uniform(0.5, 3, n)
     vmax, amax = rng.uniform(0.5, 3, n), rng.uniform(1, 10, n)
-    q = rng.uniform(lower, upper)
-    qd = np.zeros(n)
-    for _ in range(2000):
+    steps = 2000
+    qs, qds = np.empty((steps + 1, n)), np.empty((steps + 1, n))  # checked at the end
+    qs[0], qds[0] = rng.uniform(lower, upper), 0.0
+    for k in range(steps):
         want = rng.normal(0, 5, n) if rng.random() < 0.9 else rng.normal(0, 500, n)
-        new = limit_velocity(q, qd, want, DT, lower, upper, vmax, amax)
-        assert np.all(np.abs(new) <= vmax + 1e-12)
-        assert np.all(np.abs(new - qd) <= amax * DT * (1 + 1e-9) + 1e-15)
-        q = q + new * DT
-        assert np.all(q >= lower - 1e-12) and np.all(q <= upper + 1e-12)
-        qd = new
+        qds[k + 1] = limit_velocity(qs[k], qds[k], want, DT, lower, upper, vmax, amax)
+        qs[k + 1] = qs[k] + qds[k + 1] * DT
+    assert np.all(np.abs(qds) <= vmax + 1e-12)
+    assert np.all(np.abs(np.diff(qds, axis=0)) <= amax * DT * (1 + 1e-9) + 1e-15)
+    assert np.all(qs >= lower - 1e-12) and np.all(qs <= upper + 1e-12)
 
 
 def test_stopping_velocity_reaches_zero_in_bounded_time() -> None:
