@@ -54,15 +54,27 @@ def test_random_reaches_arrive_and_keep_clear() -> None:
         q0, goal, ob = _scenario(robot, rng)
         ctl, kin = make(robot, q0, cfg, obstacles=[ob])
         ctl.set_target(goal)
-        t, worst = 0.0, np.inf
+        # Arrived: within 0.2 mm of the goal and all but at rest (|qd| < 1e-3 rad/s: the
+        # last of the motion decays a decade every ~0.8 s and never reaches qd = 0); then
+        # 0.5 s more in which the hand must stay within 0.2 mm (one that drifts off after
+        # arriving fails). Beyond that the old 8 s of every reach added nothing: the goal
+        # is > 6 cm from the sphere, farther than the margin, so the clearance is set on
+        # the way. A reach that never arrives still runs the 8 s (and fails below).
+        t, worst, hold = 0.0, np.inf, -1
         for _k in range(int(8.0 / ctl.dt)):
             cmd = ctl.step(kin.read_state(), [], t)
             kin.send(cmd)
             t += ctl.dt
             p = robot.fk(cmd.q)[:3, 3]
             worst = min(worst, np.linalg.norm(p - ob.center) - ob.radius)
-            if np.linalg.norm(p - goal[:3, 3]) < 2e-4 and not np.any(cmd.qd):
-                break
+            error = np.linalg.norm(p - goal[:3, 3])
+            if hold >= 0:
+                assert error < 2e-4, f"drifted {error} m off the goal after arriving"
+                hold -= 1
+                if hold == 0:
+                    break
+            elif error < 2e-4 and np.abs(cmd.qd).max() < 1e-3:
+                hold = round(0.5 / ctl.dt)
         errors.append(np.linalg.norm(robot.fk(kin.read_state().q)[:3, 3] - goal[:3, 3]))
         clearances.append(worst)
         assert not ctl.events
