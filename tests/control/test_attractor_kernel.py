@@ -49,6 +49,22 @@ TIES = [
 ]
 
 
+def within(new: np.ndarray, old: np.ndarray) -> bool:
+    """Equal to TOL (relative above 1), NaN exactly where the reference has NaN."""
+    nan = np.isnan(old)
+    return bool(
+        np.array_equal(nan, np.isnan(new))
+        and np.all(np.abs(new[~nan] - old[~nan]) <= TOL * (1.0 + np.abs(old[~nan])))
+    )
+
+
+def _flat(state: HandState, v: np.ndarray) -> np.ndarray:
+    """A step's whole result as one vector: the fields :func:`same_step` compares."""
+    return np.concatenate(
+        [state.position, np.ravel(state.rotation), state.heading, state.velocity, [state.speed], v]
+    )
+
+
 def close(new: np.ndarray, old: np.ndarray, what: object) -> None:
     """Equal to TOL (relative above 1), with NaN exactly where the reference has NaN.
 
@@ -56,10 +72,7 @@ def close(new: np.ndarray, old: np.ndarray, what: object) -> None:
     differ in the last ~50 ulps, 1e-12 of the value.)
     """
     new, old = np.asarray(new), np.asarray(old)
-    nan = np.isnan(old)
-    if np.array_equal(nan, np.isnan(new)) and np.all(
-        np.abs(new[~nan] - old[~nan]) <= TOL * (1.0 + np.abs(old[~nan]))
-    ):
+    if within(new, old):
         return
     if callable(what):
         what = what()
@@ -70,8 +83,9 @@ def close(new: np.ndarray, old: np.ndarray, what: object) -> None:
 
 def same_step(
     state: HandState, tp: np.ndarray, tR: np.ndarray, obs: list, cfg, dt: float
-) -> tuple[HandState, np.ndarray] | None:
-    """hand_step through shapes and through the packed array, both equal to the reference.
+) -> tuple[HandState, np.ndarray, HandState] | None:
+    """hand_step through shapes and through the packed array, both equal to the reference;
+    the kernel's new state and velocity, and the reference's new state.
 
     Where the reference divides floats by zero (a zero-radius obstacle with Δθ = 0 has
     σ = 0), the kernel raises the same ZeroDivisionError.
@@ -85,8 +99,13 @@ def same_step(
             with pytest.raises(ZeroDivisionError):
                 att.hand_step(state, tp, tR, o, cfg, dt)
         return None
+    flat_old = _flat(old, v_old)
     for label, o in (("shapes", obs), ("packed", packed)):
         new, v_new = att.hand_step(state, tp, tR, o, cfg, dt)
+        assert v_new is new.velocity
+        assert isinstance(new.speed, float)
+        if within(_flat(new, v_new), flat_old):  # all fields at once; else name the one
+            continue
 
         def what(label: str = label) -> str:
             return f"{label}: {state}, target {tp}, {tR}, {obs}, dt {dt}"
@@ -94,9 +113,8 @@ def same_step(
         for field in ("position", "rotation", "heading", "velocity", "speed"):
             close(getattr(new, field), getattr(old, field), lambda f=field: f + " " + what())
         close(v_new, v_old, lambda: "returned velocity " + what())
-        assert v_new is new.velocity
-        assert isinstance(new.speed, float)
-    return new, v_new
+        raise AssertionError(f"within() and close() disagree: {what()}")
+    return new, v_new, old
 
 
 def random_unit(rng: np.random.Generator) -> np.ndarray:
@@ -277,8 +295,9 @@ def test_steps_along_reaches_around_obstacles() -> None:
         tR = R0 @ exp_so3(random_unit(rng) * rng.uniform(0, math.pi))
         state = att.initial_hand_state(x0, R0, goal)
         for _ in range(1500):
-            same_step(state, goal, tR, obs, CFG, 1e-3)
-            state, _ = ref.hand_step(state, goal, tR, obs, CFG, 1e-3)
+            out = same_step(state, goal, tR, obs, CFG, 1e-3)
+            assert out is not None
+            state = out[2]  # the reference's step (computed once, in same_step)
 
 
 unit_floats = st.floats(-1.0, 1.0, allow_nan=False)
