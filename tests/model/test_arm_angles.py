@@ -25,7 +25,9 @@ EDGE = 1e-6  # ignore sampled α this close to an interval boundary
 
 
 def _circle_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.abs(np.angle(np.exp(1j * (a - b))))
+    """|a − b| around the circle (rad, in [0, π]): d = (a − b) mod 2π, then min(d, 2π − d)."""
+    d = np.mod(a - b, 2 * math.pi)
+    return np.minimum(d, 2 * math.pi - d)
 
 
 def _near_edge(iv: np.ndarray, alpha: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
@@ -58,7 +60,11 @@ def _obstacles(rng: np.random.Generator, robot: safetouch.Robot, q: np.ndarray) 
 def test_intervals_agree_with_dense_sampling(name: str) -> None:
     robot = safetouch.load_robot(FIXTURE if name == "rotated" else name)
     rng = np.random.default_rng({"cora": 1, "cora9": 4, "iiwa14": 2, "rotated": 3}[name])
-    n_poses = N_POSES if name not in ("rotated", "cora9") else 100  # cora9: cora's arm
+    # 250 poses (cora9 and the rotated base: cora's arm, 100): every branch drawn ~15
+    # times, obstacles on 84 poses (checked below); that the kernel equals the numpy
+    # reference to 1e-9 rad is test_compiled_intervals_equal_the_numpy_reference's, on 400
+    n_poses = 250 if name not in ("rotated", "cora9") else 100
+    branches: dict[int | None, int] = {}
     alpha = np.linspace(-math.pi, math.pi, N_ALPHA, endpoint=False) + 1e-4
     alpha = (alpha + math.pi) % (2 * math.pi) - math.pi
     margin = 0.02
@@ -97,7 +103,9 @@ def test_intervals_agree_with_dense_sampling(name: str) -> None:
         )
         checked += 1
         inside_total += int(inside.sum())
+        branches[branch] = branches.get(branch, 0) + 1
     assert checked == n_poses
+    assert set(branches) == {None, *range(8)}, branches  # every branch, and all of them
     # Not vacuous: some α feasible and some not, overall.
     assert 0 < inside_total < checked * N_ALPHA
 
