@@ -9,6 +9,7 @@ oracles of both. Moved here from ``safetouch.model.srs`` (issue 10).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -817,12 +818,19 @@ def choose_prefix_batch(arm: SRSArm, T: FloatArray) -> FloatArray:
 # --------------------------------------------------------------------------- Robot paths
 
 
+@functools.cache
+def solver_for(arm: SRSArm) -> ScalarSolver:
+    """The :class:`ScalarSolver` of ``arm`` (an arm is hashed by identity), built once: its
+    constants cost ~50 numpy calls, more than a solve."""
+    return ScalarSolver(arm)
+
+
 def _prefix_for(
     robot: safetouch.Robot, T: list[list[float]], prefix: ArrayLike | None
 ) -> list[float]:
     p = robot.n_prefix
     if prefix is None:
-        return ScalarSolver(robot.srs).trunk_rule(T) if p else []
+        return solver_for(robot.srs).trunk_rule(T) if p else []
     arr = np.asarray(prefix, dtype=float).reshape(-1)
     if arr.shape != (p,) or not np.isfinite(arr).all():
         raise PoseInputError(f"prefix must be {p} finite angles, got {prefix!r}")
@@ -838,7 +846,7 @@ def ik_reference(
     within_limits: bool = True,
 ) -> FloatArray:
     """``Robot.ik`` by the pure-Python :class:`ScalarSolver` (the old reference path)."""
-    solver = ScalarSolver(robot.srs)
+    solver = solver_for(robot.srs)
     Tl = pose_list(pose)
     alpha = float(arm_angle)
     if not math.isfinite(alpha):
