@@ -283,8 +283,12 @@ def _same_output(new: list, old: list) -> None:  # type: ignore[type-arg]
     ]
     for a, b in zip(new, old, strict=True):
         assert a.channels.dtype == b.channels.dtype and a.pad_status.dtype == b.pad_status.dtype
-        np.testing.assert_array_equal(a.channels, b.channels)
-        np.testing.assert_array_equal(a.pad_status, b.pad_status)
+        # np.array_equal (same shape and values) is a tenth of assert_array_equal's cost;
+        # the latter only to describe a difference
+        if not np.array_equal(a.channels, b.channels):
+            np.testing.assert_array_equal(a.channels, b.channels, strict=True)
+        if not np.array_equal(a.pad_status, b.pad_status):
+            np.testing.assert_array_equal(a.pad_status, b.pad_status, strict=True)
 
 
 @given(
