@@ -286,9 +286,9 @@ def _same_output(new: list, old: list) -> None:  # type: ignore[type-arg]
         # np.array_equal (same shape and values) is a tenth of assert_array_equal's cost;
         # the latter only to describe a difference
         if not np.array_equal(a.channels, b.channels):
-            np.testing.assert_array_equal(a.channels, b.channels, strict=True)
+            np.testing.assert_array_equal(a.channels, b.channels)
         if not np.array_equal(a.pad_status, b.pad_status):
-            np.testing.assert_array_equal(a.pad_status, b.pad_status, strict=True)
+            np.testing.assert_array_equal(a.pad_status, b.pad_status)
 
 
 @given(

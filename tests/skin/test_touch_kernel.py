@@ -33,7 +33,14 @@ FAULTS = [
 
 
 def stream(pads: int, n: int, seed: int, idle: int = 600) -> tuple[np.ndarray, np.ndarray]:
-    """(n, P, 6) uint16 channels and (n, P) pad status of a scripted board."""
+    """(n, P, 6) uint16 channels and (n, P) pad status of a scripted board (fresh copies
+    of one simulation per argument set: the five configurations share a seed's stream)."""
+    chans, status = _stream(pads, n, seed, idle)
+    return chans.copy(), status.copy()
+
+
+@functools.cache
+def _stream(pads: int, n: int, seed: int, idle: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     skin = SimulatedSkin(pads, seed=seed)
     chans = np.empty((n, pads, 6), dtype=np.uint16)
@@ -81,11 +88,16 @@ def stamps(n: int, seed: int) -> list[int]:
 
 
 def assert_same(new: PadBatch, old: PadBatch) -> None:
-    np.testing.assert_array_equal(new.ready, old.ready)
-    np.testing.assert_array_equal(new.touched, old.touched)
-    np.testing.assert_array_equal(new.fault, old.fault)
+    # np.array_equal and a plain |a − b| ≤ 1e-9 first (a tenth of the cost); where either
+    # fails (a difference, or NaN in u, v, force) the numpy.testing assertion decides
+    for name in ("ready", "touched", "fault"):
+        a, b = getattr(new, name), getattr(old, name)
+        if not np.array_equal(a, b):
+            np.testing.assert_array_equal(a, b)
     for name in ("u", "v", "force"):
-        np.testing.assert_allclose(getattr(new, name), getattr(old, name), rtol=0, atol=1e-9)
+        a, b = getattr(new, name), getattr(old, name)
+        if not (np.shape(a) == np.shape(b) and np.all(np.abs(a - b) <= 1e-9)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     for name in ("touched", "fault", "ready"):
         assert getattr(new, name).dtype == getattr(old, name).dtype
     assert new.u.dtype == new.v.dtype == new.force.dtype == np.float64
