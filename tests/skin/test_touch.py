@@ -147,8 +147,9 @@ def test_no_false_touch_in_sixty_seconds_untouched() -> None:
     touched = 0
     faults = 0
     base0 = dec.baseline.copy()
+    half = np.full((50, P), 0.5)
     for _ in range(60_000 // 50):  # 60 s at 1 kHz, drift and noise on
-        r = dec.update_batch(np.stack([skin.step(0.5, 0.5, 0.0) for _ in range(50)]))
+        r = dec.update_batch(skin.step_many(half, half, np.zeros((50, P))))  # 50 × step
         touched += int(r.touched.sum())
         faults += int((r.fault != 0).sum())
     cal_maps = cal.stacked()
@@ -173,7 +174,8 @@ def test_sustained_touch_survives_thirty_seconds(freeze: bool) -> None:
     force = 2.0
     for _ in range(int(30 * rate) // 25):
         batch = dec.update_batch(
-            np.stack([skin.step(0.4, 0.6, force) for _ in range(25)]), dt=1 / rate
+            skin.step_many(np.full((25, P), 0.4), np.full((25, P), 0.6), np.full((25, P), force)),
+            dt=1 / rate,
         )
     r = batch.row(-1)
     print(
