@@ -322,3 +322,25 @@ def test_kinematic_robot_refuses_a_bad_command(
         kin.send(JointCommand(0.001, bad_q, bad_qd))
     np.testing.assert_array_equal(kin.read_state().q, CORA_Q0)
     kin.send(JointCommand(0.001, CORA_Q0, np.zeros(cora.dof)))  # a good one passes
+
+
+def test_a_robot_without_limits_still_refuses_inf(cora: safetouch.Robot) -> None:
+    """Built in code with infinite limits, the ideal robot's one comparison would pass
+    ±inf (inf ≤ inf): it checks finiteness as well."""
+    import copy
+
+    from safetouch.control.types import JointCommand
+    from safetouch.errors import CommandRejectedError
+
+    free = copy.copy(cora)
+    free.lower = np.full(cora.dof, -np.inf)
+    free.upper = np.full(cora.dof, np.inf)
+    free.velocity_limit = np.full(cora.dof, np.inf)
+    kin = KinematicRobot(free, CORA_Q0)
+    for q, qd in ((np.inf, 0.0), (-np.inf, 0.0), (0.0, np.inf), (np.nan, 0.0)):
+        bad_q, bad_qd = CORA_Q0.copy(), np.zeros(cora.dof)
+        bad_q[2] += q
+        bad_qd[2] = qd
+        with pytest.raises(CommandRejectedError, match="NaN or inf"):
+            kin.send(JointCommand(0.001, bad_q, bad_qd))
+    kin.send(JointCommand(0.001, CORA_Q0 + 10.0, np.full(cora.dof, 50.0)))  # no limit: passes

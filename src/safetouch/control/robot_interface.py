@@ -54,6 +54,8 @@ class KinematicRobot:
         # The limits with the tolerance, each cycle's one check (``send``) compares against
         self._lo, self._hi = robot.lower - tol, robot.upper + tol
         self._v = robot.velocity_limit + tol
+        # finite limits (a robot file's always are) already refuse ±inf; others need the check
+        self._unbounded = not np.isfinite(np.concatenate([self._lo, self._hi, self._v])).all()
 
     def read_state(self) -> JointState:
         """The state the last command produced."""
@@ -64,7 +66,8 @@ class KinematicRobot:
 
         A NaN fails every comparison and ±inf fails a finite limit, so the one test
         ``lower − tol ≤ q ≤ upper + tol and |qd| ≤ v_max + tol`` (tol = 1e-9) passes only
-        finite commands inside the limits; the cause is looked up when it fails.
+        finite commands inside the limits (for a robot with an infinite limit, built in
+        code, finiteness is checked as well); the cause is looked up when it fails.
 
         Raises:
             CommandRejectedError: NaN/inf, or outside position or velocity limits.
@@ -72,7 +75,10 @@ class KinematicRobot:
         q, qd = np.asarray(command.q, float), np.asarray(command.qd, float)
         if q.shape != (self.robot.dof,) or qd.shape != (self.robot.dof,):
             raise CommandRejectedError(f"command shapes {q.shape}, {qd.shape}")
-        if not ((q >= self._lo) & (q <= self._hi) & (np.abs(qd) <= self._v)).all():
+        inside = ((q >= self._lo) & (q <= self._hi) & (np.abs(qd) <= self._v)).all()
+        if self._unbounded:
+            inside = inside and np.isfinite(q).all() and np.isfinite(qd).all()
+        if not inside:
             if not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise CommandRejectedError("command contains NaN or inf")
             if np.any(q < self._lo) or np.any(q > self._hi):
