@@ -33,8 +33,10 @@ F = TypeVar("F", bound=Callable[..., Any])
 JIT_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
 """numba ``njit`` options every kernel uses. No kernel asks numba to inline a helper
 (``inline="always"``): LLVM inlines small callees into their callers anyway, and numba's own
-inlining types the helper again inside every caller — 14 % of the whole compile (every kernel
-module cold in one process) for no speed the benchmarks can tell apart."""
+inlining types the helper again inside every caller — ~5 % of the whole cold compile (every
+kernel module in one process: 97–99 s of CPU against 102–105 s, side by side on an idle
+2-core machine) for no speed the benchmarks can tell apart (``bench_sim.py``'s loop cost
+over MuJoCo alone 17.8× against 18.1×, back to back)."""
 
 _MODULES: dict[str, ModuleType] = {}
 _WARM_UPS: dict[str, Callable[[], None]] = {}
