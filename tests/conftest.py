@@ -117,7 +117,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items[:] = [item for share in shares for item in share]
 
 
-def kernels_run_so_far() -> list[str]:
+def _kernels_run_so_far() -> list[str]:
     """The kernel modules of safetouch that this process has warmed, or one of whose
     kernels it has compiled or loaded from the cache (a dispatcher with code)."""
     import sys
@@ -138,7 +138,7 @@ def pytest_collection_finish(session: pytest.Session) -> None:
     on a cold cache compiles them there, in each worker at once, before the warm-up
     (:func:`pytest_configure`) has cached them (~15 s of CPU a worker). Build such values
     on first use (a ``functools.cache`` function or a fixture)."""
-    ran = kernels_run_so_far()
+    ran = _kernels_run_so_far()
     if ran:
         raise pytest.UsageError(
             "kernels ran while the tests were collected (module-level code of a test "

@@ -110,10 +110,7 @@ def simulate_reference_samples(
     holds: list[tuple[FloatArray, FloatArray, float, bool, int]] = []
 
     def press(u: FloatArray, v: FloatArray, load: float, start: float, unloading: bool) -> None:
-        ramp_up = [
-            start + (load - start) * (k + 1) / ramp if start else load * (k + 1) / ramp
-            for k in range(ramp)
-        ]
+        ramp_up = [start + (load - start) * (k + 1) / ramp for k in range(ramp)]
         runs.append((u, v, ramp_up))
         holds.append((u, v, load, unloading, len(runs)))
         runs.append((u, v, [load] * hold))

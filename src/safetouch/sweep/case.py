@@ -231,9 +231,8 @@ def run_case(path: str | Path, timeout_s: float | None = None) -> dict[str, Any]
         expired = _timeout_in(e)
         if expired is not None:  # the alarm came inside a compiled call, which wraps it
             row.update(status="timeout", error=str(expired))
-            row["wall_s"] = time.perf_counter() - t0
-            return row
-        where = traceback.extract_tb(e.__traceback__)[-1]
-        row["error"] = f"{type(e).__name__}: {e} ({Path(where.filename).name}:{where.lineno})"
+        else:
+            where = traceback.extract_tb(e.__traceback__)[-1]
+            row["error"] = f"{type(e).__name__}: {e} ({Path(where.filename).name}:{where.lineno})"
     row["wall_s"] = time.perf_counter() - t0
     return row
